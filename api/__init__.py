@@ -1,0 +1,1 @@
+"""The interfaces: FastAPI app, web form and command line — a thin layer over service/."""
