@@ -18,10 +18,11 @@ IGNORED = frozenset({
     "PAINT", "PPRINT", "TOOL PATH", "END-OF-PATH", "FINI", "PARTNO", "MACHIN", "SPINDL",
     "COOLNT", "SELCTL", "INTOL", "OUTTOL", "CLRSRF", "TPRINT", "OPSTOP", "STOP", "END",
     "LOADTL", "MULTAX", "CLPRNT", "DISPLY", "AUTOPS", "OPERATION", "TOOL", "REMARK",
+    "INDIRV", "INDIRP",  # direction hints before a CIRCLE; the CIRCLE and its GOTO say it all
 })
+FREE_TEXT = ("PARTNO", "PPRINT", "$$")  # records whose rest is free text, with or without /
 REJECTED = {
     "CUTCOM": ("cutter-compensation", "cutter compensation (CUTCOM) is not supported: send the compensated CL path"),
-    "MSYS": ("transform", "MSYS changes the coordinate system: not supported"),
     "TRACUT": ("transform", "TRACUT transforms the path: not supported"),
     "COPY": ("transform", "COPY repeats the path under a transform: not supported"),
     "INDEX": ("transform", "INDEX/COPY is not supported"),
@@ -146,7 +147,13 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
         if circle is not None and major != "GOTO" and major not in IGNORED:
             err(circle[0], "apt-circle-without-goto", "CIRCLE is not followed by the GOTO that ends it")
             circle = None
-        if major in IGNORED:
+        if major in IGNORED or major.split(" ", 1)[0] in FREE_TEXT:
+            continue
+        if major == "MSYS":
+            vals = numbers(rec, 3, 9)
+            identity = [0, 0, 0, 1, 0, 0, 0, 1, 0][: len(vals)] if vals is not None else None
+            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity)):
+                err(rec, "transform", "MSYS moves the coordinate system: only the identity is accepted")
             continue
         if major in REJECTED:
             err(rec, *REJECTED[major])

@@ -66,7 +66,7 @@ M_GROUP = {0: "stop", 1: "stop", 2: "stop", 30: "stop", 3: "spindle", 4: "spindl
 M_REJECT = {98: ("subprogram", "subprogram call (M98) is not supported"),
             99: ("subprogram", "subprogram return (M99) is not supported")}
 
-VALUE_WORDS = frozenset("XYZIJKRFSTP")
+VALUE_WORDS = frozenset("XYZIJKRFSTPDH")  # D and H only so that G41/G43 are named first
 LETTER_REJECT = {
     "O": ("subprogram", "program numbers and subprograms (O words) are not supported"),
     "A": ("rotary-axis", "rotary axis A is not supported (3-axis milling only)"),
@@ -345,6 +345,13 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
                 bad = True
             else:
                 mgroups[M_GROUP[mc]] = mc
+        if bad:
+            continue
+        for k in "DH":
+            if k in words:
+                issues.add(ln, colw(k), "unsupported-word", f"word {k} (tool offset number) is not supported")
+                bad = True
+                break
         if bad:
             continue
         if "F" in words:
