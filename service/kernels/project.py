@@ -1,0 +1,530 @@
+"""Signed distance of points to the exact boundary of a solid: numba kernels.
+
+For each point Q: faces are pruned by their bounding boxes; for each candidate face the
+foot of Q on the untrimmed surface is found in closed form (plane, cylinder, cone, sphere,
+torus) or by Newton (NURBS); if the foot lies inside the face's trimming (tested against
+the UV trimming segments through a per-face cell raster), it is the nearest point of that
+face, else the nearest point is on the face's boundary edges (lines and circles in closed
+form, NURBS curves by Newton). The sign is the outward normal's at a face point, the edge
+pseudo-normal (sum of the two faces' normals) at an edge point. Points the kernel cannot
+settle exactly (foot within the UV sampling band of a curved trim, nearest at a vertex,
+Newton not converged) are flagged for OpenCascade.
+
+Outputs: e (signed distance, > 0 outside), P (nearest point), face, support (0 face,
+1 edge, 2 vertex), n (outward normal or pseudo-normal at P), flag (0 exact, > 0 flagged).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from service.kernels.nurbs import curve_derivs, surface_derivs
+
+PLANE, CYLINDER, CONE, SPHERE, TORUS, NURBS = range(6)
+E_LINE, E_CIRCLE, E_NURBS = range(3)
+TWO_PI = 2.0 * math.pi
+FLAG_UV_BAND, FLAG_VERTEX, FLAG_NEWTON = 1, 2, 3
+
+
+# ---------------------------------------------------------------------------- in-face raster
+
+
+@njit(cache=True)
+def _cross(ax, ay, bx, by, cx, cy):
+    return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
+
+
+@njit(cache=True)
+def _segments_cross(p1x, p1y, p2x, p2y, q1x, q1y, q2x, q2y):
+    d1 = _cross(q1x, q1y, q2x, q2y, p1x, p1y)
+    d2 = _cross(q1x, q1y, q2x, q2y, p2x, p2y)
+    d3 = _cross(p1x, p1y, p2x, p2y, q1x, q1y)
+    d4 = _cross(p1x, p1y, p2x, p2y, q2x, q2y)
+    return ((d1 > 0) != (d2 > 0)) and ((d3 > 0) != (d4 > 0))
+
+
+@njit(cache=True)
+def _inside_polygon(u, v, seg, s0, s1):
+    """Even-odd rule over all trimming segments of a face (ray towards +u)."""
+    inside = False
+    for k in range(s0, s1):
+        ax, ay, bx, by = seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]
+        if (ay > v) != (by > v):
+            x = ax + (v - ay) * (bx - ax) / (by - ay)
+            if x > u:
+                inside = not inside
+    return inside
+
+
+@njit(cache=True)
+def _seg_dist2(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    t = 0.0 if L2 == 0.0 else ((px - ax) * dx + (py - ay) * dy) / L2
+    t = min(1.0, max(0.0, t))
+    ex, ey = ax + t * dx - px, ay + t * dy - py
+    return ex * ex + ey * ey
+
+
+@njit(cache=True)
+def build_raster(uv, seg, seg_start, band, max_cells):
+    """Per face a grid over its UV box: cell state (0 out, 1 in, 2 has segments), the state
+    of each cell centre, and the segments touching each cell (CSR), for exact in-face tests."""
+    F = len(seg_start) - 1
+    dims = np.zeros((F, 2), np.int64)
+    cell_start = np.zeros(F + 1, np.int64)
+    for f in range(F):
+        ns = seg_start[f + 1] - seg_start[f]
+        n = int(min(max_cells, max(4, 2 * math.sqrt(ns))))
+        dims[f, 0] = n
+        dims[f, 1] = n
+        cell_start[f + 1] = cell_start[f] + n * n
+    C = cell_start[F]
+    state = np.zeros(C, np.int8)
+    centre_in = np.zeros(C, np.bool_)
+    count = np.zeros(C + 1, np.int64)
+    for f in prange(F):
+        nu, nv = dims[f, 0], dims[f, 1]
+        u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+        du, dv = (u1 - u0) / nu, (v1 - v0) / nv
+        pad = band[f] + 1e-12
+        for k in range(seg_start[f], seg_start[f + 1]):
+            a0 = min(seg[k, 0], seg[k, 2]) - pad
+            a1 = max(seg[k, 0], seg[k, 2]) + pad
+            b0 = min(seg[k, 1], seg[k, 3]) - pad
+            b1 = max(seg[k, 1], seg[k, 3]) + pad
+            i0 = max(0, int((a0 - u0) / du))
+            i1 = min(nu - 1, int((a1 - u0) / du))
+            j0 = max(0, int((b0 - v0) / dv))
+            j1 = min(nv - 1, int((b1 - v0) / dv))
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    count[cell_start[f] + i * nv + j + 1] += 1
+        for i in range(nu):
+            for j in range(nv):
+                c = cell_start[f] + i * nv + j
+                cu, cv = u0 + (i + 0.5) * du, v0 + (j + 0.5) * dv
+                centre_in[c] = _inside_polygon(cu, cv, seg, seg_start[f], seg_start[f + 1])
+    for c in range(C):
+        count[c + 1] += count[c]
+    members = np.zeros(count[C], np.int64)
+    fill = count[:C].copy()
+    for f in range(F):
+        nu, nv = dims[f, 0], dims[f, 1]
+        u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+        du, dv = (u1 - u0) / nu, (v1 - v0) / nv
+        pad = band[f] + 1e-12
+        for k in range(seg_start[f], seg_start[f + 1]):
+            a0 = min(seg[k, 0], seg[k, 2]) - pad
+            a1 = max(seg[k, 0], seg[k, 2]) + pad
+            b0 = min(seg[k, 1], seg[k, 3]) - pad
+            b1 = max(seg[k, 1], seg[k, 3]) + pad
+            i0 = max(0, int((a0 - u0) / du))
+            i1 = min(nu - 1, int((a1 - u0) / du))
+            j0 = max(0, int((b0 - v0) / dv))
+            j1 = min(nv - 1, int((b1 - v0) / dv))
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    c = cell_start[f] + i * nv + j
+                    members[fill[c]] = k
+                    fill[c] += 1
+    for c in range(C):
+        if count[c + 1] > count[c]:
+            state[c] = 2
+        else:
+            state[c] = 1 if centre_in[c] else 0
+    return dims, cell_start, state, centre_in, count, members
+
+
+@njit(cache=True)
+def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members):
+    """(inside, ambiguous): the UV point against face f's trimming, exact to its segments;
+    ambiguous when closer than the face's sampling band to a segment."""
+    u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+    b = band[f]
+    if u < u0 - b or u > u1 + b or v < v0 - b or v > v1 + b:
+        return False, False
+    nu, nv = dims[f, 0], dims[f, 1]
+    du, dv = (u1 - u0) / nu, (v1 - v0) / nv
+    i = min(nu - 1, max(0, int((u - u0) / du)))
+    j = min(nv - 1, max(0, int((v - v0) / dv)))
+    c = cell_start[f] + i * nv + j
+    st = state[c]
+    if st != 2:
+        return st == 1, False
+    cu, cv = u0 + (i + 0.5) * du, v0 + (j + 0.5) * dv
+    inside = centre_in[c]
+    amb = False
+    b2 = b * b
+    for m in range(count[c], count[c + 1]):
+        k = members[m]
+        if _segments_cross(cu, cv, u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]):
+            inside = not inside
+        if seg[k, 4] != 0.0 and _seg_dist2(u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]) <= b2:
+            amb = True
+    return inside, amb
+
+
+# ---------------------------------------------------------------------------- feet on surfaces
+
+
+@njit(cache=True)
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True)
+def _wrap(x, lo, per):
+    if per <= 0.0:
+        return x
+    return lo + ((x - lo) % per)
+
+
+@njit(cache=True)
+def canonical_foot(f, q, kind, frame, prm, sgn, uv, uper, vper, P, n):
+    """Foot of q on the untrimmed canonical surface of face f, written into P, with the
+    outward unit normal there into n.
+
+    Returns (ok, u, v, e): e = (q - P) . n.
+    """
+    o, X, Y, Z = frame[f, 0], frame[f, 1], frame[f, 2], frame[f, 3]
+    d0, d1, d2 = q[0] - o[0], q[1] - o[1], q[2] - o[2]
+    k = kind[f]
+    s = sgn[f]
+    if k == PLANE:
+        u = d0 * X[0] + d1 * X[1] + d2 * X[2]
+        v = d0 * Y[0] + d1 * Y[1] + d2 * Y[2]
+        h = d0 * Z[0] + d1 * Z[1] + d2 * Z[2]
+        for c in range(3):
+            P[c] = q[c] - h * Z[c]
+            n[c] = s * Z[c]
+        return True, u, v, s * h
+    h = d0 * Z[0] + d1 * Z[1] + d2 * Z[2]
+    wx = d0 * X[0] + d1 * X[1] + d2 * X[2]
+    wy = d0 * Y[0] + d1 * Y[1] + d2 * Y[2]
+    rho = math.sqrt(wx * wx + wy * wy)
+    if rho < 1e-12 and k != SPHERE:
+        return False, 0.0, 0.0, 0.0  # on the axis: every direction is nearest
+    u = math.atan2(wy, wx)
+    u = _wrap(u, uv[f, 0] - 1e-12, uper[f])
+    cu, su = (wx / rho, wy / rho) if rho > 0 else (1.0, 0.0)
+    rx0 = cu * X[0] + su * Y[0]
+    rx1 = cu * X[1] + su * Y[1]
+    rx2 = cu * X[2] + su * Y[2]
+    if k == CYLINDER:
+        r = prm[f, 0]
+        P[0], P[1], P[2] = o[0] + r * rx0 + h * Z[0], o[1] + r * rx1 + h * Z[1], o[2] + r * rx2 + h * Z[2]
+        n[0], n[1], n[2] = s * rx0, s * rx1, s * rx2
+        return True, u, h, s * (rho - r)
+    if k == CONE:
+        R, a = prm[f, 0], prm[f, 1]
+        sa, ca = math.sin(a), math.cos(a)
+        vv = (rho - R) * sa + h * ca
+        rad = R + vv * sa
+        if rad < 0:
+            return False, u, vv, 0.0  # the foot would be past the apex
+        P[0], P[1], P[2] = o[0] + rad * rx0 + vv * ca * Z[0], o[1] + rad * rx1 + vv * ca * Z[1], o[2] + rad * rx2 + vv * ca * Z[2]
+        n[0], n[1], n[2] = s * (ca * rx0 - sa * Z[0]), s * (ca * rx1 - sa * Z[1]), s * (ca * rx2 - sa * Z[2])
+        return True, u, vv, s * ((rho - R) * ca - h * sa)
+    if k == SPHERE:
+        r = prm[f, 0]
+        dist = math.sqrt(rho * rho + h * h)
+        if dist < 1e-12:
+            return False, 0.0, 0.0, 0.0
+        v = math.asin(max(-1.0, min(1.0, h / dist)))
+        n[0], n[1], n[2] = s * d0 / dist, s * d1 / dist, s * d2 / dist
+        P[0], P[1], P[2] = o[0] + r * d0 / dist, o[1] + r * d1 / dist, o[2] + r * d2 / dist
+        return True, u, v, s * (dist - r)
+    # torus
+    R, r = prm[f, 0], prm[f, 1]
+    a, b = rho - R, h  # q relative to the tube centre, in the meridian plane
+    t = math.sqrt(a * a + b * b)
+    if t < 1e-12:
+        return False, u, 0.0, 0.0
+    v = _wrap(math.atan2(b, a), uv[f, 2] - 1e-12, vper[f])
+    ca, sb = a / t, b / t
+    n[0], n[1], n[2] = s * (ca * rx0 + sb * Z[0]), s * (ca * rx1 + sb * Z[1]), s * (ca * rx2 + sb * Z[2])
+    P[0] = o[0] + (R + r * ca) * rx0 + r * sb * Z[0]
+    P[1] = o[1] + (R + r * ca) * rx1 + r * sb * Z[1]
+    P[2] = o[2] + (R + r * ca) * rx2 + r * sb * Z[2]
+    return True, u, v, s * (t - r)
+
+
+@njit(cache=True)
+def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
+    """Newton on |S(u, v) - q|^2 from the nearest seed, clamped to the face's UV box.
+
+    Returns (ok, u, v, P, n_out, e, clamped)."""
+    seeds = ns_seed[sid]
+    best, bi = 1e300, 0
+    for i in range(seeds.shape[0]):
+        dx, dy, dz = seeds[i, 2] - q[0], seeds[i, 3] - q[1], seeds[i, 4] - q[2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 < best:
+            best, bi = d2, i
+    u, v = seeds[bi, 0], seeds[bi, 1]
+    u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+    ok = False
+    clamped = False
+    D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
+    for _ in range(60):
+        r = D[0, 0] - q
+        Su, Sv = D[1, 0], D[0, 1]
+        gu, gv = _dot(Su, r), _dot(Sv, r)
+        huu = _dot(Su, Su) + _dot(D[2, 0], r)
+        huv = _dot(Su, Sv) + _dot(D[1, 1], r)
+        hvv = _dot(Sv, Sv) + _dot(D[0, 2], r)
+        det = huu * hvv - huv * huv
+        if det > 1e-300 and huu > 0:
+            du = -(hvv * gu - huv * gv) / det
+            dv = -(huu * gv - huv * gu) / det
+        else:  # not convex here (or degenerate): a gradient step
+            g2 = _dot(Su, Su) + _dot(Sv, Sv) + 1e-30
+            du, dv = -gu / g2, -gv / g2
+        nu_, nv_ = u + du, v + dv
+        clamped = False
+        if nu_ < u0:
+            nu_, clamped = u0, True
+        if nu_ > u1:
+            nu_, clamped = u1, True
+        if nv_ < v0:
+            nv_, clamped = v0, True
+        if nv_ > v1:
+            nv_, clamped = v1, True
+        step = abs(nu_ - u) + abs(nv_ - v)
+        u, v = nu_, nv_
+        D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
+        if step < 1e-15 * (1.0 + abs(u) + abs(v)):
+            ok = True
+            break
+    P = D[0, 0].copy()
+    N = np.cross(D[1, 0], D[0, 1])
+    nn = math.sqrt(_dot(N, N))
+    n = np.zeros(3)
+    if nn < 1e-14:
+        return False, u, v, P, n, 0.0, clamped
+    for c in range(3):
+        n[c] = sgn[f] * N[c] / nn
+    e = 0.0
+    for c in range(3):
+        e += (q[c] - P[c]) * n[c]
+    return ok, u, v, P, n, e, clamped
+
+
+# ---------------------------------------------------------------------------- edges
+
+
+@njit(cache=True)
+def edge_nearest(ei, q, edge_kind, edge_geo, nc_int, nc_knots, nc_poles):
+    """(d2, P, at_end): the nearest point of edge ei to q; at_end when it is an end point."""
+    g = edge_geo[ei]
+    P = np.empty(3)
+    k = edge_kind[ei]
+    if k == E_LINE:
+        dx, dy, dz = g[3] - g[0], g[4] - g[1], g[5] - g[2]
+        L2 = dx * dx + dy * dy + dz * dz
+        t = 0.0 if L2 == 0.0 else ((q[0] - g[0]) * dx + (q[1] - g[1]) * dy + (q[2] - g[2]) * dz) / L2
+        at_end = t <= 0.0 or t >= 1.0
+        t = min(1.0, max(0.0, t))
+        P[0], P[1], P[2] = g[0] + t * dx, g[1] + t * dy, g[2] + t * dz
+    elif k == E_CIRCLE:
+        r, t0, t1 = g[12], g[13], g[14]
+        dx, dy, dz = q[0] - g[0], q[1] - g[1], q[2] - g[2]
+        x = dx * g[3] + dy * g[4] + dz * g[5]
+        y = dx * g[6] + dy * g[7] + dz * g[8]
+        t = math.atan2(y, x) if (x * x + y * y) > 1e-24 else t0
+        t = t0 + ((t - t0) % TWO_PI)
+        at_end = False
+        if t > t1:
+            # outside the arc: the nearer end point
+            at_end = True
+            e0 = (math.cos(t0) * r - x) ** 2 + (math.sin(t0) * r - y) ** 2
+            e1 = (math.cos(t1) * r - x) ** 2 + (math.sin(t1) * r - y) ** 2
+            t = t0 if e0 <= e1 else t1
+        c, s = math.cos(t), math.sin(t)
+        for j in range(3):
+            P[j] = g[j] + r * (c * g[3 + j] + s * g[6 + j])
+    else:
+        cid = int(g[0])
+        t0, t1 = g[1], g[2]
+        best, bt = 1e300, t0
+        for i in range(65):
+            t = t0 + (t1 - t0) * i / 64.0
+            C = curve_derivs(cid, t, nc_int, nc_knots, nc_poles)
+            d2 = (C[0, 0] - q[0]) ** 2 + (C[0, 1] - q[1]) ** 2 + (C[0, 2] - q[2]) ** 2
+            if d2 < best:
+                best, bt = d2, t
+        t = bt
+        for _ in range(50):
+            C = curve_derivs(cid, t, nc_int, nc_knots, nc_poles)
+            r0 = C[0] - q
+            fval = _dot(C[1], r0)
+            fder = _dot(C[2], r0) + _dot(C[1], C[1])
+            if fder <= 0:
+                break
+            nt = min(t1, max(t0, t - fval / fder))
+            if abs(nt - t) < 1e-15 * (1 + abs(t)):
+                t = nt
+                break
+            t = nt
+        C = curve_derivs(cid, t, nc_int, nc_knots, nc_poles)
+        at_end = t <= t0 or t >= t1
+        P[0], P[1], P[2] = C[0, 0], C[0, 1], C[0, 2]
+    d2 = (P[0] - q[0]) ** 2 + (P[1] - q[1]) ** 2 + (P[2] - q[2]) ** 2
+    return d2, P, at_end
+
+
+# ---------------------------------------------------------------------------- one point
+
+
+@njit(cache=True)
+def _d2(p, xyz, i):
+    return (p[0] - xyz[i, 0]) ** 2 + (p[1] - xyz[i, 1]) ** 2 + (p[2] - xyz[i, 2]) ** 2
+
+
+@njit(cache=True)
+def _box_d2(q, box, f):
+    d2 = 0.0
+    for c in range(3):
+        lo, hi = box[f, c], box[f, 3 + c]
+        if q[c] < lo:
+            d2 += (lo - q[c]) ** 2
+        elif q[c] > hi:
+            d2 += (q[c] - hi) ** 2
+    return d2
+
+
+@njit(cache=True)
+def normal_at(f, p, kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_knots, ns_poles, ns_seed):
+    """Outward normal of face f's surface at a point p lying on it."""
+    if kind[f] == NURBS:
+        ok, u, v, P, n, e, cl = nurbs_foot(f, p, surf_id[f], uv, sgn, ns_int, ns_knots, ns_poles, ns_seed)
+        return n
+    P = np.empty(3)
+    n = np.empty(3)
+    canonical_foot(f, p, kind, frame, prm, sgn, uv, uper, vper, P, n)
+    return n
+
+
+@njit(cache=True)
+def project_one(q, out_P, out_n, lb, P, n, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+                dims, cell_start, state, centre_in, count, members,
+                edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
+                surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
+    """One point; lb, P, n are scratch arrays (F,), (3,), (3,). Returns (e, face, support, flag)."""
+    F = len(kind)
+    for f in range(F):
+        lb[f] = _box_d2(q, box, f)
+    best = 1e300
+    best_e = 0.0
+    best_f = -1
+    best_support = 0
+    best_edge = -1
+    amb_min = 1e300  # smallest foot distance^2 among faces whose in-face answer is uncertain
+    # pass 1: interior feet (cheap, and usually the answer), nearest boxes first
+    for sweep in range(2):
+        for f in range(F):
+            if (sweep == 0) != (lb[f] == 0.0) or lb[f] > best:
+                continue
+            interior = False
+            amb = False
+            e = 0.0
+            if kind[f] == NURBS:
+                ok, u, v, Pn, nn, e, clamped = nurbs_foot(f, q, surf_id[f], uv, sgn, ns_int, ns_knots, ns_poles, ns_seed)
+                if ok and not clamped:
+                    interior, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
+                    P[:] = Pn
+                    n[:] = nn
+                elif not ok and not clamped:
+                    amb = True
+                    e = 0.0
+            else:
+                ok, u, v, e = canonical_foot(f, q, kind, frame, prm, sgn, uv, uper, vper, P, n)
+                if ok:
+                    interior, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
+            if amb:
+                amb_min = min(amb_min, e * e)
+            if interior and e * e < best:
+                best, best_e, best_f, best_support, best_edge = e * e, e, f, 0, -1
+                out_P[:] = P
+                out_n[:] = n
+    # pass 2: boundary edges of the faces that could still be nearer, each edge pruned by its box
+    for f in range(F):
+        if lb[f] > best:
+            continue
+        for j in range(face_edge_start[f], face_edge_start[f + 1]):
+            ei = face_edges[j]
+            if _box_d2(q, edge_box, ei) > best:
+                continue
+            d2, Pe, at_end = edge_nearest(ei, q, edge_kind, edge_geo, nc_int, nc_knots, nc_poles)
+            if d2 < best:
+                best, best_f, best_edge = d2, f, ei
+                best_support = 2 if at_end else 1
+                out_P[:] = Pe
+    flag = 0
+    if amb_min <= best * (1 + 1e-9) + 1e-18:
+        flag = FLAG_UV_BAND
+    if best_support != 0:
+        # sign by the edge pseudo-normal: the outward normals of its faces at P, summed
+        ei = best_edge
+        nsum = np.zeros(3)
+        for side in range(2):
+            g = edge_faces[ei, side]
+            if g < 0:
+                continue
+            nn = normal_at(g, out_P, kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_knots, ns_poles, ns_seed)
+            for c in range(3):
+                nsum[c] += nn[c]
+        L = math.sqrt(_dot(nsum, nsum))
+        dist = math.sqrt(best)
+        proj = 0.0
+        for c in range(3):
+            proj += (q[c] - out_P[c]) * nsum[c]
+        if best_support == 2:
+            # at a vertex: its angle-weighted pseudo-normal
+            v0, v1 = edge_verts[ei, 0], edge_verts[ei, 1]
+            vi = v0 if _d2(out_P, vert_xyz, v0) <= _d2(out_P, vert_xyz, v1) else v1
+            proj = 0.0
+            for c in range(3):
+                nsum[c] = vert_pn[vi, c]
+                proj += (q[c] - out_P[c]) * nsum[c]
+            L = math.sqrt(_dot(nsum, nsum))
+        if L < 1e-9 or (dist > 0 and abs(proj) < 1e-9 * L * dist):
+            flag = max(flag, FLAG_VERTEX)
+        for c in range(3):
+            out_n[c] = nsum[c] / L if L > 0 else 0.0
+        best_e = dist if proj >= 0 else -dist
+    return best_e, best_f, best_support, flag
+
+
+@njit(parallel=True, cache=True)
+def project_many(points, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+                 dims, cell_start, state, centre_in, count, members,
+                 edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
+                 surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
+    n = points.shape[0]
+    e = np.empty(n)
+    P = np.empty((n, 3))
+    N = np.empty((n, 3))
+    face = np.empty(n, np.int64)
+    support = np.empty(n, np.int8)
+    flag = np.empty(n, np.int8)
+    chunk = 4096
+    nchunks = (n + chunk - 1) // chunk
+    F = len(kind)
+    for c in prange(nchunks):
+        lb = np.empty(F)
+        sp = np.empty(3)
+        sn = np.empty(3)
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            ei, fi, si, fl = project_one(points[i], P[i], N[i], lb, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+                                         dims, cell_start, state, centre_in, count, members,
+                                         edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
+                                         surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles)
+            e[i] = ei
+            face[i] = fi
+            support[i] = si
+            flag[i] = fl
+    return e, P, N, face, support, flag
