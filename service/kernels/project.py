@@ -158,13 +158,18 @@ def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, m
     inside = centre_in[c]
     amb = False
     b2 = b * b
+    on_edge = False
     for m in range(count[c], count[c + 1]):
         k = members[m]
         if _segments_cross(cu, cv, u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]):
             inside = not inside
-        if seg[k, 4] != 0.0 and _seg_dist2(u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3]) <= b2:
+        d2 = _seg_dist2(u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3])
+        if seg[k, 4] != 0.0 and d2 <= b2:
             amb = True
-    return inside, amb
+        if d2 <= 1e-24:
+            on_edge = True
+    # the face is closed: a point on its (exact) boundary belongs to it
+    return inside or (on_edge and not amb), amb
 
 
 # ---------------------------------------------------------------------------- feet on surfaces

@@ -1,0 +1,183 @@
+"""Z-buffer of a ball-end tool's envelope (paper section 4.1, eq. 3-4): numba kernels.
+
+The envelope of the ball (radius R) moving along a segment Cm -> CM of ball centres is a
+capsule. Its lowest point on the vertical line through (x, y) is, in closed form, the lower
+root of (1 - uz^2) t^2 - 2 uz p t + |w|^2 - p^2 - R^2 = 0 (t = z - Cm_z) when the root's foot
+p + t uz lies on the segment, else the lowest point of the end spheres, Cz - sqrt(R^2 - d^2).
+Segments are binned by rows of the grid so that each thread owns its rows.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def capsule_low(x, y, ax, ay, az, bx, by, bz, R):
+    """Lowest z of the capsule of radius R around segment A-B on the vertical line (x, y);
+    +inf when the line misses it."""
+    R2 = R * R
+    best = np.inf
+    d2 = (x - ax) ** 2 + (y - ay) ** 2
+    if d2 <= R2:
+        best = az - math.sqrt(R2 - d2)
+    d2 = (x - bx) ** 2 + (y - by) ** 2
+    if d2 <= R2:
+        z = bz - math.sqrt(R2 - d2)
+        if z < best:
+            best = z
+    ux, uy, uz = bx - ax, by - ay, bz - az
+    L = math.sqrt(ux * ux + uy * uy + uz * uz)
+    if L == 0.0:
+        return best
+    ux, uy, uz = ux / L, uy / L, uz / L
+    a = 1.0 - uz * uz
+    if a <= 1e-15:
+        return best  # vertical segment: the caps only
+    wx, wy = x - ax, y - ay
+    p = wx * ux + wy * uy
+    b = uz * p
+    c = wx * wx + wy * wy - p * p - R2
+    disc = b * b - a * c
+    if disc < 0.0:
+        return best
+    t = (b - math.sqrt(disc)) / a
+    s = p + t * uz
+    if 0.0 <= s <= L:
+        z = az + t
+        if z < best:
+            best = z
+    return best
+
+
+@njit(cache=True)
+def _bin_segments(a, b, R, y0, g, ny, band_rows):
+    """Segments per band of rows (CSR): a segment goes to every band its shadow touches."""
+    m = a.shape[0]
+    nb = (ny + band_rows - 1) // band_rows
+    cnt = np.zeros(nb + 1, np.int64)
+    lo = np.empty(m, np.int64)
+    hi = np.empty(m, np.int64)
+    for k in range(m):
+        ymin = min(a[k, 1], b[k, 1]) - R
+        ymax = max(a[k, 1], b[k, 1]) + R
+        j0 = max(0, int(math.ceil((ymin - y0) / g - 1e-9)))
+        j1 = min(ny - 1, int(math.floor((ymax - y0) / g + 1e-9)))
+        lo[k], hi[k] = j0, j1
+        if j1 < j0:
+            continue
+        for bi in range(j0 // band_rows, j1 // band_rows + 1):
+            cnt[bi + 1] += 1
+    for bi in range(nb):
+        cnt[bi + 1] += cnt[bi]
+    members = np.empty(cnt[nb], np.int64)
+    fill = cnt[:nb].copy()
+    for k in range(m):
+        if hi[k] < lo[k]:
+            continue
+        for bi in range(lo[k] // band_rows, hi[k] // band_rows + 1):
+            members[fill[bi]] = k
+            fill[bi] += 1
+    return cnt, members, lo, hi
+
+
+@njit(parallel=True, cache=True)
+def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8):
+    """Lowest envelope per grid point, separately for feed and rapid segments.
+
+    a, b : (m, 3) segment start and end ball centres; rapid : (m,) bool.
+    Returns z_feed, z_rapid (ny, nx) (+inf where no segment of that kind reaches),
+    seg_feed, seg_rapid (ny, nx) (the segment that made the lowest point, -1 if none), and
+    the number of (grid point, segment) pairs evaluated.
+    """
+    z_feed = np.full((ny, nx), np.inf)
+    z_rapid = np.full((ny, nx), np.inf)
+    s_feed = np.full((ny, nx), -1, np.int64)
+    s_rapid = np.full((ny, nx), -1, np.int64)
+    cnt, members, lo, hi = _bin_segments(a, b, R, y0, g, ny, band_rows)
+    nb = len(cnt) - 1
+    pairs = np.zeros(nb, np.int64)
+    for bi in prange(nb):
+        r0 = bi * band_rows
+        r1 = min(ny, r0 + band_rows)
+        npairs = 0
+        for m in range(cnt[bi], cnt[bi + 1]):
+            k = members[m]
+            ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
+            bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
+            i0 = max(0, int(math.ceil((min(ax, bx) - R - x0) / g - 1e-9)))
+            i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)))
+            zz = z_rapid if rapid[k] else z_feed
+            ss = s_rapid if rapid[k] else s_feed
+            for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
+                y = y0 + j * g
+                for i in range(i0, i1 + 1):
+                    z = capsule_low(x0 + i * g, y, ax, ay, az, bx, by, bz, R)
+                    if z < zz[j, i]:
+                        zz[j, i] = z
+                        ss[j, i] = k
+                npairs += max(0, i1 - i0 + 1)
+        pairs[bi] = npairs
+    return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
+
+
+def capsule_low_brute(x: float, y: float, A, B, R: float) -> float:
+    """The slow twin of `capsule_low`: the lowest point of the swept sphere, minimised over
+    the sphere's position s on the segment. On the part of the segment within R of the line
+    (an interval, found by bisection on the distance) the height C(s)_z - sqrt(R^2 - d(s)^2)
+    is convex in s, so a golden-section search finds its minimum to round-off."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+
+    def d2(s):
+        c = A + s * (B - A)
+        return (c[0] - x) ** 2 + (c[1] - y) ** 2
+
+    def height(s):
+        c = A + s * (B - A)
+        return c[2] - math.sqrt(max(0.0, R * R - d2(s)))
+
+    # the parameter of the nearest sphere centre in XY, by ternary search on the convex d2
+    lo, hi = 0.0, 1.0
+    for _ in range(100):  # (2/3)^100 ~ 2e-18
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        if d2(m1) <= d2(m2):
+            hi = m2
+        else:
+            lo = m1
+    s_near = (lo + hi) / 2
+    if d2(s_near) > R * R:
+        return math.inf
+
+    def edge(inside, outside):
+        for _ in range(64):  # 2^-64 ~ 5e-20
+            mid = (inside + outside) / 2
+            if d2(mid) <= R * R:
+                inside = mid
+            else:
+                outside = mid
+        return inside
+
+    s0 = 0.0 if d2(0.0) <= R * R else edge(s_near, 0.0)
+    s1 = 1.0 if d2(1.0) <= R * R else edge(s_near, 1.0)
+    phi = (math.sqrt(5) - 1) / 2
+    lo, hi = s0, s1
+    c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    for _ in range(90):  # 0.618^90 ~ 1e-19
+        if height(c) <= height(d):
+            hi = d
+        else:
+            lo = c
+        c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    return min(height(s0), height(s1), height((lo + hi) / 2))
+
+
+def zbuffer_brute(a: np.ndarray, b: np.ndarray, R: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Slow twin of `zbuffer` (feed and rapid together): every segment against every point."""
+    out = np.full((len(ys), len(xs)), np.inf)
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            for k in range(len(a)):
+                out[j, i] = min(out[j, i], capsule_low_brute(x, y, a[k], b[k], R))
+    return out

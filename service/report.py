@@ -1,0 +1,186 @@
+"""The report of a check: statistics per face, per feature and overall, the verdict, the
+worst points, the points CSV and the maps (paper fig. 10: status map and deviation map)."""
+from __future__ import annotations
+
+import csv
+import io
+import math
+import os
+
+import numpy as np
+
+from service import __version__
+from service.check import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, CheckResult
+
+EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
+WORST_POINTS = 25
+
+
+def _f(x) -> float | None:
+    return None if x is None or not math.isfinite(x) else float(x)
+
+
+def _stats(e: np.ndarray, status: np.ndarray) -> dict:
+    counts = np.bincount(status, minlength=len(STATUSES))
+    ev = np.isin(status, EVALUATED)
+    ee = e[ev]
+    n = int(ev.sum())
+    out = {"evaluated": n}
+    out.update({name: int(counts[k]) for k, name in enumerate(STATUSES)})
+    if n:
+        gouge = ee[status[ev] == GOUGE]
+        excess = ee[status[ev] == EXCESS]
+        out.update({
+            "min": _f(ee.min()), "max": _f(ee.max()), "mean": _f(ee.mean()), "std": _f(ee.std()),
+            "rms": _f(math.sqrt(float(np.mean(ee * ee)))),
+            "largest_gouge": _f(-gouge.min()) if len(gouge) else 0.0,
+            "largest_excess": _f(excess.max()) if len(excess) else 0.0,
+            "share_in_band": counts[IN_BAND] / n,
+        })
+    else:
+        out.update({"min": None, "max": None, "mean": None, "std": None, "rms": None,
+                    "largest_gouge": 0.0, "largest_excess": 0.0, "share_in_band": None})
+    out["verdict"] = "certified" if counts[EXCESS] == 0 and counts[GOUGE] == 0 else "not_certified"
+    return out
+
+
+def _exceedance(e, status, lower, upper):
+    x = np.zeros(len(e))
+    m = status == EXCESS
+    x[m] = e[m] - upper
+    m = status == GOUGE
+    x[m] = lower - e[m]
+    return x
+
+
+def summarize(res: CheckResult, report_id: str | None = None, parameters: dict | None = None) -> dict:
+    """The report's JSON (the minimum contract of shared/spec/interfaces.md, and more)."""
+    part = res.part
+    band = res.params.band
+    e, status, face = res.e, res.status.astype(np.int64), res.face
+    over = _exceedance(e, status, band.lower, band.upper)
+    feat_of_face = part.face_features
+    features, faces = [], []
+    face_ok = face >= 0
+    for fid in dict.fromkeys(lab.feature for lab in part.part.labels):
+        m = face_ok & (feat_of_face[np.maximum(face, 0)] == fid)
+        s = _stats(e[m], status[m])
+        s["worst_exceedance"] = float(over[m].max()) if m.any() else 0.0
+        features.append({"feature": fid, **s})
+    for fi, lab in enumerate(part.part.labels):
+        m = face == fi
+        s = _stats(e[m], status[m])
+        s["worst_exceedance"] = float(over[m].max()) if m.any() else 0.0
+        faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **s})
+    summary = _stats(e, status)
+    verdict = summary.pop("verdict")
+    failing_features = sorted((f for f in features if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
+    failing_faces = sorted((f for f in faces if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
+    worst = np.argsort(-over, kind="stable")[:WORST_POINTS]
+    worst = worst[over[worst] > 0]
+    jj, ii = res.ij[:, 0], res.ij[:, 1]
+    worst_points = [{
+        "x": float(res.xs[ii[k]]), "y": float(res.ys[jj[k]]), "z_machined": float(res.z_machined[jj[k], ii[k]]),
+        "z_nominal": float(res.z_nominal[k]), "deviation": float(e[k]), "exceedance": float(over[k]),
+        "face": part.face_ids[face[k]], "feature": part.face_features[face[k]],
+        "status": STATUSES[status[k]], "toolpath_line": int(res.line[k]),
+    } for k in worst]
+    return {
+        "id": report_id,
+        "status": "done",
+        "progress": 1.0,
+        "error": None,
+        "verdict": verdict,
+        "band": {"lower": band.lower, "upper": band.upper, "source": band.source},
+        "sign_convention": "deviation e = (M - P) . n with n the outward normal at the nearest nominal point P: "
+                           "e > 0 is excess (material left), e < 0 is a gouge",
+        "parameters": parameters if parameters is not None else {
+            "tool_radius": res.params.tool_radius, "grid_step": res.params.grid_step,
+            "stock_allowance": res.params.stock_allowance, "part": {"tool_radius": res.params.part.tool_radius},
+        },
+        "software": {"name": "millcert", "version": __version__},
+        "grid": {"x0": float(res.xs[0]), "y0": float(res.ys[0]), "step": res.params.grid_step,
+                 "nx": len(res.xs), "ny": len(res.ys), "points_on_part": int(len(e))},
+        "toolpath": {"points": res.toolpath_points, "segments": res.toolpath_segments},
+        "summary": summary,
+        "failing": {"features": [f["feature"] for f in failing_features], "faces": [f["face"] for f in failing_faces]},
+        "worst_points": worst_points,
+        "rapid_cuts": res.rapid_cuts,
+        "features": features,
+        "faces": faces,
+        "timings": {k: round(v, 4) for k, v in res.timings.items()},
+    }
+
+
+def write_points_csv(res: CheckResult, out: io.TextIOBase | str | os.PathLike) -> None:
+    """x,y,z_machined,z_nominal,deviation,face,feature,status,toolpath_line — one row per grid
+    point on the part (deviation empty where not evaluated)."""
+    close = False
+    if not hasattr(out, "write"):
+        out = open(out, "w", newline="")
+        close = True
+    try:
+        w = csv.writer(out, lineterminator="\n")
+        w.writerow(["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"])
+        part = res.part
+        jj, ii = res.ij[:, 0], res.ij[:, 1]
+        xs, ys, zm = res.xs[ii], res.ys[jj], res.z_machined[jj, ii]
+        fids = np.where(res.face >= 0, part.face_ids[np.maximum(res.face, 0)], "")
+        feats = np.where(res.face >= 0, part.face_features[np.maximum(res.face, 0)], "")
+        names = np.array(STATUSES)[res.status]
+        for k in range(len(res.e)):
+            e = res.e[k]
+            w.writerow([f"{xs[k]:.6f}", f"{ys[k]:.6f}", f"{zm[k]:.9f}", f"{res.z_nominal[k]:.9f}",
+                        "" if not math.isfinite(e) else f"{e:.9f}", fids[k], feats[k], names[k], int(res.line[k])])
+    finally:
+        if close:
+            out.close()
+
+
+STATUS_COLOURS = {
+    "in_band": "#3a9d5d", "excess": "#2b6cb0", "gouge": "#d62728", "unreachable": "#9e9e9e",
+    "uncut": "#f2c744", "not_checkable": "#8e44ad",
+}
+
+
+def write_maps(res: CheckResult, path: str | os.PathLike, title: str = "") -> None:
+    """PNG with the status map and the deviation map (diverging, saturated at the band)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import ListedColormap, TwoSlopeNorm
+    from matplotlib.patches import Patch
+
+    ny, nx = len(res.ys), len(res.xs)
+    st = np.full((ny, nx), np.nan)
+    ev = np.full((ny, nx), np.nan)
+    jj, ii = res.ij[:, 0], res.ij[:, 1]
+    st[jj, ii] = res.status
+    ev[jj, ii] = res.e
+    band = res.params.band
+    extent = (res.xs[0] - res.params.grid_step / 2, res.xs[-1] + res.params.grid_step / 2,
+              res.ys[0] - res.params.grid_step / 2, res.ys[-1] + res.params.grid_step / 2)
+    aspect = (extent[3] - extent[2]) / max(1e-9, extent[1] - extent[0])
+    fig, axes = plt.subplots(1, 2, figsize=(15, 6.8 * min(1.6, max(0.5, aspect)) + 1.2))
+    cmap = ListedColormap([STATUS_COLOURS[s] for s in STATUSES])
+    axes[0].imshow(st, origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=len(STATUSES) - 0.5, interpolation="nearest")
+    counts = np.bincount(res.status, minlength=len(STATUSES))
+    axes[0].legend(handles=[Patch(color=STATUS_COLOURS[s], label=f"{s} ({counts[k]:,})") for k, s in enumerate(STATUSES)],
+                   loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8, frameon=False)
+    axes[0].set_title("status of each grid point")
+    norm = TwoSlopeNorm(vmin=band.lower, vcenter=0.0, vmax=band.upper)
+    im = axes[1].imshow(np.clip(ev, band.lower, band.upper), origin="lower", extent=extent, cmap="RdBu", norm=norm,
+                        interpolation="nearest")
+    cb = fig.colorbar(im, ax=axes[1], fraction=0.046, pad=0.02, extend="both")
+    cb.set_label("deviation e (mm): > 0 excess, < 0 gouge; saturated at the band")
+    axes[1].set_title(f"deviation, band [{band.lower:g}, {band.upper:g}] mm")
+    for ax in axes:
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+    fig.suptitle((title + "  " if title else "") +
+                 f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
+                 f"band [{band.lower:g}, {band.upper:g}] mm")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
