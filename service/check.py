@@ -17,6 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
+from service.dropcutter import drop_cutter
 from service.errors import GeometryError, LimitError, ParameterError
 from service.kernels.nominal import nominal_heights
 from service.kernels.zbuffer import zbuffer
@@ -35,7 +36,8 @@ class Tolerances:
     # vertical): the line meets it at a grazing angle and e is not a check of that face
     not_checkable_nz: float = 0.01
     # reachability: the ball at P + R n enters the solid when its centre is nearer than
-    # R (1 - 1e-9) - 1e-7 mm; the slack absorbs round-off of the projection (~1e-13)
+    # R (1 - 1e-9) - 1e-7 mm, and is blocked from above when a dropped ball stops more than
+    # this above it; the slack absorbs round-off of the projection (~1e-13)
     reach_slack: float = 1e-7
     # a rapid "removes material" where it goes this much below what the feed moves leave
     rapid_cut: float = 1e-6
@@ -120,10 +122,21 @@ class NominalPart:
         self.part = part
         self.projector = Projector(part.faces, part.shape)
         fs = self.projector.fs
-        self.box = (fs.box[:, 0].min(), fs.box[:, 1].min(), fs.box[:, 2].min(),
-                    fs.box[:, 3].max(), fs.box[:, 4].max(), fs.box[:, 5].max())
+        # the extent from the exact vertices; OCC's boxes carry the shape tolerance (1e-7)
+        # and would shift the grid off the part's corner. A curved face bulging past the
+        # vertices (a cylinder's side) widens it.
+        lo, hi = fs.vert_xyz.min(axis=0), fs.vert_xyz.max(axis=0)
+        blo, bhi = fs.box[:, :3].min(axis=0), fs.box[:, 3:].max(axis=0)
+        lo = np.where(blo < lo - 1e-6, blo, lo)
+        hi = np.where(bhi > hi + 1e-6, bhi, hi)
+        self.box = (*map(float, lo), *map(float, hi))
         self.face_ids = np.array([lab.id for lab in part.labels])
         self.face_features = np.array([lab.feature for lab in part.labels])
+
+    def drop(self, xs, ys, tool_radius: float, z_stop=None) -> np.ndarray:
+        """Drop-cutter heights of the ball centre at (xs, ys) (see service.dropcutter)."""
+        return drop_cutter(self.projector, xs, ys, tool_radius, self.box[5] + tool_radius + 1.0,
+                           self.box[2] - 2 * tool_radius, z_stop)
 
     def nominal(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
         fs, r = self.projector.fs, self.projector.raster
@@ -265,13 +278,19 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     st[proj.e > band.upper] = EXCESS
     st[proj.e < band.lower] = GOUGE
     report(0.8, "reachability")
-    # reachability of the nominal point of each excess: the ball at P + R n must stay out
+    # reachability of the nominal point of each excess, in 3 axes: the ball touching P,
+    # centred at C = P + R n, must stay out of the solid and get there from above (a ball
+    # dropped over C comes down to C), else the excess is the part's, not the toolpath's
     exc = np.nonzero(st == EXCESS)[0]
     if len(exc):
         centres = proj.P[exc] + R * proj.n[exc]
-        reach = part.projector.project(centres)
-        blocked = reach.e < R * (1 - 1e-9) - tol.reach_slack
-        st[exc[blocked]] = UNREACHABLE
+        free = part.projector.project(centres).e >= R * (1 - 1e-9) - tol.reach_slack
+        from_above = np.zeros(len(exc), bool)
+        cf = centres[free]
+        if len(cf):
+            z = part.drop(cf[:, 0], cf[:, 1], R, z_stop=cf[:, 2])
+            from_above[np.nonzero(free)[0]] = np.isfinite(z) & (z <= cf[:, 2] + tol.reach_slack)
+        st[exc[~from_above]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)
     status[ev] = st

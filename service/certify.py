@@ -1,0 +1,96 @@
+"""One entry point for a check, shared by the command line and the web service: validate the
+request, read the toolpath strictly, run the checking means, write the report."""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+from cad.testpart import TestPartParams
+from service.check import Band, CheckParams, CheckResult, nominal_part, run_check
+from service.errors import GeometryError, ParameterError
+from service.formats import read_toolpath
+from service.report import summarize, write_maps, write_points_csv
+from service.toolpath import DEFAULT_LIMITS, Limits, Toolpath
+
+
+@dataclass(frozen=True)
+class CheckRequest:
+    """The parameters of a check, with the names of the REST API (shared/spec/interfaces.md)."""
+
+    format: str | None = None
+    units: str | None = None
+    reference: str | None = None
+    tool_radius: float | None = None
+    grid_step: float = 0.5
+    chordal: float | None = None
+    scallop: float | None = None
+    lower: float | None = None
+    upper: float | None = None
+    iso_t: float | None = None
+    part_tool_radius: float | None = None  # R of the test part; defaults to the tool's
+    chord_tolerance: float = 0.001  # arcs of the file are cut into chords within this
+
+    def band(self) -> Band:
+        return Band.from_params(self.chordal, self.scallop, self.lower, self.upper, self.iso_t)
+
+
+def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
+    """Read and validate: raises ParseError, ParameterError, LimitError, GeometryError."""
+    for name in ("tool_radius", "part_tool_radius"):
+        v = getattr(req, name)
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise ParameterError(name, f"must be a number of mm > 0, got {v!r}")
+    band = req.band()
+    path = read_toolpath(data, format=req.format, units=req.units, reference=req.reference,
+                         tool_radius=req.tool_radius, chord_tolerance=req.chord_tolerance, limits=limits)
+    radius = req.tool_radius if req.tool_radius is not None else path.tool_radius
+    if radius is None:
+        raise ParameterError("tool_radius", "required: the file does not give its tool (no CUTTER/TLDATA record)")
+    try:
+        part_params = TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
+    except ValueError as exc:
+        raise ParameterError("part_tool_radius", f"{exc} (give part_tool_radius to check against another part)") from None
+    return path, CheckParams(tool_radius=float(radius), grid_step=float(req.grid_step), band=band, part=part_params)
+
+
+def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dict:
+    return {
+        **{k: v for k, v in asdict(req).items()},
+        "format": path.source_format, "units": path.source_units, "reference": path.reference,
+        "tool_radius": params.tool_radius, "grid_step": params.grid_step,
+        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
+        "part": {"tool_radius": params.part.tool_radius}, "stock_allowance": params.stock_allowance,
+    }
+
+
+def certify(data: bytes, req: CheckRequest, report_id: str | None = None, progress=None,
+            limits: Limits = DEFAULT_LIMITS) -> tuple[CheckResult, dict]:
+    path, params = prepare(data, req, limits)
+    try:
+        part = nominal_part(params.part)
+    except GeometryError:
+        raise
+    result = run_check(path, params, part, progress=progress)
+    report = summarize(result, report_id, parameters_of(req, path, params))
+    if path.warnings:
+        report["warnings"] = path.warnings[:50]
+    return result, report
+
+
+def write_report_folder(result: CheckResult, report: dict, out: Path) -> list[Path]:
+    """report.json, points.csv and map.png in `out`."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
+    write_points_csv(result, out / "points.csv")
+    write_maps(result, out / "map.png", f"verdict: {report['verdict']}")
+    return [out / "report.json", out / "points.csv", out / "map.png"]
+
+
+def _json_default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    raise TypeError(f"not JSON serialisable: {type(o)}")

@@ -1,0 +1,69 @@
+"""Drop-cutter: a ball of radius R lowered along vertical lines onto a solid (inverse offset),
+on the exact signed distance of the projection kernel."""
+from __future__ import annotations
+
+import numpy as np
+
+from service.projection import Projector
+
+CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
+PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
+MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
+
+
+def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float,
+                z_floor: float, z_stop: np.ndarray | None = None) -> np.ndarray:
+    """Ball-centre heights (n,) touching the solid from above at (xs, ys), dropped from
+    z_top; NaN where the ball meets nothing down to z_floor. With z_stop (n,), a ball that
+    gets down to its z_stop free stops there (returned as z_stop): reachability from above.
+
+    Sphere tracing: from a free centre with clearance g = d - R the ball descends by g
+    safely. Near a grazing contact (a wall or an edge about R away: the 2R slot) g shrinks
+    without bound, so once g < PROBE the ball is tried PROBE lower instead and, where it is
+    no longer free, the contact is bisected. A probe can skip only an obstacle that stays
+    inside the ball for less than PROBE of descent: a penetration below PROBE^2 / 8R.
+    """
+    xs, ys = np.asarray(xs, float).ravel(), np.asarray(ys, float).ravel()
+    R = float(tool_radius)
+    floor = z_floor
+    z = np.full(len(xs), float(z_top))
+    stop = np.full(len(xs), -np.inf) if z_stop is None else np.asarray(z_stop, float).ravel()
+    reached = np.zeros(len(xs), bool)
+
+    def gap(idx, zz):
+        return projector.project(np.column_stack([xs[idx], ys[idx], zz])).e - R
+
+    active = np.arange(len(xs))
+    contact = []
+    for _ in range(MAX_STEPS):
+        if not len(active):
+            break
+        g = gap(active, z[active])
+        fast = g >= PROBE
+        z[active[fast]] -= g[fast]
+        # free down to the stop height: reached
+        arrived = (g >= -CONTACT_TOL) & (z[active] - np.where(fast, 0.0, PROBE) <= stop[active])
+        if arrived.any():
+            reached[active[arrived]] = True
+            z[active[arrived]] = stop[active[arrived]]
+            fast &= ~arrived
+        slow = active[~fast]
+        if len(slow):
+            free = gap(slow, z[slow] - PROBE) >= -CONTACT_TOL
+            z[slow[free]] -= PROBE
+            contact.append(slow[~free])
+        keep = (fast | np.isin(active, slow[free] if len(slow) else [])) & (z[active] >= floor) & ~reached[active]
+        active = active[keep]
+    idx = np.concatenate(contact) if contact else np.empty(0, np.int64)
+    lo, hi = z[idx] - PROBE, z[idx].copy()
+    for _ in range(48):  # PROBE / 2^48 ~ 4e-19 mm
+        mid = (lo + hi) / 2
+        free = gap(idx, mid) >= -CONTACT_TOL
+        hi = np.where(free, mid, hi)
+        lo = np.where(free, lo, mid)
+    out = np.full(len(xs), np.nan)
+    out[idx] = hi
+    out[reached] = stop[reached]
+    return out
+
+
