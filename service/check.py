@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import math
 import time
-import tracemalloc
 from dataclasses import dataclass, field
 from functools import lru_cache
 
@@ -176,6 +175,20 @@ class CheckResult:
     toolpath_segments: int
 
 
+def peak_rss(reset: bool = False) -> int:
+    """The process's peak resident memory since the last reset, bytes (Linux: VmHWM, reset
+    through /proc/self/clear_refs); 0 where it cannot be read."""
+    try:
+        with open("/proc/self/status") as f:
+            kb = next(int(line.split()[1]) for line in f if line.startswith("VmHWM:"))
+        if reset:
+            with open("/proc/self/clear_refs", "w") as f:
+                f.write("5")
+        return kb * 1024
+    except (OSError, StopIteration, ValueError):
+        return 0
+
+
 def grid_axes(box, step: float, window=None) -> tuple[np.ndarray, np.ndarray]:
     """Grid lines from the part's lower corner, x_min + i g: grids of different steps nest."""
     x0, y0, x1, y1 = box[0], box[1], box[3], box[4]
@@ -207,17 +220,15 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     """Simulate, project, classify. `progress(fraction, stage)` is called between stages."""
     timings: dict[str, float] = {}
     counters: dict[str, float] = {}
-    mem = {}
 
     def stage(name, t0):
         timings[name] = time.perf_counter() - t0
         if measure_memory:
-            mem[name] = tracemalloc.get_traced_memory()[1]
-            tracemalloc.reset_peak()
+            counters[f"peak_rss_bytes:{name}"] = float(peak_rss(reset=True))
         return time.perf_counter()
 
     if measure_memory:
-        tracemalloc.start()
+        peak_rss(reset=True)
     t = time.perf_counter()
     report = progress or (lambda f, s: None)
     part = part or nominal_part(params.part)
@@ -297,9 +308,6 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     seg_k = seg[jj, ii]
     line = np.where(seg_k >= 0, path.line[seg_end[np.maximum(seg_k, 0)]], 0)
     ij = np.column_stack([jj, ii])
-    if measure_memory:
-        counters.update({f"peak_bytes:{k_}": float(v) for k_, v in mem.items()})
-        tracemalloc.stop()
     report(1.0, "done")
     return CheckResult(params, xs, ys, z_m, ij, zn[jj, ii], e, face, status, line, rapid_cuts, part,
                        timings, counters, len(path), len(a))

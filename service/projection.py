@@ -14,7 +14,8 @@ import numpy as np
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape, BRepExtrema_SupportType
-from OCP.gp import gp_Pnt
+from OCP.BRepGProp import BRepGProp_Face
+from OCP.gp import gp_Pnt, gp_Vec
 from OCP.TopAbs import TopAbs_IN, TopAbs_ON
 from OCP.TopoDS import TopoDS_Face, TopoDS_Shape
 
@@ -82,7 +83,10 @@ _SUPPORT = {
 def project_occ(faces: list[TopoDS_Face], shape: TopoDS_Shape, points: np.ndarray, boxes: np.ndarray | None = None,
                 classifier: BRepClass3d_SolidClassifier | None = None) -> Projection:
     """The slow twin: for each point, OpenCascade's distance to each face whose bounding box
-    could hold a nearer point (boxes visited nearest first), the sign from the classifier."""
+    could hold a nearer point (boxes visited nearest first). The sign: where OCC's nearest
+    point is inside a face, from OCC's own outward normal there (BRepGProp_Face); on an edge
+    or a vertex, from BRepClass3d_SolidClassifier. (The classifier alone is not reliable: it
+    calls points inside the smooth feature, under its ruled B-spline face, outside.)"""
     pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
     if boxes is None:
         boxes = describe(faces).box
@@ -106,9 +110,18 @@ def project_occ(faces: list[TopoDS_Face], shape: TopoDS_Shape, points: np.ndarra
                 p = dss.PointOnShape2(1)
                 best, best_f, best_p = d, int(f), (p.X(), p.Y(), p.Z())
                 best_s = _SUPPORT.get(dss.SupportTypeShape2(1), 0)
-        classifier.Perform(gp_Pnt(*q), 1e-9)
-        state = classifier.State()
-        sign = -1.0 if state == TopAbs_IN else (0.0 if state == TopAbs_ON else 1.0)
+                best_uv = dss.ParOnFaceS2(1) if best_s == 0 else None
+        sign = None
+        if best_s == 0 and best > 1e-9:
+            pp, nv = gp_Pnt(), gp_Vec()
+            BRepGProp_Face(faces[best_f]).Normal(best_uv[0], best_uv[1], pp, nv)
+            proj = float(np.dot(q - np.asarray(best_p), (nv.X(), nv.Y(), nv.Z())))
+            if abs(proj) > 1e-6 * best * nv.Magnitude():
+                sign = 1.0 if proj > 0 else -1.0
+        if sign is None:
+            classifier.Perform(gp_Pnt(*q), 1e-9)
+            state = classifier.State()
+            sign = -1.0 if state == TopAbs_IN else (0.0 if state == TopAbs_ON else 1.0)
         out.e[i] = sign * best if sign != 0 else 0.0
         out.P[i] = best_p
         out.face[i] = best_f

@@ -258,10 +258,21 @@ def canonical_foot(f, q, kind, frame, prm, sgn, uv, uper, vper, P, n):
 
 
 @njit(cache=True)
-def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
-    """Newton on |S(u, v) - q|^2 from the nearest seed, clamped to the face's UV box.
+def _f2(sid, u, v, q, ns_int, ns_knots, ns_poles):
+    D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
+    r = D[0, 0] - q
+    return _dot(r, r), D
 
-    Returns (ok, u, v, P, n_out, e, clamped)."""
+
+@njit(cache=True)
+def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
+    """Nearest point of q on the NURBS surface within the face's UV box: projected Newton on
+    |S(u, v) - q|^2 from the nearest seed, with backtracking (the distance never grows).
+
+    Returns (ok, u, v, P, n_out, e, clamped): ok when the end point satisfies the optimality
+    conditions (zero gradient inside the box; on a bound, the gradient pushes outwards);
+    clamped when it lies on a bound of the box (the nearest point of the face is then on its
+    boundary)."""
     seeds = ns_seed[sid]
     best, bi = 1e300, 0
     for i in range(seeds.shape[0]):
@@ -271,41 +282,69 @@ def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
             best, bi = d2, i
     u, v = seeds[bi, 0], seeds[bi, 1]
     u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
-    ok = False
-    clamped = False
-    D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
-    for _ in range(60):
+    fu, D = _f2(sid, u, v, q, ns_int, ns_knots, ns_poles)
+    for _ in range(100):
         r = D[0, 0] - q
         Su, Sv = D[1, 0], D[0, 1]
         gu, gv = _dot(Su, r), _dot(Sv, r)
         huu = _dot(Su, Su) + _dot(D[2, 0], r)
         huv = _dot(Su, Sv) + _dot(D[1, 1], r)
         hvv = _dot(Sv, Sv) + _dot(D[0, 2], r)
+        # active set: a parameter on its bound with the gradient pushing outwards is frozen
+        fix_u = (u <= u0 and gu > 0) or (u >= u1 and gu < 0)
+        fix_v = (v <= v0 and gv > 0) or (v >= v1 and gv < 0)
+        if fix_u and fix_v:
+            break
         det = huu * hvv - huv * huv
-        if det > 1e-300 and huu > 0:
+        if fix_u:
+            du, dv = 0.0, (-gv / hvv if hvv > 0 else -gv / (_dot(Sv, Sv) + 1e-30))
+        elif fix_v:
+            du, dv = (-gu / huu if huu > 0 else -gu / (_dot(Su, Su) + 1e-30)), 0.0
+        elif det > 1e-300 and huu > 0:
             du = -(hvv * gu - huv * gv) / det
             dv = -(huu * gv - huv * gu) / det
         else:  # not convex here (or degenerate): a gradient step
             g2 = _dot(Su, Su) + _dot(Sv, Sv) + 1e-30
             du, dv = -gu / g2, -gv / g2
-        nu_, nv_ = u + du, v + dv
-        clamped = False
-        if nu_ < u0:
-            nu_, clamped = u0, True
-        if nu_ > u1:
-            nu_, clamped = u1, True
-        if nv_ < v0:
-            nv_, clamped = v0, True
-        if nv_ > v1:
-            nv_, clamped = v1, True
-        step = abs(nu_ - u) + abs(nv_ - v)
-        u, v = nu_, nv_
-        D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
-        if step < 1e-15 * (1.0 + abs(u) + abs(v)):
-            ok = True
+        t = 1.0
+        moved = False
+        step = 0.0
+        g_now = gu * gu + gv * gv
+        for _ls in range(40):
+            nu_ = min(u1, max(u0, u + t * du))
+            nv_ = min(v1, max(v0, v + t * dv))
+            fn, Dn = _f2(sid, nu_, nv_, q, ns_int, ns_knots, ns_poles)
+            ok_step = fn < fu
+            if not ok_step and t == 1.0:
+                # near the optimum the decrease of f drowns in round-off (~eps f): take the
+                # Newton step when it shrinks the gradient instead
+                rn = Dn[0, 0] - q
+                gnu, gnv = _dot(Dn[1, 0], rn), _dot(Dn[0, 1], rn)
+                ok_step = fn <= fu * (1 + 1e-12) + 1e-24 and gnu * gnu + gnv * gnv < 0.25 * g_now
+            if ok_step:
+                step = abs(nu_ - u) + abs(nv_ - v)
+                moved = step > 0
+                u, v, fu, D = nu_, nv_, fn, Dn
+                break
+            t *= 0.5
+        if not moved or step < 1e-16 * (1.0 + abs(u) + abs(v)):
             break
+    r = D[0, 0] - q
+    Su, Sv = D[1, 0], D[0, 1]
+    gu, gv = _dot(Su, r), _dot(Sv, r)
+    # optimality, per parameter: the tangential part of q - S along it is under 1e-9 mm, or
+    # the parameter is on a bound with the gradient pushing outwards
+    tu = 1e-9 * math.sqrt(_dot(Su, Su)) + 1e-300
+    tv = 1e-9 * math.sqrt(_dot(Sv, Sv)) + 1e-300
+    eps_u, eps_v = 1e-12 * (1 + abs(u1 - u0)), 1e-12 * (1 + abs(v1 - v0))
+    at_u0, at_u1 = u <= u0 + eps_u, u >= u1 - eps_u
+    at_v0, at_v1 = v <= v0 + eps_v, v >= v1 - eps_v
+    ok_u = abs(gu) <= tu or (at_u0 and gu > 0) or (at_u1 and gu < 0)
+    ok_v = abs(gv) <= tv or (at_v0 and gv > 0) or (at_v1 and gv < 0)
+    clamped = (at_u0 and gu > tu) or (at_u1 and gu < -tu) or (at_v0 and gv > tv) or (at_v1 and gv < -tv)
+    ok = ok_u and ok_v
     P = D[0, 0].copy()
-    N = np.cross(D[1, 0], D[0, 1])
+    N = np.cross(Su, Sv)
     nn = math.sqrt(_dot(N, N))
     n = np.zeros(3)
     if nn < 1e-14:
@@ -442,7 +481,9 @@ def project_one(q, out_P, out_n, lb, P, n, kind, frame, prm, sgn, box, uv, uper,
                     interior, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
                     P[:] = Pn
                     n[:] = nn
-                elif not ok and not clamped:
+                elif not ok:
+                    # Newton did not settle (a degenerate parametrisation, the apex): the face
+                    # might hold a nearer point than its boundary; OCC decides
                     amb = True
                     e = 0.0
             else:

@@ -1,0 +1,52 @@
+"""RFC 9457 problem details: the one place where the project's errors become HTTP answers."""
+from __future__ import annotations
+
+from fastapi import Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError
+
+MEDIA = "application/problem+json"
+BASE = "https://millcert.dev/problems/"
+
+
+def problem(status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra) -> JSONResponse:
+    body = {"type": kind if kind == "about:blank" else BASE + kind, "title": title, "status": status, "detail": detail, **extra}
+    return JSONResponse(body, status_code=status, media_type=MEDIA, headers=headers)
+
+
+def from_error(exc: MillcertError) -> JSONResponse:
+    if isinstance(exc, ParseError):
+        return problem(422, "The toolpath file is not valid", str(exc), "parse-error", format=exc.format,
+                       errors=[i.as_dict() for i in exc.issues])
+    if isinstance(exc, LimitError):
+        status = 413 if exc.limit in ("max_bytes", "max_upload_bytes") else 422
+        return problem(status, "Over a limit", str(exc), "limit", limit=exc.limit)
+    if isinstance(exc, ParameterError):
+        return problem(422, "Invalid parameter", str(exc), "invalid-parameter", parameter=exc.param)
+    if isinstance(exc, GeometryError):
+        return problem(422, "The test part cannot be built", str(exc), "geometry")
+    return problem(422, "Invalid request", str(exc))
+
+
+async def millcert_handler(request: Request, exc: MillcertError) -> JSONResponse:
+    return from_error(exc)
+
+
+async def validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
+    errors = [{"location": list(e.get("loc", ())), "message": e.get("msg", ""), "type": e.get("type", "")} for e in exc.errors()]
+    first = errors[0] if errors else {"location": [], "message": "invalid"}
+    where = ".".join(str(p) for p in first["location"])
+    return problem(422, "Invalid parameter", f"{where}: {first['message']}", "invalid-parameter", errors=errors)
+
+
+async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    titles = {404: "Not found", 405: "Method not allowed", 413: "Payload too large", 503: "Service unavailable"}
+    return problem(exc.status_code, titles.get(exc.status_code, "Error"), str(exc.detail), headers=getattr(exc, "headers", None))
+
+
+async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
+    # a bug: say so plainly, still as problem+json
+    return problem(500, "Internal error", f"{type(exc).__name__}: {exc}")

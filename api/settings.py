@@ -1,0 +1,31 @@
+"""Settings from environment variables prefixed MILLCERT_, validated at start-up."""
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="MILLCERT_", extra="ignore")
+
+    data_dir: Path = Field(Path("millcert-data"), description="reports database and files")
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    workers: int = Field(2, ge=1, le=64, description="worker processes computing checks")
+    queue_size: int = Field(16, ge=1, le=10_000, description="queued + running jobs before 503")
+    max_upload_bytes: int = Field(64 * 1024 * 1024, ge=1024)
+    max_toolpath_points: int = Field(5_000_000, ge=10)
+    max_grid_points: int = Field(25_000_000, ge=100)
+    job_timeout_s: float = Field(900.0, gt=0)
+    # a job this small is waited for and answered 201 with its report; larger ones 202
+    sync_max_grid_points: int = Field(300_000, ge=0)
+    sync_max_toolpath_points: int = Field(200_000, ge=0)
+    sync_timeout_s: float = Field(60.0, gt=0)
+
+
+@lru_cache(maxsize=1)
+def get_settings() -> Settings:
+    return Settings()

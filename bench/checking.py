@@ -1,0 +1,89 @@
+"""The checking means over the whole test part: a zig-zag finishing path along X (step-over
+0.5 mm, CL points every 0.25 mm from a drop-cutter against the exact faces), checked at grid
+steps 0.5, 0.2 and 0.1 mm. Prints time and peak memory of each stage, Z-buffer pairs per
+second, projected points per second, and the ratio of the fast projection to OpenCascade's
+BRepExtrema_DistShapeShape measured in the same run on the same machined points.
+
+Goals on the 2-core machine: projection >= 1,000,000 points/s, Z-buffer >= 150 million
+pairs/s, the whole report at 0.1 mm in under 15 s and 3 GiB.
+"""
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
+from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+from OCP.gp import gp_Pnt
+
+from service.check import CheckParams, nominal_part, peak_rss, run_check
+from service.report import summarize
+from service.toolpath import Toolpath
+from service.toolpaths import zigzag
+
+R = 5.0
+CACHE = Path(__file__).parent / "out" / "finishing_path.npz"
+
+
+def finishing_path(part) -> Toolpath:
+    """The path is generated once and kept (its drop-cutter is not what is measured here)."""
+    if CACHE.exists():
+        d = np.load(CACHE)
+        n = len(d["points"])
+        return Toolpath(d["points"], np.zeros(n, bool), np.full(n, 1000.0), np.arange(1, n + 1), np.zeros(n, bool),
+                        reference="center", tool_radius=R)
+    t = time.perf_counter()
+    tp = zigzag(part, R, 0.5, 0.25)
+    print(f"(generated the drop-cutter path once: {len(tp):,} CL points in {time.perf_counter() - t:.1f} s)")
+    CACHE.parent.mkdir(exist_ok=True)
+    np.savez(CACHE, points=tp.points)
+    return tp
+
+
+def occ_points_per_second(part, pts: np.ndarray) -> float:
+    t = time.perf_counter()
+    for q in pts:
+        v = BRepBuilderAPI_MakeVertex(gp_Pnt(*q)).Vertex()
+        d = BRepExtrema_DistShapeShape(v, part.part.shape)
+        d.Value()
+    return len(pts) / (time.perf_counter() - t)
+
+
+def main(steps=(0.5, 0.2, 0.1)) -> None:
+    t = time.perf_counter()
+    part = nominal_part()
+    print(f"nominal part (B-rep, face descriptions, rasters): {time.perf_counter() - t:.2f} s")
+    path = finishing_path(part)
+    # warm-up: numba compiles (or loads its cache) outside the measured runs
+    run_check(path, CheckParams(R, grid_step=2.0, window=(0, 0, 20, 20)), part)
+    print(f"path: {len(path):,} CL points; machine: 2 cores; stages timed after warm-up\n")
+    occ_rate = None
+    for g in steps:
+        peak_rss(reset=True)
+        t = time.perf_counter()
+        res = run_check(path, CheckParams(R, grid_step=g), part, measure_memory=True)
+        rep = summarize(res)
+        total = time.perf_counter() - t
+        c, tm = res.counters, res.timings
+        n_grid = len(res.xs) * len(res.ys)
+        print(f"grid step {g} mm: {n_grid:,} grid points, {int(c['projected_points']):,} projected "
+              f"({int(c['projected_by_occ'])} finished by OCC), verdict {rep['verdict']}")
+        for stage, sec in tm.items():
+            mem = c.get(f"peak_rss_bytes:{stage}", 0) / 2**30
+            print(f"  {stage:<16} {sec:8.3f} s   peak RSS {mem:5.2f} GiB")
+        zb = c["zbuffer_pairs"] / tm["z-buffer"]
+        pr = c["projected_points"] / tm["projection"]
+        if occ_rate is None:
+            sample = np.column_stack([res.xs[res.ij[:, 1]], res.ys[res.ij[:, 0]], res.z_machined[res.ij[:, 0], res.ij[:, 1]]])
+            sample = sample[np.random.default_rng(0).choice(len(sample), 100, replace=False)]
+            occ_rate = occ_points_per_second(part, sample)
+        print(f"  z-buffer: {zb / 1e6:8.1f} million pairs/s (goal 150)")
+        print(f"  projection: {pr:12,.0f} points/s (goal 1,000,000); OpenCascade DistShapeShape "
+              f"{occ_rate:,.0f} points/s: ratio {pr / occ_rate:,.0f}x")
+        print(f"  whole report: {total:.2f} s (goal at 0.1 mm: < 15 s)\n")
+
+
+if __name__ == "__main__":
+    main(tuple(float(a) for a in sys.argv[1:]) or (0.5, 0.2, 0.1))
