@@ -53,6 +53,29 @@ def _check(args: argparse.Namespace) -> int:
     return 0 if report["verdict"] == "certified" else 1
 
 
+def _serve(args: argparse.Namespace) -> int:
+    import os
+
+    import uvicorn
+
+    if args.host:
+        os.environ["MILLCERT_HOST"] = args.host
+    if args.port:
+        os.environ["MILLCERT_PORT"] = str(args.port)
+    from pydantic import ValidationError
+
+    from api.settings import get_settings
+
+    try:
+        settings = get_settings()
+    except ValidationError as exc:
+        print(f"millcert serve: invalid settings:\n{exc}", file=sys.stderr)
+        return 2
+    print(f"millcert: serving on http://{settings.host}:{settings.port} (data in {settings.data_dir.resolve()})")
+    uvicorn.run("api.main:app", host=settings.host, port=settings.port, log_level="info")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millcert", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -77,6 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--iso-t", type=float, help="ISO 1101 profile tolerance t (zone of total width t), mm")
     c.add_argument("--part-tool-radius", type=float, help="R of the test part (default: the tool radius)")
     c.set_defaults(func=_check)
+    s = sub.add_parser("serve", help="run the web service (settings from MILLCERT_* variables)")
+    s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")
+    s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")
+    s.set_defaults(func=_serve)
     args = parser.parse_args(argv)
     return args.func(args)
 

@@ -9,7 +9,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError
 
 MEDIA = "application/problem+json"
-BASE = "https://millcert.dev/problems/"
+BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter, limit, geometry
 
 
 def problem(status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra) -> JSONResponse:

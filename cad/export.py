@@ -165,12 +165,67 @@ def mesh(part: TestPart, tolerance: float = 0.01, angle_deg: float = 5.0) -> Mes
     xyz = np.concatenate(pts)
     t = np.concatenate(tris)
     own = np.concatenate(owner)
-    verts, inverse = np.unique(xyz, axis=0, return_inverse=True)
-    t = inverse.reshape(-1)[t]
+    verts, t = _merge_vertices(xyz, t, MERGE_DISTANCE)
     a, b, c = verts[t[:, 0]], verts[t[:, 1]], verts[t[:, 2]]
     area2 = np.linalg.norm(np.cross(b - a, c - a), axis=1)
-    keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 1e-12)
-    return Mesh(verts, t[keep], own[keep])
+    # drop the triangles whose corners merged (a sphere's pole, the butterfly's collapsed
+    # isoline) and exact zeros; thin slivers stay, or their neighbours would be left open
+    keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 0)
+    t, own = _fill_triangular_holes(t[keep], own[keep])
+    return Mesh(verts, t, own)
+
+
+def _fill_triangular_holes(t: np.ndarray, own: np.ndarray):
+    """BRepMesh leaves triangles out next to the butterfly's collapsed isoline: holes bounded
+    by three open edges. Each is filled with its triangle, oriented against its neighbours,
+    and given to the face of those neighbours. Larger holes are left (and fail the tests)."""
+    directed = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    key = {(int(a), int(b)): k for k, (a, b) in enumerate(directed)}
+    open_edges = [(a, b, k) for (a, b), k in key.items() if (b, a) not in key]
+    if not open_edges:
+        return t, own
+    nxt = {}
+    for a, b, k in open_edges:
+        nxt.setdefault(b, []).append((a, k))  # the hole runs b -> a (reverse of the face edge)
+    new_t, new_own, used = [], [], set()
+    for a, b, k in open_edges:
+        if k in used:
+            continue
+        # hole loop b -> a -> x -> b
+        for x, k2 in nxt.get(a, []):
+            for y, k3 in nxt.get(x, []):
+                if y == b and not {k, k2, k3} & used:
+                    new_t.append((b, a, x))
+                    new_own.append(own[k // 3])
+                    used |= {k, k2, k3}
+    if not new_t:
+        return t, own
+    return np.vstack([t, np.asarray(new_t, dtype=t.dtype)]), np.concatenate([own, np.asarray(new_own, dtype=own.dtype)])
+
+
+MERGE_DISTANCE = 1e-9  # mm: nodes this close are one vertex (a collapsed isoline's nodes are
+# evaluated at different parameters and agree only to round-off)
+
+
+def _merge_vertices(xyz: np.ndarray, tris: np.ndarray, dist: float) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices within `dist` of each other merged (transitively); triangles re-indexed."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    verts, inverse = np.unique(xyz, axis=0, return_inverse=True)
+    pairs = cKDTree(verts).query_pairs(dist, output_type="ndarray")
+    n = len(verts)
+    if len(pairs):
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, label = connected_components(g, directed=False)
+        first = np.full(label.max() + 1, -1)
+        order = np.arange(n)
+        first[label[::-1]] = order[::-1]  # the lowest index of each group represents it
+        keep_idx, remap = np.unique(first[label], return_inverse=True)
+        verts = verts[keep_idx]
+        inverse = remap[inverse.reshape(-1)]
+    return verts, inverse.reshape(-1)[tris]
 
 
 def stl_bytes(m: Mesh) -> bytes:

@@ -78,11 +78,23 @@ def run_job(store: Store, report_id: str, progress=None) -> None:
                             "detail": f"{type(exc).__name__}: {exc}", "trace": traceback.format_exc()[-2000:]})
 
 
+def warm_up() -> None:
+    """Build the default part and run a tiny check, so that numba's kernels are compiled (or
+    loaded from their cache) before the first job: the first job is then as fast as the rest."""
+    import numpy as np
+
+    from service.check import CheckParams, nominal_part, run_check
+    from service.toolpath import Toolpath
+
+    part = nominal_part()
+    pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0], [4.0, 2.0, 0.0]])
+    path = Toolpath(pts, np.zeros(3, bool), np.full(3, np.nan), np.arange(1, 4), np.zeros(3, bool), reference="tip")
+    run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part)
+
+
 def _worker_main(data_dir: str, conn) -> None:
     store = Store(Path(data_dir))
-    # warm up: the part and the compiled kernels, before the first job
-    from service.check import nominal_part
-    nominal_part()
+    warm_up()
     conn.send(("ready", None))
     while True:
         msg = conn.recv()

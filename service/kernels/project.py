@@ -303,9 +303,17 @@ def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
         elif det > 1e-300 and huu > 0:
             du = -(hvv * gu - huv * gv) / det
             dv = -(huu * gv - huv * gu) / det
-        else:  # not convex here (or degenerate): a gradient step
-            g2 = _dot(Su, Su) + _dot(Sv, Sv) + 1e-30
-            du, dv = -gu / g2, -gv / g2
+        else:
+            # the Hessian is indefinite (far from a saddle-shaped patch): Gauss-Newton, whose
+            # matrix J^T J is positive semi-definite, with the line search below
+            a11, a12, a22 = _dot(Su, Su), _dot(Su, Sv), _dot(Sv, Sv)
+            dg = a11 * a22 - a12 * a12
+            if dg > 1e-300:
+                du = -(a22 * gu - a12 * gv) / dg
+                dv = -(a11 * gv - a12 * gu) / dg
+            else:  # degenerate (the apex): a gradient step
+                g2 = a11 + a22 + 1e-30
+                du, dv = -gu / g2, -gv / g2
         t = 1.0
         moved = False
         step = 0.0
@@ -483,9 +491,10 @@ def project_one(q, out_P, out_n, lb, P, n, kind, frame, prm, sgn, box, uv, uper,
                     n[:] = nn
                 elif not ok:
                     # Newton did not settle (a degenerate parametrisation, the apex): the face
-                    # might hold a nearer point than its boundary; OCC decides
+                    # might hold a nearer point than its boundary, no nearer than its box;
+                    # OCC decides if that could beat the final answer
                     amb = True
-                    e = 0.0
+                    e = math.sqrt(lb[f])
             else:
                 ok, u, v, e = canonical_foot(f, q, kind, frame, prm, sgn, uv, uper, vper, P, n)
                 if ok:

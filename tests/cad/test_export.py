@@ -56,7 +56,7 @@ def test_surface_model_step_keeps_its_faces(tmp_path):
     assert sorted(n for _, n in imp.face_names) == sorted(lab.id for lab in sm.labels)
 
 
-@pytest.mark.parametrize("tol, angle", [(0.01, 5.0), (0.1, 20.0)])
+@pytest.mark.parametrize("tol, angle", [(0.01, 5.0), (0.05, 10.0), (0.1, 20.0)])  # (0.05, 10): holes at the butterfly
 def test_stl_is_watertight_and_has_the_volume(part, tmp_path, tol, angle):
     path = tmp_path / "model.stl"
     m = write_stl(part, path, tol, angle)

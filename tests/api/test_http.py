@@ -1,0 +1,267 @@
+"""The service over real HTTP (uvicorn started by the test): every endpoint, bad inputs as
+problem+json, 201/202, progress, restart, a killed worker."""
+import csv
+import io
+import json
+import os
+import signal
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+from service.formats.gcode import write_gcode
+from service.toolpath import Toolpath
+from tests.api.conftest import Server, wait_done
+
+PROBLEM = "application/problem+json"
+
+
+def flat_zigzag_gcode(x0=2.0, x1=12.0, y0=2.0, y1=6.0, s=0.5, z=0.0) -> bytes:
+    pts = []
+    for k, y in enumerate(np.arange(y0, y1 + 1e-9, s)):
+        xs = np.arange(x0, x1 + 1e-9, 1.0)
+        pts += [[x, y, z] for x in (xs if k % 2 == 0 else xs[::-1])]
+    pts = np.array(pts)
+    n = len(pts)
+    tp = Toolpath(pts, np.zeros(n, bool), np.full(n, 1200.0), np.arange(1, n + 1), np.zeros(n, bool), reference="tip")
+    return write_gcode(tp).encode()
+
+
+def assert_problem(r, status: int):
+    assert r.status_code == status, r.text
+    assert r.headers["content-type"].startswith(PROBLEM)
+    body = r.json()
+    assert {"type", "title", "status", "detail"} <= set(body) and body["status"] == status
+    return body
+
+
+def test_health_and_readiness(client):
+    assert client.get("/healthz").json()["status"] == "ok"
+    r = client.get("/readyz")
+    assert r.status_code == 200 and r.json()["workers"] >= 1
+
+
+def test_testpart_description(client):
+    body = client.get("/v1/testpart", params={"tool_radius": 5}).json()
+    assert body["parameters"]["tool_radius"] == 5
+    assert body["bounding_box"]["min"][:2] == pytest.approx([0, 0], abs=1e-6)
+    ids = {f["id"] for f in body["features"]}
+    assert {"groove.small", "normal.butterfly", "normal.tetrahedron", "undercut", "smooth"} <= ids
+    face = next(f for f in body["faces"] if f["id"] == "normal.blend:cap")
+    assert face["kind"] == "sphere" and face["area"] > 0 and len(face["normal"]) == 3
+
+
+def test_step_download_reimports_with_names(client, tmp_path):
+    r = client.get("/v1/testpart/model.step", params={"tool_radius": 5})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("model/step")
+    assert 'filename="millcert-testpart-R5.step"' in r.headers["content-disposition"]
+    p = tmp_path / "m.step"
+    p.write_bytes(r.content)
+    from cad import occ
+    from cad.export import read_step
+
+    imp = read_step(p)
+    assert occ.is_valid(imp.shape) and len(imp.face_names) == len(occ.faces(imp.shape)) > 100
+    r = client.get("/v1/testpart/surfaces.step", params={"tool_radius": 5})
+    assert r.status_code == 200 and b"OPEN_SHELL" in r.content
+
+
+def test_stl_download_is_watertight(client):
+    r = client.get("/v1/testpart/model.stl", params={"tool_radius": 5, "tolerance": 0.05, "angle": 10})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("model/stl")
+    mesh = trimesh.load(io.BytesIO(r.content), file_type="stl")
+    assert mesh.is_watertight
+
+
+@pytest.mark.parametrize("path, params", [
+    ("/v1/testpart", {"tool_radius": 0}), ("/v1/testpart", {"tool_radius": -1}),
+    ("/v1/testpart", {"tool_radius": "abc"}), ("/v1/testpart/model.step", {"tool_radius": 7}),
+    ("/v1/testpart/model.stl", {"tolerance": 0}), ("/v1/testpart/model.stl", {"angle": 200}),
+    ("/v1/reports", {"limit": 0}),
+])
+def test_bad_parameters_are_422_problems(client, path, params):
+    body = assert_problem(client.get(path, params=params), 422)
+    assert body["detail"]
+
+
+def test_small_job_answers_201_with_the_report(client):
+    r = client.post("/v1/reports", params={"tool_radius": 5, "grid_step": 1}, content=flat_zigzag_gcode(),
+                    headers={"content-type": "application/octet-stream"})
+    assert r.status_code == 201, r.text
+    rep = r.json()
+    assert r.headers["location"] == f"/v1/reports/{rep['id']}"
+    for key in ("id", "status", "progress", "error", "verdict", "band", "parameters", "software", "summary", "features", "faces"):
+        assert key in rep
+    assert rep["status"] == "done" and rep["progress"] == 1.0 and rep["error"] is None
+    assert rep["band"] == {"lower": -0.01, "upper": 0.02, "source": "cam"}
+    assert rep["software"]["version"]
+    for key in ("evaluated", "in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable", "min", "max", "mean", "rms"):
+        assert key in rep["summary"]
+    feat = {f["feature"]: f for f in rep["features"]}
+    assert feat["block"]["evaluated"] > 0 and feat["block"]["in_band"] > 0  # the rim of the path is excess
+    for key in ("evaluated", "in_band", "excess", "gouge", "unreachable", "min", "max", "rms", "verdict"):
+        assert key in feat["block"]
+    assert {"face", "feature"} <= set(rep["faces"][0])
+    # GET gives the same report; the files are there
+    again = client.get(f"/v1/reports/{rep['id']}").json()
+    assert again["summary"] == rep["summary"]
+    r = client.get(f"/v1/reports/{rep['id']}/points.csv")
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert {"x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status"} <= set(rows[0])
+    assert {row["status"] for row in rows} <= {"in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable"}
+    assert sum(row["status"] == "in_band" for row in rows) == rep["summary"]["in_band"]
+    r = client.get(f"/v1/reports/{rep['id']}/map.png")
+    assert r.status_code == 200 and r.content[:8] == b"\x89PNG\r\n\x1a\n"
+    r = client.get(f"/v1/reports/{rep['id']}/report.html")
+    assert r.status_code == 200 and "certified" in r.text
+    listed = client.get("/v1/reports").json()
+    assert any(item["id"] == rep["id"] for item in listed["items"])
+
+
+def test_multipart_upload_like_the_web_form(client):
+    r = client.post("/v1/reports", files={"file": ("../../etc/passwd.nc", flat_zigzag_gcode())},
+                    data={"tool_radius": "5", "grid_step": "1", "chordal": "0.02"})
+    assert r.status_code == 201, r.text
+    rep = r.json()
+    assert rep["band"]["lower"] == -0.02
+    rec = client.get(f"/v1/reports/{rep['id']}").json()
+    assert rec["filename"] == "passwd.nc"  # a label only, never a path
+
+
+def test_large_job_answers_202_and_can_be_followed(client):
+    r = client.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.2}, content=flat_zigzag_gcode())
+    assert r.status_code == 202, r.text
+    job = r.json()
+    assert job["status"] in ("queued", "running") and 0 <= job["progress"] <= 1
+    # server-sent events until the end
+    seen = []
+    with client.stream("GET", f"/v1/reports/{job['id']}/events") as s:
+        assert s.headers["content-type"].startswith("text/event-stream")
+        for line in s.iter_lines():
+            if line.startswith("event:"):
+                seen.append(line.split(":", 1)[1].strip())
+            if seen and seen[-1] in ("done", "failed"):
+                break
+    assert seen[-1] == "done" and "progress" in seen
+    rep = wait_done(client, r.headers["location"])
+    assert rep["status"] == "done" and rep["verdict"] in ("certified", "not_certified")
+    assert rep["summary"]["uncut"] > 0
+
+
+GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
+
+
+@pytest.mark.parametrize("body, params, code", [
+    (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "cutter-compensation"),
+    (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
+    (b"G21\nG0 X0 Y0 Z5\nG81 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
+    (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
+    (b"G21\nG0 X0 Y0 Z5\n#1=2\n", {"tool_radius": 5}, "variable"),
+    (b"G21\nG0 X0 Y0 Z5 (open\n", {"tool_radius": 5}, "unclosed-comment"),
+    (b"G21\nG0 X0 Y0 Z5\x00\n", {"tool_radius": 5}, "nul-byte"),
+    (b"G21\nG0 X0 Y0 Z5 (\xff)\n", {"tool_radius": 5}, "encoding"),
+    (b"UNITS/MM\nGOTO/1,2,3\n", {}, "apt-tool-missing"),
+    (b"UNITS/MM\nCUTTER/10\nGOTO/1,2,3,0,1,0\n", {}, "apt-tool-axis"),
+    (b'{"units": "mm", "points": [[0,0,0]]}', {"tool_radius": 5}, "reference-missing"),
+    (b"x,y,z\n0,0,abc\n", {"tool_radius": 5, "units": "mm", "reference": "tip"}, "bad-number"),
+    (b"", {"tool_radius": 5}, "empty"),
+    (b"hello world\n", {"tool_radius": 5}, "format-unknown"),
+])
+def test_bad_toolpaths_are_422_with_line_and_column(client, body, params, code):
+    r = client.post("/v1/reports", params={"grid_step": 2, **params}, content=body)
+    problem = assert_problem(r, 422)
+    assert problem["errors"][0]["code"] == code
+    assert problem["errors"][0]["line"] >= 1 and problem["errors"][0]["column"] >= 1
+
+
+@pytest.mark.parametrize("params, parameter", [
+    ({"grid_step": 2}, "tool_radius"),
+    ({"tool_radius": 5, "grid_step": 0}, "grid_step"),
+    ({"tool_radius": -5}, "tool_radius"),
+    ({"tool_radius": 5, "format": "step"}, "format"),
+    ({"tool_radius": 5, "units": "furlong"}, "units"),
+    ({"tool_radius": 5, "lower": -0.1}, "upper"),
+    ({"tool_radius": 5, "chordal": 0.01, "iso_t": 0.05}, "band"),
+    ({"tool_radius": 8}, "part_tool_radius"),
+    ({"tool_radius": 5, "grid_step": 0.02}, "max_grid_points"),
+    ({"tool_radius": 5, "bogus": 1}, "bogus"),
+])
+def test_bad_parameters_of_a_check(client, params, parameter):
+    r = client.post("/v1/reports", params=params, content=GOOD.encode())
+    body = assert_problem(r, 422)
+    text = json.dumps(body)
+    assert parameter in text
+
+
+def test_body_over_the_limit_is_413(client):
+    r = client.post("/v1/reports", params={"tool_radius": 5}, content=b"G21\n" + b"G0 X0 Y0 Z5\n" * 200_000)
+    body = assert_problem(r, 413)
+    assert "limit" in body["detail"]
+
+
+def test_unknown_report_is_404(client):
+    assert_problem(client.get("/v1/reports/" + "0" * 32), 404)
+    assert_problem(client.get("/v1/reports/" + "0" * 32 + "/points.csv"), 404)
+    assert client.get("/v1/reports/..%2F..%2Fetc").status_code in (404, 422)
+
+
+def test_web_page(client):
+    r = client.get("/")
+    assert r.status_code == 200 and '<form action="/form"' in r.text and "groove.tangent" in r.text
+    r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5", "grid_step": "1"},
+                    follow_redirects=False)
+    assert r.status_code == 303 and r.headers["location"].startswith("/reports/")
+    page = client.get(r.headers["location"]).text
+    assert "Verdict" in page or "refresh" in page
+    r = client.post("/form", files={"file": ("bad.nc", b"G21\nG41 X1\n")}, data={"tool_radius": "5"})
+    assert r.status_code == 422 and "cutter" in r.text
+
+
+def test_restart_keeps_reports_and_a_killed_worker_fails_its_job(tmp_path):
+    data = tmp_path / "data"
+    data.mkdir()
+    s = Server(data, workers=1, queue_size=2).start()
+    try:
+        with s.client() as c:
+            done = c.post("/v1/reports", params={"tool_radius": 5, "grid_step": 1}, content=flat_zigzag_gcode())
+            assert done.status_code == 201
+            rid = done.json()["id"]
+            # a long job; kill the worker computing it
+            r = c.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.05}, content=flat_zigzag_gcode())
+            assert r.status_code == 202
+            long_id = r.json()["id"]
+            t0 = time.time()
+            while c.get(f"/v1/reports/{long_id}").json()["status"] != "running":
+                assert time.time() - t0 < 60
+                time.sleep(0.2)
+            # the queue holds 2: one running, one more queued, then 503
+            q = c.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.05}, content=flat_zigzag_gcode())
+            assert q.status_code == 202
+            busy = c.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.05}, content=flat_zigzag_gcode())
+            assert_problem(busy, 503)
+            assert int(busy.headers["retry-after"]) > 0
+            for pid in s.children():
+                os.kill(pid, signal.SIGKILL)
+            failed = wait_done(c, f"/v1/reports/{long_id}", timeout=60)
+            assert failed["status"] == "failed" and "died" in failed["error"]["detail"]
+            assert failed["error"]["status"] == 500
+            queued_id = q.json()["id"]
+        # crash the service while the queued job runs: it must end failed, with a reason
+        with s.client() as c:
+            t0 = time.time()
+            while c.get(f"/v1/reports/{queued_id}").json()["status"] != "running":
+                assert time.time() - t0 < 120
+                time.sleep(0.2)
+        s.stop(signal.SIGKILL)
+        s = Server(data, workers=1).start()
+        with s.client() as c:
+            kept = c.get(f"/v1/reports/{rid}")
+            assert kept.status_code == 200 and kept.json()["status"] == "done"
+            assert c.get(f"/v1/reports/{rid}/map.png").status_code == 200
+            interrupted = c.get(f"/v1/reports/{queued_id}").json()
+            assert interrupted["status"] == "failed" and "stopped" in interrupted["error"]["detail"]
+    finally:
+        s.stop()
