@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import asyncio
 import json
+import math
 from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Annotated, Literal
@@ -27,6 +28,7 @@ from service.storage import Store
 from service.toolpath import Limits
 
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
+R_MAX = math.floor(parts.max_tool_radius() * 1e6) / 1e6  # the features fit the block up to this R
 REPORT_ID = PathParam(pattern="^[0-9a-f]{32}$", description="report id")
 
 
@@ -111,7 +113,8 @@ class CheckQuery(BaseModel):
     lower: float | None = Field(None, ge=-10, le=10, description="explicit band, mm")
     upper: float | None = Field(None, ge=-10, le=10, description="explicit band, mm")
     iso_t: float | None = Field(None, gt=0, le=10, description="ISO 1101 profile tolerance (total width t), mm")
-    part_tool_radius: float | None = Field(None, gt=0, le=100, description="R of the test part (default: the tool radius)")
+    part_tool_radius: float | None = Field(None, ge=parts.MIN_TOOL_RADIUS, le=R_MAX,
+                                           description="R of the test part (default: the tool radius)")
 
     def request(self) -> CheckRequest:
         return CheckRequest(**self.model_dump())
@@ -151,7 +154,9 @@ def readyz(request: Request):
 
 # ---------------------------------------------------------------------------- test part
 
-ToolRadius = Annotated[float, Query(gt=0, le=100, description="ball-end tool radius R of the part, mm")]
+ToolRadius = Annotated[float, Query(ge=parts.MIN_TOOL_RADIUS, le=R_MAX,
+                                    description=f"ball-end tool radius R of the part, mm ({parts.MIN_TOOL_RADIUS:g} to {R_MAX:g}: "
+                                                "the features must fit the block)")]
 
 
 def _part_call(fn, *args):
@@ -456,6 +461,13 @@ def _openapi():
     comps = schema.setdefault("components", {}).setdefault("schemas", {})
     for name, model in _components.items():
         comps[name] = model.model_json_schema(ref_template="#/components/schemas/{model}")
+    # every validation error is problem+json (FastAPI documents its own JSON shape)
+    for ops in schema["paths"].values():
+        for op in ops.values():
+            if "422" in op.get("responses", {}) or op.get("parameters"):
+                op.setdefault("responses", {})["422"] = {"description": "invalid parameter (problem+json)", **PROBLEM}
+    for name in ("HTTPValidationError", "ValidationError"):
+        comps.pop(name, None)
     app.openapi_schema = schema
     return schema
 

@@ -44,7 +44,21 @@ async def validation_handler(request: Request, exc: RequestValidationError) -> J
 
 async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
     titles = {404: "Not found", 405: "Method not allowed", 413: "Payload too large", 503: "Service unavailable"}
-    return problem(exc.status_code, titles.get(exc.status_code, "Error"), str(exc.detail), headers=getattr(exc, "headers", None))
+    headers = dict(getattr(exc, "headers", None) or {})
+    if exc.status_code == 405:
+        # every method of every route on this path (Starlette names only the first route's)
+        from starlette.routing import Match
+
+        methods = set()
+        for route in request.app.routes:
+            match, _ = route.matches({**request.scope, "method": "GET"})
+            if match != Match.NONE and getattr(route, "methods", None):
+                for m in ("GET", "POST", "PUT", "PATCH", "DELETE", "HEAD"):
+                    if route.matches({**request.scope, "method": m})[0] == Match.FULL:
+                        methods.add(m)
+        if methods:
+            headers["Allow"] = ", ".join(sorted(methods))
+    return problem(exc.status_code, titles.get(exc.status_code, "Error"), str(exc.detail), headers=headers or None)
 
 
 async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:

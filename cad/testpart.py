@@ -171,6 +171,15 @@ def _footprint(fid: str, r: float) -> tuple[float, float]:
     return w * r, h * r
 
 
+def max_tool_radius() -> float:
+    """The largest R for which the features fit the block with 2R clearance (sizes and
+    clearances scale with R, so the rows' needs are R times their needs at R = 1)."""
+    rows = [[_footprint(fid, 1.0) for fid in row] for row in ROWS]
+    need_y = sum(max(h for _, h in row) for row in rows) + 2 * (len(rows) - 1)
+    need_x = max(sum(w for w, _ in row) + 2 * (len(row) - 1) for row in rows)
+    return min(BLOCK[1] / need_y, BLOCK[0] / need_x)
+
+
 @lru_cache(maxsize=32)
 def layout(r: float) -> dict[str, tuple[float, float, float, float]]:
     """Footprint (x0, y0, x1, y1) of every feature: rows packed with 2R clearance, centred.

@@ -10,9 +10,9 @@ from pathlib import Path
 from cad import export
 from cad.occ import CadError
 from cad.render import render
-from cad.testpart import TestPart, TestPartParams, build_surface_model, build_testpart
+from cad.testpart import MIN_TOOL_RADIUS, TestPart, TestPartParams, build_surface_model, build_testpart, max_tool_radius
 
-__all__ = ["CadError", "TestPartParams", "part", "surface_model", "step", "surfaces_step", "stl",
+__all__ = ["CadError", "MIN_TOOL_RADIUS", "max_tool_radius", "TestPartParams", "part", "surface_model", "step", "surfaces_step", "stl",
            "feature_map", "picture", "export_bundle"]
 
 

@@ -1,0 +1,61 @@
+"""The web form in a real headless browser (Debian's chromium driven by Playwright): upload a
+G-code file, follow the progress, see the verdict and the map."""
+import os
+import shutil
+
+import pytest
+
+from tests.api.test_http import flat_zigzag_gcode
+
+CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+         "--disable-component-update", "--disable-quic", "--no-first-run", "--disable-sync"]
+
+if not CHROMIUM:
+    if os.environ.get("CI"):
+        raise RuntimeError("CI must have Debian's chromium (.ci/run installs it)")
+    pytest.skip("no chromium on this machine (apt-get install chromium)", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=FLAGS)
+        yield b
+        b.close()
+
+
+def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
+    gcode = tmp_path / "finishing.nc"
+    gcode.write_bytes(flat_zigzag_gcode())
+    page = browser.new_page(viewport={"width": 1300, "height": 900})
+    page.goto(server.url + "/")
+    assert "Check a toolpath" in page.content()
+    page.set_input_files("#file", str(gcode))
+    page.fill("#tool_radius", "5")
+    page.fill("#grid_step", "0.2")  # large enough to be a queued job: the page shows progress
+    page.click("button[type=submit]")
+    page.wait_for_url("**/reports/*")
+    page.wait_for_selector("#verdict", timeout=240_000)  # the page refreshes itself until done
+    verdict = page.inner_text("#verdict")
+    assert verdict in ("certified", "not certified")
+    page.wait_for_function("document.querySelector('#map').complete && document.querySelector('#map').naturalWidth > 0")
+    assert page.evaluate("document.querySelector('#map').naturalWidth") > 500
+    assert "Per feature" in page.content() and "block" in page.content()
+    page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
+    assert (tmp_path / "report.png").stat().st_size > 10_000
+
+
+def test_a_bad_file_shows_its_line_and_column(server, browser, tmp_path):
+    bad = tmp_path / "bad.nc"
+    bad.write_bytes(b"G21 G90\nG0 X0 Y0 Z5\nG1 X1 A10\n")
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    page.set_input_files("#file", str(bad))
+    page.fill("#tool_radius", "5")
+    page.click("button[type=submit]")
+    page.wait_for_selector("table")
+    text = page.inner_text("body")
+    assert "rotary" in text and "3" in text
