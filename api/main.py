@@ -24,6 +24,7 @@ from service.certify import CheckRequest, parameters_of, prepare
 from service.check import CheckLimits, grid_axes
 from service.errors import LimitError, MillcertError, ParameterError
 from service.jobs import PoolConfig, WorkerPool, params_to_json
+from service.report import ensure_file
 from service.storage import Store
 from service.toolpath import Limits
 
@@ -364,24 +365,24 @@ def get_report(request: Request, report_id: Annotated[str, REPORT_ID]):
     return JSONResponse(_job_json(rec))
 
 
-def _result_file(request: Request, report_id: str, name: str) -> Path:
+async def _result_file(request: Request, report_id: str, name: str) -> Path:
     rec = _record(request, report_id)
     if rec.status != "done":
         raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name} yet")
-    return _store(request).folder(report_id) / name
+    return await run_in_threadpool(ensure_file, _store(request).folder(report_id), name)
 
 
 @app.get("/v1/reports/{report_id}/points.csv", tags=["reports"], summary="Every grid point of the report",
          response_class=FileResponse, responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM})
-def points_csv(request: Request, report_id: Annotated[str, REPORT_ID]):
-    return FileResponse(_result_file(request, report_id, "points.csv"), media_type="text/csv",
+async def points_csv(request: Request, report_id: Annotated[str, REPORT_ID]):
+    return FileResponse(await _result_file(request, report_id, "points.csv"), media_type="text/csv",
                         filename=f"millcert-{report_id}-points.csv")
 
 
 @app.get("/v1/reports/{report_id}/map.png", tags=["reports"], summary="Status and deviation maps",
          response_class=FileResponse, responses={200: {"content": {"image/png": {}}}, 404: PROBLEM})
-def map_png(request: Request, report_id: Annotated[str, REPORT_ID]):
-    return FileResponse(_result_file(request, report_id, "map.png"), media_type="image/png")
+async def map_png(request: Request, report_id: Annotated[str, REPORT_ID]):
+    return FileResponse(await _result_file(request, report_id, "map.png"), media_type="image/png")
 
 
 @app.get("/v1/reports/{report_id}/report.html", tags=["reports"], summary="The report as a page",

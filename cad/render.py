@@ -32,7 +32,7 @@ def render(part: TestPart, path: str | os.PathLike, m: Mesh | None = None, dpi: 
     tri = m.vertices[m.triangles]
     # simple Lambert shading so that the relief reads
     n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.linalg.norm(n, axis=1)[:, None]
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]  # slivers have a tiny normal
     fig = plt.figure(figsize=(15, 7.2))
     views = [("top view", 90, -90), ("isometric view", 32, -60)]
     for k, (title, elev, azim) in enumerate(views):

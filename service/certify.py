@@ -11,7 +11,7 @@ from cad.testpart import TestPartParams
 from service.check import Band, CheckParams, CheckResult, nominal_part, run_check
 from service.errors import GeometryError, ParameterError
 from service.formats import read_toolpath
-from service.report import summarize, write_maps, write_points_csv
+from service.report import ensure_file, save_result, summarize
 from service.toolpath import DEFAULT_LIMITS, Limits, Toolpath
 
 
@@ -79,13 +79,16 @@ def certify(data: bytes, req: CheckRequest, report_id: str | None = None, progre
     return result, report
 
 
-def write_report_folder(result: CheckResult, report: dict, out: Path) -> list[Path]:
-    """report.json, points.csv and map.png in `out`."""
+def write_report_folder(result: CheckResult, report: dict, out: Path, files: bool = True) -> list[Path]:
+    """report.json and result.npz in `out`; with `files`, points.csv and map.png too (else
+    they are made from result.npz on first request: see service.report.ensure_file)."""
     out.mkdir(parents=True, exist_ok=True)
     (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
-    write_points_csv(result, out / "points.csv")
-    write_maps(result, out / "map.png", f"verdict: {report['verdict']}")
-    return [out / "report.json", out / "points.csv", out / "map.png"]
+    save_result(result, out / "result.npz")
+    written = [out / "report.json", out / "result.npz"]
+    if files:
+        written += [ensure_file(out, "points.csv"), ensure_file(out, "map.png")]
+    return written
 
 
 def _json_default(o):

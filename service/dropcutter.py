@@ -8,6 +8,7 @@ from service.projection import Projector
 
 CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
 PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
+PROBE_MAX = 1e-2  # mm: the largest probe (a skipped grazing contact is below PROBE_MAX^2 / 8R)
 MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
@@ -19,9 +20,10 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
 
     Sphere tracing: from a free centre with clearance g = d - R the ball descends by g
     safely. Near a grazing contact (a wall or an edge about R away: the 2R slot) g shrinks
-    without bound, so once g < PROBE the ball is tried PROBE lower instead and, where it is
-    no longer free, the contact is bisected. A probe can skip only an obstacle that stays
-    inside the ball for less than PROBE of descent: a penetration below PROBE^2 / 8R.
+    without bound, so once g < PROBE the ball is tried a probe lower instead — the probe
+    doubling after each free try, up to PROBE_MAX — and where it is no longer free, the
+    contact is bisected. A probe h can skip only an obstacle that stays inside the ball for
+    less than h of descent: a penetration below h^2 / 8R (2.5e-6 mm for R = 5).
     """
     xs, ys = np.asarray(xs, float).ravel(), np.asarray(ys, float).ravel()
     R = float(tool_radius)
@@ -34,7 +36,8 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
         return projector.project(np.column_stack([xs[idx], ys[idx], zz])).e - R
 
     active = np.arange(len(xs))
-    contact = []
+    probe = np.full(len(xs), PROBE)
+    contact, contact_h = [], []
     for _ in range(MAX_STEPS):
         if not len(active):
             break
@@ -42,21 +45,25 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
         fast = g >= PROBE
         z[active[fast]] -= g[fast]
         # free down to the stop height: reached
-        arrived = (g >= -CONTACT_TOL) & (z[active] - np.where(fast, 0.0, PROBE) <= stop[active])
+        arrived = (g >= -CONTACT_TOL) & (z[active] - np.where(fast, 0.0, probe[active]) <= stop[active])
         if arrived.any():
             reached[active[arrived]] = True
             z[active[arrived]] = stop[active[arrived]]
             fast &= ~arrived
         slow = active[~fast]
         if len(slow):
-            free = gap(slow, z[slow] - PROBE) >= -CONTACT_TOL
-            z[slow[free]] -= PROBE
+            h = probe[slow]
+            free = gap(slow, z[slow] - h) >= -CONTACT_TOL
+            z[slow[free]] -= h[free]
+            probe[slow[free]] = np.minimum(2 * h[free], PROBE_MAX)
             contact.append(slow[~free])
+            contact_h.append(h[~free])
         keep = (fast | np.isin(active, slow[free] if len(slow) else [])) & (z[active] >= floor) & ~reached[active]
         active = active[keep]
     idx = np.concatenate(contact) if contact else np.empty(0, np.int64)
-    lo, hi = z[idx] - PROBE, z[idx].copy()
-    for _ in range(48):  # PROBE / 2^48 ~ 4e-19 mm
+    hs = np.concatenate(contact_h) if contact_h else np.empty(0)
+    lo, hi = z[idx] - hs, z[idx].copy()
+    for _ in range(52):  # PROBE_MAX / 2^52 ~ 2e-18 mm
         mid = (lo + hi) / 2
         free = gap(idx, mid) >= -CONTACT_TOL
         hi = np.where(free, mid, hi)

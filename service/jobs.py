@@ -66,7 +66,7 @@ def run_job(store: Store, report_id: str, progress=None) -> None:
         rep["filename"] = rec.filename
         if rec.request.get("warnings"):
             rep["warnings"] = rec.request["warnings"]
-        write_report_folder(result, rep, folder)
+        write_report_folder(result, rep, folder, files=False)  # CSV and map: on first request
         store.update(report_id, status="done", progress=1.0, stage="done", verdict=rep["verdict"],
                      summary={"verdict": rep["verdict"], **rep["summary"]})
     except MillcertError as exc:

@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 
@@ -137,6 +141,58 @@ def write_points_csv(res: CheckResult, out: io.TextIOBase | str | os.PathLike) -
             out.close()
 
 
+@dataclass
+class StoredResult:
+    """The arrays of a CheckResult that the CSV and the maps need, as saved in result.npz."""
+
+    xs: np.ndarray
+    ys: np.ndarray
+    z_machined: np.ndarray
+    ij: np.ndarray
+    z_nominal: np.ndarray
+    e: np.ndarray
+    face: np.ndarray
+    status: np.ndarray
+    line: np.ndarray
+    params: SimpleNamespace
+    part: SimpleNamespace
+
+
+def save_result(res, file: str | os.PathLike) -> None:
+    np.savez_compressed(
+        file, xs=res.xs, ys=res.ys, z_machined=res.z_machined.astype(np.float64), ij=res.ij.astype(np.int32),
+        z_nominal=res.z_nominal, e=res.e, face=res.face.astype(np.int32), status=res.status, line=res.line.astype(np.int64),
+        band=np.array([res.params.band.lower, res.params.band.upper]), grid_step=res.params.grid_step,
+        tool_radius=res.params.tool_radius, face_ids=res.part.face_ids, face_features=res.part.face_features)
+
+
+def load_result(file: str | os.PathLike) -> StoredResult:
+    d = np.load(file, allow_pickle=False)
+    band = SimpleNamespace(lower=float(d["band"][0]), upper=float(d["band"][1]))
+    params = SimpleNamespace(band=band, grid_step=float(d["grid_step"]), tool_radius=float(d["tool_radius"]))
+    part = SimpleNamespace(face_ids=d["face_ids"], face_features=d["face_features"])
+    return StoredResult(d["xs"], d["ys"], d["z_machined"], d["ij"], d["z_nominal"], d["e"], d["face"], d["status"],
+                        d["line"], params, part)
+
+
+def ensure_file(folder: Path, name: str) -> Path:
+    """points.csv or map.png of a stored report, made from result.npz on first use."""
+    target = folder / name
+    if target.exists():
+        return target
+    res = load_result(folder / "result.npz")
+    tmp = folder / f".{name}.{os.getpid()}.tmp"
+    if name == "points.csv":
+        write_points_csv(res, tmp)
+    elif name == "map.png":
+        verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
+        write_maps(res, tmp, f"verdict: {verdict}")
+    else:
+        raise KeyError(name)
+    os.replace(tmp, target)  # atomic: a concurrent reader sees the whole file or none
+    return target
+
+
 STATUS_COLOURS = {
     "in_band": "#3a9d5d", "excess": "#2b6cb0", "gouge": "#d62728", "unreachable": "#9e9e9e",
     "uncut": "#f2c744", "not_checkable": "#8e44ad",
@@ -182,5 +238,5 @@ def write_maps(res: CheckResult, path: str | os.PathLike, title: str = "") -> No
                  f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
                  f"band [{band.lower:g}, {band.upper:g}] mm")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, format="png")
     plt.close(fig)

@@ -356,7 +356,9 @@ def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
     nn = math.sqrt(_dot(N, N))
     n = np.zeros(3)
     if nn < 1e-14:
-        return False, u, v, P, n, 0.0, clamped
+        # the normal is undefined (the tetrahedron's apex): fine on a bound, where the edges
+        # take over; inside the box the foot cannot be used
+        return ok and clamped, u, v, P, n, 0.0, clamped
     for c in range(3):
         n[c] = sgn[f] * N[c] / nn
     e = 0.0
