@@ -171,36 +171,58 @@ def mesh(part: TestPart, tolerance: float = 0.01, angle_deg: float = 5.0) -> Mes
     # drop the triangles whose corners merged (a sphere's pole, the butterfly's collapsed
     # isoline) and exact zeros; thin slivers stay, or their neighbours would be left open
     keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 0)
-    t, own = _fill_triangular_holes(t[keep], own[keep])
+    t, own = _repair_t_junctions(t[keep], own[keep], verts)
     return Mesh(verts, t, own)
 
 
-def _fill_triangular_holes(t: np.ndarray, own: np.ndarray):
-    """BRepMesh leaves triangles out next to the butterfly's collapsed isoline: holes bounded
-    by three open edges. Each is filled with its triangle, oriented against its neighbours,
-    and given to the face of those neighbours. Larger holes are left (and fail the tests)."""
+def _repair_t_junctions(t: np.ndarray, own: np.ndarray, verts: np.ndarray):
+    """BRepMesh leaves T-junctions next to the butterfly's collapsed isoline: a vertex lying
+    on another triangle's edge, seen as a loop of three open edges through collinear points.
+    The triangle holding the long edge is split at the middle vertex, which closes the mesh
+    without adding any area. A loop of three open edges that is a true hole is filled with
+    its triangle; anything larger is left open (and fails the watertightness tests)."""
     directed = t[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
     key = {(int(a), int(b)): k for k, (a, b) in enumerate(directed)}
     open_edges = [(a, b, k) for (a, b), k in key.items() if (b, a) not in key]
     if not open_edges:
         return t, own
-    nxt = {}
+    nxt: dict[int, list[tuple[int, int]]] = {}
     for a, b, k in open_edges:
-        nxt.setdefault(b, []).append((a, k))  # the hole runs b -> a (reverse of the face edge)
-    new_t, new_own, used = [], [], set()
+        nxt.setdefault(b, []).append((a, k))  # the loop runs b -> a (against the face edge)
+    t = t.copy()
+    extra_t, extra_own, used = [], [], set()
     for a, b, k in open_edges:
         if k in used:
             continue
-        # hole loop b -> a -> x -> b
         for x, k2 in nxt.get(a, []):
             for y, k3 in nxt.get(x, []):
-                if y == b and not {k, k2, k3} & used:
-                    new_t.append((b, a, x))
-                    new_own.append(own[k // 3])
-                    used |= {k, k2, k3}
-    if not new_t:
-        return t, own
-    return np.vstack([t, np.asarray(new_t, dtype=t.dtype)]), np.concatenate([own, np.asarray(new_own, dtype=own.dtype)])
+                if y != b or {k, k2, k3} & used:
+                    continue
+                used |= {k, k2, k3}
+                pts = verts[[b, a, x]]
+                if np.linalg.norm(np.cross(pts[1] - pts[0], pts[2] - pts[0])) > 1e-12:
+                    extra_t.append((b, a, x))
+                    extra_own.append(own[k // 3])
+                    continue
+                # collinear: the middle one of b, a, x lies on the edge between the other two
+                axis = np.argmax(np.ptp(pts, axis=0))
+                order = np.argsort(pts[:, axis])
+                ids = np.array([b, a, x])
+                lo, mid, hi = ids[order]
+                # the open edge lo-hi (either direction) belongs to the triangle to split
+                for p_, q_ in ((lo, hi), (hi, lo)):
+                    kk = key.get((int(p_), int(q_)))
+                    if kk is not None and (int(q_), int(p_)) not in key:
+                        tri = kk // 3
+                        r_ = int(sum(t[tri]) - p_ - q_)
+                        t[tri] = (p_, mid, r_)
+                        extra_t.append((mid, q_, r_))
+                        extra_own.append(own[tri])
+                        break
+    if extra_t:
+        t = np.vstack([t, np.asarray(extra_t, dtype=t.dtype)])
+        own = np.concatenate([own, np.asarray(extra_own, dtype=own.dtype)])
+    return t, own
 
 
 MERGE_DISTANCE = 1e-9  # mm: nodes this close are one vertex (a collapsed isoline's nodes are
@@ -232,7 +254,7 @@ def stl_bytes(m: Mesh) -> bytes:
     """Binary STL of a mesh (little-endian, 80-byte header)."""
     a, b, c = (m.vertices[m.triangles[:, k]] for k in range(3))
     n = np.cross(b - a, c - a)
-    n /= np.linalg.norm(n, axis=1)[:, None]
+    n /= np.maximum(np.linalg.norm(n, axis=1), 1e-300)[:, None]  # slivers: a tiny normal
     rec = np.zeros(len(m.triangles), dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")]))
     rec["n"] = n
     rec["v"] = np.stack([a, b, c], axis=1)

@@ -266,13 +266,12 @@ def _f2(sid, u, v, q, ns_int, ns_knots, ns_poles):
 
 @njit(cache=True)
 def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
-    """Nearest point of q on the NURBS surface within the face's UV box: projected Newton on
-    |S(u, v) - q|^2 from the nearest seed, with backtracking (the distance never grows).
+    """Nearest point of q on the NURBS surface within the face's UV box (see _nurbs_newton).
 
-    Returns (ok, u, v, P, n_out, e, clamped): ok when the end point satisfies the optimality
-    conditions (zero gradient inside the box; on a bound, the gradient pushes outwards);
-    clamped when it lies on a bound of the box (the nearest point of the face is then on its
-    boundary)."""
+    At a degenerate point (a collapsed isoline or apex, where the normal is undefined) the
+    optimality test means nothing: S does not depend on one parameter there. The directions
+    in which the face leaves that point are then tried: if one descends towards q, Newton
+    starts again just inside along it; if none does, the point is the face's nearest."""
     seeds = ns_seed[sid]
     best, bi = 1e300, 0
     for i in range(seeds.shape[0]):
@@ -281,6 +280,47 @@ def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
         if d2 < best:
             best, bi = d2, i
     u, v = seeds[bi, 0], seeds[bi, 1]
+    for attempt in range(3):
+        ok, u, v, P, n, e, clamped, degenerate = _nurbs_newton(f, q, sid, u, v, uv, sgn, ns_int, ns_knots, ns_poles)
+        if not degenerate:
+            return ok, u, v, P, n, e, clamped
+        u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+        D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
+        su = _dot(D[1, 0], D[1, 0]) < _dot(D[0, 1], D[0, 1])  # u is the parameter S ignores here
+        best_dir, best_t = 0.0, 0.0
+        for k in range(17):
+            t = (u0 + (u1 - u0) * k / 16.0) if su else (v0 + (v1 - v0) * k / 16.0)
+            Dk = surface_derivs(sid, t, v, ns_int, ns_knots, ns_poles) if su else surface_derivs(sid, u, t, ns_int, ns_knots, ns_poles)
+            d = Dk[0, 1] if su else Dk[1, 0]
+            # inwards from the bound the point sits on
+            sign = 1.0
+            if su:
+                sign = 1.0 if v <= v0 + 1e-12 * (1 + abs(v1 - v0)) else -1.0
+            else:
+                sign = 1.0 if u <= u0 + 1e-12 * (1 + abs(u1 - u0)) else -1.0
+            L = math.sqrt(_dot(d, d)) + 1e-300
+            val = sign * ((q[0] - P[0]) * d[0] + (q[1] - P[1]) * d[1] + (q[2] - P[2]) * d[2]) / L
+            if val > best_dir:
+                best_dir, best_t = val, t
+        if best_dir <= 1e-12 * (1 + math.sqrt(_dot(q - P, q - P))):
+            return ok, u, v, P, n, e, True  # no way into the face gets nearer: the point is it
+        step = 1e-3
+        if su:
+            u, v = best_t, (v + step * (v1 - v0)) if v <= v0 + 1e-12 * (1 + abs(v1 - v0)) else (v - step * (v1 - v0))
+        else:
+            v, u = best_t, (u + step * (u1 - u0)) if u <= u0 + 1e-12 * (1 + abs(u1 - u0)) else (u - step * (u1 - u0))
+    return False, u, v, P, n, 0.0, False
+
+
+@njit(cache=True)
+def _nurbs_newton(f, q, sid, u, v, uv, sgn, ns_int, ns_knots, ns_poles):
+    """Projected Newton on |S(u, v) - q|^2 from (u, v), with backtracking (the distance never
+    grows).
+
+    Returns (ok, u, v, P, n_out, e, clamped, degenerate): ok when the end point satisfies the
+    optimality conditions (zero gradient inside the box; on a bound, the gradient pushes
+    outwards); clamped when it lies on a bound of the box (the nearest point of the face is
+    then on its boundary); degenerate when the normal is undefined there."""
     u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
     fu, D = _f2(sid, u, v, q, ns_int, ns_knots, ns_poles)
     for _ in range(100):
@@ -356,15 +396,13 @@ def nurbs_foot(f, q, sid, uv, sgn, ns_int, ns_knots, ns_poles, ns_seed):
     nn = math.sqrt(_dot(N, N))
     n = np.zeros(3)
     if nn < 1e-14:
-        # the normal is undefined (the tetrahedron's apex): fine on a bound, where the edges
-        # take over; inside the box the foot cannot be used
-        return ok and clamped, u, v, P, n, 0.0, clamped
+        return ok, u, v, P, n, 0.0, clamped, True
     for c in range(3):
         n[c] = sgn[f] * N[c] / nn
     e = 0.0
     for c in range(3):
         e += (q[c] - P[c]) * n[c]
-    return ok, u, v, P, n, e, clamped
+    return ok, u, v, P, n, e, clamped, False
 
 
 # ---------------------------------------------------------------------------- edges
