@@ -16,7 +16,7 @@ from functools import lru_cache
 import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
-from service.dropcutter import drop_cutter
+from service.dropcutter import drop_cutter, reachable_from_above
 from service.errors import GeometryError, LimitError, ParameterError
 from service.kernels.nominal import nominal_heights
 from service.kernels.zbuffer import zbuffer
@@ -297,10 +297,8 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
         centres = proj.P[exc] + R * proj.n[exc]
         free = part.projector.project(centres).e >= R * (1 - 1e-9) - tol.reach_slack
         from_above = np.zeros(len(exc), bool)
-        cf = centres[free]
-        if len(cf):
-            z = part.drop(cf[:, 0], cf[:, 1], R, z_stop=cf[:, 2])
-            from_above[np.nonzero(free)[0]] = np.isfinite(z) & (z <= cf[:, 2] + tol.reach_slack)
+        if free.any():
+            from_above[free] = reachable_from_above(part.projector, centres[free], R, part.box[5] + R + 1.0)
         st[exc[~from_above]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)

@@ -74,3 +74,40 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
     return out
 
 
+
+
+def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float) -> np.ndarray:
+    """(n,) bool: a ball of radius R can come down vertically from z_top to each centre
+    without entering the solid (the centres themselves being free).
+
+    Traced upwards from the centre: with clearance g = d - R the interval [z - g, z + g] is
+    free, so the ball climbs by g; in the open the clearance grows and a few steps reach
+    z_top. Where g falls under PROBE (a wall about R away, the 2R slot) the ball is probed
+    higher by a growing step, as in `drop_cutter`; a probe that is not free is an obstacle
+    above: the centre is blocked (to within PROBE_MAX^2 / 8R, as there)."""
+    c = np.asarray(centres, float).reshape(-1, 3)
+    R = float(tool_radius)
+    z = c[:, 2].copy()
+    ok = np.zeros(len(c), bool)
+    blocked = np.zeros(len(c), bool)
+    probe = np.full(len(c), PROBE)
+    active = np.arange(len(c))
+    for _ in range(MAX_STEPS):
+        if not len(active):
+            break
+        g = projector.project(np.column_stack([c[active, 0], c[active, 1], z[active]])).e - R
+        bad = g < -CONTACT_TOL
+        blocked[active[bad]] = True
+        fast = (g >= PROBE) & ~bad
+        z[active[fast]] += g[fast]
+        slow = active[~fast & ~bad]
+        if len(slow):
+            h = probe[slow]
+            gp = projector.project(np.column_stack([c[slow, 0], c[slow, 1], z[slow] + h])).e - R
+            free = gp >= -CONTACT_TOL
+            z[slow[free]] += h[free]
+            probe[slow[free]] = np.minimum(2 * h[free], PROBE_MAX)
+            blocked[slow[~free]] = True
+        ok[active] = z[active] >= z_top
+        active = active[~ok[active] & ~blocked[active]]
+    return ok & ~blocked
