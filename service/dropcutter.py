@@ -9,6 +9,7 @@ from service.projection import Projector
 CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
 PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
 PROBE_MAX = 1e-2  # mm: the largest probe (a skipped grazing contact is below PROBE_MAX^2 / 8R)
+REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reachable_from_above)
 MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
@@ -76,15 +77,18 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
 
 
 
-def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float) -> np.ndarray:
+def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float,
+                         probe_max: float = REACH_PROBE_MAX) -> np.ndarray:
     """(n,) bool: a ball of radius R can come down vertically from z_top to each centre
     without entering the solid (the centres themselves being free).
 
     Traced upwards from the centre: with clearance g = d - R the interval [z - g, z + g] is
     free, so the ball climbs by g; in the open the clearance grows and a few steps reach
     z_top. Where g falls under PROBE (a wall about R away, the 2R slot) the ball is probed
-    higher by a growing step, as in `drop_cutter`; a probe that is not free is an obstacle
-    above: the centre is blocked (to within PROBE_MAX^2 / 8R, as there)."""
+    higher by a growing step (up to probe_max), as in `drop_cutter`; a probe that is not free
+    is an obstacle above: the centre is blocked. An obstacle the probes could step over would
+    graze the ball by less than probe_max^2 / 8R (6e-3 mm for R = 5): below any band, and the
+    price of not climbing every wall in 0.01 mm steps."""
     c = np.asarray(centres, float).reshape(-1, 3)
     R = float(tool_radius)
     z = c[:, 2].copy()
@@ -106,7 +110,7 @@ def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius:
             gp = projector.project(np.column_stack([c[slow, 0], c[slow, 1], z[slow] + h])).e - R
             free = gp >= -CONTACT_TOL
             z[slow[free]] += h[free]
-            probe[slow[free]] = np.minimum(2 * h[free], PROBE_MAX)
+            probe[slow[free]] = np.minimum(2 * h[free], probe_max)
             blocked[slow[~free]] = True
         ok[active] = z[active] >= z_top
         active = active[~ok[active] & ~blocked[active]]
