@@ -69,6 +69,20 @@ def _seg_dist2(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True)
+def _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad):
+    """The range of raster cells (i0, i1, j0, j1) the box of segment k, grown by pad, touches."""
+    a0 = min(seg[k, 0], seg[k, 2]) - pad
+    a1 = max(seg[k, 0], seg[k, 2]) + pad
+    b0 = min(seg[k, 1], seg[k, 3]) - pad
+    b1 = max(seg[k, 1], seg[k, 3]) + pad
+    i0 = max(0, int((a0 - u0) / du))
+    i1 = min(nu - 1, int((a1 - u0) / du))
+    j0 = max(0, int((b0 - v0) / dv))
+    j1 = min(nv - 1, int((b1 - v0) / dv))
+    return i0, i1, j0, j1
+
+
+@njit(cache=True)
 def build_raster(uv, seg, seg_start, band, max_cells):
     """Per face a grid over its UV box: cell state (0 out, 1 in, 2 has segments), the state
     of each cell centre, and the segments touching each cell (CSR), for exact in-face tests."""
@@ -91,14 +105,7 @@ def build_raster(uv, seg, seg_start, band, max_cells):
         du, dv = (u1 - u0) / nu, (v1 - v0) / nv
         pad = band[f] + 1e-12
         for k in range(seg_start[f], seg_start[f + 1]):
-            a0 = min(seg[k, 0], seg[k, 2]) - pad
-            a1 = max(seg[k, 0], seg[k, 2]) + pad
-            b0 = min(seg[k, 1], seg[k, 3]) - pad
-            b1 = max(seg[k, 1], seg[k, 3]) + pad
-            i0 = max(0, int((a0 - u0) / du))
-            i1 = min(nu - 1, int((a1 - u0) / du))
-            j0 = max(0, int((b0 - v0) / dv))
-            j1 = min(nv - 1, int((b1 - v0) / dv))
+            i0, i1, j0, j1 = _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad)
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
                     count[cell_start[f] + i * nv + j + 1] += 1
@@ -117,14 +124,7 @@ def build_raster(uv, seg, seg_start, band, max_cells):
         du, dv = (u1 - u0) / nu, (v1 - v0) / nv
         pad = band[f] + 1e-12
         for k in range(seg_start[f], seg_start[f + 1]):
-            a0 = min(seg[k, 0], seg[k, 2]) - pad
-            a1 = max(seg[k, 0], seg[k, 2]) + pad
-            b0 = min(seg[k, 1], seg[k, 3]) - pad
-            b1 = max(seg[k, 1], seg[k, 3]) + pad
-            i0 = max(0, int((a0 - u0) / du))
-            i1 = min(nu - 1, int((a1 - u0) / du))
-            j0 = max(0, int((b0 - v0) / dv))
-            j1 = min(nv - 1, int((b1 - v0) / dv))
+            i0, i1, j0, j1 = _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad)
             for i in range(i0, i1 + 1):
                 for j in range(j0, j1 + 1):
                     c = cell_start[f] + i * nv + j
