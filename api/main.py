@@ -121,7 +121,6 @@ class CheckQuery(BaseModel):
         return CheckRequest(**self.model_dump())
 
 
-app.openapi_schema = None
 _components = {"Problem": Problem, "ParseIssue": ParseIssueOut}
 
 

@@ -132,10 +132,10 @@ class NominalPart:
         self.face_ids = np.array([lab.id for lab in part.labels])
         self.face_features = np.array([lab.feature for lab in part.labels])
 
-    def drop(self, xs, ys, tool_radius: float, z_stop=None) -> np.ndarray:
+    def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
         """Drop-cutter heights of the ball centre at (xs, ys) (see service.dropcutter)."""
         return drop_cutter(self.projector, xs, ys, tool_radius, self.box[5] + tool_radius + 1.0,
-                           self.box[2] - 2 * tool_radius, z_stop)
+                           self.box[2] - 2 * tool_radius)
 
     def nominal(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
         fs, r = self.projector.fs, self.projector.raster

@@ -14,10 +14,9 @@ MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
 def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float,
-                z_floor: float, z_stop: np.ndarray | None = None) -> np.ndarray:
+                z_floor: float) -> np.ndarray:
     """Ball-centre heights (n,) touching the solid from above at (xs, ys), dropped from
-    z_top; NaN where the ball meets nothing down to z_floor. With z_stop (n,), a ball that
-    gets down to its z_stop free stops there (returned as z_stop): reachability from above.
+    z_top; NaN where the ball meets nothing down to z_floor.
 
     Sphere tracing: from a free centre with clearance g = d - R the ball descends by g
     safely. Near a grazing contact (a wall or an edge about R away: the 2R slot) g shrinks
@@ -30,8 +29,6 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
     R = float(tool_radius)
     floor = z_floor
     z = np.full(len(xs), float(z_top))
-    stop = np.full(len(xs), -np.inf) if z_stop is None else np.asarray(z_stop, float).ravel()
-    reached = np.zeros(len(xs), bool)
 
     def gap(idx, zz):
         return projector.project(np.column_stack([xs[idx], ys[idx], zz])).e - R
@@ -45,12 +42,6 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
         g = gap(active, z[active])
         fast = g >= PROBE
         z[active[fast]] -= g[fast]
-        # free down to the stop height: reached
-        arrived = (g >= -CONTACT_TOL) & (z[active] - np.where(fast, 0.0, probe[active]) <= stop[active])
-        if arrived.any():
-            reached[active[arrived]] = True
-            z[active[arrived]] = stop[active[arrived]]
-            fast &= ~arrived
         slow = active[~fast]
         if len(slow):
             h = probe[slow]
@@ -59,7 +50,7 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
             probe[slow[free]] = np.minimum(2 * h[free], PROBE_MAX)
             contact.append(slow[~free])
             contact_h.append(h[~free])
-        keep = (fast | np.isin(active, slow[free] if len(slow) else [])) & (z[active] >= floor) & ~reached[active]
+        keep = (fast | np.isin(active, slow[free] if len(slow) else [])) & (z[active] >= floor)
         active = active[keep]
     idx = np.concatenate(contact) if contact else np.empty(0, np.int64)
     hs = np.concatenate(contact_h) if contact_h else np.empty(0)
@@ -71,7 +62,6 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
         lo = np.where(free, lo, mid)
     out = np.full(len(xs), np.nan)
     out[idx] = hi
-    out[reached] = stop[reached]
     return out
 
 
