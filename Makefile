@@ -19,7 +19,9 @@ test: $(STAMP)
 	$(PY) -m pytest -q
 
 bench: $(STAMP)
-	$(PY) bench/run.py
+	$(PY) bench/formats.py
+	$(PY) bench/checking.py
+	$(PY) bench/load.py
 
 clean:
 	rm -rf $(VENV) out
