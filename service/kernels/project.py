@@ -501,24 +501,33 @@ def normal_at(f, p, kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_k
 
 
 @njit(cache=True)
-def project_one(q, out_P, out_n, lb, P, n, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+def project_one(q, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
                 dims, cell_start, state, centre_in, count, members,
                 edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
                 surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
-    """One point; lb, P, n are scratch arrays (F,), (3,), (3,). Returns (e, face, support, flag)."""
+    """One point; lb, inside_f, P, n are scratch arrays (F,), (F,) bool, (3,), (3,).
+    Returns (e, face, support, flag)."""
     F = len(kind)
+    first, first_lb = 0, 1e300
     for f in range(F):
         lb[f] = _box_d2(q, box, f)
+        inside_f[f] = False
+        if lb[f] < first_lb:
+            first, first_lb = f, lb[f]
     best = 1e300
     best_e = 0.0
     best_f = -1
     best_support = 0
     best_edge = -1
     amb_min = 1e300  # smallest foot distance^2 among faces whose in-face answer is uncertain
-    # pass 1: interior feet (cheap, and usually the answer), nearest boxes first
-    for sweep in range(2):
+    # pass 1: interior feet (cheap, and usually the answer): the nearest box first, for a
+    # tight bound at once, then the boxes holding q, then the rest the bound lets through
+    for sweep in range(3):
         for f in range(F):
-            if (sweep == 0) != (lb[f] == 0.0) or lb[f] > best:
+            if sweep == 0:
+                if f != first:
+                    continue
+            elif f == first or (sweep == 1) != (lb[f] == 0.0) or lb[f] > best:
                 continue
             interior = False
             amb = False
@@ -541,13 +550,15 @@ def project_one(q, out_P, out_n, lb, P, n, kind, frame, prm, sgn, box, uv, uper,
                     interior, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
             if amb:
                 amb_min = min(amb_min, e * e)
+            if interior:
+                inside_f[f] = True  # its boundary is no nearer than this foot
             if interior and e * e < best:
                 best, best_e, best_f, best_support, best_edge = e * e, e, f, 0, -1
                 out_P[:] = P
                 out_n[:] = n
     # pass 2: boundary edges of the faces that could still be nearer, each edge pruned by its box
     for f in range(F):
-        if lb[f] > best:
+        if lb[f] > best or inside_f[f]:
             continue
         for j in range(face_edge_start[f], face_edge_start[f + 1]):
             ei = face_edges[j]
@@ -611,10 +622,11 @@ def project_many(points, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
     F = len(kind)
     for c in prange(nchunks):
         lb = np.empty(F)
+        inside_f = np.zeros(F, np.bool_)
         sp = np.empty(3)
         sn = np.empty(3)
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            ei, fi, si, fl = project_one(points[i], P[i], N[i], lb, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+            ei, fi, si, fl = project_one(points[i], P[i], N[i], lb, inside_f, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
                                          dims, cell_start, state, centre_in, count, members,
                                          edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
                                          surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles)
