@@ -9,7 +9,7 @@ from pathlib import Path
 
 from cad.testpart import TestPartParams
 from service.check import Band, CheckParams, CheckResult, nominal_part, run_check
-from service.errors import GeometryError, ParameterError
+from service.errors import ParameterError
 from service.formats import read_toolpath
 from service.report import ensure_file, save_result, summarize
 from service.toolpath import DEFAULT_LIMITS, Limits, Toolpath
@@ -68,10 +68,7 @@ def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dic
 def certify(data: bytes, req: CheckRequest, report_id: str | None = None, progress=None,
             limits: Limits = DEFAULT_LIMITS) -> tuple[CheckResult, dict]:
     path, params = prepare(data, req, limits)
-    try:
-        part = nominal_part(params.part)
-    except GeometryError:
-        raise
+    part = nominal_part(params.part)
     result = run_check(path, params, part, progress=progress)
     report = summarize(result, report_id, parameters_of(req, path, params))
     if path.warnings:

@@ -204,9 +204,6 @@ class WorkerPool:
                         w.conn.send(rid)
             time.sleep(0.02)
 
-    def worker_pids(self) -> dict[str, int]:
-        return {w.job: w.proc.pid for w in self.workers if w.job}
-
     def stop(self) -> None:
         self._stop.set()
         for w in self.workers:

@@ -109,10 +109,6 @@ class Store:
             total = db.execute("SELECT COUNT(*) FROM reports").fetchone()[0]
         return [_record(r) for r in rows], total
 
-    def count_active(self) -> int:
-        with self._db() as db:
-            return db.execute("SELECT COUNT(*) FROM reports WHERE status IN ('queued', 'running')").fetchone()[0]
-
     def recover(self) -> list[str]:
         """At start-up: jobs left running were interrupted — they fail, with the reason;
         queued jobs are returned to be queued again."""

@@ -77,9 +77,9 @@ class Toolpath:
 class PathBuilder:
     """Accumulates points while a reader walks a file (plain lists: fast appends)."""
 
-    __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk", "limit")
+    __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk")
 
-    def __init__(self, limit: int):
+    def __init__(self):
         self.x: list[float] = []
         self.y: list[float] = []
         self.z: list[float] = []
@@ -87,7 +87,6 @@ class PathBuilder:
         self.feed: list[float] = []
         self.line: list[int] = []
         self.brk: list[bool] = []
-        self.limit = limit
 
     def add(self, x, y, z, rapid, feed, line, brk=False) -> None:
         self.x.append(x)

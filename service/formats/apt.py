@@ -83,7 +83,7 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
              chord_tolerance: float = 0.001, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
     issues: list[ParseIssue] = []
     lines = split_lines(text, limits, "apt")
-    path = PathBuilder(limits.max_points)
+    path = PathBuilder()
     scale = None if units is None else (INCH if units == "inch" else 1.0)
     file_units = None
     radius = None

@@ -17,7 +17,6 @@ from service.formats.text import split_lines
 from service.toolpath import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
 TOKEN = re.compile(r"\s*(?:([A-Za-z])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))?|(\S))")
-NUMBER_AFTER = re.compile(r"[ \t]*[+-]?(?:\d+\.?\d*|\.\d+)")
 MAX_NUMBER = 1e9
 # the dominant block of CAM output: [N] [G0|G1] [X] [Y] [Z] [F], in that order, read with a
 # loose number pattern (float() rejects "1.2.3", and such a line goes through the general
@@ -164,7 +163,7 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
     """
     issues = _Issues(limits)
     lines = split_lines(text, limits, "gcode")
-    path = PathBuilder(limits.max_points)
+    path = PathBuilder()
     add = path.add
     pos = [0.0, 0.0, 0.0]
     known = [False, False, False]

@@ -25,7 +25,7 @@ from service.kernels.nurbs import curve_derivs, surface_derivs
 PLANE, CYLINDER, CONE, SPHERE, TORUS, NURBS = range(6)
 E_LINE, E_CIRCLE, E_NURBS = range(3)
 TWO_PI = 2.0 * math.pi
-FLAG_UV_BAND, FLAG_VERTEX, FLAG_NEWTON = 1, 2, 3
+FLAG_UV_BAND, FLAG_VERTEX = 1, 2
 
 
 # ---------------------------------------------------------------------------- in-face raster
@@ -69,6 +69,14 @@ def _seg_dist2(px, py, ax, ay, bx, by):
 
 
 @njit(cache=True)
+def _face_grid(f, uv, band, dims):
+    """Face f's raster: (nu, nv, u0, v0, du, dv, pad)."""
+    nu, nv = dims[f, 0], dims[f, 1]
+    u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+    return nu, nv, u0, v0, (u1 - u0) / nu, (v1 - v0) / nv, band[f] + 1e-12
+
+
+@njit(cache=True)
 def _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad):
     """The range of raster cells (i0, i1, j0, j1) the box of segment k, grown by pad, touches."""
     a0 = min(seg[k, 0], seg[k, 2]) - pad
@@ -100,10 +108,7 @@ def build_raster(uv, seg, seg_start, band, max_cells):
     centre_in = np.zeros(C, np.bool_)
     count = np.zeros(C + 1, np.int64)
     for f in prange(F):
-        nu, nv = dims[f, 0], dims[f, 1]
-        u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
-        du, dv = (u1 - u0) / nu, (v1 - v0) / nv
-        pad = band[f] + 1e-12
+        nu, nv, u0, v0, du, dv, pad = _face_grid(f, uv, band, dims)
         for k in range(seg_start[f], seg_start[f + 1]):
             i0, i1, j0, j1 = _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad)
             for i in range(i0, i1 + 1):
@@ -119,10 +124,7 @@ def build_raster(uv, seg, seg_start, band, max_cells):
     members = np.zeros(count[C], np.int64)
     fill = count[:C].copy()
     for f in range(F):
-        nu, nv = dims[f, 0], dims[f, 1]
-        u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
-        du, dv = (u1 - u0) / nu, (v1 - v0) / nv
-        pad = band[f] + 1e-12
+        nu, nv, u0, v0, du, dv, pad = _face_grid(f, uv, band, dims)
         for k in range(seg_start[f], seg_start[f + 1]):
             i0, i1, j0, j1 = _seg_cells(seg, k, u0, v0, du, dv, nu, nv, pad)
             for i in range(i0, i1 + 1):
@@ -146,8 +148,7 @@ def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, m
     b = band[f]
     if u < u0 - b or u > u1 + b or v < v0 - b or v > v1 + b:
         return False, False
-    nu, nv = dims[f, 0], dims[f, 1]
-    du, dv = (u1 - u0) / nu, (v1 - v0) / nv
+    nu, nv, _, _, du, dv, _ = _face_grid(f, uv, band, dims)
     i = min(nu - 1, max(0, int((u - u0) / du)))
     j = min(nv - 1, max(0, int((v - v0) / dv)))
     c = cell_start[f] + i * nv + j

@@ -176,7 +176,7 @@ GCODE_REJECTS = [
     ("G21 G91\nG1 X1\n", "position-unknown", 2),
     ("G21 G90\nG1 X1 Y1\n", "position-unknown", 2),
     (G + "G1 X5 F-10\n", "bad-feed", 3),
-    (G + "X5\n", "no-motion-mode", 3) if False else ("G21\nX5 Y5 Z5\n", "no-motion-mode", 2),
+    ("G21\nX5 Y5 Z5\n", "no-motion-mode", 2),
     ("G21\n", "no-motion", 1),
 ]
 
