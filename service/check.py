@@ -16,7 +16,8 @@ from functools import lru_cache
 import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
-from service.dropcutter import drop_cutter, reachable_from_above
+from service.dropcutter import DropCutter
+from service.kernels.drop import P_FACE
 from service.errors import GeometryError, LimitError, ParameterError
 from service.kernels.nominal import nominal_heights
 from service.kernels.zbuffer import zbuffer
@@ -131,17 +132,41 @@ class NominalPart:
         self.box = (*map(float, lo), *map(float, hi))
         self.face_ids = np.array([lab.id for lab in part.labels])
         self.face_features = np.array([lab.feature for lab in part.labels])
+        self._droppers: dict[float, DropCutter] = {}
+
+    def dropper(self, tool_radius: float) -> DropCutter:
+        """The drop-cutter of a ball of this radius (its index built once per radius)."""
+        key = round(float(tool_radius), 12)
+        if key not in self._droppers:
+            if len(self._droppers) >= 8:
+                self._droppers.pop(next(iter(self._droppers)))
+            self._droppers[key] = DropCutter(self.projector, key)
+        return self._droppers[key]
 
     def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
-        """Drop-cutter heights of the ball centre at (xs, ys) (see service.dropcutter)."""
-        return drop_cutter(self.projector, xs, ys, tool_radius, self.box[5] + tool_radius + 1.0,
-                           self.box[2] - 2 * tool_radius)
+        """Drop-cutter heights of the ball centre at (xs, ys), NaN off the part (see
+        service.dropcutter)."""
+        return self.dropper(tool_radius).drop(xs, ys)[0]
 
-    def nominal(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
+    def nominal(self, xs: np.ndarray, ys: np.ndarray):
+        """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
+        each vertical line (NaN where it misses the part), the face there (-1) and the z of
+        its outward normal: the drop-cutter with R = 0."""
+        d0 = self.dropper(0.0)
+        X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
+        z, kind, index, P = d0.drop(X.ravel(), Y.ravel())
+        face = np.where(kind == P_FACE, index, -1)
+        nz = d0.normals(kind, index, P)[:, 2]
+        return z.reshape(X.shape), face.reshape(X.shape), nz.reshape(X.shape)
+
+    def nominal_sampled(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
+        """The slow twin of `nominal`: sign changes of the distance along each line, sampled
+        every tol.root_step and bisected (service.kernels.nominal)."""
         fs, r = self.projector.fs, self.projector.raster
-        return nominal_heights(np.ascontiguousarray(xs, dtype=np.float64), np.ascontiguousarray(ys, dtype=np.float64),
-                               fs.kind, fs.frame, fs.prm, fs.sgn, fs.box, fs.uv, fs.uper, fs.vper, fs.seg, fs.band,
-                               *r, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed, tol.root_step)
+        zn, fn, nz, _ = nominal_heights(np.ascontiguousarray(xs, dtype=np.float64), np.ascontiguousarray(ys, dtype=np.float64),
+                                        fs.kind, fs.frame, fs.prm, fs.sgn, fs.box, fs.uv, fs.uper, fs.vper, fs.seg, fs.band,
+                                        *r, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed, tol.root_step)
+        return np.where(np.isfinite(zn), zn, np.nan), fn, nz
 
 
 @lru_cache(maxsize=4)
@@ -263,7 +288,7 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
             depth = float(np.max((np.minimum(z_feed, z_stock) - z_rapid)[rc & (s_rapid == s_)]))
             rapid_cuts.append({"line": int(path.line[seg_end[s_]]), "grid_points": int(c_), "depth": depth})
     report(0.35, "nominal heights")
-    zn, fn, nz, namb = part.nominal(xs, ys, tol)
+    zn, fn, nz = part.nominal(xs, ys)
     t = stage("nominal heights", t)
     hit = np.isfinite(zn)
     jj, ii = np.nonzero(hit)
@@ -298,7 +323,7 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
         free = part.projector.project(centres).e >= R * (1 - 1e-9) - tol.reach_slack
         from_above = np.zeros(len(exc), bool)
         if free.any():
-            from_above[free] = reachable_from_above(part.projector, centres[free], R, part.box[5] + R + 1.0)
+            from_above[free] = ~part.dropper(R).blocked(centres[free], tol.reach_slack)
         st[exc[~from_above]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)

@@ -1,19 +1,137 @@
-"""Drop-cutter: a ball of radius R lowered along vertical lines onto a solid (inverse offset),
-on the exact signed distance of the projection kernel."""
+"""Drop-cutter: a ball of radius R lowered along vertical lines onto a solid (inverse offset).
+
+`DropCutter` is the fast path: the closed-form contacts of `service.kernels.drop` against
+the exact faces, edges and vertices, through an XY index. `drop_cutter_traced` and
+`reachable_traced` are its slow, obviously correct twins: sphere tracing on the exact signed
+distance of the projection kernel (itself twinned with OpenCascade), used by the tests.
+"""
 from __future__ import annotations
+
 
 import numpy as np
 
+from cad.faces import CYLINDER, E_LINE, PLANE
+from service.kernels.drop import (P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, build_index, drop_many,
+                                  face_normals, offset_seeds)
 from service.projection import Projector
+
+SETTLE_RANGE = 1e-5  # mm: bound on the height error of an ambiguous in-face answer (~1e-8)
+SETTLE_TOL = 1e-11  # mm: clearance deficit that counts as entering the solid when settling
+INDEX_CELL = 1.0  # mm: XY cell of the drop-cutter's index (a few candidates per cell)
+MAX_INDEX_CELLS = 400_000
+
+
+class DropCutter:
+    """Drop-cutter of a ball of radius R (R = 0: the highest point of the solid on a
+    vertical line) over the exact faces of a projector's solid."""
+
+    def __init__(self, projector: Projector, tool_radius: float):
+        self.projector = projector
+        fs = self.fs = projector.fs
+        self.raster = projector.raster
+        R = self.R = float(tool_radius)
+        types, idx, boxes = [], [], []
+        for f in range(fs.n_faces):
+            k, Zz = fs.kind[f], fs.frame[f, 3, 2]
+            if k == PLANE and fs.sgn[f] * Zz <= 1e-12:
+                continue  # faces down or vertical: never touched from above inside
+            if k == CYLINDER and abs(Zz) >= VERTICAL:
+                continue
+            types.append(P_FACE), idx.append(f), boxes.append(fs.box[f])
+        if R > 0:
+            for e in range(len(fs.edge_kind)):
+                if fs.edge_kind[e] == E_LINE:
+                    d = fs.edge_geo[e, 3:6] - fs.edge_geo[e, :3]
+                    L = np.linalg.norm(d)
+                    if L < 1e-12 or abs(d[2]) >= VERTICAL * L:
+                        continue  # a pole, or vertical: its upper vertex is touched first
+                types.append(P_EDGE), idx.append(e), boxes.append(fs.edge_box[e])
+            for v, p in enumerate(fs.vert_xyz):
+                types.append(P_VERTEX), idx.append(v), boxes.append(np.concatenate([p, p]))
+        boxes = np.asarray(boxes, float).reshape(-1, 6)
+        order = np.argsort(-boxes[:, 5], kind="stable")  # highest box top first
+        self.item_type = np.asarray(types, np.int64)[order]
+        self.item_idx = np.asarray(idx, np.int64)[order]
+        self.item_box = np.ascontiguousarray(boxes[order])
+        lo = boxes[:, :2].min(axis=0) - R - 1.0
+        hi = boxes[:, 3:5].max(axis=0) + R + 1.0
+        cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
+        nx, ny = (int(np.ceil(w / cell)) for w in hi - lo)
+        self.grid = np.array([lo[0], lo[1], cell, nx, ny], float)
+        self.start, self.members = build_index(R, lo[0], lo[1], cell, nx, ny, self.item_type, self.item_idx, self.item_box)
+        self.seed_off = offset_seeds(R, fs.surf_id, fs.sgn, fs.uv, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed) \
+            if len(fs.ns_int) else np.zeros((fs.n_faces, 0, 5))
+
+    def _args(self):
+        fs = self.fs
+        return (self.grid, self.start, self.members, self.item_type, self.item_idx, self.item_box,
+                fs.kind, fs.frame, fs.prm, fs.sgn, fs.uv, fs.uper, fs.vper, fs.seg, fs.band, *self.raster,
+                fs.edge_kind, fs.edge_geo, fs.vert_xyz, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles,
+                self.seed_off, fs.nc_int, fs.nc_knots, fs.nc_poles)
+
+    def drop(self, xs, ys):
+        """(z, kind, index, P): ball-centre heights (n,) over (xs, ys), NaN where the ball
+        meets nothing; what it touches (P_FACE/P_EDGE/P_VERTEX, -1 for nothing) and its
+        index among the faces/edges/vertices; the contact points (n, 3)."""
+        xs = np.ascontiguousarray(np.asarray(xs, float).ravel())
+        ys = np.ascontiguousarray(np.asarray(ys, float).ravel())
+        z, item, P, low = drop_many(xs, ys, self.R, *self._args())
+        amb = np.nonzero(~np.isnan(low))[0]
+        if len(amb) and self.R > 0:
+            z[amb] = self._settle(xs[amb], ys[amb], z[amb], low[amb])
+        hit = item >= 0
+        kind = np.where(hit, self.item_type[np.maximum(item, 0)], -1)
+        index = np.where(hit, self.item_idx[np.maximum(item, 0)], -1)
+        return z, kind, index, P
+
+    def _settle(self, xs, ys, hi, low):
+        """Heights whose contact is a face's foot within the sampling band of a curved trim:
+        the exact height lies in [max(low, hi - SETTLE_RANGE), hi], found by bisection on the
+        exact distance (the projection, finished by OpenCascade near such trims)."""
+        R = self.R
+        lo = np.maximum(low, hi - SETTLE_RANGE)
+
+        def free(z):
+            return self.projector.project(np.column_stack([xs, ys, z])).e >= R - SETTLE_TOL
+
+        ok_lo = free(lo)
+        for _ in range(48):  # SETTLE_RANGE / 2^48 < 1e-19 mm
+            mid = 0.5 * (lo + hi)
+            f = free(mid)
+            hi = np.where(f, mid, hi)
+            lo = np.where(f, lo, mid)
+        out = hi
+        # a free lower end: the exact contact below (low), or, if the error passed
+        # SETTLE_RANGE, whatever sphere tracing finds under it
+        out[ok_lo] = lo[ok_lo]
+        far = np.nonzero(ok_lo & (lo > low))[0]
+        if len(far):
+            floor = np.where(low[far] > -1e299, low[far], lo[far] - 1e3)
+            for i, fl in zip(far, floor):
+                out[i] = drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, lo[i], fl)[0]
+        return out
+
+    def normals(self, kind, index, P) -> np.ndarray:
+        """(n, 3) outward normals at contact points that are on faces (0 elsewhere)."""
+        fs = self.fs
+        face = np.where(np.asarray(kind) == P_FACE, index, -1).astype(np.int64)
+        return face_normals(face, np.ascontiguousarray(P, float), fs.kind, fs.frame, fs.prm, fs.sgn, fs.uv, fs.uper,
+                            fs.vper, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed)
+
+    def blocked(self, centres, slack: float) -> np.ndarray:
+        """(n,) bool: a ball dropped over each centre stops more than slack above it (the
+        centre cannot be reached from above in 3 axes)."""
+        c = np.ascontiguousarray(np.asarray(centres, float).reshape(-1, 3))
+        return blocked_many(c, self.R, float(slack), *self._args())
 
 CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
 PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
 PROBE_MAX = 1e-2  # mm: the largest probe (a skipped grazing contact is below PROBE_MAX^2 / 8R)
-REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reachable_from_above)
+REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reachable_traced)
 MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
-def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float,
+def drop_cutter_traced(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float,
                 z_floor: float) -> np.ndarray:
     """Ball-centre heights (n,) touching the solid from above at (xs, ys), dropped from
     z_top; NaN where the ball meets nothing down to z_floor.
@@ -67,7 +185,7 @@ def drop_cutter(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radiu
 
 
 
-def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float,
+def reachable_traced(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float,
                          probe_max: float = REACH_PROBE_MAX) -> np.ndarray:
     """(n,) bool: a ball of radius R can come down vertically from z_top to each centre
     without entering the solid (the centres themselves being free).
@@ -75,7 +193,7 @@ def reachable_from_above(projector: Projector, centres: np.ndarray, tool_radius:
     Traced upwards from the centre: with clearance g = d - R the interval [z - g, z + g] is
     free, so the ball climbs by g; in the open the clearance grows and a few steps reach
     z_top. Where g falls under PROBE (a wall about R away, the 2R slot) the ball is probed
-    higher by a growing step (up to probe_max), as in `drop_cutter`; a probe that is not free
+    higher by a growing step (up to probe_max), as in `drop_cutter_traced`; a probe that is not free
     is an obstacle above: the centre is blocked. An obstacle the probes could step over would
     graze the ball by less than probe_max^2 / 8R (6e-3 mm for R = 5): below any band, and the
     price of not climbing every wall in 0.01 mm steps."""

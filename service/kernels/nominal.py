@@ -13,7 +13,14 @@ import numpy as np
 from numba import njit, prange
 
 from service.kernels.nurbs import surface_derivs
-from service.kernels.project import NURBS, PLANE, canonical_foot, in_face
+from service.kernels.drop import ON_BOUNDARY
+from service.kernels.project import NURBS, PLANE, canonical_foot, in_face_tol
+
+
+@njit(cache=True)
+def _on2(f, uv):
+    on = ON_BOUNDARY * (1.0 + uv[f, 1] - uv[f, 0] + uv[f, 3] - uv[f, 2])
+    return on * on
 
 
 @njit(cache=True)
@@ -79,7 +86,7 @@ def nominal_heights(xs, ys, kind, frame, prm, sgn, box, uv, uper, vper, seg, ban
                     ok, z, u, v, D = _nurbs_vertical(f, x, y, surf_id[f], uv, ns_int, ns_knots, ns_poles, ns_seed)
                     if not ok:
                         continue
-                    inside, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
+                    inside, amb = in_face_tol(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members, _on2(f, uv))
                     if inside and z > zn[j, i]:
                         N0 = D[1, 0, 1] * D[0, 1, 2] - D[1, 0, 2] * D[0, 1, 1]
                         N1 = D[1, 0, 2] * D[0, 1, 0] - D[1, 0, 0] * D[0, 1, 2]
@@ -96,7 +103,7 @@ def nominal_heights(xs, ys, kind, frame, prm, sgn, box, uv, uper, vper, seg, ban
                     o = frame[f, 0]
                     z = o[2] - (Zx * (x - o[0]) + Zy * (y - o[1])) / Zz
                     ok, u, v, e = _e_at(f, x, y, z, kind, frame, prm, sgn, uv, uper, vper, P, n)
-                    inside, amb = in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
+                    inside, amb = in_face_tol(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members, _on2(f, uv))
                     if inside and z > zn[j, i]:
                         zn[j, i], fn[j, i], nz[j, i], amb_out[j, i] = z, f, n[2], amb
                     continue
@@ -120,7 +127,7 @@ def nominal_heights(xs, ys, kind, frame, prm, sgn, box, uv, uper, vper, seg, ban
                                 b_z = mz
                         zr = 0.5 * (a_z + b_z)
                         okr, ur, vr, er = _e_at(f, x, y, zr, kind, frame, prm, sgn, uv, uper, vper, P, n)
-                        inside, amb = in_face(f, ur, vr, uv, seg, band, dims, cell_start, state, centre_in, count, members)
+                        inside, amb = in_face_tol(f, ur, vr, uv, seg, band, dims, cell_start, state, centre_in, count, members, _on2(f, uv))
                         if inside and zr > zn[j, i]:
                             zn[j, i], fn[j, i], nz[j, i], amb_out[j, i] = zr, f, n[2], amb
                             break

@@ -141,12 +141,14 @@ def build_raster(uv, seg, seg_start, band, max_cells):
 
 
 @njit(cache=True)
-def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members):
+def in_face_tol(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members, on2):
     """(inside, ambiguous): the UV point against face f's trimming, exact to its segments;
-    ambiguous when closer than the face's sampling band to a segment."""
+    ambiguous when closer than the face's sampling band to a segment. A point within
+    sqrt(on2) of an exact segment is on the boundary, and the closed face holds it."""
     u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
     b = band[f]
-    if u < u0 - b or u > u1 + b or v < v0 - b or v > v1 + b:
+    bo = max(b, math.sqrt(on2))
+    if u < u0 - bo or u > u1 + bo or v < v0 - bo or v > v1 + bo:
         return False, False
     nu, nv, _, _, du, dv, _ = _face_grid(f, uv, band, dims)
     i = min(nu - 1, max(0, int((u - u0) / du)))
@@ -167,10 +169,16 @@ def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, m
         d2 = _seg_dist2(u, v, seg[k, 0], seg[k, 1], seg[k, 2], seg[k, 3])
         if seg[k, 4] != 0.0 and d2 <= b2:
             amb = True
-        if d2 <= 1e-24:
+        if d2 <= on2:
             on_edge = True
     # the face is closed: a point on its (exact) boundary belongs to it
     return inside or (on_edge and not amb), amb
+
+
+@njit(cache=True)
+def in_face(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members):
+    """in_face_tol with the boundary taken as exact to 1e-12 in UV."""
+    return in_face_tol(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members, 1e-24)
 
 
 # ---------------------------------------------------------------------------- feet on surfaces
