@@ -146,7 +146,7 @@ class NominalPart:
     def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
         """Drop-cutter heights of the ball centre at (xs, ys), NaN off the part (see
         service.dropcutter)."""
-        return self.dropper(tool_radius).drop(xs, ys)[0]
+        return self.dropper(tool_radius).drop(xs, ys).z
 
     def nominal(self, xs: np.ndarray, ys: np.ndarray):
         """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
@@ -154,10 +154,9 @@ class NominalPart:
         its outward normal: the drop-cutter with R = 0."""
         d0 = self.dropper(0.0)
         X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
-        z, kind, index, P = d0.drop(X.ravel(), Y.ravel())
-        face = np.where(kind == P_FACE, index, -1)
-        nz = d0.normals(kind, index, P)[:, 2]
-        return z.reshape(X.shape), face.reshape(X.shape), nz.reshape(X.shape)
+        d = d0.drop(X.ravel(), Y.ravel())
+        face = np.where(d.kind == P_FACE, d.index, -1)
+        return d.z.reshape(X.shape), face.reshape(X.shape), d.n[:, 2].reshape(X.shape)
 
     def nominal_sampled(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
         """The slow twin of `nominal`: sign changes of the distance along each line, sampled

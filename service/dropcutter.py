@@ -7,18 +7,33 @@ distance of the projection kernel (itself twinned with OpenCascade), used by the
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 
 import numpy as np
 
 from cad.faces import CYLINDER, E_LINE, PLANE
-from service.kernels.drop import (P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, build_index, drop_many,
-                                  face_normals, offset_seeds)
+from service.kernels.drop import P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, build_index, drop_many, offset_seeds
 from service.projection import Projector
 
 SETTLE_RANGE = 1e-5  # mm: bound on the height error of an ambiguous in-face answer (~1e-8)
 SETTLE_TOL = 1e-11  # mm: clearance deficit that counts as entering the solid when settling
 INDEX_CELL = 1.0  # mm: XY cell of the drop-cutter's index (a few candidates per cell)
 MAX_INDEX_CELLS = 400_000
+
+
+@dataclass
+class Drop:
+    """Per line: z (n,) ball-centre height, NaN where the ball meets nothing; kind (n,)
+    what it touches (P_FACE/P_EDGE/P_VERTEX, -1 nothing) and index (n,) among the faces,
+    edges or vertices; P (n, 3) the contact point; n (n, 3) the outward normal there, i.e.
+    (C - P) / R (for R = 0, the face's)."""
+
+    z: np.ndarray
+    kind: np.ndarray
+    index: np.ndarray
+    P: np.ndarray
+    n: np.ndarray
 
 
 class DropCutter:
@@ -69,54 +84,57 @@ class DropCutter:
                 fs.edge_kind, fs.edge_geo, fs.vert_xyz, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles,
                 self.seed_off, fs.nc_int, fs.nc_knots, fs.nc_poles)
 
-    def drop(self, xs, ys):
-        """(z, kind, index, P): ball-centre heights (n,) over (xs, ys), NaN where the ball
-        meets nothing; what it touches (P_FACE/P_EDGE/P_VERTEX, -1 for nothing) and its
-        index among the faces/edges/vertices; the contact points (n, 3)."""
+    def drop(self, xs, ys) -> "Drop":
+        """The ball dropped over each (x, y): see `Drop`."""
         xs = np.ascontiguousarray(np.asarray(xs, float).ravel())
         ys = np.ascontiguousarray(np.asarray(ys, float).ravel())
-        z, item, P, low = drop_many(xs, ys, self.R, *self._args())
+        z, item, P, N, low = drop_many(xs, ys, self.R, *self._args())
         amb = np.nonzero(~np.isnan(low))[0]
         if len(amb) and self.R > 0:
             z[amb] = self._settle(xs[amb], ys[amb], z[amb], low[amb])
         hit = item >= 0
         kind = np.where(hit, self.item_type[np.maximum(item, 0)], -1)
         index = np.where(hit, self.item_idx[np.maximum(item, 0)], -1)
-        return z, kind, index, P
+        return Drop(z, kind, index, P, N)
 
     def _settle(self, xs, ys, hi, low):
         """Heights whose contact is a face's foot within the sampling band of a curved trim:
-        the exact height lies in [max(low, hi - SETTLE_RANGE), hi], found by bisection on the
-        exact distance (the projection, finished by OpenCascade near such trims)."""
+        the exact height lies in [max(low, hi - SETTLE_RANGE), hi]; it is the root of the
+        clearance e - R on the exact distance (the projection, finished by OpenCascade near
+        such trims), by the Illinois method (a few evaluations)."""
         R = self.R
         lo = np.maximum(low, hi - SETTLE_RANGE)
-
-        def free(z):
-            return self.projector.project(np.column_stack([xs, ys, z])).e >= R - SETTLE_TOL
-
-        ok_lo = free(lo)
-        for _ in range(48):  # SETTLE_RANGE / 2^48 < 1e-19 mm
-            mid = 0.5 * (lo + hi)
-            f = free(mid)
-            hi = np.where(f, mid, hi)
-            lo = np.where(f, lo, mid)
-        out = hi
-        # a free lower end: the exact contact below (low), or, if the error passed
-        # SETTLE_RANGE, whatever sphere tracing finds under it
-        out[ok_lo] = lo[ok_lo]
-        far = np.nonzero(ok_lo & (lo > low))[0]
-        if len(far):
-            floor = np.where(low[far] > -1e299, low[far], lo[far] - 1e3)
-            for i, fl in zip(far, floor):
-                out[i] = drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, lo[i], fl)[0]
+        out = hi.copy()
+        for i in range(len(xs)):
+            def g(z):
+                return float(self.projector.project(np.array([[xs[i], ys[i], z]])).e[0]) - R
+            a, b = lo[i], hi[i]
+            ga, gb = g(a), g(b)
+            if gb < -SETTLE_TOL:  # the kernel's ball is not free: trace it from its height
+                out[i] = drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, b + R, b - 4 * R)[0]
+                continue
+            if ga >= -SETTLE_TOL:  # free down to the bracket's low end: the contact below
+                out[i] = a if a == low[i] else drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, a,
+                                                                 low[i] if low[i] > -1e299 else a - 4 * R)[0]
+                continue
+            side = 0
+            for _ in range(60):
+                c = (a * gb - b * ga) / (gb - ga)
+                gc = g(c)
+                if abs(gc) <= SETTLE_TOL or b - a < SETTLE_TOL:
+                    break
+                if gc > 0:
+                    b, gb = c, gc
+                    if side == 1:
+                        ga /= 2
+                    side = 1
+                else:
+                    a, ga = c, gc
+                    if side == -1:
+                        gb /= 2
+                    side = -1
+            out[i] = max(c, a) if gc >= -SETTLE_TOL else b
         return out
-
-    def normals(self, kind, index, P) -> np.ndarray:
-        """(n, 3) outward normals at contact points that are on faces (0 elsewhere)."""
-        fs = self.fs
-        face = np.where(np.asarray(kind) == P_FACE, index, -1).astype(np.int64)
-        return face_normals(face, np.ascontiguousarray(P, float), fs.kind, fs.frame, fs.prm, fs.sgn, fs.uv, fs.uper,
-                            fs.vper, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed)
 
     def blocked(self, centres, slack: float) -> np.ndarray:
         """(n,) bool: a ball dropped over each centre stops more than slack above it (the

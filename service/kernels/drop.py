@@ -34,7 +34,7 @@ from numba import njit, prange
 
 from service.kernels.nurbs import curve_derivs, surface_derivs
 from service.kernels.project import (CONE, CYLINDER, E_CIRCLE, E_LINE, NURBS, PLANE, SPHERE, TORUS, _wrap,
-                                     in_face_tol, normal_at)
+                                     in_face_tol)
 
 P_FACE, P_EDGE, P_VERTEX = 0, 1, 2
 NEG = -1e300
@@ -120,6 +120,7 @@ def face_drop(f, qx, qy, R, P, kind, frame, prm, sgn, uv, uper, vper, seg, band,
         acc = _accept(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
         if acc:
             P[0], P[1], P[2], P[3] = px, py, pz, (1.0 if acc == 2 else 0.0)
+            P[4], P[5], P[6] = nx, ny, nz
             return z
         return NEG
     # the line relative to the frame origin: w(t) = (wx, wy, t), t = z - o_z
@@ -174,11 +175,12 @@ def face_drop(f, qx, qy, R, P, kind, frame, prm, sgn, uv, uper, vper, seg, band,
             z = o[2] + t
             if z <= best:
                 continue
-            ok, px, py, pz, u, v = _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper)
+            ok, px, py, pz, u, v, nx, ny, nz = _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper)
             acc = _accept(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members) if ok else 0
             if acc:
                 best = z
                 P[0], P[1], P[2], P[3] = px, py, pz, (1.0 if acc == 2 else 0.0)
+                P[4], P[5], P[6] = nx, ny, nz
         return best
     # tilted torus: sign changes of the offset torus's implicit function along the line
     Rm, rm = prm[f, 0], prm[f, 1]
@@ -202,11 +204,12 @@ def face_drop(f, qx, qy, R, P, kind, frame, prm, sgn, uv, uper, vper, seg, band,
                 else:
                     b_t = m
             z = o[2] + 0.5 * (a_t + b_t)
-            ok, px, py, pz, u, v = _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper)
+            ok, px, py, pz, u, v, nx, ny, nz = _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper)
             acc = _accept(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members) if ok else 0
             if z > best and acc:
                 best = z
                 P[0], P[1], P[2], P[3] = px, py, pz, (1.0 if acc == 2 else 0.0)
+                P[4], P[5], P[6] = nx, ny, nz
                 return best  # scanned from the top: the first valid root is the highest
         prev_t, prev_g = t, g
     return best
@@ -238,6 +241,7 @@ def _on_axis(f, qx, qy, R, P, frame, s, uv, uper, vper, seg, band, dims, cell_st
     acc = _accept(f, u, v, uv, seg, band, dims, cell_start, state, centre_in, count, members)
     if acc:
         P[0], P[1], P[2], P[3] = px, py, pz, (1.0 if acc == 2 else 0.0)
+        P[4], P[5], P[6] = -ex, -ey, -ez
         return cz
     return NEG
 
@@ -267,15 +271,15 @@ def _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper):
     if k == SPHERE:
         d = math.sqrt(rho * rho + h * h)
         if d < 1e-300:
-            return False, 0.0, 0.0, 0.0, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
         ex, ey, ez = wx / d, wy / d, wz / d
         nx, ny, nz = s * ex, s * ey, s * ez
         px, py, pz = qx - R * nx, qy - R * ny, z - R * nz
         u = _wrap(math.atan2(ay, ax), uv[f, 0] - 1e-12, uper[f])
         v = math.asin(max(-1.0, min(1.0, h / d)))
-        return _up(nz, R), px, py, pz, u, v
+        return _up(nz, R), px, py, pz, u, v, nx, ny, nz
     if rho < 1e-300:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     cu, su = ax / rho, ay / rho
     ex = cu * X[0] + su * Y[0]
     ey = cu * X[1] + su * Y[1]
@@ -284,7 +288,7 @@ def _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper):
     if k == CYLINDER:
         nx, ny, nz = s * ex, s * ey, s * ez
         px, py, pz = qx - R * nx, qy - R * ny, z - R * nz
-        return _up(nz, R), px, py, pz, u, h
+        return _up(nz, R), px, py, pz, u, h, nx, ny, nz
     if k == CONE:
         r0, al = prm[f, 0], prm[f, 1]
         sa, ca = math.sin(al), math.cos(al)
@@ -293,19 +297,19 @@ def _canonical_contact(f, k, qx, qy, z, R, frame, prm, s, uv, uper, vper):
         hp = (px - o[0]) * Z[0] + (py - o[1]) * Z[1] + (pz - o[2]) * Z[2]
         v = hp / ca
         if rho - (r0 + s * R / ca + math.tan(al) * h) > 1e-9 * (1.0 + rho) or r0 + v * sa < -1e-12:
-            return False, 0.0, 0.0, 0.0, 0.0, 0.0  # a root on the other nappe
-        return _up(nz, R), px, py, pz, u, v
+            return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0  # a root on the other nappe
+        return _up(nz, R), px, py, pz, u, v, nx, ny, nz
     # torus: the tube centre on the meridian towards C
     Rm = prm[f, 0]
     a, b = rho - Rm, h
     t = math.sqrt(a * a + b * b)
     if t < 1e-300:
-        return False, 0.0, 0.0, 0.0, 0.0, 0.0
+        return False, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     ca, sb = a / t, b / t
     nx, ny, nz = s * (ca * ex + sb * Z[0]), s * (ca * ey + sb * Z[1]), s * (ca * ez + sb * Z[2])
     px, py, pz = qx - R * nx, qy - R * ny, z - R * nz
     v = _wrap(math.atan2(b, a), uv[f, 2] - 1e-12, vper[f])
-    return _up(nz, R), px, py, pz, u, v
+    return _up(nz, R), px, py, pz, u, v, nx, ny, nz
 
 
 @njit(cache=True)
@@ -362,6 +366,12 @@ def _nurbs_drop(f, qx, qy, R, P, sid, sgn, uv, seg, band, dims, cell_start, stat
             rx, ry = ox - qx, oy - qy
             du = -(d * rx - b * ry) / det
             dv = -(-c * rx + a * ry) / det
+            # on a bound of the box with Newton heading out past it: the tangency lies
+            # beyond this face (its edge or its neighbour holds the contact)
+            mu, mv = 1e-9 * (u1 - u0), 1e-9 * (v1 - v0)
+            if (u <= u0 + mu and u + du < u0 - mu) or (u >= u1 - mu and u + du > u1 + mu) or \
+                    (v <= v0 + mv and v + dv < v0 - mv) or (v >= v1 - mv and v + dv > v1 + mv):
+                break
             lam = 1.0
             moved = False
             for _ls in range(12):
@@ -384,6 +394,7 @@ def _nurbs_drop(f, qx, qy, R, P, sid, sgn, uv, seg, band, dims, cell_start, stat
             if acc:
                 best = oz
                 P[0], P[1], P[2], P[3] = ox - R * nx, oy - R * ny, oz - R * nz, (1.0 if acc == 2 else 0.0)
+                P[4], P[5], P[6] = nx, ny, nz
                 break
     return best
 
@@ -576,7 +587,8 @@ def drop_one(qx, qy, R, low, stop_above, P, grid, start, members, item_type, ite
              edge_kind, edge_geo, vert_xyz, surf_id, ns_int, ns_knots, ns_poles, seed_off, nc_int, nc_knots, nc_poles):
     """(z, item, z_exact): the highest ball centre over (qx, qy) and the item touched (-1:
     none), written P[:3]; P[3] = 1 when that contact is a face's ambiguous in-face answer,
-    z_exact then the highest of the others (the exact height lies between).
+    z_exact then the highest of the others (the exact height lies between); P[4:7] the
+    outward normal at the contact ((C - p) / R on an edge or a vertex).
 
     For reachability the scan may stop early: once a centre above stop_above is found, or
     once no remaining item can hold one above low."""
@@ -589,7 +601,7 @@ def drop_one(qx, qy, R, low, stop_above, P, grid, start, members, item_type, ite
     c = j * nx + i
     best, best_it, exact = NEG, -1, NEG
     R2 = R * R
-    Pt = np.empty(4)
+    Pt = np.zeros(7)
     P[3] = 0.0
     for m in range(start[c], start[c + 1]):
         it = members[m]
@@ -620,6 +632,10 @@ def drop_one(qx, qy, R, low, stop_above, P, grid, start, members, item_type, ite
         if z > best:
             best, best_it = z, it
             P[0], P[1], P[2], P[3] = Pt[0], Pt[1], Pt[2], Pt[3]
+            if t == P_FACE:
+                P[4], P[5], P[6] = Pt[4], Pt[5], Pt[6]
+            else:
+                P[4], P[5], P[6] = (qx - Pt[0]) / R, (qy - Pt[1]) / R, (z - Pt[2]) / R
             if best > stop_above:
                 break
     return best, best_it, exact
@@ -630,16 +646,17 @@ def drop_many(xs, ys, R, grid, start, members, item_type, item_idx, item_box,
               kind, frame, prm, sgn, uv, uper, vper, seg, band, dims, cell_start, state, centre_in, count, memb,
               edge_kind, edge_geo, vert_xyz, surf_id, ns_int, ns_knots, ns_poles, seed_off, nc_int, nc_knots, nc_poles):
     """Per point: ball centre height (NaN where the ball meets nothing), the item touched
-    (-1), the contact point, and for a height from an ambiguous in-face answer the highest
+    (-1), the contact point and the outward normal there, and for a height from an ambiguous in-face answer the highest
     exact one below it (NaN elsewhere)."""
     n = len(xs)
     z = np.empty(n)
     item = np.empty(n, np.int64)
     P = np.empty((n, 3))
+    N = np.zeros((n, 3))
     low = np.full(n, np.nan)
     chunk = 1024
     for ch in prange((n + chunk - 1) // chunk):
-        Pt = np.empty(4)
+        Pt = np.zeros(7)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
             zz, it, ex = drop_one(xs[q], ys[q], R, NEG, 1e300, Pt, grid, start, members, item_type, item_idx, item_box,
                               kind, frame, prm, sgn, uv, uper, vper, seg, band, dims, cell_start, state, centre_in,
@@ -648,9 +665,11 @@ def drop_many(xs, ys, R, grid, start, members, item_type, item_idx, item_box,
             z[q] = zz if it >= 0 else np.nan
             item[q] = it
             P[q, 0], P[q, 1], P[q, 2] = Pt[0], Pt[1], Pt[2]
+            if it >= 0:
+                N[q, 0], N[q, 1], N[q, 2] = Pt[4], Pt[5], Pt[6]
             if Pt[3] != 0.0:
                 low[q] = ex
-    return z, item, P, low
+    return z, item, P, N, low
 
 
 @njit(parallel=True, cache=True)
@@ -663,7 +682,7 @@ def blocked_many(centres, R, slack, grid, start, members, item_type, item_idx, i
     out = np.zeros(n, np.bool_)
     chunk = 1024
     for ch in prange((n + chunk - 1) // chunk):
-        Pt = np.empty(4)
+        Pt = np.zeros(7)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
             lim = centres[q, 2] + slack
             zz, it, ex = drop_one(centres[q, 0], centres[q, 1], R, lim, lim, Pt, grid, start, members, item_type, item_idx,
@@ -671,16 +690,4 @@ def blocked_many(centres, R, slack, grid, start, members, item_type, item_idx, i
                               centre_in, count, memb, edge_kind, edge_geo, vert_xyz, surf_id, ns_int, ns_knots,
                               ns_poles, seed_off, nc_int, nc_knots, nc_poles)
             out[q] = zz > lim
-    return out
-
-
-@njit(parallel=True, cache=True)
-def face_normals(face, P, kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_knots, ns_poles, ns_seed):
-    """(n, 3) outward normals of faces face[i] at points P[i] on them (0 where face < 0)."""
-    n = len(face)
-    out = np.zeros((n, 3))
-    for i in prange(n):
-        if face[i] >= 0:
-            out[i] = normal_at(face[i], P[i], kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_knots,
-                               ns_poles, ns_seed)
     return out

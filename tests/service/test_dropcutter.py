@@ -32,7 +32,8 @@ def test_drop_agrees_with_sphere_tracing(part, radius):
     twin, whose bisection stops where the clearance first reaches -1e-9 along the line: a
     height off by up to 1e-9 / n_z at a contact of normal n."""
     xs, ys = _points(part, 3000, seed=7 + int(radius))
-    z, kind, index, P = part.dropper(radius).drop(xs, ys)
+    d = part.dropper(radius).drop(xs, ys)
+    z, kind, P = d.z, d.kind, d.P
     zt = drop_cutter_traced(part.projector, xs, ys, radius, part.box[5] + radius + 1, part.box[2] - 2 * radius)
     assert np.array_equal(np.isnan(z), np.isnan(zt))
     hit = ~np.isnan(z)
@@ -55,10 +56,9 @@ def test_reachability_agrees_with_the_traced_climb(part):
     xs = np.concatenate([xs, rng.uniform(ux1 - R, ux1 + 2 * R, 500)])
     ys = np.concatenate([ys, rng.uniform(uy0, uy1, 500)])
     d = part.dropper(R)
-    z0, kind, index, P = part.dropper(0.0).drop(xs, ys)
-    hit = ~np.isnan(z0)
-    n = d.normals(kind, index, P)[hit]
-    centres = P[hit] + R * n + np.array([0, 0, 1e-6])
+    d0 = part.dropper(0.0).drop(xs, ys)
+    hit = ~np.isnan(d0.z)
+    centres = d0.P[hit] + R * d0.n[hit] + np.array([0, 0, 1e-6])
     fast = ~d.blocked(centres, 1e-7)
     slow = reachable_traced(part.projector, centres, R, part.box[5] + R + 1, probe_max=0.01)
     ok = np.abs(part.projector.project(centres).e - R) < 1e-5  # centres whose ball is free
@@ -81,38 +81,42 @@ def test_nominal_heights_agree_with_the_sampled_twin(part):
 
 
 def test_closed_forms(part):
-    d = part.dropper(R)
+    dc = part.dropper(R)
+
+    def drop(x, y):
+        d = dc.drop([x], [y])
+        return d.z[0], d.kind[0]
+
     # flat block top (z = 0): the centre R above it
-    z, kind, index, P = d.drop([2.0], [100.0])
-    assert z[0] == pytest.approx(R, abs=1e-12) and kind[0] == P_FACE
+    z, kind = drop(2.0, 100.0)
+    assert z == pytest.approx(R, abs=1e-12) and kind == P_FACE
     # the dome's sphere: |C - centre| = rs + R
     x0, y0, x1, y1 = layout(R)["normal.blend"]
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     rs, rt, rho = _blend_radii(R)
     zc = 2 * R - rs
     for dx in (0.0, 1.0, 4.0):
-        z, kind, index, P = d.drop([cx + dx], [cy])
-        assert z[0] == pytest.approx(zc + math.sqrt((rs + R) ** 2 - dx * dx), abs=1e-9)
+        z, kind = drop(cx + dx, cy)
+        assert z == pytest.approx(zc + math.sqrt((rs + R) ** 2 - dx * dx), abs=1e-9)
     # the tangent slot: the ball sits on its half-cylinder bottom, touching both walls
     gx0, gy0, gx1, gy1 = layout(R)["groove.tangent"]
-    z, kind, index, P = d.drop([(gx0 + gx1) / 2], [(gy0 + gy1) / 2])
-    assert z[0] == pytest.approx(-1.5 * R + R, abs=1e-9)
+    z, kind = drop((gx0 + gx1) / 2, (gy0 + gy1) / 2)
+    assert z == pytest.approx(-1.5 * R + R, abs=1e-9)
     # beside the sharp block's top edge (height 3R): on the edge, edge_z + sqrt(R^2 - d^2)
     bx0, by0, bx1, by1 = layout(R)["sharp.block"]
     for gap in (0.5, 2.0, 4.9):
-        z, kind, index, P = d.drop([bx0 - gap], [(by0 + by1) / 2])
-        assert z[0] == pytest.approx(3 * R + math.sqrt(R * R - gap * gap), abs=1e-9) and kind[0] == P_EDGE
+        z, kind = drop(bx0 - gap, (by0 + by1) / 2)
+        assert z == pytest.approx(3 * R + math.sqrt(R * R - gap * gap), abs=1e-9) and kind == P_EDGE
     # diagonally off its corner: on the vertex
-    z, kind, index, P = d.drop([bx0 - 2.0], [by0 - 2.0])
-    assert z[0] == pytest.approx(3 * R + math.sqrt(R * R - 8.0), abs=1e-9) and kind[0] == P_VERTEX
+    z, kind = drop(bx0 - 2.0, by0 - 2.0)
+    assert z == pytest.approx(3 * R + math.sqrt(R * R - 8.0), abs=1e-9) and kind == P_VERTEX
 
 
 def test_a_part_of_another_radius_builds_its_own_index(part):
     """Radii differ in their index: R = 2 over the small groove (radius 0.6R = 3 > 2) reaches its bottom."""
     gx0, gy0, gx1, gy1 = layout(R)["groove.small"]
     d2 = DropCutter(part.projector, 2.0)
-    z, kind, index, P = d2.drop([(gx0 + gx1) / 2], [(gy0 + gy1) / 2])
-    assert z[0] == pytest.approx(-0.6 * R + 2.0, abs=1e-9)
+    assert d2.drop([(gx0 + gx1) / 2], [(gy0 + gy1) / 2]).z[0] == pytest.approx(-0.6 * R + 2.0, abs=1e-9)
     z5 = part.drop([(gx0 + gx1) / 2], [(gy0 + gy1) / 2], R)
     assert z5[0] > 0  # R = 5 > 3 stays on the groove's rims
 
@@ -122,7 +126,7 @@ def test_the_dropped_ball_touches_and_never_enters(part, radius):
     """200 000 seeded lines: a missed contact would leave the ball inside the solid, so the
     clearance of every dropped centre, by the projection kernel, is exactly R."""
     xs, ys = _points(part, 200_000, seed=int(10 * radius))
-    z, kind, index, P = part.dropper(radius).drop(xs, ys)
+    z = part.dropper(radius).drop(xs, ys).z
     hit = ~np.isnan(z)
     e = part.projector.project(np.column_stack([xs, ys, z])[hit]).e
     assert np.min(e) > radius - 1e-9 and np.max(e) < radius + 1e-9
