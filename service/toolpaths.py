@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cad.faces import NURBS, PLANE
+from cad.faces import CYLINDER, NURBS, PLANE
 from service.check import NominalPart
 from service.errors import ParameterError
 from service.kernels.drop import EXACT_FIT, P_FACE
@@ -38,6 +38,7 @@ MAX_REFINE = 12  # halvings of BASE_SPACING at most
 STEP_RANGE = (0.25, 4.0)  # the curvature-aware step-over within these multiples of the flat one
 SAFE_CLEARANCE = 5.0  # mm above the part's top (+ R) for the moves between faces (technique b)
 MAX_CL_POINTS = 4_000_000
+OVERRUN = 0.7  # passes run this many R past the part's extent (0.7 sqrt 2 < 1: the corners too)
 
 
 def flat_step_over(tool_radius: float, scallop: float) -> float:
@@ -159,7 +160,7 @@ def _exact_fit_crossings(part: NominalPart, R: float, a, b) -> list[float]:
     fs = part.projector.fs
     out = []
     d = np.asarray(b, float) - np.asarray(a, float)
-    for f in np.nonzero((fs.kind == 1) & (fs.sgn < 0) & (np.abs(fs.prm[:, 0] - R) <= EXACT_FIT))[0]:
+    for f in np.nonzero((fs.kind == CYLINDER) & (fs.sgn < 0) & (np.abs(fs.prm[:, 0] - R) <= EXACT_FIT))[0]:
         o, Z = fs.frame[f, 0], fs.frame[f, 3]
         h = Z[:2]
         den = d[0] * h[1] - d[1] * h[0]
@@ -171,77 +172,114 @@ def _exact_fit_crossings(part: NominalPart, R: float, a, b) -> list[float]:
     return out
 
 
-def _scallop(Ca, Cb, Pa, Pb, ka, kb) -> np.ndarray:
-    """Cusp height between two balls at the same x on adjacent passes (NaN where it is not
-    a scallop of one surface: a contact on an edge, normals over 30 deg apart, contacts not
-    on one circle). In the yz plane: the lower intersection K of the two circles of radius R
-    against the circle through the contact points with their normals."""
+def _scallop(projector, Ca, Cb, Pa, Pb, ka, kb) -> np.ndarray:
+    """Cusp height between two passes at each x of pass a: in the plane normal to pass a's
+    direction there (the swept balls' sections are circles of radius R in it), the lower
+    intersection K of the two circles, and its exact distance to the part. NaN where the two
+    contacts do not lie on one smooth stretch of surface (an edge, a wall between them,
+    normals over 30 deg apart, a pass steeper than 70 deg): the cusp is then no scallop."""
     R = np.linalg.norm(Ca - Pa, axis=1)
-    ca, cb, pa, pb = Ca[:, 1:], Cb[:, 1:], Pa[:, 1:], Pb[:, 1:]
-    na = ca - pa
-    nb = cb - pb
-    na /= np.linalg.norm(na, axis=1)[:, None]
-    nb /= np.linalg.norm(nb, axis=1)[:, None]
-    d = cb - ca
-    L = np.linalg.norm(d, axis=1)
-    half2 = (L / 2) ** 2
-    ok = (ka == P_FACE) & (kb == P_FACE) & (half2 < (0.999 * R) ** 2) & (np.sum(na * nb, axis=1) > math.cos(math.radians(30)))
-    l_ = np.sqrt(np.maximum(R * R - half2, 0))
-    perp = np.column_stack([d[:, 1], -d[:, 0]]) / np.maximum(L, 1e-300)[:, None]
-    perp *= np.where(perp[:, 1] > 0, -1.0, 1.0)[:, None]
-    K = (ca + cb) / 2 + l_[:, None] * perp
-    # the normal lines pa - ra na = pb - rb nb
-    det = -na[:, 0] * nb[:, 1] + na[:, 1] * nb[:, 0]
-    rhs = pa - pb
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ra = (-rhs[:, 0] * nb[:, 1] + rhs[:, 1] * nb[:, 0]) / det
-        rb = (na[:, 0] * rhs[:, 1] - na[:, 1] * rhs[:, 0]) / det
-    flat = np.abs(det) < 1e-9
+    na, nb = (Ca - Pa) / R[:, None], (Cb - Pb) / R[:, None]
+    # pass a's direction at x is normal to its contact normal (the offset surface's):
+    # t ~ (n_z, 0, -n_x), and e2 = (n_x, 0, n_z) normalised is normal to t and to y
+    w = np.hypot(na[:, 0], na[:, 2])
+    e2 = np.column_stack([na[:, 0], np.zeros(len(w)), na[:, 2]]) / np.maximum(w, 1e-300)[:, None]
+    slope = -na[:, 0] / np.maximum(na[:, 2], 1e-300)
+    # pass b's swept ball crosses that plane near Cb - ((Cb - Ca) . t) t, where its section
+    # is a circle of radius R too: in the plane, (dy, dw) from Ca
+    D = Cb - Ca
+    dy, dw = D[:, 1], np.sum(D * e2, axis=1)
+    L = np.hypot(dy, dw)
+    Ls = np.maximum(L, 1e-300)
+    a = L / 2
+    hh = R * R - a * a
+    ok = ((ka == P_FACE) & (kb == P_FACE) & (hh > 1e-6 * R * R) & (L > 1e-9) & (np.abs(slope) < 2.75)
+          & (np.sum(na * nb, axis=1) > math.cos(math.radians(30))))
     h = np.full(len(Ca), np.nan)
-    # flat: one line through both contacts
-    fl = ok & flat & (np.abs(np.sum((pb - pa) * na, axis=1)) <= 1e-6 + 0.02 * np.linalg.norm(pb - pa, axis=1))
-    h[fl] = np.sum((K[fl] - pa[fl]) * na[fl], axis=1)
-    cur = ok & ~flat & (np.sign(ra) == np.sign(rb)) & (np.abs(ra - rb) <= 0.05 * np.abs(ra + rb) / 2 + 1e-9)
-    rho = (ra + rb) / 2
-    O = pa - ra[:, None] * na
-    dist = np.linalg.norm(K - O, axis=1)
-    h[cur] = np.where(rho[cur] > 0, dist[cur] - rho[cur], -rho[cur] - dist[cur])
+    if not ok.any():
+        return h
+    hs = np.sqrt(np.maximum(hh, 0)) / Ls
+    py, pw = dw * hs, -dy * hs  # perpendicular to Ca -> Cb', of length sqrt(hh)
+    flip = pw > 0
+    py, pw = np.where(flip, -py, py), np.where(flip, -pw, pw)  # the lower intersection
+    ky, kw = a * dy / Ls + py, a * dw / Ls + pw
+    K = Ca + ky[:, None] * np.array([0.0, 1.0, 0.0]) + kw[:, None] * e2
+    h[ok] = projector.project(K[ok]).e
     return h
 
 
+def _wall_offsets(part: NominalPart, R: float, axis: int) -> np.ndarray:
+    """Where a ball touches a vertical wall facing along `axis` (0: x, 1: y): planes facing
+    +-axis, and vertical cylinders at their extremes along it. A pass along such a wall at
+    any other position leaves material at its foot however fine the step; across one, the
+    drop-cutter jumps there; and between two walls 2R apart (the features' clearance) it is
+    the only position where the ball gets down. The values are not rounded: a ball off by
+    5e-10 towards a wall would rest on its top edge (its rise sqrt(2 R 5e-10) is over GRAZE)."""
+    fs = part.projector.fs
+    out = []
+    for f in range(fs.n_faces):
+        Z = fs.frame[f, 3]
+        if fs.kind[f] == PLANE and abs(abs(Z[axis]) - 1) < 1e-9:
+            out.append(fs.frame[f, 0, axis] + fs.sgn[f] * Z[axis] * R)
+        elif fs.kind[f] == CYLINDER and abs(abs(Z[2]) - 1) < 1e-9:
+            r = fs.prm[f, 0] + fs.sgn[f] * R
+            if r > 0:
+                out.extend([fs.frame[f, 0, axis] - r, fs.frame[f, 0, axis] + r])
+    v = np.sort(np.asarray(out, float))
+    if len(v):
+        v = v[np.concatenate([[True], np.diff(v) > 1e-9])]  # one of each: either is as exact
+    return v
+
+
 def _pass_ys(part, p: GenerateParams, dropper, x0, x1, y0, y1):
-    """The passes' y: every flat step-over, or fitted pass by pass (curvature-aware)."""
+    """The passes' y: every flat step-over, or fitted pass by pass (curvature-aware), and in
+    both cases the passes along walls parallel to them."""
     R, hc = p.tool_radius, p.scallop
     s_flat = p.step_over or flat_step_over(R, hc)
-    if p.step_over is not None or not p.curvature_aware:
-        n = max(1, int(math.ceil((y1 - y0) / s_flat - 1e-9)))
-        return np.linspace(y0, y1, n + 1)
+    critical = _wall_offsets(part, R, 1)
+    critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
+    fitted = p.step_over is None and p.curvature_aware
     xs = np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / BASE_SPACING)) + 1))
-    lo, hi = STEP_RANGE[0] * s_flat, STEP_RANGE[1] * s_flat
+    wx = _wall_offsets(part, R, 0)
+    xs = np.unique(np.concatenate([xs, wx[(wx > x0) & (wx < x1)],
+                                   [x0 + t * (x1 - x0) for t in _exact_fit_crossings(part, R, (x0, y0), (x1, y0)) if 0 < t < 1]]))
+    lo, hi = (STEP_RANGE[0] * s_flat, STEP_RANGE[1] * s_flat) if fitted else (s_flat, s_flat)
 
     def row(y):
         d = dropper.drop(xs, np.full(len(xs), y))
         return np.column_stack([xs, np.full(len(xs), y), d.z]), d.P, d.kind
 
     ys = [y0]
-    Ca, Pa, ka = row(y0)
+    Ca, Pa, ka = row(y0) if fitted else (None, None, None)
     step = s_flat
     target = 0.95 * hc
     while ys[-1] < y1 - 1e-9:
         y = ys[-1]
+        nxt = critical[critical > y + 1e-6]
+        cap = min(y1 - y, (nxt[0] - y) if len(nxt) else math.inf)
+        worst = hc
         for _ in range(8):
-            step = min(max(step, lo), hi, y1 - y)
+            step = min(max(step, lo), hi, cap)
+            if not fitted:
+                break
             Cb, Pb, kb = row(y + step)
-            h = _scallop(Ca, Cb, Pa, Pb, ka, kb)
-            worst = np.nanmax(h) if np.isfinite(h).any() else 0.0
-            if worst > hc and step > lo * 1.0001 and step > 1e-6:
+            with np.errstate(invalid="ignore", divide="ignore"):
+                h = _scallop(part.projector, Ca, Cb, Pa, Pb, ka, kb)
+            # where no one surface holds both contacts (an edge, a wall between), the flat
+            # scallop of the step: the step only grows where every x allows it
+            h = np.where(np.isnan(h), R - math.sqrt(max(R * R - step * step / 4, 0.0)), h)
+            worst = float(np.max(h))
+            if worst > hc and step > lo * 1.0001:
                 step *= max(0.3, 0.98 * math.sqrt(target / worst))
                 continue
             break
         ys.append(y + step)
-        Ca, Pa, ka = Cb, Pb, kb
-        if worst < 0.7 * hc:
-            step = step * min(1.5, math.sqrt(target / max(worst, 1e-12)))
+        if fitted:
+            Ca, Pa, ka = Cb, Pb, kb
+            if worst < 0.7 * hc:
+                step = step * min(1.5, math.sqrt(target / max(worst, 1e-12)))
+        if step >= cap - 1e-12:
+            step = max(step, s_flat)  # a pass put on a wall: the next step starts afresh
     return np.asarray(ys)
 
 
@@ -249,13 +287,19 @@ def drop_cutter_zigzag(part: NominalPart, p: GenerateParams) -> Toolpath:
     """Technique a over the window (the part's extent by default)."""
     R = p.tool_radius
     dropper = part.dropper(R)
-    x0, y0, x1, y1 = p.window or (part.box[0], part.box[1], part.box[3], part.box[4])
+    # by default the part's extent grown by 0.7 R: the ball rolls over the outer edges (and,
+    # within R of the corners, over the corner vertices) and reaches every point of the top
+    m = OVERRUN * R
+    x0, y0, x1, y1 = p.window or (part.box[0] - m, part.box[1] - m, part.box[3] + m, part.box[4] + m)
     ys = _pass_ys(part, p, dropper, x0, x1, y0, y1)
+    wx = _wall_offsets(part, R, 0)
+    tx = (wx[(wx > x0) & (wx < x1)] - x0) / (x1 - x0)
     chunks = []
     last = None
     for k, y in enumerate(ys):
         a, b = ((x0, y), (x1, y)) if k % 2 == 0 else ((x1, y), (x0, y))
-        line = _Line(dropper, a, b, p.chordal / 2, _exact_fit_crossings(part, R, a, b))
+        extra_t = np.concatenate([tx if k % 2 == 0 else 1 - tx, _exact_fit_crossings(part, R, a, b)])
+        line = _Line(dropper, a, b, p.chordal / 2, extra_t)
         line.refine()
         pts = line.points()
         if last is not None:
