@@ -150,13 +150,13 @@ class NominalPart:
 
     def nominal(self, xs: np.ndarray, ys: np.ndarray):
         """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
-        each vertical line (NaN where it misses the part), the face there (-1) and the z of
-        its outward normal: the drop-cutter with R = 0."""
+        each vertical line (NaN where it misses the part), the face there (-1) and its outward
+        normal (ny, nx, 3): the drop-cutter with R = 0."""
         d0 = self.dropper(0.0)
         X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
         d = d0.drop(X.ravel(), Y.ravel())
         face = np.where(d.kind == P_FACE, d.index, -1)
-        return d.z.reshape(X.shape), face.reshape(X.shape), d.n[:, 2].reshape(X.shape)
+        return d.z.reshape(X.shape), face.reshape(X.shape), d.n.reshape(*X.shape, 3)
 
     def nominal_sampled(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
         """The slow twin of `nominal`: sign changes of the distance along each line, sampled
@@ -287,7 +287,8 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
             depth = float(np.max((np.minimum(z_feed, z_stock) - z_rapid)[rc & (s_rapid == s_)]))
             rapid_cuts.append({"line": int(path.line[seg_end[s_]]), "grid_points": int(c_), "depth": depth})
     report(0.35, "nominal heights")
-    zn, fn, nz = part.nominal(xs, ys)
+    zn, fn, nn = part.nominal(xs, ys)
+    nz = nn[..., 2]
     t = stage("nominal heights", t)
     hit = np.isfinite(zn)
     jj, ii = np.nonzero(hit)
@@ -313,17 +314,23 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     st[proj.e > band.upper] = EXCESS
     st[proj.e < band.lower] = GOUGE
     report(0.8, "reachability")
-    # reachability of the nominal point of each excess, in 3 axes: the ball touching P,
-    # centred at C = P + R n, must stay out of the solid and get there from above (a ball
-    # dropped over C comes down to C), else the excess is the part's, not the toolpath's
+    # reachability of each excess, in 3 axes: a ball touching a nominal point Q, centred at
+    # C = Q + R n, must stay out of the solid and get there from above (a ball dropped over
+    # C comes down to C). Two points are asked: N, the nominal point of the vertical line (a
+    # ball there would have taken the column above N down to N: where none can — a wall's
+    # foot, a groove tighter than R — the excess is the part's), and P, the machined point's
+    # nearest point (the ball under an overhang leaves air, not material, below it). Where
+    # either cannot be reached, the excess is the part's and the tool's, not the toolpath's.
     exc = np.nonzero(st == EXCESS)[0]
     if len(exc):
-        centres = proj.P[exc] + R * proj.n[exc]
+        kk = np.nonzero(ev)[0][exc]
+        N = np.column_stack([xs[ii[kk]], ys[jj[kk]], zn[jj[kk], ii[kk]]])
+        centres = np.vstack([N + R * nn[jj[kk], ii[kk]], proj.P[exc] + R * proj.n[exc]])
         free = part.projector.project(centres).e >= R * (1 - 1e-9) - tol.reach_slack
-        from_above = np.zeros(len(exc), bool)
+        reach = np.zeros(len(centres), bool)
         if free.any():
-            from_above[free] = ~part.dropper(R).blocked(centres[free], tol.reach_slack)
-        st[exc[~from_above]] = UNREACHABLE
+            reach[free] = ~part.dropper(R).blocked(centres[free], tol.reach_slack)
+        st[exc[~(reach[:len(exc)] & reach[len(exc):])]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)
     status[ev] = st

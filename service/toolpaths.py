@@ -38,6 +38,7 @@ MAX_REFINE = 12  # halvings of BASE_SPACING at most
 STEP_RANGE = (0.25, 4.0)  # the curvature-aware step-over within these multiples of the flat one
 SAFE_CLEARANCE = 5.0  # mm above the part's top (+ R) for the moves between faces (technique b)
 MAX_CL_POINTS = 4_000_000
+WALL_NZ = 0.01  # technique b machines a face where its outward normal's z is at least this
 OVERRUN = 0.7  # passes run this many R past the part's extent (0.7 sqrt 2 < 1: the corners too)
 
 
@@ -396,7 +397,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
                 ad.D1(float(uu), float(vv), P0, Du, Dv)
                 lu, lv = max(lu, Du.Magnitude()), max(lv, Dv.Magnitude())
                 N = Du.Crossed(Dv)
-                if N.Magnitude() > 1e-12 and fs.sgn[f] * N.Z() / N.Magnitude() >= -1e-9:
+                if N.Magnitude() > 1e-12 and fs.sgn[f] * N.Z() / N.Magnitude() >= WALL_NZ:
                     up = True
         if not up:
             continue  # faces turned down are not machined from above
@@ -429,8 +430,9 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
                                 fs.ns_int, fs.ns_knots, fs.ns_poles, fs.uv, fs.seg, fs.band, *part.projector.raster)
     line = np.concatenate(lines)
     cl = P + R * side[fid, None] * N
-    # CC points where the face is seen from above (its outward normal not turned down)
-    ok = inside & (np.linalg.norm(N, axis=1) > 0) & (fs.sgn[fid] * N[:, 2] >= -1e-6)
+    # CC points where the face is seen from above: vertical walls and faces turned down
+    # are left to the passes of their neighbours, as a 3-axis offset method does
+    ok = inside & (np.linalg.norm(N, axis=1) > 0) & (fs.sgn[fid] * N[:, 2] >= WALL_NZ)
     if win is not None:
         ok &= (P[:, 0] >= win[0]) & (P[:, 0] <= win[2]) & (P[:, 1] >= win[1]) & (P[:, 1] <= win[3])
     # cut each line into its runs of kept samples: a run is one pass

@@ -280,14 +280,14 @@ def test_nominal_heights(part):
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     rs, rt, rho = _blend_radii(R)
     xs = np.array([cx, cx + 3.0, 1.0])
-    zn, fn, nz = part.nominal(xs, np.array([cy]))
+    zn, fn, nn = part.nominal(xs, np.array([cy]))
     assert zn[0, 0] == pytest.approx(2 * R)
     assert zn[0, 1] == pytest.approx(2 * R - rs + math.sqrt(rs * rs - 9.0))
     assert zn[0, 2] == pytest.approx(0.0)
     gx0, gy0, gx1, gy1 = layout(R)["groove.small"]
-    zn, fn, nz = part.nominal(np.array([(gx0 + gx1) / 2]), np.array([(gy0 + gy1) / 2]))
+    zn, fn, nn = part.nominal(np.array([(gx0 + gx1) / 2]), np.array([(gy0 + gy1) / 2]))
     assert zn[0, 0] == pytest.approx(-0.6 * R)
     # the undercut's top hangs over the block top: the top is the highest point there
     ux0, uy0, ux1, uy1 = layout(R)["undercut"]
-    zn, fn, nz = part.nominal(np.array([ux1 - 0.5]), np.array([(uy0 + uy1) / 2]))
+    zn, fn, nn = part.nominal(np.array([ux1 - 0.5]), np.array([(uy0 + uy1) / 2]))
     assert zn[0, 0] == pytest.approx(3 * R) and part.face_ids[fn[0, 0]] == "undercut:top"

@@ -69,7 +69,8 @@ def test_reachability_agrees_with_the_traced_climb(part):
 def test_nominal_heights_agree_with_the_sampled_twin(part):
     xs = np.arange(part.box[0] - 1, part.box[3] + 1, 0.7)
     ys = np.arange(part.box[1] - 1, part.box[4] + 1, 0.7)
-    z, f, nz = part.nominal(xs, ys)
+    z, f, nn = part.nominal(xs, ys)
+    nz = nn[..., 2]
     zs, fs_, nzs = part.nominal_sampled(xs, ys)
     assert np.array_equal(np.isnan(z), np.isnan(zs))
     hit = ~np.isnan(z)
