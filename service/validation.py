@@ -3,10 +3,11 @@ test part, checked, and each out-of-band point explained.
 
 An out-of-band point is put in one of three classes:
 - `unreachable`: the checking means already says the ball cannot get there;
-- `concave`: within R of a concave place tighter than the ball: a concave edge of the part
-  (radius 0: a wall's foot, a pocket's corner) or a concave face of radius below R (the small
-  groove, the narrow end of the evolving groove): excess there belongs to the part and
-  the tool, not to the toolpath;
+- `concave`: at a concave place tighter than the ball: within R + s/2 of a concave edge of
+  the part (radius 0: a wall's foot, a pocket's corner; s the flat step-over — the passes
+  are blocked within R of a wall, so the next one may leave a scallop up to s/2 farther)
+  or on a concave face of radius below R (the small groove, the narrow end of the evolving
+  groove): excess there belongs to the part and the tool, not to the toolpath;
 - `toolpath`: anything else — the toolpath's own error.
 """
 from __future__ import annotations
@@ -19,7 +20,7 @@ from scipy.spatial import cKDTree
 
 from cad.faces import CONE, CYLINDER, SPHERE, TORUS
 from service.check import EXCESS, GOUGE, UNREACHABLE, Band, CheckParams, CheckResult, NominalPart, run_check
-from service.toolpaths import GenerateParams, generate
+from service.toolpaths import GenerateParams, flat_step_over, generate
 
 EDGE_STEP = 0.05  # mm: sampling of the concave edges
 CLASSES = ("unreachable", "concave", "toolpath")
@@ -107,10 +108,11 @@ class Explained:
     summary: dict
 
 
-def explain(part: NominalPart, res: CheckResult, edges: np.ndarray | None = None) -> Explained:
+def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: np.ndarray | None = None) -> Explained:
     """Classify every out-of-band point (see the module docstring); per feature, the counts
     of each class and the worst gouge and excess."""
     R = res.params.tool_radius
+    reach = R + flat_step_over(R, scallop) / 2
     edges = concave_edge_points(part) if edges is None else edges
     jj, ii = res.ij[:, 0], res.ij[:, 1]
     M = np.column_stack([res.xs[ii], res.ys[jj], res.z_machined[jj, ii]])
@@ -119,7 +121,8 @@ def explain(part: NominalPart, res: CheckResult, edges: np.ndarray | None = None
     out = np.nonzero((res.status == EXCESS) | (res.status == GOUGE))[0]
     if len(out):
         proj = part.projector.project(M[out])
-        near_edge = cKDTree(edges).query(M[out], distance_upper_bound=R * (1 + 1e-9))[0] <= R if len(edges) else np.zeros(len(out), bool)
+        near_edge = (cKDTree(edges).query(M[out], distance_upper_bound=reach * (1 + 1e-9))[0] <= reach
+                     if len(edges) else np.zeros(len(out), bool))
         tight = concave_radius(part, proj.face, proj.P) < R
         cls[out] = np.where(near_edge | tight, 1, 2)
     feats = {}
@@ -144,5 +147,5 @@ def experiment(part: NominalPart, tool_radius: float = 5.0, chordal: float = 0.0
     for tech in ("a", "b"):
         path = generate(part, GenerateParams(technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop))
         res = run_check(path, CheckParams(tool_radius, grid_step=grid_step, band=Band.from_params(chordal, scallop)), part)
-        out[tech] = {"path": path, "explained": explain(part, res, edges)}
+        out[tech] = {"path": path, "explained": explain(part, res, scallop, edges)}
     return out
