@@ -53,6 +53,26 @@ def _check(args: argparse.Namespace) -> int:
     return 0 if report["verdict"] == "certified" else 1
 
 
+def _toolpath(args: argparse.Namespace) -> int:
+    from service.errors import MillcertError
+    from service.toolpaths import FORMATS, GenerateParams, toolpath_file
+
+    try:
+        params = GenerateParams(technique=args.technique, tool_radius=args.tool_radius, chordal=args.chordal,
+                                scallop=args.scallop, reference=args.reference, curvature_aware=not args.flat,
+                                step_over=args.step_over, feed=args.feed,
+                                window=tuple(args.window) if args.window else None)
+        data, n = toolpath_file(params, args.format, args.part_tool_radius)
+    except MillcertError as exc:
+        print(f"millcert toolpath: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out or f"technique-{args.technique}.{FORMATS[args.format][1]}")
+    out.write_bytes(data)
+    print(f"{out}: technique {args.technique}, {n:,} CL points ({args.reference}), R {args.tool_radius:g} mm, "
+          f"Mt {args.chordal:g} mm, hc {args.scallop:g} mm")
+    return 0
+
+
 def _serve(args: argparse.Namespace) -> int:
     import os
 
@@ -100,6 +120,21 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--iso-t", type=float, help="ISO 1101 profile tolerance t (zone of total width t), mm")
     c.add_argument("--part-tool-radius", type=float, help="R of the test part (default: the tool radius)")
     c.set_defaults(func=_check)
+    t = sub.add_parser("toolpath", help="generate a reference toolpath on the test part (the paper's techniques a and b)")
+    t.add_argument("--technique", choices=["a", "b"], default="a",
+                   help="a: drop-cutter zig-zag (inverse offset); b: offset surfaces CL = CC + R n, no interference check")
+    t.add_argument("--format", choices=["gcode", "apt", "json", "csv"], default="gcode", help="default gcode")
+    t.add_argument("--out", help="output file (default technique-<a|b>.<ext>)")
+    t.add_argument("--tool-radius", type=float, default=5.0, help="ball-end tool radius R, mm (default 5)")
+    t.add_argument("--chordal", type=float, default=0.01, help="Mt: chordal deviation along a pass, mm (default 0.01)")
+    t.add_argument("--scallop", type=float, default=0.01, help="hc: scallop height between passes, mm (default 0.01)")
+    t.add_argument("--reference", choices=["tip", "center"], default="tip", help="CL point written out (default tip)")
+    t.add_argument("--flat", action="store_true", help="technique a: the flat step-over everywhere (not curvature-aware)")
+    t.add_argument("--step-over", type=float, help="a fixed step-over, mm, instead of one from hc")
+    t.add_argument("--feed", type=float, default=1000.0, help="feed rate, mm/min (default 1000)")
+    t.add_argument("--window", type=float, nargs=4, metavar=("X0", "Y0", "X1", "Y1"), help="only this XY window, mm")
+    t.add_argument("--part-tool-radius", type=float, help="R of the test part (default: the tool radius)")
+    t.set_defaults(func=_toolpath)
     s = sub.add_parser("serve", help="run the web service (settings from MILLCERT_* variables)")
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")
     s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")

@@ -211,6 +211,56 @@ async def picture(tool_radius: ToolRadius = 5.0):
     return Response(data, media_type="image/png")
 
 
+# ---------------------------------------------------------------------------- reference toolpaths
+
+
+class ToolpathRequest(BaseModel):
+    """A reference toolpath on the test part: the paper's technique a or b."""
+
+    model_config = ConfigDict(extra="forbid")
+    technique: Literal["a", "b"] = Field("a", description="a: drop-cutter zig-zag on the exact faces (inverse offset); "
+                                                          "b: offset surfaces CL = CC + R n, parametric normal, no interference check")
+    format: Literal["gcode", "apt", "json", "csv"] = "gcode"
+    tool_radius: float = Field(5.0, ge=parts.MIN_TOOL_RADIUS, le=R_MAX, description="ball-end tool radius R, mm")
+    chordal: float = Field(0.01, ge=0.0001, le=1, description="Mt: chordal deviation along a pass, mm")
+    scallop: float = Field(0.01, ge=0.0001, le=1, description="hc: scallop height between passes, mm")
+    reference: Literal["tip", "center"] = Field("tip", description="the CL point written out")
+    curvature_aware: bool = Field(True, description="technique a: step-over fitted to the surface (else the flat one)")
+    step_over: float | None = Field(None, ge=0.001, le=2 * R_MAX, description="a fixed step-over, mm, instead of one from hc")
+    feed: float = Field(1000.0, gt=0, le=100_000, description="feed rate, mm/min")
+    window: tuple[float, float, float, float] | None = Field(None, description="x0, y0, x1, y1: only this XY window, mm")
+    part_tool_radius: float | None = Field(None, ge=parts.MIN_TOOL_RADIUS, le=R_MAX,
+                                           description="R of the test part (default: the tool radius)")
+
+    def generate(self, cache_dir: Path) -> tuple[bytes, int]:
+        from service.toolpaths import GenerateParams, toolpath_file
+
+        p = GenerateParams(technique=self.technique, tool_radius=self.tool_radius, chordal=self.chordal,
+                           scallop=self.scallop, reference=self.reference, curvature_aware=self.curvature_aware,
+                           step_over=self.step_over, feed=self.feed, window=self.window)
+        return toolpath_file(p, self.format, self.part_tool_radius, cache_dir)
+
+
+def _toolpath_response(req: ToolpathRequest, data: bytes, n: int) -> Response:
+    from service.toolpaths import FORMATS
+
+    media, ext = FORMATS[req.format]
+    name = f"millcert-technique-{req.technique}-R{req.tool_radius:g}.{ext}"
+    return Response(data, media_type=media, headers={"Content-Disposition": f'attachment; filename="{name}"',
+                                                     "X-Millcert-CL-Points": str(n)})
+
+
+@app.post("/v1/toolpaths", tags=["toolpaths"], summary="A reference toolpath on the test part (technique a or b)",
+          response_class=Response, responses={200: {"description": "the toolpath file",
+                                                    "content": {"text/x-gcode": {}, "text/plain": {}, "application/json": {},
+                                                                "text/csv": {}}}, 422: PROBLEM})
+async def create_toolpath(req: ToolpathRequest, settings: SettingsDep):
+    """Generated on the exact faces and kept: the same parameters give the same file at once.
+    The whole part takes some 30 s for technique a, a few for technique b."""
+    data, n = await run_in_threadpool(req.generate, settings.data_dir / "toolpaths")
+    return _toolpath_response(req, data, n)
+
+
 # ---------------------------------------------------------------------------- reports
 
 
@@ -438,6 +488,24 @@ async def form_submit(request: Request, settings: SettingsDep):
     if busy:
         return TEMPLATES.TemplateResponse(request, "error.html", {"problem": json.loads(busy.body)}, status_code=503)
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
+
+
+@app.post("/toolpath-form", include_in_schema=False)
+async def toolpath_form(request: Request, settings: SettingsDep):
+    form = await request.form()
+    fields = {k: v for k, v in form.items() if isinstance(v, str) and v.strip() != ""}
+    fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
+    try:
+        req = ToolpathRequest.model_validate(fields)
+        data, n = await run_in_threadpool(req.generate, settings.data_dir / "toolpaths")
+    except ValidationError as exc:
+        err = RequestValidationError(exc.errors())
+        body = json.loads((await problems.validation_handler(request, err)).body)
+        return TEMPLATES.TemplateResponse(request, "error.html", {"problem": body}, status_code=422)
+    except MillcertError as exc:
+        body = json.loads(problems.from_error(exc).body)
+        return TEMPLATES.TemplateResponse(request, "error.html", {"problem": body}, status_code=body["status"])
+    return _toolpath_response(req, data, n)
 
 
 @app.get("/reports/{report_id}", response_class=HTMLResponse, include_in_schema=False)

@@ -20,7 +20,9 @@ place tighter than R and every foot of a wall, where the ball enters the neighbo
 from __future__ import annotations
 
 import math
+import threading
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
@@ -314,6 +316,8 @@ def drop_cutter_zigzag(part: NominalPart, p: GenerateParams) -> Toolpath:
             raise ParameterError("chordal", f"the path would exceed {MAX_CL_POINTS:,} CL points: loosen the tolerances")
     pts = np.vstack(chunks)
     pts = pts[np.isfinite(pts[:, 2])]
+    if len(pts) < 2:
+        raise ParameterError("window", "the ball touches no face of the part in the window")
     return _toolpath(pts, np.zeros(len(pts), bool), p, "millcert.technique_a")
 
 
@@ -473,3 +477,55 @@ def _face_min_radius(fs, f) -> float:
     if k == 4:
         return float(fs.prm[f, 1])
     return 1.0
+
+
+# ---------------------------------------------------------------------------- files
+
+_GENERATING = threading.Lock()
+FORMATS = {"gcode": ("text/x-gcode", "nc"), "apt": ("text/plain", "aptsource"), "json": ("application/json", "json"),
+           "csv": ("text/csv", "csv")}
+
+
+def write(path: Toolpath, fmt: str) -> str:
+    """The path in one of FORMATS, through the formats' writers."""
+    from service.formats.apt import write_apt
+    from service.formats.gcode import write_gcode
+    from service.formats.points import write_csv, write_json
+
+    if fmt not in FORMATS:
+        raise ParameterError("format", f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    return {"gcode": write_gcode, "apt": write_apt, "json": write_json, "csv": write_csv}[fmt](path)
+
+
+def toolpath_file(params: GenerateParams, fmt: str, part_tool_radius: float | None = None,
+                  cache_dir: Path | None = None) -> tuple[bytes, int]:
+    """(file bytes, CL points) of a reference toolpath on the test part of radius
+    part_tool_radius (default the tool's), kept in cache_dir by a hash of its parameters
+    (generation is deterministic: the same parameters give the same file)."""
+    import dataclasses
+    import hashlib
+    import json
+
+    from cad.testpart import TestPartParams
+    from service import __version__
+    from service.check import nominal_part
+
+    if fmt not in FORMATS:
+        raise ParameterError("format", f"must be one of {', '.join(FORMATS)}, got {fmt!r}")
+    part_r = float(part_tool_radius or params.tool_radius)
+    key = hashlib.sha256(json.dumps({"v": __version__, "params": dataclasses.asdict(params), "format": fmt,
+                                     "part": part_r}, sort_keys=True).encode()).hexdigest()[:24]
+    cached = cache_dir / f"{key}.{FORMATS[fmt][1]}" if cache_dir else None
+    if cached and cached.exists():
+        data = cached.read_bytes()
+        return data, int(cached.with_suffix(".n").read_text())
+    with _GENERATING:  # numba's parallel kernels are not to be entered from two threads at once
+        path = generate(nominal_part(TestPartParams(part_r)), params)
+    data = write(path, fmt).encode()
+    if cached:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(".tmp")
+        tmp.write_bytes(data)
+        cached.with_suffix(".n").write_text(str(len(path)))
+        tmp.replace(cached)
+    return data, len(path)

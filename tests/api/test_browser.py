@@ -36,7 +36,7 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     page.set_input_files("#file", str(gcode))
     page.fill("#tool_radius", "5")
     page.fill("#grid_step", "0.2")  # large enough to be a queued job: the page shows progress
-    page.click("button[type=submit]")
+    page.click("#check-form button[type=submit]")
     page.wait_for_url("**/reports/*")
     page.wait_for_selector("#verdict", timeout=240_000)  # the page refreshes itself until done
     verdict = page.inner_text("#verdict")
@@ -55,7 +55,22 @@ def test_a_bad_file_shows_its_line_and_column(server, browser, tmp_path):
     page.goto(server.url + "/")
     page.set_input_files("#file", str(bad))
     page.fill("#tool_radius", "5")
-    page.click("button[type=submit]")
+    page.click("#check-form button[type=submit]")
     page.wait_for_selector("table")
     text = page.inner_text("body")
     assert "rotary" in text and "3" in text
+
+
+def test_download_a_reference_toolpath_from_the_page(server, browser, tmp_path):
+    page = browser.new_page()
+    page.goto(server.url + "/")
+    assert "Reference toolpaths" in page.content()
+    page.select_option("#tp-technique", "b")
+    page.select_option("#tp-format", "apt")
+    with page.expect_download(timeout=240_000) as dl:
+        page.click("#toolpath-form button[type=submit]")
+    out = tmp_path / "b.aptsource"
+    dl.value.save_as(out)
+    assert dl.value.suggested_filename == "millcert-technique-b-R5.aptsource"
+    text = out.read_text()
+    assert text.startswith("PARTNO/") and "CUTTER/10.0000,5.0000" in text and text.count("GOTO/") > 10_000

@@ -202,6 +202,57 @@ def test_body_over_the_limit_is_413(client):
     assert "limit" in body["detail"]
 
 
+def test_reference_toolpaths_download_and_read_back(client):
+    from service.formats.apt import read_apt
+    from service.formats.gcode import read_gcode
+
+    from cad.testpart import layout
+
+    x0, y0, x1, y1 = layout(5.0)["normal.blend"]
+    body = {"technique": "b", "format": "apt", "window": [x0, y0, x1, y1]}
+    r = client.post("/v1/toolpaths", json=body, timeout=300)
+    assert r.status_code == 200, r.text
+    assert r.headers["content-disposition"] == 'attachment; filename="millcert-technique-b-R5.aptsource"'
+    n = int(r.headers["x-millcert-cl-points"])
+    path = read_apt(r.text, units="mm")
+    assert len(path) == n > 1000 and path.tool_radius == 5.0
+    t = time.perf_counter()
+    again = client.post("/v1/toolpaths", json=body)
+    assert again.content == r.content and time.perf_counter() - t < 5  # kept: not generated twice
+    r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0, y0, x1, y1], "reference": "center"},
+                    timeout=300)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/x-gcode")
+    g = read_gcode(r.text, units="mm", reference="center")
+    assert len(g) == int(r.headers["x-millcert-cl-points"]) and g.points[:, 2].min() > 0
+
+
+@pytest.mark.parametrize("body, field", [
+    ({"technique": "c"}, "technique"), ({"scallop": 7}, "scallop"), ({"tool_radius": 0.2}, "tool_radius"),
+    ({"window": [50, 50, 10, 10]}, "window"), ({"window": [500, 500, 510, 510], "technique": "b"}, "window"),
+    ({"window": [500, 500, 510, 510]}, "window"), ({"format": "stl"}, "format"), ({"extra": 1}, "extra"),
+])
+def test_bad_toolpath_requests_are_422(client, body, field):
+    r = client.post("/v1/toolpaths", json=body, timeout=120)
+    p = assert_problem(r, 422)
+    assert field in json.dumps(p)
+
+
+def test_a_reference_path_checks_in_band_where_it_machines(client):
+    """Technique a over the dome and its surroundings, checked by the service: the dome's
+    feature is certified (the block top outside the window is left uncut)."""
+    from cad.testpart import layout
+
+    x0, y0, x1, y1 = layout(5.0)["normal.blend"]
+    r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0 - 10, y0 - 10, x1 + 10, y1 + 10]}, timeout=300)
+    assert r.status_code == 200
+    rep = client.post("/v1/reports", content=r.content, params={"tool_radius": 5, "grid_step": 0.5, "units": "mm"},
+                      timeout=300)
+    assert rep.status_code in (201, 202), rep.text
+    report = rep.json() if rep.status_code == 201 else wait_done(client, rep.headers["location"])
+    blend = next(f for f in report["features"] if f["feature"] == "normal.blend")
+    assert blend["verdict"] == "certified" and blend["evaluated"] > 1000
+
+
 def test_unknown_report_is_404(client):
     assert_problem(client.get("/v1/reports/" + "0" * 32), 404)
     assert_problem(client.get("/v1/reports/" + "0" * 32 + "/points.csv"), 404)
@@ -211,6 +262,12 @@ def test_unknown_report_is_404(client):
 def test_web_page(client):
     r = client.get("/")
     assert r.status_code == 200 and '<form action="/form"' in r.text and "groove.tangent" in r.text
+    assert '<form action="/toolpath-form"' in r.text
+    r = client.post("/toolpath-form", data={"technique": "b", "format": "csv", "scallop": "0.02", "curvature_aware": "on"},
+                    timeout=300)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv") and r.text.count("\n") > 1000
+    r = client.post("/toolpath-form", data={"technique": "a", "scallop": "-1"})
+    assert r.status_code == 422 and "scallop" in r.text
     r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5", "grid_step": "1"},
                     follow_redirects=False)
     assert r.status_code == 303 and r.headers["location"].startswith("/reports/")
