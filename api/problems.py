@@ -43,6 +43,13 @@ async def validation_handler(request: Request, exc: RequestValidationError) -> J
 
 
 async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+    if exc.status_code == 400 and exc.detail == "There was an error parsing the body":
+        # FastAPI's answer to a body it cannot decode (JSON that is not UTF-8, broken
+        # multipart): the request is wrong, like any other invalid body, so 422 with the type
+        kind = request.headers.get("content-type", "(none)").split(";")[0]
+        return problem(422, "Invalid parameter", f"body: cannot be read as {kind} (not UTF-8 text, or broken "
+                       "framing)", "invalid-parameter",
+                       errors=[{"location": ["body"], "message": f"cannot be read as {kind}", "type": "body_decode"}])
     titles = {404: "Not found", 405: "Method not allowed", 413: "Payload too large", 503: "Service unavailable"}
     headers = dict(getattr(exc, "headers", None) or {})
     if exc.status_code == 405:

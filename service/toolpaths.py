@@ -40,6 +40,9 @@ MAX_REFINE = 12  # halvings of BASE_SPACING at most
 STEP_RANGE = (0.25, 4.0)  # the curvature-aware step-over within these multiples of the flat one
 SAFE_CLEARANCE = 5.0  # mm above the part's top (+ R) for the moves between faces (technique b)
 MAX_CL_POINTS = 4_000_000
+MAX_PASSES = 4000  # technique a: passes at the smallest step-over (hc near 0 would never end)
+MAX_CC_SAMPLES = 20_000_000  # technique b: UV samples over all faces
+CACHE_FILES = 200  # toolpath files kept by toolpath_file
 WALL_NZ = 0.01  # technique b machines a face where its outward normal's z is at least this
 OVERRUN = 0.7  # passes run this many R past the part's extent (0.7 sqrt 2 < 1: the corners too)
 
@@ -239,6 +242,11 @@ def _pass_ys(part, p: GenerateParams, dropper, x0, x1, y0, y1):
     both cases the passes along walls parallel to them."""
     R, hc = p.tool_radius, p.scallop
     s_flat = p.step_over or flat_step_over(R, hc)
+    passes = (y1 - y0) / (s_flat * (STEP_RANGE[0] if p.step_over is None and p.curvature_aware else 1.0))
+    if passes > MAX_PASSES:
+        raise ParameterError("step_over" if p.step_over else "scallop",
+                             f"the window would need up to {passes:,.0f} passes (over {MAX_PASSES:,}): a larger "
+                             f"{'step-over' if p.step_over else 'scallop height'} or a smaller window")
     critical = _wall_offsets(part, R, 1)
     critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
     fitted = p.step_over is None and p.curvature_aware
@@ -388,6 +396,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
     win = p.window
     fids, us, vs, lines = [], [], [], []
     line_id = 0
+    total = 0
     for f in range(fs.n_faces):
         face = part.projector.faces[f]
         u0, u1, v0, v1 = fs.uv[f]
@@ -416,6 +425,10 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
         spacing = BASE_SPACING if rho == math.inf else min(BASE_SPACING, 2 * math.sqrt(2 * rho * p.chordal - p.chordal ** 2))
         n_along = max(2, int(math.ceil(L_along / spacing)))
         n_across = max(1, int(math.ceil(L_across / s_flat)))
+        total += (n_along + 1) * (n_across + 1)
+        if total > MAX_CC_SAMPLES:
+            raise ParameterError("scallop", f"the faces would need over {MAX_CC_SAMPLES:,} CC points: larger "
+                                            "tolerances or a smaller window")
         ta = np.linspace(0, 1, n_along + 1)
         tc = np.linspace(0, 1, n_across + 1)
         for j, c in enumerate(tc):
@@ -445,6 +458,9 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
     idx = np.nonzero(ok)[0]
     if not len(idx):
         raise ParameterError("window", "no face of the part lies in the window")
+    if len(idx) > MAX_CL_POINTS:
+        raise ParameterError("scallop", f"the path would exceed {MAX_CL_POINTS:,} CL points ({len(idx):,}): a larger "
+                                        "scallop height or chordal deviation, or a smaller window")
     brk = np.ones(len(idx), bool)
     brk[1:] = (np.diff(idx) != 1) | (np.diff(line[idx]) != 0)
     starts = np.nonzero(brk)[0]
@@ -528,4 +544,8 @@ def toolpath_file(params: GenerateParams, fmt: str, part_tool_radius: float | No
         tmp.write_bytes(data)
         cached.with_suffix(".n").write_text(str(len(path)))
         tmp.replace(cached)
+        kept = sorted(cache_dir.glob("*.n"), key=lambda f: f.stat().st_mtime)
+        for old in kept[:-CACHE_FILES]:
+            for f in cache_dir.glob(old.stem + ".*"):
+                f.unlink(missing_ok=True)
     return data, len(path)

@@ -202,7 +202,7 @@ def test_body_over_the_limit_is_413(client):
     assert "limit" in body["detail"]
 
 
-def test_reference_toolpaths_download_and_read_back(client):
+def test_reference_toolpaths_download_and_read_back(client, server):
     from service.formats.apt import read_apt
     from service.formats.gcode import read_gcode
 
@@ -216,9 +216,11 @@ def test_reference_toolpaths_download_and_read_back(client):
     n = int(r.headers["x-millcert-cl-points"])
     path = read_apt(r.text, units="mm")
     assert len(path) == n > 1000 and path.tool_radius == 5.0
-    t = time.perf_counter()
+    kept = {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")}
+    assert len(kept) == 1
     again = client.post("/v1/toolpaths", json=body)
-    assert again.content == r.content and time.perf_counter() - t < 5  # kept: not generated twice
+    assert again.content == r.content  # the same file, kept: not generated (nor written) twice
+    assert {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")} == kept
     r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0, y0, x1, y1], "reference": "center"},
                     timeout=300)
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/x-gcode")
@@ -230,11 +232,19 @@ def test_reference_toolpaths_download_and_read_back(client):
     ({"technique": "c"}, "technique"), ({"scallop": 7}, "scallop"), ({"tool_radius": 0.2}, "tool_radius"),
     ({"window": [50, 50, 10, 10]}, "window"), ({"window": [500, 500, 510, 510], "technique": "b"}, "window"),
     ({"window": [500, 500, 510, 510]}, "window"), ({"format": "stl"}, "format"), ({"extra": 1}, "extra"),
+    ({"scallop": 0.0001, "tool_radius": 1}, "scallop"),  # 28 um step-over: over MAX_PASSES passes
+    ({"step_over": 0.01}, "step_over"), ({"technique": "b", "scallop": 0.0001, "chordal": 0.0001}, "scallop"),
 ])
 def test_bad_toolpath_requests_are_422(client, body, field):
     r = client.post("/v1/toolpaths", json=body, timeout=120)
     p = assert_problem(r, 422)
     assert field in json.dumps(p)
+
+
+def test_a_body_that_is_not_utf8_is_422(client):
+    r = client.post("/v1/toolpaths", content=b"\xff\xfe{", headers={"content-type": "application/json"})
+    p = assert_problem(r, 422)
+    assert p["errors"][0]["location"] == ["body"]
 
 
 def test_a_reference_path_checks_in_band_where_it_machines(client):
