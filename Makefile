@@ -18,8 +18,13 @@ serve: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-bench: $(STAMP)
+$(VENV)/.bench: $(STAMP)
+	$(PY) -m pip install -q -e '.[test,bench]'
+	touch $@
+
+bench: $(VENV)/.bench
 	$(PY) bench/formats.py
+	$(PY) bench/dropcutter.py
 	$(PY) bench/checking.py
 	$(PY) bench/load.py
 
