@@ -362,11 +362,22 @@ def zigzag(part: NominalPart, tool_radius: float, step_over: float, spacing: flo
 # ---------------------------------------------------------------------------- technique b
 
 
+def _outward_signs(part: NominalPart) -> np.ndarray:
+    """Per face, +1/-1: the outward normal = sign * (Su x Sv) of the surface as OpenCascade
+    parametrises it (`face_point`'s normal). fs.sgn is that sign for the kernels' own
+    formulas, which take canonical frames as right-handed; a left-handed (indirect) frame
+    flips Su x Sv between the two."""
+    fs = part.projector.fs
+    X, Y, Z = fs.frame[:, 1], fs.frame[:, 2], fs.frame[:, 3]
+    det = np.sign(np.einsum("ij,ij->i", np.cross(X, Y), Z))
+    return np.where(fs.kind == NURBS, 1.0, np.where(det < 0, -1.0, 1.0)) * fs.sgn
+
+
 def _surface_sides(part: NominalPart) -> np.ndarray:
     """Per face, the side (+1/-1) a CAM user would give its surface's parametric normal:
     the first face of each surface decides it (outward there), its other faces keep it."""
     fs = part.projector.fs
-    side = fs.sgn.copy()
+    side = _outward_signs(part)
     seen: dict[bytes, float] = {}
     for f in range(fs.n_faces):
         if fs.kind[f] != NURBS:
@@ -377,7 +388,7 @@ def _surface_sides(part: NominalPart) -> np.ndarray:
         if key in seen:
             side[f] = seen[key]
         else:
-            seen[key] = fs.sgn[f]
+            seen[key] = side[f]
     return side
 
 
@@ -391,6 +402,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
     fs = part.projector.fs
     R = p.tool_radius
     side = _surface_sides(part)
+    outward = _outward_signs(part)
     s_flat = p.step_over or flat_step_over(R, p.scallop)
     safe = part.box[5] + R + SAFE_CLEARANCE
     win = p.window
@@ -410,7 +422,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
                 ad.D1(float(uu), float(vv), P0, Du, Dv)
                 lu, lv = max(lu, Du.Magnitude()), max(lv, Dv.Magnitude())
                 N = Du.Crossed(Dv)
-                if N.Magnitude() > 1e-12 and fs.sgn[f] * N.Z() / N.Magnitude() >= WALL_NZ:
+                if N.Magnitude() > 1e-12 and outward[f] * N.Z() / N.Magnitude() >= WALL_NZ:
                     up = True
         if not up:
             continue  # faces turned down are not machined from above
@@ -449,7 +461,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams) -> Toolpath:
     cl = P + R * side[fid, None] * N
     # CC points where the face is seen from above: vertical walls and faces turned down
     # are left to the passes of their neighbours, as a 3-axis offset method does
-    ok = inside & (np.linalg.norm(N, axis=1) > 0) & (fs.sgn[fid] * N[:, 2] >= WALL_NZ)
+    ok = inside & (np.linalg.norm(N, axis=1) > 0) & (outward[fid] * N[:, 2] >= WALL_NZ)
     if win is not None:
         ok &= (P[:, 0] >= win[0]) & (P[:, 0] <= win[2]) & (P[:, 1] >= win[1]) & (P[:, 1] <= win[3])
     # cut each line into its runs of kept samples: a run is one pass

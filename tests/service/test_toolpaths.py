@@ -97,7 +97,7 @@ def test_technique_b_shows_the_papers_failures(part, runs):
     assert np.percentile(up, 95) < -0.9 * R
     assert -MT <= np.percentile(down, 95) <= MT + HC
     # concave places tighter than R machined by the offset: the small groove gouged
-    assert s["groove.small"]["worst_gouge"] < -1.0
+    assert s["groove.small"]["worst_gouge"] < -1.0 and s["groove.small"]["toolpath"] > 100
     # no interference check: the ball enters the walls next to the faces it follows
     assert s["cuboids.top"]["worst_gouge"] < -0.1 and s["sharp.block"]["worst_gouge"] < -1.0
 
@@ -123,3 +123,14 @@ def test_technique_a_in_a_window_checks_in_band(part):
     res = run_check(path, CheckParams(R, grid_step=0.1, window=(x0 + R, y0 + R, x1 - R, y1 - R)), part)
     s = summarize(res)
     assert s["summary"]["gouge"] == 0 and s["summary"]["excess"] == 0
+
+
+def test_technique_b_machines_the_dome_in_band(part):
+    """The sphere cap's frame is left-handed, so its parametric normal points into the
+    solid: the offset goes to the side a CAM user gives the surface (outward), and the cap
+    and its concave blend (tube 1.5R > R) are machined within the band."""
+    x0, y0, x1, y1 = layout(R)["normal.blend"]
+    path = generate(part, GenerateParams(technique="b", window=(x0, y0, x1, y1)))
+    res = run_check(path, CheckParams(R, grid_step=0.25, window=(x0 + R, y0 + R, x1 - R, y1 - R)), part)
+    s = summarize(res)["summary"]
+    assert s["uncut"] == 0 and s["gouge"] == 0 and s["excess"] == 0 and s["in_band"] > 10_000
