@@ -35,9 +35,9 @@ class Tolerances:
     # a nominal face is "vertical" for a vertical line below this |n_z| (0.57 deg from
     # vertical): the line meets it at a grazing angle and e is not a check of that face
     not_checkable_nz: float = 0.01
-    # reachability: the ball at P + R n enters the solid when its centre is nearer than
-    # R (1 - 1e-9) - 1e-7 mm, and is blocked from above when a dropped ball stops more than
-    # this above it; the slack absorbs round-off of the projection (~1e-13)
+    # reachability: the ball at C = P + R n cannot be there in 3 axes when a ball dropped
+    # over C stops more than this above it (it is in the solid, or under an overhang); the
+    # slack absorbs the round-off of P, n and the drop (~1e-9)
     reach_slack: float = 1e-7
     # a rapid "removes material" where it goes this much below what the feed moves leave
     rapid_cut: float = 1e-6
@@ -326,10 +326,10 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
         kk = np.nonzero(ev)[0][exc]
         N = np.column_stack([xs[ii[kk]], ys[jj[kk]], zn[jj[kk], ii[kk]]])
         centres = np.vstack([N + R * nn[jj[kk], ii[kk]], proj.P[exc] + R * proj.n[exc]])
-        free = part.projector.project(centres).e >= R * (1 - 1e-9) - tol.reach_slack
-        reach = np.zeros(len(centres), bool)
-        if free.any():
-            reach[free] = ~part.dropper(R).blocked(centres[free], tol.reach_slack)
+        # one drop-cutter answers both questions: a ball dropped over C stops at C exactly
+        # when it is free there and free above; in the solid, or under an overhang, it stops
+        # higher (its first contact from above is at or over C)
+        reach = ~part.dropper(R).blocked(centres, tol.reach_slack)
         st[exc[~(reach[:len(exc)] & reach[len(exc):])]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)
