@@ -1,6 +1,6 @@
-"""The checking means over the whole test part: a zig-zag finishing path along X (step-over
-0.5 mm, CL points every 0.25 mm from a drop-cutter against the exact faces), checked at grid
-steps 0.5, 0.2 and 0.1 mm. Prints time and peak memory of each stage, Z-buffer pairs per
+"""The checking means over the whole test part: technique a's finishing path (zig-zag along X,
+step-over 0.5 mm, CL points from the drop-cutter against the exact faces, spaced to the
+chordal deviation Mt = 0.01 mm), checked at grid steps 0.5, 0.2 and 0.1 mm. Prints time and peak memory of each stage, Z-buffer pairs per
 second, projected points per second, and the ratio of the fast projection to OpenCascade's
 BRepExtrema_DistShapeShape measured in the same run on the same machined points.
 
@@ -21,25 +21,26 @@ from OCP.gp import gp_Pnt
 from service.check import CheckParams, nominal_part, peak_rss, run_check
 from service.report import summarize
 from service.toolpath import Toolpath
-from service.toolpaths import zigzag
+from service.toolpaths import GenerateParams, generate
 
 R = 5.0
-CACHE = Path(__file__).parent / "out" / "finishing_path.npz"
+PATH = GenerateParams(technique="a", tool_radius=R, step_over=0.5, reference="center")
+CACHE = Path(__file__).parent / "out" / "technique-a-R5-s0.5.npz"
 
 
 def finishing_path(part) -> Toolpath:
-    """The path is generated once and kept (its drop-cutter is not what is measured here)."""
-    if CACHE.exists():
-        d = np.load(CACHE)
-        n = len(d["points"])
-        return Toolpath(d["points"], np.zeros(n, bool), np.full(n, 1000.0), np.arange(1, n + 1), np.zeros(n, bool),
-                        reference="center", tool_radius=R)
-    t = time.perf_counter()
-    tp = zigzag(part, R, 0.5, 0.25)
-    print(f"(generated the drop-cutter path once: {len(tp):,} CL points in {time.perf_counter() - t:.1f} s)")
-    CACHE.parent.mkdir(exist_ok=True)
-    np.savez(CACHE, points=tp.points)
-    return tp
+    """Technique a's path, generated once and kept (its generation is bench/dropcutter.py's
+    business, not what is measured here)."""
+    if not CACHE.exists():
+        t = time.perf_counter()
+        tp = generate(part, PATH)
+        print(f"(generated technique a's path once: {len(tp):,} CL points in {time.perf_counter() - t:.1f} s)")
+        CACHE.parent.mkdir(exist_ok=True)
+        np.savez(CACHE, points=tp.points, rapid=tp.rapid, feed=tp.feed, breaks=tp.breaks)
+    d = np.load(CACHE)
+    n = len(d["points"])
+    return Toolpath(d["points"], d["rapid"], d["feed"], np.arange(1, n + 1), d["breaks"], reference="center",
+                    tool_radius=R, source_format="millcert.technique_a")
 
 
 def occ_points_per_second(part, pts: np.ndarray) -> float:

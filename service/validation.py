@@ -3,12 +3,14 @@ test part, checked, and each out-of-band point explained.
 
 An out-of-band point is put in one of three classes:
 - `unreachable`: the checking means already says the ball cannot get there;
-- `concave`: at a concave place tighter than the ball: within R + s/2 of a concave edge of
-  the part (radius 0: a wall's foot, a pocket's corner; s the flat step-over — the passes
-  are blocked within R of a wall, so the next one may leave a scallop up to s/2 farther)
-  or on a concave face of radius below R (the small groove, the narrow end of the evolving
-  groove): excess there belongs to the part and the tool, not to the toolpath;
-- `toolpath`: anything else — the toolpath's own error.
+- `concave`: an excess at a concave place tighter than the ball: within R + s/2 of a
+  concave edge of the part (radius 0: a wall's foot, a pocket's corner; s the flat
+  step-over — the passes are blocked within R of a wall, so the next one may leave a
+  scallop up to s/2 farther) or on a concave face of radius below R (the small groove, the
+  narrow end of the evolving groove): material left there belongs to the part and the
+  tool, not to the toolpath;
+- `toolpath`: anything else — the toolpath's own error, and every gouge (no place excuses
+  a tool that entered the part).
 """
 from __future__ import annotations
 
@@ -110,7 +112,8 @@ class Explained:
 
 def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: np.ndarray | None = None) -> Explained:
     """Classify every out-of-band point (see the module docstring); per feature, the counts
-    of each class and the worst gouge and excess."""
+    of each class, the gouges on concave faces of radius below R (the offset of such a face
+    crosses itself: the ball enters the opposite side), the worst gouge and excess."""
     R = res.params.tool_radius
     reach = R + flat_step_over(R, scallop) / 2
     edges = concave_edge_points(part) if edges is None else edges
@@ -119,20 +122,23 @@ def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: n
     cls = np.full(len(res.e), -1, np.int64)
     cls[res.status == UNREACHABLE] = 0
     out = np.nonzero((res.status == EXCESS) | (res.status == GOUGE))[0]
+    tight = np.zeros(len(res.e), bool)  # on a concave face of radius below R
     if len(out):
         proj = part.projector.project(M[out])
         near_edge = (cKDTree(edges).query(M[out], distance_upper_bound=reach * (1 + 1e-9))[0] <= reach
                      if len(edges) else np.zeros(len(out), bool))
-        tight = concave_radius(part, proj.face, proj.P) < R
-        cls[out] = np.where(near_edge | tight, 1, 2)
+        tight[out] = concave_radius(part, proj.face, proj.P) < R
+        cls[out] = np.where((near_edge | tight[out]) & (res.status[out] == EXCESS), 1, 2)
     feats = {}
     for k in np.nonzero(cls >= 0)[0]:
         f = res.face[k]
         fid = part.face_features[f] if f >= 0 else "?"
-        d = feats.setdefault(fid, {c: 0 for c in CLASSES} | {"worst_gouge": 0.0, "worst_excess": 0.0})
+        d = feats.setdefault(fid, {c: 0 for c in CLASSES} | {"tight_gouges": 0, "worst_gouge": 0.0,
+                                                            "worst_excess": 0.0})
         d[CLASSES[cls[k]]] += 1
         if res.status[k] == GOUGE:
             d["worst_gouge"] = min(d["worst_gouge"], float(res.e[k]))
+            d["tight_gouges"] += int(tight[k])
         elif res.status[k] == EXCESS:
             d["worst_excess"] = max(d["worst_excess"], float(res.e[k]))
     return Explained(res, cls, feats)
