@@ -20,9 +20,12 @@ from OCP.TopAbs import TopAbs_IN, TopAbs_ON
 from OCP.TopoDS import TopoDS_Face, TopoDS_Shape
 
 from cad.faces import FaceSet, describe
-from service.kernels.project import build_raster, project_many
+from service.kernels.project import build_face_index, build_raster, project_many
 
 MAX_RASTER_CELLS = 128
+INDEX_CELL = 2.0  # mm: XY cell of the face index
+INDEX_REACH = 2.0  # mm: a cell lists the faces within this of it; answers farther scan all faces
+MAX_INDEX_CELLS = 1_000_000
 
 
 @dataclass
@@ -46,6 +49,13 @@ class Projector:
         self.fs: FaceSet = describe(self.faces)
         fs = self.fs
         self.raster = build_raster(fs.uv, fs.seg, fs.seg_start, fs.band, MAX_RASTER_CELLS)
+        # the faces near each XY cell: a point then visits a handful of faces, not all
+        lo = fs.box[:, :2].min(axis=0) - INDEX_REACH
+        hi = fs.box[:, 3:5].max(axis=0) + INDEX_REACH
+        cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
+        nx, ny = (max(1, int(np.ceil(w / cell))) for w in hi - lo)
+        self.index = np.array([lo[0], lo[1], cell, nx, ny, INDEX_REACH], float)
+        self.index_start, self.index_faces = build_face_index(fs.box, lo[0], lo[1], cell, nx, ny, INDEX_REACH)
         self._classifier = BRepClass3d_SolidClassifier(shape)
 
     def _args(self):
@@ -58,7 +68,7 @@ class Projector:
     def project_kernel(self, points: np.ndarray):
         """The numba kernel alone: (e, P, n, face, support, flag)."""
         pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        return project_many(pts, *self._args())
+        return project_many(pts, self.index, self.index_start, self.index_faces, *self._args())
 
     def project(self, points: np.ndarray) -> Projection:
         """points : (n, 3) float64, mm."""

@@ -344,6 +344,10 @@ def _nurbs_newton(f, q, sid, u, v, uv, sgn, ns_int, ns_knots, ns_poles):
         fix_v = (v <= v0 and gv > 0) or (v >= v1 and gv < 0)
         if fix_u and fix_v:
             break
+        # converged to 1e-11 mm (100 times inside the optimality test below): a further
+        # step would only fight round-off, through a line search of 40 halvings
+        if (fix_u or gu * gu <= 1e-22 * _dot(Su, Su)) and (fix_v or gv * gv <= 1e-22 * _dot(Sv, Sv)):
+            break
         det = huu * hvv - huv * huv
         if fix_u:
             du, dv = 0.0, (-gv / hvv if hvv > 0 else -gv / (_dot(Sv, Sv) + 1e-30))
@@ -373,11 +377,14 @@ def _nurbs_newton(f, q, sid, u, v, uv, sgn, ns_int, ns_knots, ns_poles):
             fn, Dn = _f2(sid, nu_, nv_, q, ns_int, ns_knots, ns_poles)
             ok_step = fn < fu
             if not ok_step and t == 1.0:
-                # near the optimum the decrease of f drowns in round-off (~eps f): take the
-                # Newton step when it shrinks the gradient instead
+                # near the optimum the decrease of f drowns in round-off: f = |S - q|^2 carries
+                # an absolute error ~ 2 |S - q| ulp(|S|), far above the gain of a step of a few
+                # nm; take the Newton step when it shrinks the gradient instead, f growing by
+                # no more than that round-off
                 rn = Dn[0, 0] - q
                 gnu, gnv = _dot(Dn[1, 0], rn), _dot(Dn[0, 1], rn)
-                ok_step = fn <= fu * (1 + 1e-12) + 1e-24 and gnu * gnu + gnv * gnv < 0.25 * g_now
+                noise = 4e-15 * math.sqrt(fu) * (1.0 + abs(q[0]) + abs(q[1]) + abs(q[2]))
+                ok_step = fn <= fu * (1 + 1e-12) + noise + 1e-24 and gnu * gnu + gnv * gnv < 0.25 * g_now
             if ok_step:
                 step = abs(nu_ - u) + abs(nv_ - v)
                 moved = step > 0
@@ -510,15 +517,15 @@ def normal_at(f, p, kind, frame, prm, sgn, uv, uper, vper, surf_id, ns_int, ns_k
 
 
 @njit(cache=True)
-def project_one(q, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+def project_one(q, cand, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
                 dims, cell_start, state, centre_in, count, members,
                 edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
                 surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
-    """One point; lb, inside_f, P, n are scratch arrays (F,), (F,) bool, (3,), (3,).
+    """One point, over the candidate faces cand (all of them, or those of its index cell);
+    lb, inside_f, P, n are scratch arrays (F,), (F,) bool, (3,), (3,).
     Returns (e, face, support, flag)."""
-    F = len(kind)
-    first, first_lb = 0, 1e300
-    for f in range(F):
+    first, first_lb = cand[0], 1e300
+    for f in cand:
         lb[f] = _box_d2(q, box, f)
         inside_f[f] = False
         if lb[f] < first_lb:
@@ -532,7 +539,7 @@ def project_one(q, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box,
     # pass 1: interior feet (cheap, and usually the answer): the nearest box first, for a
     # tight bound at once, then the boxes holding q, then the rest the bound lets through
     for sweep in range(3):
-        for f in range(F):
+        for f in cand:
             if sweep == 0:
                 if f != first:
                     continue
@@ -566,7 +573,7 @@ def project_one(q, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box,
                 out_P[:] = P
                 out_n[:] = n
     # pass 2: boundary edges of the faces that could still be nearer, each edge pruned by its box
-    for f in range(F):
+    for f in cand:
         if lb[f] > best or inside_f[f]:
             continue
         for j in range(face_edge_start[f], face_edge_start[f + 1]):
@@ -614,11 +621,45 @@ def project_one(q, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn, box,
     return best_e, best_f, best_support, flag
 
 
+@njit(cache=True)
+def build_face_index(box, x0, y0, cell, nx, ny, reach):
+    """XY cells of the part: per cell, the faces whose box comes within `reach` of it (in
+    x and y). A point of the cell whose nearest point found among them lies within reach
+    has its answer: every other face is farther (CSR: start (nx ny + 1,), faces)."""
+    F = box.shape[0]
+    counts = np.zeros(nx * ny + 1, np.int64)
+    for f in range(F):
+        i0 = max(0, int(math.floor((box[f, 0] - reach - x0) / cell)))
+        i1 = min(nx - 1, int(math.floor((box[f, 3] + reach - x0) / cell)))
+        j0 = max(0, int(math.floor((box[f, 1] - reach - y0) / cell)))
+        j1 = min(ny - 1, int(math.floor((box[f, 4] + reach - y0) / cell)))
+        for j in range(j0, j1 + 1):
+            for i in range(i0, i1 + 1):
+                counts[j * nx + i + 1] += 1
+    start = np.cumsum(counts)
+    faces = np.empty(start[-1], np.int64)
+    fill = start[:-1].copy()
+    for f in range(F):
+        i0 = max(0, int(math.floor((box[f, 0] - reach - x0) / cell)))
+        i1 = min(nx - 1, int(math.floor((box[f, 3] + reach - x0) / cell)))
+        j0 = max(0, int(math.floor((box[f, 1] - reach - y0) / cell)))
+        j1 = min(ny - 1, int(math.floor((box[f, 4] + reach - y0) / cell)))
+        for j in range(j0, j1 + 1):
+            for i in range(i0, i1 + 1):
+                c = j * nx + i
+                faces[fill[c]] = f
+                fill[c] += 1
+    return start, faces
+
+
 @njit(parallel=True, cache=True)
-def project_many(points, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+def project_many(points, index, index_start, index_faces, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
                  dims, cell_start, state, centre_in, count, members,
                  edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
                  surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
+    """Every point: first over the faces of its index cell (index = x0, y0, cell, nx, ny,
+    reach; see build_face_index), then, when the answer found is farther than reach (or
+    the point is off the index), over all the faces."""
     n = points.shape[0]
     e = np.empty(n)
     P = np.empty((n, 3))
@@ -629,16 +670,32 @@ def project_many(points, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
     chunk = 4096
     nchunks = (n + chunk - 1) // chunk
     F = len(kind)
+    x0, y0, cell, nx, ny, reach = index[0], index[1], index[2], int(index[3]), int(index[4]), index[5]
     for c in prange(nchunks):
         lb = np.empty(F)
         inside_f = np.zeros(F, np.bool_)
         sp = np.empty(3)
         sn = np.empty(3)
+        all_faces = np.arange(F)
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
-            ei, fi, si, fl = project_one(points[i], P[i], N[i], lb, inside_f, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
-                                         dims, cell_start, state, centre_in, count, members,
-                                         edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
-                                         surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles)
+            q = points[i]
+            done = False
+            ci = int(math.floor((q[0] - x0) / cell)) if q[0] == q[0] else -1
+            cj = int(math.floor((q[1] - y0) / cell)) if q[1] == q[1] else -1
+            if 0 <= ci < nx and 0 <= cj < ny:
+                k = cj * nx + ci
+                if index_start[k + 1] > index_start[k]:
+                    cand = index_faces[index_start[k]:index_start[k + 1]]
+                    ei, fi, si, fl = project_one(q, cand, P[i], N[i], lb, inside_f, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+                                                 dims, cell_start, state, centre_in, count, members,
+                                                 edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
+                                                 surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles)
+                    done = fi >= 0 and abs(ei) <= reach
+            if not done:
+                ei, fi, si, fl = project_one(q, all_faces, P[i], N[i], lb, inside_f, sp, sn, kind, frame, prm, sgn, box, uv, uper, vper, seg, band,
+                                             dims, cell_start, state, centre_in, count, members,
+                                             edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
+                                             surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles)
             e[i] = ei
             face[i] = fi
             support[i] = si
