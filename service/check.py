@@ -325,12 +325,15 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     if len(exc):
         kk = np.nonzero(ev)[0][exc]
         N = np.column_stack([xs[ii[kk]], ys[jj[kk]], zn[jj[kk], ii[kk]]])
-        centres = np.vstack([N + R * nn[jj[kk], ii[kk]], proj.P[exc] + R * proj.n[exc]])
         # one drop-cutter answers both questions: a ball dropped over C stops at C exactly
         # when it is free there and free above; in the solid, or under an overhang, it stops
-        # higher (its first contact from above is at or over C)
-        reach = ~part.dropper(R).blocked(centres, tol.reach_slack)
-        st[exc[~(reach[:len(exc)] & reach[len(exc):])]] = UNREACHABLE
+        # higher (its first contact from above is at or over C). P is asked only where N
+        # is reachable.
+        dropper = part.dropper(R)
+        reach = ~dropper.blocked(N + R * nn[jj[kk], ii[kk]], tol.reach_slack)
+        if reach.any():
+            reach[reach] = ~dropper.blocked(proj.P[exc[reach]] + R * proj.n[exc[reach]], tol.reach_slack)
+        st[exc[~reach]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)
     status[ev] = st
