@@ -63,19 +63,25 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
     band = res.params.band
     e, status, face = res.e, res.status.astype(np.int64), res.face
     over = _exceedance(e, status, band.lower, band.upper)
-    feat_of_face = part.face_features
     features, faces = [], []
-    face_ok = face >= 0
-    for fid in dict.fromkeys(lab.feature for lab in part.part.labels):
-        m = face_ok & (feat_of_face[np.maximum(face, 0)] == fid)
+    feature_ids = list(dict.fromkeys(lab.feature for lab in part.part.labels))
+    feat_of_face = np.array([feature_ids.index(lab.feature) for lab in part.part.labels] + [-1], np.int64)
+
+    def groups(key: np.ndarray, n: int):
+        """The points of each key 0..n-1 (one sort, not a mask per group)."""
+        order = np.argsort(key, kind="stable")
+        bounds = np.searchsorted(key[order], np.arange(n + 1))
+        return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
+
+    def stats(m: np.ndarray) -> dict:
         s = _stats(e[m], status[m])
-        s["worst_exceedance"] = float(over[m].max()) if m.any() else 0.0
-        features.append({"feature": fid, **s})
-    for fi, lab in enumerate(part.part.labels):
-        m = face == fi
-        s = _stats(e[m], status[m])
-        s["worst_exceedance"] = float(over[m].max()) if m.any() else 0.0
-        faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **s})
+        s["worst_exceedance"] = float(over[m].max()) if len(m) else 0.0
+        return s
+
+    for fid, m in zip(feature_ids, groups(feat_of_face[face], len(feature_ids))):  # face -1: the last entry, -1
+        features.append({"feature": fid, **stats(m)})
+    for lab, m in zip(part.part.labels, groups(face, len(part.part.labels))):
+        faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **stats(m)})
     summary = _stats(e, status)
     verdict = summary.pop("verdict")
     failing_features = sorted((f for f in features if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
