@@ -216,11 +216,15 @@ def test_reference_toolpaths_download_and_read_back(client, server):
     n = int(r.headers["x-millcert-cl-points"])
     path = read_apt(r.text, units="mm")
     assert len(path) == n > 1000 and path.tool_radius == 5.0
-    kept = {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")}
-    assert len(kept) == 1
+    def kept():  # the cached file of this request (other tests share the server's folder)
+        return {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")
+                if f.read_bytes() == r.content}
+
+    first = kept()
+    assert len(first) == 1
     again = client.post("/v1/toolpaths", json=body)
     assert again.content == r.content  # the same file, kept: not generated (nor written) twice
-    assert {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")} == kept
+    assert kept() == first
     r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0, y0, x1, y1], "reference": "center"},
                     timeout=300)
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/x-gcode")
