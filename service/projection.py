@@ -23,8 +23,8 @@ from cad.faces import FaceSet, describe
 from service.kernels.project import build_face_index, build_raster, project_many
 
 MAX_RASTER_CELLS = 128
-INDEX_CELL = 2.0  # mm: XY cell of the face index
-INDEX_REACH = 2.0  # mm: a cell lists the faces within this of it; answers farther scan all faces
+INDEX_CELL = 1.0  # mm: XY cell of the face index
+INDEX_REACH = 4.0  # mm: a cell lists the faces within this of it; answers farther scan all faces
 MAX_INDEX_CELLS = 1_000_000
 
 
