@@ -53,6 +53,40 @@ def capsule_low(x, y, ax, ay, az, bx, by, bz, R):
 
 
 @njit(cache=True)
+def shadow_on_row(y, ax, ay, bx, by, R):
+    """The x interval where the row y meets the capsule's shadow (the XY segment A-B grown by
+    R: two discs and a strip; convex, so one interval), widened by a round-off margin;
+    (inf, -inf) when it misses."""
+    lo, hi = np.inf, -np.inf
+    for cx, cy in ((ax, ay), (bx, by)):
+        dy = y - cy
+        if dy * dy <= R * R:
+            h = math.sqrt(R * R - dy * dy)
+            lo, hi = min(lo, cx - h), max(hi, cx + h)
+    ux, uy = bx - ax, by - ay
+    L = math.sqrt(ux * ux + uy * uy)
+    if L > 0.0:
+        ux, uy = ux / L, uy / L
+        dy = y - ay
+        # 0 <= (x - ax) ux + dy uy <= L  and  |(x - ax) uy - dy ux| <= R
+        a0, a1 = -np.inf, np.inf
+        if abs(ux) > 1e-15:
+            t0, t1 = (-dy * uy) / ux, (L - dy * uy) / ux
+            a0, a1 = min(t0, t1), max(t0, t1)
+        elif not (0.0 <= dy * uy <= L):
+            a0, a1 = np.inf, -np.inf
+        if abs(uy) > 1e-15:
+            t0, t1 = (dy * ux - R) / uy, (dy * ux + R) / uy
+            a0, a1 = max(a0, min(t0, t1)), min(a1, max(t0, t1))
+        elif abs(dy * ux) > R:
+            a0, a1 = np.inf, -np.inf
+        if a0 <= a1:
+            lo, hi = min(lo, ax + a0), max(hi, ax + a1)
+    m = 1e-9 * (1.0 + abs(lo if lo > -np.inf else 0.0) + abs(hi if hi < np.inf else 0.0))
+    return lo - m, hi + m
+
+
+@njit(cache=True)
 def _bin_segments(a, b, R, y0, g, ny, band_rows):
     """Segments per band of rows (CSR): a segment goes to every band its shadow touches."""
     m = a.shape[0]
@@ -113,12 +147,16 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8):
             ss = s_rapid if rapid[k] else s_feed
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + j * g
-                for i in range(i0, i1 + 1):
+                # only the columns under the capsule's shadow on this row, not its box
+                xl, xh = shadow_on_row(y, ax, ay, bx, by, R)
+                ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)))
+                ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)))
+                for i in range(ia, ib + 1):
                     z = capsule_low(x0 + i * g, y, ax, ay, az, bx, by, bz, R)
                     if z < zz[j, i]:
                         zz[j, i] = z
                         ss[j, i] = k
-                npairs += max(0, i1 - i0 + 1)
+                npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs
     return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
 

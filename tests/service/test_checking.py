@@ -14,7 +14,7 @@ from cad.testpart import TestPartParams, _blend_radii, layout
 from service.check import (EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, Band, CheckParams, grid_axes,
                            nominal_part, run_check)
 from service.errors import ParameterError
-from service.kernels.zbuffer import capsule_low, zbuffer, zbuffer_brute
+from service.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
 from service.projection import project_occ
 from service.report import summarize
 from service.toolpath import Toolpath
@@ -114,6 +114,41 @@ def test_capsule_closed_form_against_brute_force():
     assert (np.isfinite(zf) == fin).all()
     assert np.abs(zf[fin] - brute[fin]).max() < 1e-9
     assert pairs > 0
+
+
+def test_zbuffer_on_a_zigzag_against_brute_force():
+    """Passes along X on the grid's rows and columns (the shadows' ends fall on grid
+    points exactly), with slopes, against the brute force."""
+    xs = np.arange(0, 30.01, 0.5)
+    ys = np.arange(0, 20.01, 0.5)
+    pts = [(x, y, 3 + 0.1 * x + (y % 2)) for y in np.arange(0, 20.01, 2.5) for x in (0.0, 7.5, 15.0, 30.0)]
+    a, b = np.array(pts[:-1]), np.array(pts[1:])
+    zf, _, _, _, _ = zbuffer(a, b, np.zeros(len(a), bool), R, 0.0, 0.0, 0.5, len(xs), len(ys))
+    brute = zbuffer_brute(a, b, R, xs, ys)
+    fin = np.isfinite(brute)
+    assert (np.isfinite(zf) == fin).all() and np.abs(zf[fin] - brute[fin]).max() < 1e-9
+
+
+def test_the_columns_visited_hold_every_point_the_capsule_reaches():
+    """shadow_on_row (the columns the Z-buffer visits on a row) against the capsule itself,
+    sampled along the row: axis-aligned, degenerate and sloped segments."""
+    rng = np.random.default_rng(5)
+    xs = np.linspace(-10, 10, 801)
+    for _ in range(1500):
+        ax, ay, bx, by = rng.uniform(-5, 5, 4)
+        kind = rng.integers(4)
+        if kind == 0:
+            by = ay
+        elif kind == 1:
+            bx = ax
+        elif kind == 2:
+            bx, by = ax, ay
+        r, y = rng.uniform(0.5, 3), rng.uniform(-9, 9)
+        lo, hi = shadow_on_row(y, ax, ay, bx, by, r)
+        reached = np.isfinite([capsule_low(x, y, ax, ay, 1.0, bx, by, rng.uniform(-3, 3), r) for x in xs])
+        if reached.any():
+            assert lo <= xs[reached].min() and xs[reached].max() <= hi
+            assert hi - lo <= 2 * r + math.hypot(bx - ax, by - ay) + 1e-6
 
 
 def test_capsule_low_on_simple_cases():
