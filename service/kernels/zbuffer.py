@@ -149,6 +149,8 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8):
                 y = y0 + j * g
                 # only the columns under the capsule's shadow on this row, not its box
                 xl, xh = shadow_on_row(y, ax, ay, bx, by, R)
+                if not (xl <= xh):
+                    continue  # the row misses it (and inf must not reach an int conversion)
                 ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)))
                 ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)))
                 for i in range(ia, ib + 1):
