@@ -17,7 +17,7 @@ import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
 from service.dropcutter import DropCutter
-from service.kernels.drop import P_FACE
+from service.kernels.drop import drop_many
 from service.errors import GeometryError, LimitError, ParameterError
 from service.kernels.nominal import nominal_heights
 from service.kernels.zbuffer import zbuffer
@@ -154,9 +154,10 @@ class NominalPart:
         normal (ny, nx, 3): the drop-cutter with R = 0."""
         d0 = self.dropper(0.0)
         X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
-        d = d0.drop(X.ravel(), Y.ravel())
-        face = np.where(d.kind == P_FACE, d.index, -1)
-        return d.z.reshape(X.shape), face.reshape(X.shape), d.n.reshape(*X.shape, 3)
+        # the kernel itself: for R = 0 nothing is settled, and only faces are touched
+        z, item, _, n, _ = drop_many(X.ravel(), Y.ravel(), 0.0, *d0._args())
+        face = np.where(item >= 0, d0.item_idx[np.maximum(item, 0)], -1)
+        return z.reshape(X.shape), face.reshape(X.shape), n.reshape(*X.shape, 3)
 
     def nominal_sampled(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):
         """The slow twin of `nominal`: sign changes of the distance along each line, sampled
