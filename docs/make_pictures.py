@@ -38,7 +38,7 @@ def main() -> None:
                 page.set_input_files("#file", str(nc))
                 page.fill("#tool_radius", "5")
                 page.fill("#grid_step", "0.2")
-                page.click("button[type=submit]")
+                page.click("#check-form button[type=submit]")
                 page.wait_for_selector("#verdict", timeout=600_000)
                 page.wait_for_function("document.querySelector('#map').complete")
                 page.screenshot(path=str(ROOT / "docs" / "report-page.png"), full_page=True)
