@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from cad.faces import CYLINDER, E_LINE, PLANE
-from service.kernels.drop import P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, build_index, drop_many, offset_seeds
+from service.kernels.drop import P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, drop_many, offset_seeds
+from service.kernels.project import cell_lists
 from service.projection import Projector
 
 SETTLE_RANGE = 1e-5  # mm: bound on the height error of an ambiguous in-face answer (~1e-8)
@@ -73,7 +74,7 @@ class DropCutter:
         cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
         nx, ny = (int(np.ceil(w / cell)) for w in hi - lo)
         self.grid = np.array([lo[0], lo[1], cell, nx, ny], float)
-        self.start, self.members = build_index(R, lo[0], lo[1], cell, nx, ny, self.item_type, self.item_idx, self.item_box)
+        self.start, self.members = cell_lists(self.item_box, R, lo[0], lo[1], cell, nx, ny)  # highest first in each
         self.seed_off = offset_seeds(R, fs.surf_id, fs.sgn, fs.uv, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed) \
             if len(fs.ns_int) else np.zeros((fs.n_faces, 0, 5))
 

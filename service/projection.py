@@ -20,7 +20,7 @@ from OCP.TopAbs import TopAbs_IN, TopAbs_ON
 from OCP.TopoDS import TopoDS_Face, TopoDS_Shape
 
 from cad.faces import FaceSet, describe
-from service.kernels.project import build_face_index, build_raster, project_many
+from service.kernels.project import build_raster, cell_lists, project_many
 
 MAX_RASTER_CELLS = 128
 INDEX_CELL = 1.0  # mm: XY cell of the face index
@@ -55,7 +55,7 @@ class Projector:
         cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
         nx, ny = (max(1, int(np.ceil(w / cell))) for w in hi - lo)
         self.index = np.array([lo[0], lo[1], cell, nx, ny, INDEX_REACH], float)
-        self.index_start, self.index_faces = build_face_index(fs.box, lo[0], lo[1], cell, nx, ny, INDEX_REACH)
+        self.index_start, self.index_faces = cell_lists(fs.box, INDEX_REACH, lo[0], lo[1], cell, nx, ny)
         self._classifier = BRepClass3d_SolidClassifier(shape)
 
     def _args(self):

@@ -547,38 +547,7 @@ def _h_ext(px, py, pz, qx, qy, R2, K):
     return pz + math.sqrt(R2 - d2)
 
 
-# ---------------------------------------------------------------------------- the index
-
-
-@njit(cache=True)
-def build_index(R, x0, y0, cell, nx, ny, item_type, item_idx, item_box):
-    """CSR of the items (sorted by box top, highest first) per XY cell their box grown by R
-    touches: (start (nx*ny+1,), members)."""
-    n = len(item_type)
-    count = np.zeros(nx * ny + 1, np.int64)
-    for it in range(n):
-        i0 = max(0, int((item_box[it, 0] - R - x0) / cell))
-        i1 = min(nx - 1, int((item_box[it, 3] + R - x0) / cell))
-        j0 = max(0, int((item_box[it, 1] - R - y0) / cell))
-        j1 = min(ny - 1, int((item_box[it, 4] + R - y0) / cell))
-        for j in range(j0, j1 + 1):
-            for i in range(i0, i1 + 1):
-                count[j * nx + i + 1] += 1
-    for c in range(nx * ny):
-        count[c + 1] += count[c]
-    members = np.zeros(count[nx * ny], np.int64)
-    fill = count[:nx * ny].copy()
-    for it in range(n):
-        i0 = max(0, int((item_box[it, 0] - R - x0) / cell))
-        i1 = min(nx - 1, int((item_box[it, 3] + R - x0) / cell))
-        j0 = max(0, int((item_box[it, 1] - R - y0) / cell))
-        j1 = min(ny - 1, int((item_box[it, 4] + R - y0) / cell))
-        for j in range(j0, j1 + 1):
-            for i in range(i0, i1 + 1):
-                c = j * nx + i
-                members[fill[c]] = it
-                fill[c] += 1
-    return count, members
+# ---------------------------------------------------------------------------- one line, through the index
 
 
 @njit(cache=True)

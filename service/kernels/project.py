@@ -622,34 +622,37 @@ def project_one(q, cand, out_P, out_n, lb, inside_f, P, n, kind, frame, prm, sgn
 
 
 @njit(cache=True)
-def build_face_index(box, x0, y0, cell, nx, ny, reach):
-    """XY cells of the part: per cell, the faces whose box comes within `reach` of it (in
-    x and y). A point of the cell whose nearest point found among them lies within reach
-    has its answer: every other face is farther (CSR: start (nx ny + 1,), faces)."""
-    F = box.shape[0]
+def _cell_range(box, k, grow, x0, y0, cell, nx, ny):
+    """The XY cells (i0, i1, j0, j1) that box k grown by `grow` touches."""
+    i0 = max(0, int(math.floor((box[k, 0] - grow - x0) / cell)))
+    i1 = min(nx - 1, int(math.floor((box[k, 3] + grow - x0) / cell)))
+    j0 = max(0, int(math.floor((box[k, 1] - grow - y0) / cell)))
+    j1 = min(ny - 1, int(math.floor((box[k, 4] + grow - y0) / cell)))
+    return i0, i1, j0, j1
+
+
+@njit(cache=True)
+def cell_lists(box, grow, x0, y0, cell, nx, ny):
+    """Per XY cell, the boxes (rows of box, in their order) that come within `grow` of it,
+    as CSR: (start (nx ny + 1,), members). The face index of the projection (a point of a
+    cell whose nearest point found among its faces lies within grow has its answer: every
+    other face is farther), and the drop-cutter's index (grow = R)."""
     counts = np.zeros(nx * ny + 1, np.int64)
-    for f in range(F):
-        i0 = max(0, int(math.floor((box[f, 0] - reach - x0) / cell)))
-        i1 = min(nx - 1, int(math.floor((box[f, 3] + reach - x0) / cell)))
-        j0 = max(0, int(math.floor((box[f, 1] - reach - y0) / cell)))
-        j1 = min(ny - 1, int(math.floor((box[f, 4] + reach - y0) / cell)))
+    for k in range(box.shape[0]):
+        i0, i1, j0, j1 = _cell_range(box, k, grow, x0, y0, cell, nx, ny)
         for j in range(j0, j1 + 1):
             for i in range(i0, i1 + 1):
                 counts[j * nx + i + 1] += 1
     start = np.cumsum(counts)
-    faces = np.empty(start[-1], np.int64)
+    members = np.empty(start[-1], np.int64)
     fill = start[:-1].copy()
-    for f in range(F):
-        i0 = max(0, int(math.floor((box[f, 0] - reach - x0) / cell)))
-        i1 = min(nx - 1, int(math.floor((box[f, 3] + reach - x0) / cell)))
-        j0 = max(0, int(math.floor((box[f, 1] - reach - y0) / cell)))
-        j1 = min(ny - 1, int(math.floor((box[f, 4] + reach - y0) / cell)))
+    for k in range(box.shape[0]):
+        i0, i1, j0, j1 = _cell_range(box, k, grow, x0, y0, cell, nx, ny)
         for j in range(j0, j1 + 1):
             for i in range(i0, i1 + 1):
-                c = j * nx + i
-                faces[fill[c]] = f
-                fill[c] += 1
-    return start, faces
+                members[fill[j * nx + i]] = k
+                fill[j * nx + i] += 1
+    return start, members
 
 
 @njit(parallel=True, cache=True)
@@ -658,7 +661,7 @@ def project_many(points, index, index_start, index_faces, kind, frame, prm, sgn,
                  edge_kind, edge_geo, edge_faces, edge_box, edge_verts, vert_xyz, vert_pn, face_edges, face_edge_start,
                  surf_id, ns_int, ns_knots, ns_poles, ns_seed, nc_int, nc_knots, nc_poles):
     """Every point: first over the faces of its index cell (index = x0, y0, cell, nx, ny,
-    reach; see build_face_index), then, when the answer found is farther than reach (or
+    reach; see cell_lists), then, when the answer found is farther than reach (or
     the point is off the index), over all the faces."""
     n = points.shape[0]
     e = np.empty(n)
