@@ -458,8 +458,8 @@ def edge_nearest(ei, q, edge_kind, edge_geo, nc_int, nc_knots, nc_poles):
         cid = int(g[0])
         t0, t1 = g[1], g[2]
         best, bt = 1e300, t0
-        for i in range(65):
-            t = t0 + (t1 - t0) * i / 64.0
+        for i in range(17):
+            t = t0 + (t1 - t0) * i / 16.0
             C = curve_derivs(cid, t, nc_int, nc_knots, nc_poles)
             d2 = (C[0, 0] - q[0]) ** 2 + (C[0, 1] - q[1]) ** 2 + (C[0, 2] - q[2]) ** 2
             if d2 < best:

@@ -70,6 +70,28 @@ def test_projection_agrees_with_opencascade(part):
     assert fast.exact_by_occ.mean() < 0.02  # the kernel itself settles nearly all points
 
 
+def test_projection_near_every_bspline_edge_agrees_with_opencascade(part):
+    """The kernel's nearest point on a B-spline edge starts from a few samples along it:
+    points scattered at 0.01, 0.3 and 2 mm around every such edge, against OpenCascade."""
+    from cad.faces import E_CIRCLE, E_LINE
+    from service.kernels.nurbs import curve_derivs
+
+    fs = part.projector.fs
+    rng = np.random.default_rng(7)
+    pts = []
+    for e in np.nonzero((fs.edge_kind != E_LINE) & (fs.edge_kind != E_CIRCLE))[0]:
+        cid, t0, t1 = int(fs.edge_geo[e, 0]), fs.edge_geo[e, 1], fs.edge_geo[e, 2]
+        for t in rng.uniform(t0, t1, 12):
+            C = curve_derivs(cid, t, fs.nc_int, fs.nc_knots, fs.nc_poles)[0]
+            pts.append(C + rng.normal(0, 1.0, 3) * rng.choice([0.01, 0.3, 2.0]))
+    pts = np.array(pts)
+    assert len(pts) >= 100
+    fast = part.projector.project(pts)
+    slow = project_occ(part.projector.faces, part.part.shape, pts, fs.box)
+    assert np.abs(fast.e - slow.e).max() < 1e-9
+    assert (np.sign(fast.e) == np.sign(slow.e)).all()
+
+
 def test_projection_closed_forms(part):
     # above the flat block top, far from features: e is the height
     pts = np.array([[5.0, 100.0, z] for z in (0.5, 0.01, 1e-6, -0.02, -3.0)])
