@@ -1,8 +1,9 @@
 """The checking means over the whole test part: technique a's finishing path (zig-zag along X,
 step-over 0.5 mm, CL points from the drop-cutter against the exact faces, spaced to the
-chordal deviation Mt = 0.01 mm), checked at grid steps 0.5, 0.2 and 0.1 mm. Prints time and peak memory of each stage, Z-buffer pairs per
-second, projected points per second, and the ratio of the fast projection to OpenCascade's
-BRepExtrema_DistShapeShape measured in the same run on the same machined points.
+chordal deviation Mt = 0.01 mm), checked at grid steps 0.5, 0.2 and 0.1 mm. Prints time and
+peak memory of each stage, Z-buffer pairs per second, projected points per second, and the
+ratio of the fast projection to OpenCascade's BRepExtrema_DistShapeShape measured in the
+same run on the same machined points.
 
 Goals on the 2-core machine: projection >= 1,000,000 points/s, Z-buffer >= 150 million
 pairs/s, the whole report at 0.1 mm in under 15 s and 3 GiB.

@@ -42,7 +42,7 @@ def _cell(d: dict | None) -> str:
     return ", ".join(parts) + (f" (worst {', '.join(worst)})" if worst else "")
 
 
-def _why(fid: str, a: dict | None, b: dict | None) -> str:
+def _why(a: dict | None, b: dict | None) -> str:
     """The reading of the two cells, from what the classes say."""
     notes = []
     for name, d in (("a", a), ("b", b)):
@@ -92,11 +92,8 @@ def main(grid_step: float = 0.2) -> None:
         "| | " + " | ".join(TECHNIQUES[k] for k in TECHNIQUES) + " |",
         "|---|---|---|",
     ]
-    for k in ("CL points",):
-        lines.append(f"| {k} | " + " | ".join(f"{len(runs[t]['path']):,}" for t in TECHNIQUES) + " |")
-    for t in TECHNIQUES:
-        runs[t]["summary"] = summarize(results[t])
-    lines.append("| verdict | " + " | ".join(f"`{runs[t]['summary']['verdict']}`" for t in TECHNIQUES) + " |")
+    lines.append("| CL points | " + " | ".join(f"{len(runs[t]['path']):,}" for t in TECHNIQUES) + " |")
+    lines.append("| verdict | " + " | ".join(f"`{summarize(results[t])['verdict']}`" for t in TECHNIQUES) + " |")
     for s, name in enumerate(STATUSES):
         lines.append(f"| {name} | " + " | ".join(f"{int(np.sum(results[t].status == s)):,}" for t in TECHNIQUES) + " |")
     lines.append("| worst gouge (mm) | " + " | ".join(
@@ -122,7 +119,7 @@ def main(grid_step: float = 0.2) -> None:
         a = runs["a"]["explained"].summary.get(f.id)
         b = runs["b"]["explained"].summary.get(f.id)
         lines.append(f"| `{f.id}` | {f.defect_type or '-'} | {FEATURE_BY_ID[f.id].description} | {_cell(a)} | "
-                     f"{_cell(b)} | {_why(f.id, a, b)} |")
+                     f"{_cell(b)} | {_why(a, b)} |")
     lines += [
         "",
         "## Against the paper",

@@ -17,7 +17,6 @@ import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
 from service.dropcutter import DropCutter
-from service.kernels.drop import drop_many
 from service.errors import GeometryError, LimitError, ParameterError
 from service.kernels.nominal import nominal_heights
 from service.kernels.zbuffer import zbuffer
@@ -152,11 +151,8 @@ class NominalPart:
         """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
         each vertical line (NaN where it misses the part), the face there (-1) and its outward
         normal (ny, nx, 3): the drop-cutter with R = 0."""
-        d0 = self.dropper(0.0)
         X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
-        # the kernel itself: for R = 0 nothing is settled, and only faces are touched
-        z, item, _, n, _ = drop_many(X.ravel(), Y.ravel(), 0.0, *d0._args())
-        face = np.where(item >= 0, d0.item_idx[np.maximum(item, 0)], -1)
+        z, face, n = self.dropper(0.0).surface(X, Y)
         return z.reshape(X.shape), face.reshape(X.shape), n.reshape(*X.shape, 3)
 
     def nominal_sampled(self, xs: np.ndarray, ys: np.ndarray, tol: Tolerances = TOLERANCES):

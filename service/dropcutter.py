@@ -14,8 +14,7 @@ import numpy as np
 
 from cad.faces import CYLINDER, E_LINE, PLANE
 from service.kernels.drop import P_EDGE, P_FACE, P_VERTEX, VERTICAL, blocked_many, drop_many, offset_seeds
-from service.kernels.project import cell_lists
-from service.projection import Projector
+from service.projection import Projector, xy_index
 
 SETTLE_RANGE = 1e-5  # mm: bound on the height error of an ambiguous in-face answer (~1e-8)
 SETTLE_TOL = 1e-11  # mm: clearance deficit that counts as entering the solid when settling
@@ -69,12 +68,8 @@ class DropCutter:
         self.item_type = np.asarray(types, np.int64)[order]
         self.item_idx = np.asarray(idx, np.int64)[order]
         self.item_box = np.ascontiguousarray(boxes[order])
-        lo = boxes[:, :2].min(axis=0) - R - 1.0
-        hi = boxes[:, 3:5].max(axis=0) + R + 1.0
-        cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
-        nx, ny = (int(np.ceil(w / cell)) for w in hi - lo)
-        self.grid = np.array([lo[0], lo[1], cell, nx, ny], float)
-        self.start, self.members = cell_lists(self.item_box, R, lo[0], lo[1], cell, nx, ny)  # highest first in each
+        # per cell the items in their order: highest first
+        self.grid, self.start, self.members = xy_index(self.item_box, R, R + 1.0, INDEX_CELL, MAX_INDEX_CELLS)
         self.seed_off = offset_seeds(R, fs.surf_id, fs.sgn, fs.uv, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed) \
             if len(fs.ns_int) else np.zeros((fs.n_faces, 0, 5))
 
@@ -84,6 +79,17 @@ class DropCutter:
                 fs.kind, fs.frame, fs.prm, fs.sgn, fs.uv, fs.uper, fs.vper, fs.seg, fs.band, *self.raster,
                 fs.edge_kind, fs.edge_geo, fs.vert_xyz, fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles,
                 self.seed_off, fs.nc_int, fs.nc_knots, fs.nc_poles)
+
+    def surface(self, xs, ys):
+        """R = 0 only: the highest point of the solid on each vertical line (NaN where it
+        misses), the face there (-1) and its outward normal — the kernel's answer as it is
+        (nothing to settle, no contact points kept)."""
+        if self.R != 0:
+            raise ValueError("surface() is the drop-cutter of R = 0")
+        xs = np.ascontiguousarray(np.asarray(xs, float).ravel())
+        ys = np.ascontiguousarray(np.asarray(ys, float).ravel())
+        z, item, _, n, _ = drop_many(xs, ys, 0.0, *self._args())
+        return z, np.where(item >= 0, self.item_idx[np.maximum(item, 0)], -1), n
 
     def drop(self, xs, ys) -> "Drop":
         """The ball dropped over each (x, y): see `Drop`."""

@@ -28,6 +28,18 @@ INDEX_REACH = 4.0  # mm: a cell lists the faces within this of it; answers farth
 MAX_INDEX_CELLS = 1_000_000
 
 
+def xy_index(box: np.ndarray, grow: float, pad: float, min_cell: float, max_cells: int):
+    """An XY grid over the boxes (n, 6), padded by `pad`, of square cells of at least
+    min_cell and at most max_cells of them, with per cell the boxes within `grow` of it:
+    (grid = [x0, y0, cell, nx, ny], start, members), see `cell_lists`."""
+    lo = box[:, :2].min(axis=0) - pad
+    hi = box[:, 3:5].max(axis=0) + pad
+    cell = max(min_cell, float(np.sqrt((hi - lo).prod() / max_cells)))
+    nx, ny = (max(1, int(np.ceil(w / cell))) for w in hi - lo)
+    start, members = cell_lists(np.ascontiguousarray(box), grow, lo[0], lo[1], cell, nx, ny)
+    return np.array([lo[0], lo[1], cell, nx, ny], float), start, members
+
+
 @dataclass
 class Projection:
     """Per point: e (n,) signed distance mm; P (n, 3) nearest point; n (n, 3) outward normal
@@ -50,12 +62,9 @@ class Projector:
         fs = self.fs
         self.raster = build_raster(fs.uv, fs.seg, fs.seg_start, fs.band, MAX_RASTER_CELLS)
         # the faces near each XY cell: a point then visits a handful of faces, not all
-        lo = fs.box[:, :2].min(axis=0) - INDEX_REACH
-        hi = fs.box[:, 3:5].max(axis=0) + INDEX_REACH
-        cell = max(INDEX_CELL, float(np.sqrt((hi - lo).prod() / MAX_INDEX_CELLS)))
-        nx, ny = (max(1, int(np.ceil(w / cell))) for w in hi - lo)
-        self.index = np.array([lo[0], lo[1], cell, nx, ny, INDEX_REACH], float)
-        self.index_start, self.index_faces = cell_lists(fs.box, INDEX_REACH, lo[0], lo[1], cell, nx, ny)
+        grid, self.index_start, self.index_faces = xy_index(fs.box, INDEX_REACH, INDEX_REACH, INDEX_CELL,
+                                                            MAX_INDEX_CELLS)
+        self.index = np.append(grid, INDEX_REACH)
         self._classifier = BRepClass3d_SolidClassifier(shape)
 
     def _args(self):

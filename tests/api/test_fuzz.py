@@ -21,7 +21,7 @@ def test_api_conforms_to_its_schema(case, server):
         # limits that hang on several fields at once (the passes a step-over needs over the
         # window, a tool larger than the part's R) are beyond a schema: their 422 is right
         excluded.append(positive_data_acceptance)
-    if case.operation.path == "/v1/toolpaths" and isinstance(case.body, dict) and case.body.get("window") is None:
-        # every parameter is fuzzed, but over a 10 mm window: the whole part takes ~30 s a call
-        case.body["window"] = [60.0, 60.0, 70.0, 70.0]
+        if isinstance(case.body, dict) and case.body.get("window") is None:
+            # every parameter is fuzzed, but over a 10 mm window: the whole part takes ~30 s a call
+            case.body["window"] = [60.0, 60.0, 70.0, 70.0]
     case.call_and_validate(base_url=server.url, excluded_checks=excluded, timeout=180)
