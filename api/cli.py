@@ -2,12 +2,17 @@
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 from pathlib import Path
 
+from api.params import add_options, from_options
+from service.check.params import CheckRequest
+from service.toolpath.generate import ToolpathRequest
+
 
 def _build(args: argparse.Namespace) -> int:
-    from service import parts
+    from cad import catalog as parts
 
     try:
         files = parts.export_bundle(Path(args.out), args.tool_radius, args.tolerance, args.angle)
@@ -20,15 +25,17 @@ def _build(args: argparse.Namespace) -> int:
 
 
 def _check(args: argparse.Namespace) -> int:
-    from service.certify import CheckRequest, certify, write_report_folder
+    from service.check.certify import certify, write_report_folder
+    from service.check.params import CheckRequest
     from service.errors import MillcertError, ParseError
 
-    req = CheckRequest(format=args.format, units=args.units, reference=args.reference, tool_radius=args.tool_radius,
-                       grid_step=args.grid_step, chordal=args.chordal, scallop=args.scallop, lower=args.lower,
-                       upper=args.upper, iso_t=args.iso_t, part_tool_radius=args.part_tool_radius)
     try:
+        req = from_options(args, CheckRequest)
         data = Path(args.toolpath).read_bytes()
     except OSError as exc:
+        print(f"millcert check: {exc}", file=sys.stderr)
+        return 2
+    except MillcertError as exc:
         print(f"millcert check: {exc}", file=sys.stderr)
         return 2
     try:
@@ -55,21 +62,19 @@ def _check(args: argparse.Namespace) -> int:
 
 def _toolpath(args: argparse.Namespace) -> int:
     from service.errors import MillcertError
-    from service.toolpaths import FORMATS, GenerateParams, toolpath_file
+    from service.toolpath.formats import registry
+    from service.toolpath.generate import ToolpathRequest, toolpath_file
 
     try:
-        params = GenerateParams(technique=args.technique, tool_radius=args.tool_radius, chordal=args.chordal,
-                                scallop=args.scallop, reference=args.reference, curvature_aware=not args.flat,
-                                step_over=args.step_over, feed=args.feed,
-                                window=tuple(args.window) if args.window else None)
-        data, n = toolpath_file(params, args.format, args.part_tool_radius)
+        req = from_options(args, ToolpathRequest)
+        data, n = toolpath_file(req.generate_params(), req.format, req.part_tool_radius)
     except MillcertError as exc:
         print(f"millcert toolpath: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out or f"technique-{args.technique}.{FORMATS[args.format][1]}")
+    out = Path(args.out or f"technique-{req.technique}.{registry.get(req.format).extension}")
     out.write_bytes(data)
-    print(f"{out}: technique {args.technique}, {n:,} CL points ({args.reference}), R {args.tool_radius:g} mm, "
-          f"Mt {args.chordal:g} mm, hc {args.scallop:g} mm")
+    print(f"{out}: technique {req.technique}, {n:,} CL points ({req.reference}), R {req.tool_radius:g} mm, "
+          f"Mt {req.chordal:g} mm, hc {req.scallop:g} mm")
     return 0
 
 
@@ -91,6 +96,7 @@ def _serve(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         print(f"millcert serve: invalid settings:\n{exc}", file=sys.stderr)
         return 2
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     print(f"millcert: serving on http://{settings.host}:{settings.port} (data in {settings.data_dir.resolve()})")
     uvicorn.run("api.main:app", host=settings.host, port=settings.port, log_level="info")
     return 0
@@ -108,32 +114,13 @@ def main(argv: list[str] | None = None) -> int:
     c = sub.add_parser("check", help="check a toolpath file against the test part and write the report folder")
     c.add_argument("toolpath", help="G-code, APT CLDATA, JSON or CSV CL points")
     c.add_argument("--out", default="report", help="report folder (default ./report)")
-    c.add_argument("--format", choices=["gcode", "apt", "json", "csv"], help="detected when absent")
-    c.add_argument("--units", choices=["mm", "inch"], help="required where the file does not say")
-    c.add_argument("--reference", choices=["tip", "center"], help="CL reference (G-code and APT: tip)")
-    c.add_argument("--tool-radius", type=float, help="mm; from the file's CUTTER/TLDATA when absent")
-    c.add_argument("--grid-step", type=float, default=0.5, help="Z-buffer grid step, mm (default 0.5)")
-    c.add_argument("--chordal", type=float, help="Mt, mm (default 0.01)")
-    c.add_argument("--scallop", type=float, help="hc, mm (default 0.01)")
-    c.add_argument("--lower", type=float, help="explicit band lower limit, mm")
-    c.add_argument("--upper", type=float, help="explicit band upper limit, mm")
-    c.add_argument("--iso-t", type=float, help="ISO 1101 profile tolerance t (zone of total width t), mm")
-    c.add_argument("--part-tool-radius", type=float, help="R of the test part (default: the tool radius)")
+    add_options(c, CheckRequest)
     c.set_defaults(func=_check)
     t = sub.add_parser("toolpath", help="generate a reference toolpath on the test part (the paper's techniques a and b)")
-    t.add_argument("--technique", choices=["a", "b"], default="a",
-                   help="a: drop-cutter zig-zag (inverse offset); b: offset surfaces CL = CC + R n, no interference check")
-    t.add_argument("--format", choices=["gcode", "apt", "json", "csv"], default="gcode", help="default gcode")
     t.add_argument("--out", help="output file (default technique-<a|b>.<ext>)")
-    t.add_argument("--tool-radius", type=float, default=5.0, help="ball-end tool radius R, mm (default 5)")
-    t.add_argument("--chordal", type=float, default=0.01, help="Mt: chordal deviation along a pass, mm (default 0.01)")
-    t.add_argument("--scallop", type=float, default=0.01, help="hc: scallop height between passes, mm (default 0.01)")
-    t.add_argument("--reference", choices=["tip", "center"], default="tip", help="CL point written out (default tip)")
-    t.add_argument("--flat", action="store_true", help="technique a: the flat step-over everywhere (not curvature-aware)")
-    t.add_argument("--step-over", type=float, help="a fixed step-over, mm, instead of one from hc")
-    t.add_argument("--feed", type=float, default=1000.0, help="feed rate, mm/min (default 1000)")
-    t.add_argument("--window", type=float, nargs=4, metavar=("X0", "Y0", "X1", "Y1"), help="only this XY window, mm")
-    t.add_argument("--part-tool-radius", type=float, help="R of the test part (default: the tool radius)")
+    add_options(t, ToolpathRequest)
+    t.add_argument("--flat", dest="curvature_aware", action="store_false",
+                   help="technique a: the flat step-over everywhere (same as --no-curvature-aware)")
     t.set_defaults(func=_toolpath)
     s = sub.add_parser("serve", help="run the web service (settings from MILLCERT_* variables)")
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")

@@ -1,12 +1,16 @@
 """RFC 9457 problem details: the one place where the project's errors become HTTP answers."""
 from __future__ import annotations
 
+import logging
+
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError
+from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError, new_error_id
+
+log = logging.getLogger("millcert.api")
 
 MEDIA = "application/problem+json"
 BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter, limit, geometry
@@ -56,18 +60,17 @@ async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONRes
         # every method of every route on this path (Starlette names only the first route's)
         from starlette.routing import Match
 
-        methods = set()
-        for route in request.app.routes:
-            match, _ = route.matches({**request.scope, "method": "GET"})
-            if match != Match.NONE and getattr(route, "methods", None):
-                for m in ("GET", "POST", "PUT", "PATCH", "DELETE", "HEAD"):
-                    if route.matches({**request.scope, "method": m})[0] == Match.FULL:
-                        methods.add(m)
+        methods = {m for route in request.app.routes for m in ("GET", "POST", "PUT", "PATCH", "DELETE", "HEAD")
+                   if route.matches({**request.scope, "method": m})[0] == Match.FULL}
         if methods:
             headers["Allow"] = ", ".join(sorted(methods))
     return problem(exc.status_code, titles.get(exc.status_code, "Error"), str(exc.detail), headers=headers or None)
 
 
 async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
-    # a bug: say so plainly, still as problem+json
-    return problem(500, "Internal error", f"{type(exc).__name__}: {exc}")
+    # a bug: the traceback goes to the log under an id, the client gets the id, never the
+    # exception's text (it may carry paths and internals)
+    eid = new_error_id()
+    log.error("error %s: %s %s", eid, request.method, request.url.path, exc_info=exc)
+    return problem(500, "Internal error", f"the server failed; its log has the details under error id {eid}",
+                   error_id=eid)

@@ -7,18 +7,29 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from service.check.params import CheckLimits
+from service.toolpath.generate import GenerateLimits
+from service.toolpath.model import Limits
+
+# the limits' defaults are the service's own (each documented where it is defined)
+_READ, _CHECK, _GENERATE = Limits(), CheckLimits(), GenerateLimits()
+
 
 class Settings(BaseSettings):
-    model_config = SettingsConfigDict(env_prefix="MILLCERT_", extra="ignore")
+    model_config = SettingsConfigDict(env_prefix="MILLCERT_", extra="ignore", frozen=True)
 
     data_dir: Path = Field(Path("millcert-data"), description="reports database and files")
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
     workers: int = Field(2, ge=1, le=64, description="worker processes computing checks")
     queue_size: int = Field(16, ge=1, le=10_000, description="queued + running jobs before 503")
-    max_upload_bytes: int = Field(64 * 1024 * 1024, ge=1024)
-    max_toolpath_points: int = Field(5_000_000, ge=10)
-    max_grid_points: int = Field(25_000_000, ge=100)
+    max_upload_bytes: int = Field(_READ.max_bytes, ge=1024)
+    max_toolpath_points: int = Field(_READ.max_points, ge=10)
+    max_grid_points: int = Field(_CHECK.max_grid_points, ge=100)
+    max_segments: int = Field(_CHECK.max_segments, ge=1)
+    max_generated_points: int = Field(_GENERATE.max_cl_points, ge=100, description="CL points of a reference toolpath")
+    max_generated_passes: int = Field(_GENERATE.max_passes, ge=1, description="passes of technique a")
+    max_generated_cc_samples: int = Field(_GENERATE.max_cc_samples, ge=100, description="CC samples of technique b")
     job_timeout_s: float = Field(900.0, gt=0)
     # a job this small is waited for and answered 201 with its report; larger ones 202
     sync_max_grid_points: int = Field(300_000, ge=0)

@@ -19,10 +19,12 @@ from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.gp import gp_Pnt
 
-from service.check import CheckParams, nominal_part, peak_rss, run_check
-from service.report import summarize
-from service.toolpath import Toolpath
-from service.toolpaths import GenerateParams, generate
+from service.check.params import CheckParams
+from service.check.run import peak_rss, run_check
+from service.geometry.nominal import nominal_part
+from service.check.report import summarize
+from service.toolpath.model import Toolpath
+from service.toolpath.generate import GenerateParams, generate
 
 R = 5.0
 PATH = GenerateParams(technique="a", tool_radius=R, step_over=0.5, reference="center")

@@ -22,8 +22,8 @@ import numpy as np
 import opencamlib as ocl
 
 from cad.export import mesh
-from service.check import nominal_part
-from service.dropcutter import drop_cutter_traced
+from service.geometry.nominal import nominal_part
+from service.geometry.dropcutter import drop_cutter_traced
 
 R = 5.0
 THREADS = 2

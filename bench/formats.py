@@ -6,7 +6,7 @@ from __future__ import annotations
 import random
 import time
 
-from service.formats import read_toolpath
+from service.toolpath.formats import read_toolpath
 
 
 def finishing_program(n_lines: int = 1_000_000, seed: int = 1) -> tuple[str, str]:

@@ -13,7 +13,7 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from tests.api.conftest import Server  # noqa: E402
+from tests.server import Server  # noqa: E402
 from tests.api.test_http import flat_zigzag_gcode  # noqa: E402
 
 CLIENTS = 20

@@ -34,6 +34,7 @@ from cad import occ
 from cad.occ import CadError
 
 BLOCK = (200.0, 200.0, 40.0)  # x, y, depth below the datum z = 0 (spec: frame and block)
+FOOTPRINT = (0.0, 0.0, BLOCK[0], BLOCK[1])  # the part's XY extent, mm: every feature stands on the block
 MIN_TOOL_RADIUS = 1.0  # below this the 0.5 mm gap no longer fits between its neighbours
 
 
@@ -769,3 +770,8 @@ def build_surface_model(params: TestPartParams = TestPartParams()) -> TestPart:
         feature, role = fid.split(":", 1)
         labels.append(FaceLabel(fid, feature, role, occ.surface_kind(f), FEATURE_BY_ID[feature].defect_type))
     return TestPart(params, shell, [f for f, _ in all_faces], labels, is_solid=False)
+
+
+# the largest R the service offers, rounded down to a micrometre so that it stays within
+# max_tool_radius() when written out and read back
+MAX_TOOL_RADIUS = math.floor(max_tool_radius() * 1e6) / 1e6

@@ -11,11 +11,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from service import parts  # noqa: E402
-from service.check import nominal_part  # noqa: E402
-from service.formats.gcode import write_gcode  # noqa: E402
-from service.toolpaths import zigzag  # noqa: E402
-from tests.api.conftest import Server  # noqa: E402
+from cad import catalog as parts  # noqa: E402
+from service.geometry.nominal import nominal_part  # noqa: E402
+from service.toolpath.formats.gcode import write_gcode  # noqa: E402
+from service.toolpath.generate import zigzag  # noqa: E402
+from tests.server import Server  # noqa: E402
 from tests.api.test_browser import FLAGS  # noqa: E402
 
 

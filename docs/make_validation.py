@@ -15,9 +15,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cad.testpart import FEATURE_BY_ID, FEATURES
-from service.check import EXCESS, GOUGE, STATUSES, nominal_part
-from service.report import summarize, write_comparison
-from service.validation import experiment
+from service.check.run import EXCESS, GOUGE, STATUSES
+from service.geometry.nominal import nominal_part
+from service.check.report import summarize, write_comparison
+from service.check.validation import experiment
 
 R, MT, HC = 5.0, 0.01, 0.01
 TECHNIQUES = {"a": "technique a (drop-cutter)", "b": "technique b (offset surfaces)"}
@@ -106,7 +107,7 @@ def main(grid_step: float = 0.2) -> None:
         "",
         "## Per feature",
         "",
-        "Each out-of-band grid point is put in one class (`service.validation.explain`):",
+        "Each out-of-band grid point is put in one class (`service.check.validation.explain`):",
         "**toolpath** — the toolpath's own error, and every gouge; *concave* — an excess within",
         "R + s/2 of a concave edge or on a concave face of radius below R (the part and the tool,",
         "not the toolpath, leave that material); *unreachable* — the checking means already says",

@@ -6,10 +6,19 @@
     ├── ParameterError                 a parameter has a wrong value: .param names it
     ├── LimitError                     an input is over a limit (size, points, grid): .limit
     └── GeometryError                  the part cannot be built (wraps cad.occ.CadError)
+
+Anything else that escapes is a bug: it is logged with its traceback under an error id
+(`new_error_id`), and the client, or the failed job, is given the id, never the traceback.
 """
 from __future__ import annotations
 
+import secrets
 from dataclasses import asdict, dataclass
+
+
+def new_error_id() -> str:
+    """A short random id that names one internal error in the log."""
+    return secrets.token_hex(6)
 
 
 class MillcertError(Exception):

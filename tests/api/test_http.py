@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 import trimesh
 
-from service.formats.gcode import write_gcode
-from service.toolpath import Toolpath
-from tests.api.conftest import Server, wait_done
+from api.schemas import JobOut, ReportList, ReportOut
+from service.toolpath.formats.gcode import write_gcode
+from service.toolpath.model import Toolpath
+from tests.server import Server, wait_done
 
 PROBLEM = "application/problem+json"
 
@@ -119,6 +120,9 @@ def test_small_job_answers_201_with_the_report(client):
     assert r.status_code == 200 and "certified" in r.text
     listed = client.get("/v1/reports").json()
     assert any(item["id"] == rep["id"] for item in listed["items"])
+    # the report and the list match their documented schemas, field for field
+    ReportOut.model_validate(rep)
+    ReportList.model_validate(listed)
 
 
 def test_multipart_upload_like_the_web_form(client):
@@ -136,6 +140,7 @@ def test_large_job_answers_202_and_can_be_followed(client):
     assert r.status_code == 202, r.text
     job = r.json()
     assert job["status"] in ("queued", "running") and 0 <= job["progress"] <= 1
+    JobOut.model_validate(job)
     # server-sent events until the end
     seen = []
     with client.stream("GET", f"/v1/reports/{job['id']}/events") as s:
@@ -203,8 +208,8 @@ def test_body_over_the_limit_is_413(client):
 
 
 def test_reference_toolpaths_download_and_read_back(client, server):
-    from service.formats.apt import read_apt
-    from service.formats.gcode import read_gcode
+    from service.toolpath.formats.apt import read_apt
+    from service.toolpath.formats.gcode import read_gcode
 
     from cad.testpart import layout
 
@@ -291,6 +296,7 @@ def test_web_page(client):
     assert r.status_code == 422 and "cutter" in r.text
 
 
+@pytest.mark.slow
 def test_restart_keeps_reports_and_a_killed_worker_fails_its_job(tmp_path):
     data = tmp_path / "data"
     data.mkdir()

@@ -13,11 +13,6 @@ from cad.export import feature_map, mesh, read_step, stl_bytes, write_step, writ
 from cad.testpart import TestPartParams, build_surface_model, build_testpart
 
 
-@pytest.fixture(scope="module")
-def part():
-    return build_testpart(TestPartParams(5.0))
-
-
 def test_step_reimport_keeps_faces_labels_and_volume(part, tmp_path):
     path = tmp_path / "model.step"
     write_step(part, path)

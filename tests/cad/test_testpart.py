@@ -20,11 +20,6 @@ from cad.testpart import (
 R = 5.0
 
 
-@pytest.fixture(scope="module")
-def part():
-    return build_testpart(TestPartParams(R))
-
-
 def test_one_valid_solid(part):
     assert part.is_solid
     assert part.shape.ShapeType().name == "TopAbs_SOLID"

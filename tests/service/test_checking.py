@@ -11,21 +11,18 @@ from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from cad import occ
 from cad.export import mesh
 from cad.testpart import TestPartParams, _blend_radii, layout
-from service.check import (EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, Band, CheckParams, grid_axes,
-                           nominal_part, run_check)
+from service.check.params import Band, CheckParams
+from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
+from service.geometry.grid import grid_axes
+from service.geometry.nominal import nominal_part
 from service.errors import ParameterError
-from service.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
-from service.projection import project_occ
-from service.report import summarize
-from service.toolpath import Toolpath
-from service.toolpaths import zigzag
+from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
+from service.geometry.projection import project_occ
+from service.check.report import summarize
+from service.toolpath.model import Toolpath
+from service.toolpath.generate import zigzag
 
 R = 5.0
-
-
-@pytest.fixture(scope="module")
-def part():
-    return nominal_part(TestPartParams(R))
 
 
 def cloud(n: int, seed: int) -> np.ndarray:
@@ -73,8 +70,8 @@ def test_projection_agrees_with_opencascade(part):
 def test_projection_near_every_bspline_edge_agrees_with_opencascade(part):
     """The kernel's nearest point on a B-spline edge starts from a few samples along it:
     points scattered at 0.01, 0.3 and 2 mm around every such edge, against OpenCascade."""
-    from cad.faces import E_CIRCLE, E_LINE
-    from service.kernels.nurbs import curve_derivs
+    from cad.kinds import E_CIRCLE, E_LINE
+    from service.geometry.kernels.nurbs import curve_derivs
 
     fs = part.projector.fs
     rng = np.random.default_rng(7)

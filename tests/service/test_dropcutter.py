@@ -7,16 +7,11 @@ import numpy as np
 import pytest
 
 from cad.testpart import TestPartParams, _blend_radii, layout
-from service.check import nominal_part
-from service.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
-from service.kernels.drop import P_EDGE, P_FACE, P_VERTEX
+from service.geometry.nominal import nominal_part
+from service.geometry.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
+from cad.kinds import EDGE, FACE, VERTEX
 
 R = 5.0
-
-
-@pytest.fixture(scope="module")
-def part():
-    return nominal_part(TestPartParams(R))
 
 
 def _points(part, n, seed):
@@ -44,7 +39,7 @@ def test_drop_agrees_with_sphere_tracing(part, radius):
     nz = (C[:, 2] - P[hit, 2]) / radius
     assert np.all(np.abs(z[hit] - zt[hit]) <= 1.1e-9 / np.maximum(nz, 1e-3) + 1e-12)
     # and every kind of contact occurs
-    assert {P_FACE, P_EDGE, P_VERTEX} <= set(kind[hit].tolist())
+    assert {FACE, EDGE, VERTEX} <= set(kind[hit].tolist())
 
 
 def test_reachability_agrees_with_the_traced_climb(part):
@@ -71,7 +66,7 @@ def test_nominal_heights_agree_with_the_sampled_twin(part):
     ys = np.arange(part.box[1] - 1, part.box[4] + 1, 0.7)
     z, f, nn = part.nominal(xs, ys)
     nz = nn[..., 2]
-    zs, fs_, nzs = part.nominal_sampled(xs, ys)
+    zs, fs_, nzs = part.nominal_reference(xs, ys)
     assert np.array_equal(np.isnan(z), np.isnan(zs))
     hit = ~np.isnan(z)
     assert np.max(np.abs(z[hit] - zs[hit])) < 1e-8
@@ -90,7 +85,7 @@ def test_closed_forms(part):
 
     # flat block top (z = 0): the centre R above it
     z, kind = drop(2.0, 100.0)
-    assert z == pytest.approx(R, abs=1e-12) and kind == P_FACE
+    assert z == pytest.approx(R, abs=1e-12) and kind == FACE
     # the dome's sphere: |C - centre| = rs + R
     x0, y0, x1, y1 = layout(R)["normal.blend"]
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
@@ -107,10 +102,10 @@ def test_closed_forms(part):
     bx0, by0, bx1, by1 = layout(R)["sharp.block"]
     for gap in (0.5, 2.0, 4.9):
         z, kind = drop(bx0 - gap, (by0 + by1) / 2)
-        assert z == pytest.approx(3 * R + math.sqrt(R * R - gap * gap), abs=1e-9) and kind == P_EDGE
+        assert z == pytest.approx(3 * R + math.sqrt(R * R - gap * gap), abs=1e-9) and kind == EDGE
     # diagonally off its corner: on the vertex
     z, kind = drop(bx0 - 2.0, by0 - 2.0)
-    assert z == pytest.approx(3 * R + math.sqrt(R * R - 8.0), abs=1e-9) and kind == P_VERTEX
+    assert z == pytest.approx(3 * R + math.sqrt(R * R - 8.0), abs=1e-9) and kind == VERTEX
 
 
 def test_a_part_of_another_radius_builds_its_own_index(part):

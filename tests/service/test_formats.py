@@ -9,11 +9,11 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from service.errors import LimitError, ParameterError, ParseError
-from service.formats import detect_format, read_toolpath
-from service.formats.apt import write_apt
-from service.formats.gcode import write_gcode
-from service.formats.points import write_csv, write_json
-from service.toolpath import Limits, Toolpath
+from service.toolpath.formats import detect_format, read_toolpath
+from service.toolpath.formats.apt import write_apt
+from service.toolpath.formats.gcode import write_gcode
+from service.toolpath.formats.points import write_csv, write_json
+from service.toolpath.model import Limits, Toolpath
 
 DATA = Path(__file__).parent.parent / "data"
 TOL = 0.001

@@ -7,21 +7,18 @@ import numpy as np
 import pytest
 
 from cad.testpart import TestPartParams, layout
-from service.check import GOUGE, STATUSES, CheckParams, nominal_part, run_check
+from service.check.params import CheckParams
+from service.check.run import GOUGE, STATUSES, run_check
+from service.geometry.nominal import nominal_part
 from service.errors import ParameterError
-from service.formats.apt import read_apt, write_apt
-from service.formats.gcode import read_gcode, write_gcode
-from service.report import summarize
-from service.toolpaths import GenerateParams, flat_step_over, generate
-from service.validation import CLASSES, experiment
+from service.toolpath.formats.apt import read_apt, write_apt
+from service.toolpath.formats.gcode import read_gcode, write_gcode
+from service.check.report import summarize
+from service.toolpath.generate import GenerateParams, flat_step_over, generate
+from service.check.validation import CLASSES, experiment
 
 R = 5.0
 MT = HC = 0.01
-
-
-@pytest.fixture(scope="module")
-def part():
-    return nominal_part(TestPartParams(R))
 
 
 @pytest.fixture(scope="module")
@@ -47,6 +44,7 @@ def test_bad_parameters_name_their_field(kwargs, field):
     assert err.value.param == field
 
 
+@pytest.mark.slow
 def test_technique_a_is_certified_and_fails_only_where_the_ball_cannot_reach(runs):
     ex = runs["a"]["explained"]
     res = ex.result
@@ -63,6 +61,7 @@ def test_technique_a_is_certified_and_fails_only_where_the_ball_cannot_reach(run
     assert {"groove.small", "undercut", "cuboids.side"} <= feats
 
 
+@pytest.mark.slow
 def test_technique_a_spacing_follows_the_tolerances(part, runs):
     """Along a pass no two CL points are farther apart than the chord allows on curved
     faces; the step-over never exceeds the flat one by more than the curvature allows."""
@@ -80,6 +79,7 @@ def test_technique_a_spacing_follows_the_tolerances(part, runs):
     assert np.mean(np.abs(pts[:, 2] - D) < 1e-9) > 0.9
 
 
+@pytest.mark.slow
 def test_technique_b_shows_the_papers_failures(part, runs):
     ex = runs["b"]["explained"]
     res = ex.result

@@ -1,0 +1,180 @@
+"""The API's bodies: requests (made from the service's parameter dataclasses) and responses
+(typed field by field, so that openapi.json documents every field a client reads; a test
+validates real reports against them)."""
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from api.params import model_of
+from service.check.params import CheckRequest
+from service.check.run import STATUSES
+from service.toolpath.generate import ToolpathRequest
+
+# ---------------------------------------------------------------------------- requests
+
+CheckQuery = model_of(CheckRequest, "CheckQuery", "The parameters of a check (query parameters, or form fields "
+                                                  "from the web page).")
+ToolpathBody = model_of(ToolpathRequest, "ToolpathRequest", "A reference toolpath on the test part: the paper's "
+                                                            "technique a or b.")
+
+# ---------------------------------------------------------------------------- problems
+
+
+class Problem(BaseModel):
+    """RFC 9457 problem details; `errors` lists a file's problems with line and column, `error_id`
+    names an internal error in the server's log."""
+
+    model_config = ConfigDict(extra="allow")
+    type: str
+    title: str
+    status: int
+    detail: str
+
+
+class ParseIssueOut(BaseModel):
+    line: int = Field(description="1-based")
+    column: int = Field(description="1-based")
+    code: str
+    message: str
+
+
+# ---------------------------------------------------------------------------- jobs and reports
+
+JobStatus = Literal["queued", "running", "done", "failed"]
+Verdict = Literal["certified", "not_certified"]
+
+
+class Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+class JobLinks(Strict):
+    self: str
+    events: str
+    page: str
+    points: str | None = None
+    map: str | None = None
+    html: str | None = None
+
+
+class JobOut(Strict):
+    """A report's job: its state while it is queued or runs, or why it failed."""
+
+    id: str
+    status: JobStatus
+    progress: float = Field(ge=0, le=1)
+    stage: str = ""
+    error: dict | None = Field(None, description="problem details of a failed job")
+    created: float = Field(description="Unix time, s")
+    updated: float = Field(description="Unix time, s")
+    filename: str = ""
+    verdict: Verdict | None = None
+    links: JobLinks
+
+
+class Band(Strict):
+    lower: float = Field(description="mm")
+    upper: float = Field(description="mm")
+    source: Literal["cam", "explicit", "iso"] = Field(description="cam: [-Mt, Mt + hc]; explicit: lower/upper; "
+                                                                  "iso: ISO 1101 profile tolerance t, [-t/2, t/2]")
+
+
+class Stats(Strict):
+    """Counts of grid points per status, and statistics of the deviation e (mm) over the
+    evaluated ones (in band, excess, gouge, unreachable)."""
+
+    evaluated: int
+    in_band: int
+    excess: int
+    gouge: int
+    unreachable: int
+    uncut: int
+    not_checkable: int
+    min: float | None
+    max: float | None
+    mean: float | None
+    std: float | None
+    rms: float | None
+    largest_gouge: float | None = Field(description="mm, > 0")
+    largest_excess: float | None = Field(description="mm, > 0")
+    share_in_band: float | None
+
+
+class Summary(Stats):
+    pass
+
+
+class FeatureStats(Stats):
+    feature: str
+    verdict: Verdict
+    worst_exceedance: float = Field(description="mm past the band, 0 when in band")
+
+
+class FaceStats(FeatureStats):
+    face: str = Field(description="face label <feature>:<role>[:k]")
+    kind: str = Field(description="plane, cylinder, cone, sphere, torus or bspline")
+
+
+class WorstPoint(Strict):
+    x: float
+    y: float
+    z_machined: float
+    z_nominal: float
+    deviation: float = Field(description="e, mm: > 0 excess, < 0 gouge")
+    exceedance: float = Field(description="mm past the band")
+    face: str
+    feature: str
+    status: Literal[STATUSES]  # type: ignore[valid-type]
+    toolpath_line: int = Field(description="the line of the toolpath file that made the machined point (0: none)")
+
+
+class RapidCut(Strict):
+    line: int
+    grid_points: int
+    depth: float = Field(description="mm below what the feed moves leave")
+
+
+class Grid(Strict):
+    x0: float
+    y0: float
+    step: float
+    nx: int
+    ny: int
+    points_on_part: int
+
+
+class Failing(Strict):
+    features: list[str] = Field(description="worst first")
+    faces: list[str] = Field(description="worst first")
+
+
+class ReportOut(JobOut):
+    """A finished report: the verdict, the band, statistics overall, per feature and per face,
+    the worst points with the toolpath line that made them."""
+
+    verdict: Verdict
+    band: Band
+    sign_convention: str
+    parameters: dict = Field(description="the check's parameters as given and as used")
+    software: dict[str, str]
+    grid: Grid
+    toolpath: dict[str, int] = Field(description="points and segments")
+    summary: Summary
+    failing: Failing
+    worst_points: list[WorstPoint]
+    rapid_cuts: list[RapidCut] = Field(description="rapids that remove material: a collision on a real machine")
+    features: list[FeatureStats]
+    faces: list[FaceStats]
+    timings: dict[str, float] = Field(description="s per stage")
+    warnings: list[str] = Field(default_factory=list)
+
+
+class ReportList(Strict):
+    total: int
+    items: list[JobOut]
+
+
+COMPONENTS: dict[str, type[BaseModel]] = {"Problem": Problem, "ParseIssue": ParseIssueOut}
+PROBLEM = {"content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}}}

@@ -1,0 +1,123 @@
+"""The parameters of a check: the numerical tolerances of the checking means, the tolerance
+band on the deviation, the check's own parameters and its limits."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
+from service.errors import ParameterError
+from service.fields import check_fields, param
+from service.toolpath.formats.registry import FormatName, Units
+from service.toolpath.model import Reference
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Numerical tolerances of the checking means, each with its reason."""
+
+    # a nominal face is "vertical" for a vertical line below this |n_z| (0.57 deg from
+    # vertical): the line meets it at a grazing angle and e is not a check of that face
+    not_checkable_nz: float = 0.01
+    # reachability: the ball at C = P + R n cannot be there in 3 axes when a ball dropped
+    # over C stops more than this above it (it is in the solid, or under an overhang); the
+    # slack absorbs the round-off of P, n and the drop (~1e-9)
+    reach_slack: float = 1e-7
+    # a rapid "removes material" where it goes this much below what the feed moves leave
+    rapid_cut: float = 1e-6
+
+
+TOLERANCES = Tolerances()
+
+
+@dataclass(frozen=True)
+class Band:
+    """The tolerance band [lower, upper] on e, mm, and how it was given."""
+
+    lower: float
+    upper: float
+    source: str  # "cam" (Mt, hc), "explicit", "iso"
+
+    @classmethod
+    def from_params(cls, chordal=None, scallop=None, lower=None, upper=None, iso_t=None) -> "Band":
+        styles = [chordal is not None or scallop is not None, lower is not None or upper is not None, iso_t is not None]
+        if sum(styles) > 1:
+            raise ParameterError("band", "give the band as chordal/scallop, or lower/upper, or iso_t — one of them")
+        for name, v in (("chordal", chordal), ("scallop", scallop), ("lower", lower), ("upper", upper), ("iso_t", iso_t)):
+            if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
+                raise ParameterError(name, f"must be a finite number of mm, got {v!r}")
+        if styles[1]:
+            if lower is None or upper is None:
+                raise ParameterError("lower" if lower is None else "upper", "lower and upper go together")
+            if not lower < upper:
+                raise ParameterError("lower", f"lower ({lower}) must be below upper ({upper})")
+            if lower > 0 or upper < 0:
+                raise ParameterError("lower", "the band must contain 0 (the nominal surface)")
+            return cls(float(lower), float(upper), "explicit")
+        if styles[2]:
+            if not iso_t > 0:
+                raise ParameterError("iso_t", f"must be > 0 mm, got {iso_t}")
+            # ISO 1101 profile tolerance: a zone of total width t centred on the nominal
+            return cls(-iso_t / 2, iso_t / 2, "iso")
+        mt = 0.01 if chordal is None else chordal
+        hc = 0.01 if scallop is None else scallop
+        if mt < 0:
+            raise ParameterError("chordal", f"must be >= 0 mm, got {mt}")
+        if hc < 0:
+            raise ParameterError("scallop", f"must be >= 0 mm, got {hc}")
+        if mt == 0 and hc == 0:
+            raise ParameterError("chordal", "chordal and scallop cannot both be 0: the band would be empty")
+        # Tournier 1996: respecting Mt and hc keeps the surface within [-Mt, Mt + hc]
+        return cls(-float(mt), float(mt + hc), "cam")
+
+
+@dataclass(frozen=True)
+class CheckLimits:
+    max_grid_points: int = 25_000_000
+    max_segments: int = 10_000_000
+
+
+@dataclass(frozen=True)
+class CheckParams:
+    tool_radius: float
+    grid_step: float = 0.5
+    band: Band = field(default_factory=Band.from_params)
+    stock_allowance: float = 1.0  # stock top above the part's highest point, mm
+    part: TestPartParams = field(default_factory=TestPartParams)
+    window: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1 of the grid, mm
+
+    def __post_init__(self) -> None:
+        r = self.tool_radius
+        if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
+            raise ParameterError("tool_radius", f"must be a number of mm > 0, got {r!r}")
+        g = self.grid_step
+        if not (isinstance(g, (int, float)) and math.isfinite(g) and 0.001 <= g <= 50):
+            raise ParameterError("grid_step", f"must be in [0.001, 50] mm, got {g!r}")
+        if not (math.isfinite(self.stock_allowance) and self.stock_allowance > 0):
+            raise ParameterError("stock_allowance", "must be > 0 mm")
+
+
+@dataclass(frozen=True)
+class CheckRequest:
+    """The parameters of a check as users give them (query parameters and form fields of the
+    API, options of `millcert check`): defaults and bounds are these."""
+
+    format: FormatName | None = param(None, "detected when absent")
+    units: Units | None = param(None, "required where the file does not say")
+    reference: Reference | None = param(None, "CL reference; G-code and APT: tip")
+    tool_radius: float | None = param(None, "mm; from the file's CUTTER/TLDATA when absent", gt=0, le=100)
+    grid_step: float = param(0.5, "Z-buffer grid step, mm", ge=0.01, le=50)
+    chordal: float | None = param(None, "Mt, mm (default 0.01)", ge=0, le=10)
+    scallop: float | None = param(None, "hc, mm (default 0.01)", ge=0, le=10)
+    lower: float | None = param(None, "explicit band, mm", ge=-10, le=10)
+    upper: float | None = param(None, "explicit band, mm", ge=-10, le=10)
+    iso_t: float | None = param(None, "ISO 1101 profile tolerance (total width t), mm", gt=0, le=10)
+    part_tool_radius: float | None = param(None, "R of the test part (default: the tool radius)",
+                                           ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    chord_tolerance: float = param(0.001, "the file's arcs are cut into chords within this, mm", gt=0, le=1)
+
+    def __post_init__(self) -> None:
+        check_fields(self)
+
+    def band(self) -> Band:
+        return Band.from_params(self.chordal, self.scallop, self.lower, self.upper, self.iso_t)

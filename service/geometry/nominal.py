@@ -1,0 +1,73 @@
+"""The nominal part: a labelled test part with its exact-face kernels ready (projection and
+drop-cutters), built once per part parameters and cached."""
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from cad.testpart import TestPart, TestPartParams, build_testpart
+from service.errors import GeometryError
+from service.geometry.dropcutter import DropCutter
+from service.geometry.kernels.heights import nominal_heights
+from service.geometry.projection import Projector
+
+ROOT_STEP = 0.1  # mm: sampling step of nominal_reference's root bracketing on curved faces
+
+
+class NominalPart:
+    """A labelled part with its exact-face kernels ready (built once, cached)."""
+
+    def __init__(self, part: TestPart):
+        self.part = part
+        self.projector = Projector(part.faces, part.shape)
+        fs = self.projector.fs
+        # the extent from the exact vertices; OCC's boxes carry the shape tolerance (1e-7)
+        # and would shift the grid off the part's corner. A curved face bulging past the
+        # vertices (a cylinder's side) widens it.
+        lo, hi = fs.vert_xyz.min(axis=0), fs.vert_xyz.max(axis=0)
+        blo, bhi = fs.box[:, :3].min(axis=0), fs.box[:, 3:].max(axis=0)
+        lo = np.where(blo < lo - 1e-6, blo, lo)
+        hi = np.where(bhi > hi + 1e-6, bhi, hi)
+        self.box = (*map(float, lo), *map(float, hi))
+        self.face_ids = np.array([lab.id for lab in part.labels])
+        self.face_features = np.array([lab.feature for lab in part.labels])
+        self._droppers: dict[float, DropCutter] = {}
+
+    def dropper(self, tool_radius: float) -> DropCutter:
+        """The drop-cutter of a ball of this radius (its index built once per radius)."""
+        key = round(float(tool_radius), 12)
+        if key not in self._droppers:
+            if len(self._droppers) >= 8:
+                self._droppers.pop(next(iter(self._droppers)))
+            self._droppers[key] = DropCutter(self.projector, key)
+        return self._droppers[key]
+
+    def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
+        """Drop-cutter heights of the ball centre at (xs, ys), NaN off the part (see
+        service.dropcutter)."""
+        return self.dropper(tool_radius).drop(xs, ys).z
+
+    def nominal(self, xs: np.ndarray, ys: np.ndarray):
+        """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
+        each vertical line (NaN where it misses the part), the face there (-1) and its outward
+        normal (ny, nx, 3): the drop-cutter with R = 0."""
+        X, Y = np.meshgrid(np.asarray(xs, float), np.asarray(ys, float))
+        z, face, n = self.dropper(0.0).surface(X, Y)
+        return z.reshape(X.shape), face.reshape(X.shape), n.reshape(*X.shape, 3)
+
+    def nominal_reference(self, xs: np.ndarray, ys: np.ndarray, root_step: float = ROOT_STEP):
+        """The slow twin of `nominal`: sign changes of the distance along each line, sampled
+        every root_step mm and bisected (kernels.heights)."""
+        p = self.projector
+        zn, fn, nz, _ = nominal_heights(np.ascontiguousarray(xs, dtype=np.float64),
+                                        np.ascontiguousarray(ys, dtype=np.float64), p.surf, p.trim, p.nurbs, root_step)
+        return np.where(np.isfinite(zn), zn, np.nan), fn, nz
+
+
+@lru_cache(maxsize=4)
+def nominal_part(params: TestPartParams = TestPartParams()) -> NominalPart:
+    try:
+        return NominalPart(build_testpart(params))
+    except ValueError as exc:
+        raise GeometryError(str(exc)) from exc

@@ -1,0 +1,1 @@
+"""Running checks: the worker pool and the stored jobs."""

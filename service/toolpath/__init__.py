@@ -1,0 +1,1 @@
+"""Toolpaths: the model every reader produces, the formats (readers, writers, detection), and the reference toolpaths (generate/)."""

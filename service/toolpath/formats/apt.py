@@ -1,0 +1,322 @@
+"""APT CLDATA source (ISO 3592 / ISO 4343) as CAM post-processors write it: reader and writer.
+
+Records are `MAJOR/args`, continued by a trailing `$`, with `$$` comments. The CL point of
+APT is the tool tip (end point of the tool) unless the caller says otherwise. A CIRCLE record
+describes the arc to the GOTO that follows it: counter-clockwise about its axis vector.
+"""
+from __future__ import annotations
+
+import math
+import re
+
+from service.errors import LimitError, ParseError, ParseIssue
+from service.toolpath.formats.arcs import arc_chords
+from service.toolpath.formats.text import split_lines
+from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
+
+IGNORED = frozenset({
+    "PAINT", "PPRINT", "TOOL PATH", "END-OF-PATH", "FINI", "PARTNO", "MACHIN", "SPINDL",
+    "COOLNT", "SELCTL", "INTOL", "OUTTOL", "CLRSRF", "TPRINT", "OPSTOP", "STOP", "END",
+    "LOADTL", "MULTAX", "CLPRNT", "DISPLY", "AUTOPS", "OPERATION", "TOOL", "REMARK",
+    "INDIRV", "INDIRP",  # direction hints before a CIRCLE; the CIRCLE and its GOTO say it all
+})
+FREE_TEXT = ("PARTNO", "PPRINT", "$$")  # records whose rest is free text, with or without /
+REJECTED = {
+    "CUTCOM": ("cutter-compensation", "cutter compensation (CUTCOM) is not supported: send the compensated CL path"),
+    "TRACUT": ("transform", "TRACUT transforms the path: not supported"),
+    "COPY": ("transform", "COPY repeats the path under a transform: not supported"),
+    "INDEX": ("transform", "INDEX/COPY is not supported"),
+    "ROTABL": ("rotary-axis", "rotary table moves are not supported (3-axis milling only)"),
+    "ROTATE": ("rotary-axis", "rotary moves are not supported (3-axis milling only)"),
+    "INSERT": ("insert", "INSERT passes raw machine code that cannot be checked"),
+    "CYCLE": ("canned-cycle", "CYCLE is not supported: send it expanded into GOTO records"),
+}
+NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
+AXIS_TOL = 1e-6
+
+
+class _Record:
+    __slots__ = ("line", "col", "major", "args", "arg_cols")
+
+    def __init__(self, line, col, major, args, arg_cols):
+        self.line, self.col, self.major, self.args, self.arg_cols = line, col, major, args, arg_cols
+
+
+def _records(lines: list[str], issues: list[ParseIssue]):
+    """Logical records: `$` continuations joined, `$$` comments dropped."""
+    buf, start, cols = "", 0, None
+    for ln, raw in enumerate(lines, start=1):
+        cut = raw.find("$$")
+        text = raw if cut < 0 else raw[:cut]
+        body = text.rstrip()
+        cont = body.endswith("$")
+        if cont:
+            body = body[:-1]
+        if not buf:
+            start = ln
+            lead = len(body) - len(body.lstrip())
+            cols = lead
+        buf += body if buf else body.strip()
+        if cont:
+            continue
+        if buf.strip():
+            yield start, cols + 1, buf.strip()
+        buf = ""
+    if buf:
+        issues.append(ParseIssue(start, 1, "apt-dangling-continuation", "the last record ends with $ but nothing follows"))
+
+
+def _split(line: int, col: int, text: str) -> _Record:
+    if "/" in text:
+        major, _, rest = text.partition("/")
+        args, arg_cols, pos = [], [], len(major) + 1
+        for a in rest.split(","):
+            arg_cols.append(col + pos + (len(a) - len(a.lstrip())))
+            args.append(a.strip())
+            pos += len(a) + 1
+    else:
+        major, args, arg_cols = text, [], []
+    return _Record(line, col, " ".join(major.upper().split()), args, arg_cols)
+
+
+def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_radius: float | None = None,
+             chord_tolerance: float = 0.001, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
+    issues: list[ParseIssue] = []
+    lines = split_lines(text, limits, "apt")
+    path = PathBuilder()
+    scale = None if units is None else (INCH if units == "inch" else 1.0)
+    file_units = None
+    radius = None
+    pos: list[float] | None = None
+    rapid_next = False
+    feed = math.nan
+    circle = None  # (record, centre, axis, r) waiting for its GOTO
+    max_abs = limits.max_abs_coordinate
+
+    def err(rec, code, msg, arg=None):
+        col = rec.arg_cols[arg] if arg is not None and arg < len(rec.arg_cols) else rec.col
+        issues.append(ParseIssue(rec.line, col, code, msg))
+        if len(issues) >= limits.max_errors:
+            raise ParseError(issues, "apt")
+
+    def numbers(rec, lo, hi=None):
+        hi = hi if hi is not None else len(rec.args)
+        if len(rec.args) < lo or len(rec.args) > hi:
+            want = f"{lo}" if lo == hi else f"{lo} to {hi}"
+            err(rec, "apt-arguments", f"{rec.major} takes {want} numbers, got {len(rec.args)}")
+            return None
+        out = []
+        for k, a in enumerate(rec.args):
+            if not NUMBER.match(a):
+                err(rec, "apt-number", f"{rec.major}: {a!r} is not a number", k)
+                return None
+            v = float(a)
+            if not math.isfinite(v) or abs(v) > 1e9:
+                err(rec, "apt-number", f"{rec.major}: {a} is out of range", k)
+                return None
+            out.append(v)
+        return out
+
+    def ready(rec) -> bool:
+        if scale is None:
+            err(rec, "apt-units-missing", "motion before UNITS: the units are unknown (give them in the request)")
+            return False
+        if radius is None and tool_radius is None:
+            err(rec, "apt-tool-missing", "motion before CUTTER/TLDATA: the tool is unknown (give tool_radius in the request)")
+            return False
+        return True
+
+    def target_of(rec, xyz):
+        t = [v * scale for v in xyz]
+        for k in range(3):
+            if abs(t[k]) > max_abs:
+                err(rec, "coordinate-range", f"{'XYZ'[k]} = {t[k]:g} mm is outside +-{max_abs:g} mm", k)
+                return None
+        return t
+
+    def check_axis(rec, ijk, first_arg):
+        n = math.sqrt(sum(c * c for c in ijk))
+        if n < 1e-12 or abs(ijk[0] / n) > AXIS_TOL or abs(ijk[1] / n) > AXIS_TOL or ijk[2] < 0:
+            err(rec, "apt-tool-axis", f"tool axis ({', '.join(f'{c:g}' for c in ijk)}) is not +Z: 3-axis only", first_arg)
+            return False
+        return True
+
+    for line, col, text in _records(lines, issues):
+        rec = _split(line, col, text)
+        major = rec.major
+        if circle is not None and major != "GOTO" and major not in IGNORED:
+            err(circle[0], "apt-circle-without-goto", "CIRCLE is not followed by the GOTO that ends it")
+            circle = None
+        if major in IGNORED or major.split(" ", 1)[0] in FREE_TEXT:
+            continue
+        if major == "MSYS":
+            vals = numbers(rec, 3, 9)
+            identity = [0, 0, 0, 1, 0, 0, 0, 1, 0][: len(vals)] if vals is not None else None
+            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity)):
+                err(rec, "transform", "MSYS moves the coordinate system: only the identity is accepted")
+            continue
+        if major in REJECTED:
+            err(rec, *REJECTED[major])
+            continue
+        if major == "UNITS":
+            u = rec.args[0].upper() if len(rec.args) == 1 else ""
+            if u not in ("MM", "INCHES", "INCH"):
+                err(rec, "apt-units", f"UNITS/{','.join(rec.args)}: expected MM or INCHES", 0)
+                continue
+            u = "mm" if u == "MM" else "inch"
+            if units is not None and u != units:
+                err(rec, "units-conflict", f"the file says {u}, the request says {units}", 0)
+                continue
+            if file_units is not None and u != file_units:
+                err(rec, "units-change", "units change in the middle of the file", 0)
+                continue
+            file_units, scale = u, (INCH if u == "inch" else 1.0)
+        elif major in ("CUTTER", "TLDATA"):
+            args = rec.args
+            off = 0
+            if major == "TLDATA":
+                if not args or args[0].upper() != "MILL":
+                    err(rec, "apt-tool", "TLDATA: only MILL tools are supported", 0)
+                    continue
+                off = 1
+            vals = numbers(_Record(rec.line, rec.col, major, args[off:], rec.arg_cols[off:]), 1, 16)
+            if vals is None:
+                continue
+            d = vals[0]
+            if d <= 0:
+                err(rec, "apt-tool", f"{major}: diameter must be > 0, got {d:g}", off)
+                continue
+            if len(vals) > 1 and abs(vals[1] - d / 2) > 1e-6 * max(1.0, d):
+                err(rec, "apt-tool", f"{major}: corner radius {vals[1]:g} is not half the diameter {d:g}: not a ball-end tool", off + 1)
+                continue
+            if scale is None:
+                err(rec, "apt-units-missing", f"{major} before UNITS: its size has no unit")
+                continue
+            r = d / 2 * scale
+            if tool_radius is not None and abs(r - tool_radius) > 1e-6:
+                err(rec, "tool-radius-conflict", f"the file's tool radius {r:g} mm differs from the request's {tool_radius:g} mm", off)
+                continue
+            radius = r
+        elif major == "RAPID":
+            rapid_next = True
+        elif major == "FEDRAT":
+            words = [a.upper() for a in rec.args]
+            nums = [a for a in rec.args if NUMBER.match(a)]
+            minors = [w for w in words if not NUMBER.match(w)]
+            if len(nums) != 1 or len(minors) > 1 or (minors and minors[0] not in ("MMPM", "IPM")):
+                err(rec, "apt-feed-units", f"FEDRAT/{','.join(rec.args)}: expected a feed and optionally MMPM or IPM", 0)
+                continue
+            f = float(nums[0])
+            if minors:
+                f *= INCH if minors[0] == "IPM" else 1.0
+            elif scale is not None:
+                f *= scale
+            feed = f
+        elif major == "FROM":
+            vals = numbers(rec, 3, 6)
+            if vals is None or not ready(rec):
+                continue
+            if len(vals) == 6 and not check_axis(rec, vals[3:], 3):
+                continue
+            t = target_of(rec, vals[:3])
+            if t is None:
+                continue
+            path.add(t[0], t[1], t[2], True, feed, rec.line, True)
+            pos = t
+        elif major in ("GOTO", "GODLTA"):
+            vals = numbers(rec, 1 if major == "GODLTA" else 3, 6)
+            if vals is None or not ready(rec):
+                continue
+            if major == "GODLTA":
+                if pos is None:
+                    err(rec, "position-unknown", "GODLTA from an unknown position")
+                    continue
+                delta = [0.0, 0.0, vals[0]] if len(vals) == 1 else vals[:3]
+                if len(vals) == 2:
+                    err(rec, "apt-arguments", "GODLTA takes 1 or 3 numbers")
+                    continue
+                xyz = [pos[k] / scale + delta[k] for k in range(3)]
+            else:
+                if len(vals) not in (3, 6):
+                    err(rec, "apt-arguments", f"GOTO takes x,y,z or x,y,z,i,j,k, got {len(vals)} numbers")
+                    continue
+                if len(vals) == 6 and not check_axis(rec, vals[3:], 3):
+                    continue
+                xyz = vals[:3]
+            t = target_of(rec, xyz)
+            if t is None:
+                continue
+            if pos is None:
+                path.add(t[0], t[1], t[2], rapid_next, feed, rec.line, True)
+            elif circle is not None:
+                pts = _circle(circle, pos, t, chord_tolerance, err, scale)
+                if pts is not None:
+                    for p in pts:
+                        path.add(p[0], p[1], p[2], False, feed, rec.line)
+            else:
+                path.add(t[0], t[1], t[2], rapid_next, feed, rec.line)
+            circle = None
+            rapid_next = False
+            pos = t
+            if len(path) > limits.max_points:
+                raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
+        elif major == "CIRCLE":
+            vals = numbers(rec, 7, 16)
+            if vals is None or not ready(rec):
+                continue
+            if pos is None:
+                err(rec, "position-unknown", "CIRCLE from an unknown position")
+                continue
+            axis = vals[3:6]
+            n = math.sqrt(sum(c * c for c in axis))
+            big = max(range(3), key=lambda k: abs(axis[k]))
+            if n < 1e-12 or any(abs(axis[k] / n) > AXIS_TOL for k in range(3) if k != big):
+                err(rec, "apt-circle-axis", "CIRCLE axis must be along X, Y or Z", 3)
+                continue
+            circle = (rec, [v * scale for v in vals[:3]], big, axis[big] > 0, vals[6] * scale)
+        else:
+            err(rec, "apt-unknown-record", f"unknown record {major}")
+    if circle is not None:
+        err(circle[0], "apt-circle-without-goto", "CIRCLE is not followed by the GOTO that ends it")
+    if issues:
+        raise ParseError(issues, "apt")
+    if len(path) == 0:
+        raise ParseError([ParseIssue(max(1, len(lines)), 1, "no-motion", "the file has no GOTO or FROM")], "apt")
+    return path.build(reference=reference, tool_radius=radius if radius is not None else tool_radius,
+                      source_format="apt", source_units=file_units or units or "mm")
+
+
+def _circle(circle, start, end, tol, err, scale):
+    rec, centre, big, positive, r = circle
+    axes = {2: (0, 1, 2), 1: (2, 0, 1), 0: (1, 2, 0)}[big]
+    a, b, _ = axes
+    c2 = (centre[a], centre[b])
+    r0 = math.hypot(start[a] - c2[0], start[b] - c2[1])
+    r1 = math.hypot(end[a] - c2[0], end[b] - c2[1])
+    for rr, what in ((r0, "start"), (r1, "end")):
+        if abs(rr - r) > 0.005 and abs(rr - r) > 0.001 * r:
+            err(rec, "arc-radius-mismatch", f"CIRCLE radius {r:.6g} mm but its {what} point is {rr:.6g} mm from the centre")
+            return None
+    full = math.hypot(end[a] - start[a], end[b] - start[b]) < 1e-9
+    return arc_chords(start, end, c2, axes, positive, full, tol)
+
+
+def write_apt(path: Toolpath, digits: int = 4, partno: str = "MILLCERT") -> str:
+    """APT CLDATA (mm) of a toolpath; the tool from path.tool_radius when known."""
+    fmt = f"{{:.{digits}f}}"
+    out = [f"PARTNO/{partno}", "UNITS/MM"]
+    if path.tool_radius:
+        d = 2 * path.tool_radius
+        out.append(f"CUTTER/{fmt.format(d)},{fmt.format(path.tool_radius)}")
+    out.append("MULTAX/OFF")
+    last_feed = None
+    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks)):
+        f = path.feed[i]
+        if rapid or brk:
+            out.append("RAPID")
+        elif f == f and f != last_feed:
+            out.append(f"FEDRAT/MMPM,{f:g}")
+            last_feed = f
+        out.append(f"GOTO/{fmt.format(p[0])},{fmt.format(p[1])},{fmt.format(p[2])}")
+    out.append("FINI")
+    return "\n".join(out) + "\n"

@@ -1,0 +1,59 @@
+"""Format detection and the one entry point `read_toolpath`."""
+from __future__ import annotations
+
+import re
+
+from service.errors import ParameterError, ParseError, ParseIssue
+from service.toolpath.formats import registry
+from service.toolpath.formats.registry import ReadOptions
+from service.toolpath.formats.text import decode
+from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
+
+APT_LINE = re.compile(r"^\s*(GOTO|FROM|CUTTER|TLDATA|UNITS|FEDRAT|CIRCLE|PARTNO|MULTAX|LOADTL|GODLTA|RAPID\s*$|FINI\s*$|\$\$)", re.I)
+GCODE_LINE = re.compile(r"^\s*(%|(N\d+\s*)?[GM]\s*\d|(N\d+\s*)?[XYZ]\s*[+-]?[\d.])", re.I)
+CSV_HEAD = re.compile(r"^\s*x\s*,\s*y\s*,\s*z\s*(,|$)", re.I)
+
+
+def detect_format(text: str) -> str:
+    head = text.lstrip()
+    if head.startswith("{"):
+        return "json"
+    lines = [ln for ln in text.split("\n", 400)[:400] if ln.strip()]
+    if lines and CSV_HEAD.match(lines[0]):
+        return "csv"
+    apt = sum(1 for ln in lines if APT_LINE.match(ln))
+    gcode = sum(1 for ln in lines if GCODE_LINE.match(ln))
+    if apt and gcode:
+        raise ParseError([ParseIssue(1, 1, "format-ambiguous",
+                                     f"the file looks like both APT ({apt} lines) and G-code ({gcode} lines): give format")], "toolpath")
+    if apt:
+        return "apt"
+    if gcode:
+        return "gcode"
+    raise ParseError([ParseIssue(1, 1, "format-unknown", "not G-code, APT CLDATA, JSON or CSV points: give format")], "toolpath")
+
+
+def read_toolpath(data: bytes | str, format: str | None = None, units: str | None = None,
+                  reference: str | None = None, tool_radius: float | None = None,
+                  chord_tolerance: float = 0.001, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
+    """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
+
+    format : gcode, apt, json, csv, or None to detect it
+    units : mm or inch, when the file does not say (a file that says must agree)
+    reference : tip or center; G-code and APT default to the tool tip, CSV needs it
+    tool_radius : mm, for APT files without CUTTER/TLDATA (must agree with the file's)
+    """
+    if format is not None:
+        registry.get(format)
+    if units is not None and units not in ("mm", "inch"):
+        raise ParameterError("units", f"must be mm or inch, got {units!r}")
+    if reference is not None and reference not in REFERENCES:
+        raise ParameterError("reference", f"must be tip or center, got {reference!r}")
+    if not (chord_tolerance > 0 and chord_tolerance <= 1):
+        raise ParameterError("chord_tolerance", f"must be in (0, 1] mm, got {chord_tolerance}")
+    fmt_hint = format or "toolpath"
+    text = decode(data, limits, fmt_hint)
+    if not text.strip():
+        raise ParseError([ParseIssue(1, 1, "empty", "the file is empty")], fmt_hint)
+    fmt = format or detect_format(text)
+    return registry.get(fmt).read(text, ReadOptions(units, reference, tool_radius, chord_tolerance, limits))

@@ -1,0 +1,56 @@
+"""Reference toolpath files: generated once per parameters and kept in a folder under a hash
+of them (generation is deterministic: the same parameters give the same file)."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import threading
+from pathlib import Path
+
+from cad.testpart import TestPartParams
+from service import __version__
+from service.geometry.nominal import NominalPart, nominal_part
+from service.toolpath.formats import registry
+from service.toolpath.generate.drop_zigzag import drop_cutter_zigzag
+from service.toolpath.generate.offset import offset_surfaces
+from service.toolpath.generate.params import GenerateLimits, GenerateParams
+from service.toolpath.model import Toolpath
+
+CACHE_FILES = 200  # toolpath files kept by toolpath_file
+_GENERATING = threading.Lock()  # numba's parallel kernels are not to be entered from two threads at once
+
+
+def generate(part: NominalPart, params: GenerateParams, limits: GenerateLimits = GenerateLimits()) -> Toolpath:
+    """The reference toolpath of params.technique on the part."""
+    if params.technique == "a":
+        return drop_cutter_zigzag(part, params, limits)
+    return offset_surfaces(part, params, limits)
+
+
+def toolpath_file(params: GenerateParams, fmt: str, part_tool_radius: float | None = None,
+                  cache_dir: Path | None = None, limits: GenerateLimits = GenerateLimits()) -> tuple[bytes, int]:
+    """(file bytes, CL points) of a reference toolpath on the test part of radius
+    part_tool_radius (default the tool's), kept in cache_dir by a hash of its parameters."""
+    writer = registry.get(fmt)
+    part_r = float(part_tool_radius or params.tool_radius)
+    key = hashlib.sha256(json.dumps({"v": __version__, "params": dataclasses.asdict(params), "format": fmt,
+                                     "part": part_r}, sort_keys=True).encode()).hexdigest()[:24]
+    cached = cache_dir / f"{key}.{writer.extension}" if cache_dir else None
+    if cached and cached.exists():
+        data = cached.read_bytes()
+        return data, int(cached.with_suffix(".n").read_text())
+    with _GENERATING:
+        path = generate(nominal_part(TestPartParams(part_r)), params, limits)
+    data = writer.write(path).encode()
+    if cached and cache_dir:
+        cached.parent.mkdir(parents=True, exist_ok=True)
+        tmp = cached.with_suffix(".tmp")
+        tmp.write_bytes(data)
+        cached.with_suffix(".n").write_text(str(len(path)))
+        tmp.replace(cached)
+        kept = sorted(cache_dir.glob("*.n"), key=lambda f: f.stat().st_mtime)
+        for old in kept[:-CACHE_FILES]:
+            for f in cache_dir.glob(old.stem + ".*"):
+                f.unlink(missing_ok=True)
+    return data, len(path)

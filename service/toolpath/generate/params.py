@@ -1,0 +1,94 @@
+"""What the reference-toolpath generators take: the technique, the tool, the tolerances and
+options (GenerateParams), the limits on what one generation may cost (GenerateLimits), and
+the conversion of their CL points into a Toolpath."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Literal, get_args
+
+import numpy as np
+
+from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
+from service.errors import ParameterError
+from service.fields import check_fields, param
+from service.toolpath.formats.registry import FormatName
+from service.toolpath.model import REFERENCES, Reference, Toolpath
+
+Technique = Literal["a", "b"]
+TECHNIQUES: tuple[str, ...] = get_args(Technique)
+BASE_SPACING = 0.25  # mm: first sampling along a pass (technique a), or along a plane (b)
+MAX_WINDOW = 100_000.0  # mm: a window's coordinates within this (a machine's reach, and then some)
+
+
+@dataclass(frozen=True)
+class GenerateLimits:
+    """Limits on one generation, each a guard against a request that would never end."""
+
+    max_cl_points: int = 4_000_000
+    max_passes: int = 4000  # technique a: passes at the smallest step-over (hc near 0)
+    max_cc_samples: int = 20_000_000  # technique b: UV samples over all faces
+
+
+def flat_step_over(tool_radius: float, scallop: float) -> float:
+    """Step-over leaving a scallop of height hc between passes on a plane."""
+    return 2.0 * math.sqrt(2.0 * tool_radius * scallop - scallop * scallop)
+
+
+@dataclass(frozen=True)
+class GenerateParams:
+    """What a generator needs: the technique, the tool, the tolerances Mt (chordal) and hc
+    (scallop) in mm, the CL reference written out, and options."""
+
+    technique: Technique = param("a", "a: drop-cutter zig-zag on the exact faces (inverse offset); "
+                                      "b: offset surfaces CL = CC + R n, parametric normal, no interference check")
+    tool_radius: float = param(5.0, "ball-end tool radius R, mm", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    chordal: float = param(0.01, "Mt: chordal deviation along a pass, mm", ge=0.0001, le=1)
+    scallop: float = param(0.01, "hc: scallop height between passes, mm", ge=0.0001, le=1)
+    reference: Reference = param("tip", "the CL point written out")
+    curvature_aware: bool = param(True, "technique a: step-over fitted to the surface (else the flat one)")
+    step_over: float | None = param(None, "a fixed step-over, mm, instead of one from hc", ge=0.001,
+                                    le=2 * MAX_TOOL_RADIUS)
+    feed: float = param(1000.0, "feed rate, mm/min", gt=0, le=100_000)
+    window: tuple[float, float, float, float] | None = param(None, "x0, y0, x1, y1: only this XY window, mm")
+
+    def __post_init__(self) -> None:
+        if self.technique not in TECHNIQUES:
+            raise ParameterError("technique", f"must be one of {', '.join(TECHNIQUES)}, got {self.technique!r}")
+        if self.reference not in REFERENCES:
+            raise ParameterError("reference", f"must be one of {', '.join(REFERENCES)}, got {self.reference!r}")
+        check_fields(self)
+        if self.scallop >= self.tool_radius:
+            raise ParameterError("scallop", "must be below the tool radius")
+        if self.step_over is not None and self.step_over > 2 * self.tool_radius:
+            raise ParameterError("step_over", f"must lie in [0.001, 2R] mm, got {self.step_over!r}")
+        if self.window is not None:
+            x0, y0, x1, y1 = self.window
+            if not all(math.isfinite(w) and abs(w) <= MAX_WINDOW for w in self.window):
+                raise ParameterError("window", f"must be four finite numbers within +-{MAX_WINDOW:g} mm")
+            if not (x1 > x0 and y1 > y0):
+                raise ParameterError("window", "must be (x0, y0, x1, y1) with x1 > x0 and y1 > y0")
+
+
+@dataclass(frozen=True)
+class ToolpathRequest(GenerateParams):
+    """A reference toolpath as users ask for it (API body, web form, `millcert toolpath`): the
+    generator's parameters, the file format, and the part it is made on."""
+
+    format: FormatName = param("gcode", "the file format")
+    part_tool_radius: float | None = param(None, "R of the test part (default: the tool radius)",
+                                           ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+
+    def generate_params(self) -> GenerateParams:
+        return GenerateParams(**{f.name: getattr(self, f.name) for f in fields(GenerateParams)})
+
+
+def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
+    n = len(pts)
+    if p.reference == "tip":
+        pts = pts - np.array([0.0, 0.0, p.tool_radius])
+    feed = np.where(rapid, np.nan, p.feed)
+    return Toolpath(pts, rapid, feed, np.arange(1, n + 1), np.zeros(n, bool), reference=p.reference,
+                    tool_radius=p.tool_radius, source_format=fmt)
+
+

@@ -1,0 +1,107 @@
+"""The toolpath model every reader produces: CL points in mm with their move kind, feed,
+source line and pass breaks."""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal, get_args
+
+import numpy as np
+
+Reference = Literal["center", "tip"]  # the CL point: the ball's centre or the tool's tip
+REFERENCES: tuple[str, ...] = get_args(Reference)
+INCH = 25.4
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits on inputs, each a guard against a runaway or hostile file."""
+
+    max_bytes: int = 64 * 1024 * 1024  # a 1-million-line G-code file is ~30 MB
+    max_line_length: int = 256  # characters (spec)
+    max_points: int = 5_000_000
+    max_abs_coordinate: float = 100_000.0  # mm: 100 m, far outside any milling machine
+    max_errors: int = 50  # stop collecting parse issues after this many
+
+
+DEFAULT_LIMITS = Limits()
+
+
+@dataclass
+class Toolpath:
+    """A sequence of cutter-location (CL) points joined by straight segments.
+
+    points : (n, 3) float64, mm — the CL points, in `reference` (ball centre or tool tip)
+    rapid : (n,) bool — the move that ends at point i is a rapid (G0, APT RAPID)
+    feed : (n,) float64, mm/min — feed rate of that move, NaN where the file gives none
+    line : (n,) int64 — the source line that produced point i (1-based)
+    breaks : (n,) bool — point i starts a new pass: there is no segment from i-1 to i
+    tool_radius : mm, when the file gives it (APT CUTTER/TLDATA)
+    """
+
+    points: np.ndarray
+    rapid: np.ndarray
+    feed: np.ndarray
+    line: np.ndarray
+    breaks: np.ndarray
+    reference: str = "tip"
+    tool_radius: float | None = None
+    source_format: str = ""
+    source_units: str = "mm"
+    warnings: list[str] = field(default_factory=list)
+
+    def __post_init__(self) -> None:
+        self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
+        n = len(self.points)
+        self.rapid = np.asarray(self.rapid, dtype=bool).reshape(n)
+        self.feed = np.asarray(self.feed, dtype=np.float64).reshape(n)
+        self.line = np.asarray(self.line, dtype=np.int64).reshape(n)
+        self.breaks = np.asarray(self.breaks, dtype=bool).reshape(n)
+        if n:
+            self.breaks[0] = True
+        if self.reference not in REFERENCES:
+            raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
+
+    def __len__(self) -> int:
+        return len(self.points)
+
+    def centers(self, tool_radius: float) -> np.ndarray:
+        """(n, 3) ball centres, mm."""
+        if self.reference == "center":
+            return self.points
+        return self.points + np.array([0.0, 0.0, tool_radius])
+
+    def segments(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices (a, b) of the segments a -> b: consecutive points not across a break."""
+        idx = np.nonzero(~self.breaks[1:])[0]
+        return idx, idx + 1
+
+
+class PathBuilder:
+    """Accumulates points while a reader walks a file (plain lists: fast appends)."""
+
+    __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk")
+
+    def __init__(self):
+        self.x: list[float] = []
+        self.y: list[float] = []
+        self.z: list[float] = []
+        self.rapid: list[bool] = []
+        self.feed: list[float] = []
+        self.line: list[int] = []
+        self.brk: list[bool] = []
+
+    def add(self, x, y, z, rapid, feed, line, brk=False) -> None:
+        self.x.append(x)
+        self.y.append(y)
+        self.z.append(z)
+        self.rapid.append(rapid)
+        self.feed.append(feed)
+        self.line.append(line)
+        self.brk.append(brk)
+
+    def __len__(self) -> int:
+        return len(self.x)
+
+    def build(self, **kw) -> Toolpath:
+        pts = np.column_stack([np.asarray(self.x, np.float64), np.asarray(self.y, np.float64), np.asarray(self.z, np.float64)]) if self.x else np.empty((0, 3))
+        return Toolpath(pts, self.rapid, self.feed, self.line, self.brk, **kw)
