@@ -1,5 +1,6 @@
 """The FastAPI application: the routers, the lifespan (store and worker pool), the error
 handlers (every error as RFC 9457 problem+json) and the OpenAPI document."""
+
 from __future__ import annotations
 
 from contextlib import asynccontextmanager
@@ -23,7 +24,9 @@ from service.runtime.storage import Store
 async def lifespan(app: FastAPI):
     settings = get_settings()
     store = Store(settings.data_dir)
-    pool = WorkerPool(PoolConfig(settings.data_dir, settings.workers, settings.queue_size, settings.job_timeout_s), store)
+    pool = WorkerPool(
+        PoolConfig(settings.data_dir, settings.workers, settings.queue_size, settings.job_timeout_s), store
+    )
     pool.start()
     app.state.store, app.state.pool, app.state.settings = store, pool, settings
     try:
@@ -38,7 +41,7 @@ def create_app() -> FastAPI:
         version=__version__,
         summary="Certify free-form milling toolpaths against the exact test part of Thiebaut, Lartigue & Duc (1999).",
         description="Deviations are signed distances to the exact B-rep faces: e > 0 is excess (material left), "
-                    "e < 0 a gouge. Errors are RFC 9457 problem+json; toolpath parse errors list line and column.",
+        "e < 0 a gouge. Errors are RFC 9457 problem+json; toolpath parse errors list line and column.",
         lifespan=lifespan,
     )
     app.add_exception_handler(MillcertError, problems.millcert_handler)
@@ -54,8 +57,9 @@ def create_app() -> FastAPI:
 def _openapi(app: FastAPI) -> dict:
     if app.openapi_schema:
         return app.openapi_schema
-    schema = get_openapi(title=app.title, version=app.version, summary=app.summary, description=app.description,
-                         routes=app.routes)
+    schema = get_openapi(
+        title=app.title, version=app.version, summary=app.summary, description=app.description, routes=app.routes
+    )
     comps = schema.setdefault("components", {}).setdefault("schemas", {})
     for name, model in COMPONENTS.items():
         comps[name] = model.model_json_schema(ref_template="#/components/schemas/{model}")

@@ -1,4 +1,5 @@
 """`millcert` — the command line: build and export the part, check a toolpath, serve."""
+
 from __future__ import annotations
 
 import argparse
@@ -50,9 +51,11 @@ def _check(args: argparse.Namespace) -> int:
         return 2
     files = write_report_folder(result, report, Path(args.out))
     s = report["summary"]
-    print(f"verdict: {report['verdict']}  (band [{report['band']['lower']:g}, {report['band']['upper']:g}] mm, "
-          f"{s['evaluated']:,} points: {s['in_band']:,} in band, {s['excess']:,} excess, {s['gouge']:,} gouge, "
-          f"{s['unreachable']:,} unreachable, {s['uncut']:,} uncut)")
+    print(
+        f"verdict: {report['verdict']}  (band [{report['band']['lower']:g}, {report['band']['upper']:g}] mm, "
+        f"{s['evaluated']:,} points: {s['in_band']:,} in band, {s['excess']:,} excess, {s['gouge']:,} gouge, "
+        f"{s['unreachable']:,} unreachable, {s['uncut']:,} uncut)"
+    )
     for f in report["failing"]["features"]:
         print(f"  fails: {f}")
     for f in files:
@@ -73,8 +76,10 @@ def _toolpath(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out or f"technique-{req.technique}.{registry.get(req.format).extension}")
     out.write_bytes(data)
-    print(f"{out}: technique {req.technique}, {n:,} CL points ({req.reference}), R {req.tool_radius:g} mm, "
-          f"Mt {req.chordal:g} mm, hc {req.scallop:g} mm")
+    print(
+        f"{out}: technique {req.technique}, {n:,} CL points ({req.reference}), R {req.tool_radius:g} mm, "
+        f"Mt {req.chordal:g} mm, hc {req.scallop:g} mm"
+    )
     return 0
 
 
@@ -116,11 +121,17 @@ def main(argv: list[str] | None = None) -> int:
     c.add_argument("--out", default="report", help="report folder (default ./report)")
     add_options(c, CheckRequest)
     c.set_defaults(func=_check)
-    t = sub.add_parser("toolpath", help="generate a reference toolpath on the test part (the paper's techniques a and b)")
+    t = sub.add_parser(
+        "toolpath", help="generate a reference toolpath on the test part (the paper's techniques a and b)"
+    )
     t.add_argument("--out", help="output file (default technique-<a|b>.<ext>)")
     add_options(t, ToolpathRequest)
-    t.add_argument("--flat", dest="curvature_aware", action="store_false",
-                   help="technique a: the flat step-over everywhere (same as --no-curvature-aware)")
+    t.add_argument(
+        "--flat",
+        dest="curvature_aware",
+        action="store_false",
+        help="technique a: the flat step-over everywhere (same as --no-curvature-aware)",
+    )
     t.set_defaults(func=_toolpath)
     s = sub.add_parser("serve", help="run the web service (settings from MILLCERT_* variables)")
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")

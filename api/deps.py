@@ -1,5 +1,6 @@
 """The dependencies of the routes, in one place: settings, the store, the worker pool, and the
 limits every request is held to (built from the settings once)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -31,8 +32,11 @@ def limits_of(settings: Settings) -> AllLimits:
     return AllLimits(
         Limits(max_bytes=settings.max_upload_bytes, max_points=settings.max_toolpath_points),
         CheckLimits(max_grid_points=settings.max_grid_points, max_segments=settings.max_segments),
-        GenerateLimits(max_cl_points=settings.max_generated_points, max_passes=settings.max_generated_passes,
-                       max_cc_samples=settings.max_generated_cc_samples),
+        GenerateLimits(
+            max_cl_points=settings.max_generated_points,
+            max_passes=settings.max_generated_passes,
+            max_cc_samples=settings.max_generated_cc_samples,
+        ),
     )
 
 

@@ -1,4 +1,5 @@
 """Write the OpenAPI document of the app to openapi.json (python -m api.openapi_export)."""
+
 from __future__ import annotations
 
 import json

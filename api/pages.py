@@ -1,4 +1,5 @@
 """The web pages' templates and the rendering they share (the report page, a problem page)."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,5 +1,6 @@
 """The service's parameter dataclasses (service.fields.param) as the API's pydantic models and
 the command line's options: one description, two doors."""
+
 from __future__ import annotations
 
 import argparse
@@ -36,8 +37,9 @@ def _base(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
-def add_options(parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = (),
-                defaults: dict[str, Any] | None = None) -> None:
+def add_options(
+    parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = (), defaults: dict[str, Any] | None = None
+) -> None:
     """An option per field of the dataclass (--kebab-case, or the field's `cli` name): choices
     from a Literal, nargs from a fixed tuple, on/off for a bool."""
     hints = _hints(cls)

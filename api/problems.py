@@ -1,4 +1,5 @@
 """RFC 9457 problem details: the one place where the project's errors become HTTP answers."""
+
 from __future__ import annotations
 
 import logging
@@ -16,15 +17,29 @@ MEDIA = "application/problem+json"
 BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter, limit, geometry
 
 
-def problem(status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra) -> JSONResponse:
-    body = {"type": kind if kind == "about:blank" else BASE + kind, "title": title, "status": status, "detail": detail, **extra}
+def problem(
+    status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra
+) -> JSONResponse:
+    body = {
+        "type": kind if kind == "about:blank" else BASE + kind,
+        "title": title,
+        "status": status,
+        "detail": detail,
+        **extra,
+    }
     return JSONResponse(body, status_code=status, media_type=MEDIA, headers=headers)
 
 
 def from_error(exc: MillcertError) -> JSONResponse:
     if isinstance(exc, ParseError):
-        return problem(422, "The toolpath file is not valid", str(exc), "parse-error", format=exc.format,
-                       errors=[i.as_dict() for i in exc.issues])
+        return problem(
+            422,
+            "The toolpath file is not valid",
+            str(exc),
+            "parse-error",
+            format=exc.format,
+            errors=[i.as_dict() for i in exc.issues],
+        )
     if isinstance(exc, LimitError):
         status = 413 if exc.limit in ("max_bytes", "max_upload_bytes") else 422
         return problem(status, "Over a limit", str(exc), "limit", limit=exc.limit)
@@ -40,7 +55,10 @@ async def millcert_handler(request: Request, exc: MillcertError) -> JSONResponse
 
 
 async def validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
-    errors = [{"location": list(e.get("loc", ())), "message": e.get("msg", ""), "type": e.get("type", "")} for e in exc.errors()]
+    errors = [
+        {"location": list(e.get("loc", ())), "message": e.get("msg", ""), "type": e.get("type", "")}
+        for e in exc.errors()
+    ]
     first = errors[0] if errors else {"location": [], "message": "invalid"}
     where = ".".join(str(p) for p in first["location"])
     return problem(422, "Invalid parameter", f"{where}: {first['message']}", "invalid-parameter", errors=errors)
@@ -51,17 +69,25 @@ async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONRes
         # FastAPI's answer to a body it cannot decode (JSON that is not UTF-8, broken
         # multipart): the request is wrong, like any other invalid body, so 422 with the type
         kind = request.headers.get("content-type", "(none)").split(";")[0]
-        return problem(422, "Invalid parameter", f"body: cannot be read as {kind} (not UTF-8 text, or broken "
-                       "framing)", "invalid-parameter",
-                       errors=[{"location": ["body"], "message": f"cannot be read as {kind}", "type": "body_decode"}])
+        return problem(
+            422,
+            "Invalid parameter",
+            f"body: cannot be read as {kind} (not UTF-8 text, or broken framing)",
+            "invalid-parameter",
+            errors=[{"location": ["body"], "message": f"cannot be read as {kind}", "type": "body_decode"}],
+        )
     titles = {404: "Not found", 405: "Method not allowed", 413: "Payload too large", 503: "Service unavailable"}
     headers = dict(getattr(exc, "headers", None) or {})
     if exc.status_code == 405:
         # every method of every route on this path (Starlette names only the first route's)
         from starlette.routing import Match
 
-        methods = {m for route in request.app.routes for m in ("GET", "POST", "PUT", "PATCH", "DELETE", "HEAD")
-                   if route.matches({**request.scope, "method": m})[0] == Match.FULL}
+        methods = {
+            m
+            for route in request.app.routes
+            for m in ("GET", "POST", "PUT", "PATCH", "DELETE", "HEAD")
+            if route.matches({**request.scope, "method": m})[0] == Match.FULL
+        }
         if methods:
             headers["Allow"] = ", ".join(sorted(methods))
     return problem(exc.status_code, titles.get(exc.status_code, "Error"), str(exc.detail), headers=headers or None)
@@ -72,5 +98,6 @@ async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
     # exception's text (it may carry paths and internals)
     eid = new_error_id()
     log.error("error %s: %s %s", eid, request.method, request.url.path, exc_info=exc)
-    return problem(500, "Internal error", f"the server failed; its log has the details under error id {eid}",
-                   error_id=eid)
+    return problem(
+        500, "Internal error", f"the server failed; its log has the details under error id {eid}", error_id=eid
+    )

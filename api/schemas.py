@@ -1,6 +1,7 @@
 """The API's bodies: requests (made from the service's parameter dataclasses) and responses
 (typed field by field, so that openapi.json documents every field a client reads; a test
 validates real reports against them)."""
+
 from __future__ import annotations
 
 from typing import Literal
@@ -14,10 +15,12 @@ from service.toolpath.generate import ToolpathRequest
 
 # ---------------------------------------------------------------------------- requests
 
-CheckQuery = model_of(CheckRequest, "CheckQuery", "The parameters of a check (query parameters, or form fields "
-                                                  "from the web page).")
-ToolpathBody = model_of(ToolpathRequest, "ToolpathRequest", "A reference toolpath on the test part: the paper's "
-                                                            "technique a or b.")
+CheckQuery = model_of(
+    CheckRequest, "CheckQuery", "The parameters of a check (query parameters, or form fields from the web page)."
+)
+ToolpathBody = model_of(
+    ToolpathRequest, "ToolpathRequest", "A reference toolpath on the test part: the paper's technique a or b."
+)
 
 # ---------------------------------------------------------------------------- problems
 
@@ -77,8 +80,9 @@ class JobOut(Strict):
 class Band(Strict):
     lower: float = Field(description="mm")
     upper: float = Field(description="mm")
-    source: Literal["cam", "explicit", "iso"] = Field(description="cam: [-Mt, Mt + hc]; explicit: lower/upper; "
-                                                                  "iso: ISO 1101 profile tolerance t, [-t/2, t/2]")
+    source: Literal["cam", "explicit", "iso"] = Field(
+        description="cam: [-Mt, Mt + hc]; explicit: lower/upper; iso: ISO 1101 profile tolerance t, [-t/2, t/2]"
+    )
 
 
 class Stats(Strict):

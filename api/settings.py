@@ -1,4 +1,5 @@
 """Settings from environment variables prefixed MILLCERT_, validated at start-up."""
+
 from __future__ import annotations
 
 from functools import lru_cache

@@ -1,4 +1,5 @@
 """Reading a request's body or multipart form within the upload limit."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """The JSON of stored jobs and reports as the API and the pages show them."""
+
 from __future__ import annotations
 
 import json
@@ -10,22 +11,47 @@ from service.runtime.storage import JobRecord, Store
 
 
 def job_json(rec: JobRecord) -> dict[str, Any]:
-    out: dict[str, Any] = {"id": rec.id, "status": rec.status, "progress": rec.progress, "stage": rec.stage,
-                           "error": rec.error, "created": rec.created, "updated": rec.updated, "filename": rec.filename}
+    out: dict[str, Any] = {
+        "id": rec.id,
+        "status": rec.status,
+        "progress": rec.progress,
+        "stage": rec.stage,
+        "error": rec.error,
+        "created": rec.created,
+        "updated": rec.updated,
+        "filename": rec.filename,
+    }
     if rec.verdict:
         out["verdict"] = rec.verdict
-    out["links"] = {"self": f"/v1/reports/{rec.id}", "events": f"/v1/reports/{rec.id}/events",
-                    "page": f"/reports/{rec.id}"}
+    out["links"] = {
+        "self": f"/v1/reports/{rec.id}",
+        "events": f"/v1/reports/{rec.id}/events",
+        "page": f"/reports/{rec.id}",
+    }
     if rec.status == "done":
-        out["links"].update({"points": f"/v1/reports/{rec.id}/points.csv", "map": f"/v1/reports/{rec.id}/map.png",
-                             "html": f"/v1/reports/{rec.id}/report.html"})
+        out["links"].update(
+            {
+                "points": f"/v1/reports/{rec.id}/points.csv",
+                "map": f"/v1/reports/{rec.id}/map.png",
+                "html": f"/v1/reports/{rec.id}/report.html",
+            }
+        )
     return out
 
 
 def full_report(store: Store, rec: JobRecord) -> dict[str, Any]:
     rep = json.loads((store.folder(rec.id) / "report.json").read_text())
-    rep.update({"id": rec.id, "status": "done", "progress": 1.0, "error": None,
-                "links": job_json(rec)["links"], "created": rec.created, "updated": rec.updated})
+    rep.update(
+        {
+            "id": rec.id,
+            "status": "done",
+            "progress": 1.0,
+            "error": None,
+            "links": job_json(rec)["links"],
+            "created": rec.created,
+            "updated": rec.updated,
+        }
+    )
     return rep
 
 

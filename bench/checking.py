@@ -8,6 +8,7 @@ same run on the same machined points.
 Goals on the 2-core machine: projection >= 1,000,000 points/s, Z-buffer >= 150 million
 pairs/s, the whole report at 0.1 mm in under 15 s and 3 GiB.
 """
+
 from __future__ import annotations
 
 import sys
@@ -20,11 +21,11 @@ from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.gp import gp_Pnt
 
 from service.check.params import CheckParams
+from service.check.report import summarize
 from service.check.run import peak_rss, run_check
 from service.geometry.nominal import nominal_part
-from service.check.report import summarize
-from service.toolpath.model import Toolpath
 from service.toolpath.generate import GenerateParams, generate
+from service.toolpath.model import Toolpath
 
 R = 5.0
 PATH = GenerateParams(technique="a", tool_radius=R, step_over=0.5, reference="center")
@@ -42,8 +43,16 @@ def finishing_path(part) -> Toolpath:
         np.savez(CACHE, points=tp.points, rapid=tp.rapid, feed=tp.feed, breaks=tp.breaks)
     d = np.load(CACHE)
     n = len(d["points"])
-    return Toolpath(d["points"], d["rapid"], d["feed"], np.arange(1, n + 1), d["breaks"], reference="center",
-                    tool_radius=R, source_format="millcert.technique_a")
+    return Toolpath(
+        d["points"],
+        d["rapid"],
+        d["feed"],
+        np.arange(1, n + 1),
+        d["breaks"],
+        reference="center",
+        tool_radius=R,
+        source_format="millcert.technique_a",
+    )
 
 
 def occ_points_per_second(part, pts: np.ndarray) -> float:
@@ -72,20 +81,26 @@ def main(steps=(0.5, 0.2, 0.1)) -> None:
         total = time.perf_counter() - t
         c, tm = res.counters, res.timings
         n_grid = len(res.xs) * len(res.ys)
-        print(f"grid step {g} mm: {n_grid:,} grid points, {int(c['projected_points']):,} projected "
-              f"({int(c['projected_by_occ'])} finished by OCC), verdict {rep['verdict']}")
+        print(
+            f"grid step {g} mm: {n_grid:,} grid points, {int(c['projected_points']):,} projected "
+            f"({int(c['projected_by_occ'])} finished by OCC), verdict {rep['verdict']}"
+        )
         for stage, sec in tm.items():
             mem = c.get(f"peak_rss_bytes:{stage}", 0) / 2**30
             print(f"  {stage:<16} {sec:8.3f} s   peak RSS {mem:5.2f} GiB")
         zb = c["zbuffer_pairs"] / tm["z-buffer"]
         pr = c["projected_points"] / tm["projection"]
         if occ_rate is None:
-            sample = np.column_stack([res.xs[res.ij[:, 1]], res.ys[res.ij[:, 0]], res.z_machined[res.ij[:, 0], res.ij[:, 1]]])
+            sample = np.column_stack(
+                [res.xs[res.ij[:, 1]], res.ys[res.ij[:, 0]], res.z_machined[res.ij[:, 0], res.ij[:, 1]]]
+            )
             sample = sample[np.random.default_rng(0).choice(len(sample), 100, replace=False)]
             occ_rate = occ_points_per_second(part, sample)
         print(f"  z-buffer: {zb / 1e6:8.1f} million pairs/s (goal 150)")
-        print(f"  projection: {pr:12,.0f} points/s (goal 1,000,000); OpenCascade DistShapeShape "
-              f"{occ_rate:,.0f} points/s: ratio {pr / occ_rate:,.0f}x")
+        print(
+            f"  projection: {pr:12,.0f} points/s (goal 1,000,000); OpenCascade DistShapeShape "
+            f"{occ_rate:,.0f} points/s: ratio {pr / occ_rate:,.0f}x"
+        )
         print(f"  whole report: {total:.2f} s (goal at 0.1 mm: < 15 s)\n")
 
 

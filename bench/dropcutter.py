@@ -13,6 +13,7 @@ distance), which says which side is right.
 
 Our kernel is numba-compiled: the first call (compile or cache load) is not measured.
 """
+
 from __future__ import annotations
 
 import sys
@@ -22,8 +23,8 @@ import numpy as np
 import opencamlib as ocl
 
 from cad.export import mesh
-from service.geometry.nominal import nominal_part
 from service.geometry.dropcutter import drop_cutter_traced
+from service.geometry.nominal import nominal_part
 
 R = 5.0
 THREADS = 2
@@ -48,7 +49,7 @@ def ocl_drop(surf: ocl.STLSurf, xs: np.ndarray, ys: np.ndarray, z_min: float) ->
     bdc.setSTL(surf)
     bdc.setCutter(ocl.BallCutter(2 * R, 4 * R))
     bdc.setThreads(THREADS)
-    for x, y in zip(xs, ys):
+    for x, y in zip(xs, ys, strict=True):
         bdc.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
     t = time.perf_counter()
     bdc.run()
@@ -95,23 +96,31 @@ def main(step: float = 1.0) -> None:
         rate = len(xs) / t_ocl
         on = np.isfinite(tip) & (z > z_min + 1e-6)  # OpenCAMLib leaves z_min where it meets nothing
         diff = np.abs(z[on] - tip[on])
-        print(f"OpenCAMLib BatchDropCutter, {label} ({len(m.triangles):,} triangles, {tol} mm / {angle:g} deg; "
-              f"mesh + STLSurf {t_mesh:.1f} s):")
+        print(
+            f"OpenCAMLib BatchDropCutter, {label} ({len(m.triangles):,} triangles, {tol} mm / {angle:g} deg; "
+            f"mesh + STLSurf {t_mesh:.1f} s):"
+        )
         print(f"    {t_ocl:7.2f} s  {rate:10,.0f} CL points/s   ours / OpenCAMLib = {rate_ours / rate:6.2f}x")
-        print(f"    |tip height difference|: median {np.median(diff):.2e} mm, p99 {np.quantile(diff, 0.99):.2e} mm, "
-              f"max {diff.max():.2e} mm (mesh chordal tolerance {tol} mm); "
-              f"points where only one meets the part: {int(np.sum(np.isfinite(tip) != (z > z_min + 1e-6)))}")
+        print(
+            f"    |tip height difference|: median {np.median(diff):.2e} mm, p99 {np.quantile(diff, 0.99):.2e} mm, "
+            f"max {diff.max():.2e} mm (mesh chordal tolerance {tol} mm); "
+            f"points where only one meets the part: {int(np.sum(np.isfinite(tip) != (z > z_min + 1e-6)))}"
+        )
         far = np.nonzero(on)[0][diff > 2 * tol]
         if len(far):
             feats, counts = np.unique(feature[far], return_counts=True)
-            where = ", ".join(f"{f} {c}" for f, c in sorted(zip(feats, counts), key=lambda t: -t[1]))
-            print(f"    differences over twice the mesh tolerance: {len(far)} points, by our contact's feature: {where}")
+            where = ", ".join(f"{f} {c}" for f, c in sorted(zip(feats, counts, strict=True), key=lambda t: -t[1]))
+            print(
+                f"    differences over twice the mesh tolerance: {len(far)} points, by our contact's feature: {where}"
+            )
         worst.update(np.nonzero(on)[0][np.argsort(-diff)[:TWIN_CHECKS]].tolist())
     # the largest disagreements, settled by the slow exact twin (sphere tracing on the exact distance)
     idx = np.array(sorted(worst))
     traced = drop_cutter_traced(part.projector, xs[idx], ys[idx], R, part.box[5] + 2 * R, part.box[2] - 2 * R)
-    print(f"\nat the {len(idx)} largest disagreements, ours - exact slow twin (sphere tracing): "
-          f"max |dz| = {np.nanmax(np.abs(ours.z[idx] - traced)):.1e} mm")
+    print(
+        f"\nat the {len(idx)} largest disagreements, ours - exact slow twin (sphere tracing): "
+        f"max |dz| = {np.nanmax(np.abs(ours.z[idx] - traced)):.1e} mm"
+    )
 
 
 if __name__ == "__main__":

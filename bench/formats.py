@@ -1,6 +1,7 @@
 """Reader speed: lines per second on a 1-million-line finishing program (G-code), with the
 same program in APT CLDATA, against a plain `str.split` walk of the same text as the
 in-process reference (the floor any reader pays)."""
+
 from __future__ import annotations
 
 import random
@@ -45,8 +46,10 @@ def main() -> None:
     tg = timed(lambda: read_toolpath(gb, format="gcode"))
     ta = timed(lambda: read_toolpath(ab, format="apt"))
     print(f"reference walk (split lines, split words): {n_g / floor:12,.0f} lines/s")
-    print(f"G-code reader, {n_g:,} lines ({len(gb) / 1e6:.1f} MB): {n_g / tg:12,.0f} lines/s  "
-          f"({tg:.2f} s, {tg / floor:.1f}x the reference walk; goal >= 300,000 lines/s)")
+    print(
+        f"G-code reader, {n_g:,} lines ({len(gb) / 1e6:.1f} MB): {n_g / tg:12,.0f} lines/s  "
+        f"({tg:.2f} s, {tg / floor:.1f}x the reference walk; goal >= 300,000 lines/s)"
+    )
     print(f"APT reader,    {n_a:,} lines ({len(ab) / 1e6:.1f} MB): {n_a / ta:12,.0f} lines/s  ({ta:.2f} s)")
 
 

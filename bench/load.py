@@ -1,6 +1,7 @@
 """Load run on loopback: 20 concurrent clients post small toolpaths for 60 s to a real server
 (started here, its own data folder), then every accepted report is fetched back. Prints
 throughput, p50/p99 latency, the count of errors and of lost reports (goal: none)."""
+
 from __future__ import annotations
 
 import statistics
@@ -13,8 +14,8 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from tests.server import Server  # noqa: E402
 from tests.api.test_http import flat_zigzag_gcode  # noqa: E402
+from tests.server import Server  # noqa: E402
 
 CLIENTS = 20
 SECONDS = 60.0
@@ -79,10 +80,14 @@ def _run(server: Server, clients: int, seconds: float) -> int:
                     break
                 time.sleep(0.2)
     lat = sorted(latencies)
-    p = (lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] if lat else float("nan"))
-    print(f"{clients} clients for {seconds:.0f} s on loopback, 2 workers: {len(ids)} reports in {wall:.1f} s "
-          f"= {len(ids) / wall:.2f} reports/s")
-    print(f"latency p50 {p(0.5):.2f} s, p99 {p(0.99):.2f} s, mean {statistics.fmean(lat) if lat else float('nan'):.2f} s")
+    p = lambda q: lat[min(len(lat) - 1, int(q * len(lat)))] if lat else float("nan")
+    print(
+        f"{clients} clients for {seconds:.0f} s on loopback, 2 workers: {len(ids)} reports in {wall:.1f} s "
+        f"= {len(ids) / wall:.2f} reports/s"
+    )
+    print(
+        f"latency p50 {p(0.5):.2f} s, p99 {p(0.99):.2f} s, mean {statistics.fmean(lat) if lat else float('nan'):.2f} s"
+    )
     print(f"errors: {len(errors)}; lost reports: {lost} (goal: 0 and 0)")
     for e in errors[:5]:
         print("  ", e)

@@ -7,6 +7,7 @@ not move with the code), kept in a folder and compared with another such folder.
 
 The generated toolpath files must be equal byte for byte, report.json equal as JSON but for
 its timings, points.csv equal byte for byte (every deviation to 9 decimals)."""
+
 from __future__ import annotations
 
 import argparse
@@ -32,8 +33,9 @@ def _millcert(args: list[str], src: Path | None) -> subprocess.CompletedProcess:
     env = dict(os.environ)
     if src is not None:
         env["PYTHONPATH"] = str(src)
-    return subprocess.run([sys.executable, "-m", "api.cli", *map(str, args)], env=env, cwd=src or HERE,
-                          capture_output=True, text=True)
+    return subprocess.run(
+        [sys.executable, "-m", "api.cli", *map(str, args)], env=env, cwd=src or HERE, capture_output=True, text=True
+    )
 
 
 def record(out: Path, src: Path | None) -> None:
@@ -63,8 +65,10 @@ def _report(folder: Path) -> dict:
 def compare(a: Path, b: Path) -> int:
     bad = 0
     for name, (made, _) in CASES.items():
-        checks = [("report.json", _report(a / name) == _report(b / name)),
-                  ("points.csv", (a / name / "points.csv").read_bytes() == (b / name / "points.csv").read_bytes())]
+        checks = [
+            ("report.json", _report(a / name) == _report(b / name)),
+            ("points.csv", (a / name / "points.csv").read_bytes() == (b / name / "points.csv").read_bytes()),
+        ]
         if not isinstance(made, Path):
             checks.append(("toolpath", (a / f"{name}.toolpath").read_bytes() == (b / f"{name}.toolpath").read_bytes()))
         for what, same in checks:

@@ -1,5 +1,6 @@
 """The test part as the service hands it out: built once per parameters, with its exports
 cached (STEP, surface-model STEP, STL per tolerance, feature map, picture)."""
+
 from __future__ import annotations
 
 import json
@@ -12,8 +13,20 @@ from cad.occ import CadError
 from cad.render import render
 from cad.testpart import MIN_TOOL_RADIUS, TestPart, TestPartParams, build_surface_model, build_testpart, max_tool_radius
 
-__all__ = ["CadError", "MIN_TOOL_RADIUS", "max_tool_radius", "TestPartParams", "part", "surface_model", "step", "surfaces_step", "stl",
-           "feature_map", "picture", "export_bundle"]
+__all__ = [
+    "CadError",
+    "MIN_TOOL_RADIUS",
+    "max_tool_radius",
+    "TestPartParams",
+    "part",
+    "surface_model",
+    "step",
+    "surfaces_step",
+    "stl",
+    "feature_map",
+    "picture",
+    "export_bundle",
+]
 
 
 def part(tool_radius: float = 5.0) -> TestPart:

@@ -1,5 +1,6 @@
 """Exports of a labelled part: STEP with face names (XCAF), binary STL, feature map JSON,
 and a rendered picture. STEP is read back by `read_step`, names included."""
+
 from __future__ import annotations
 
 import json
@@ -47,7 +48,7 @@ def write_step(part: TestPart, path: str | os.PathLike, name: str = "millcert-te
     tool = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
     root = tool.AddShape(part.shape, False)
     TDataStd_Name.Set_s(root, TCollection_ExtendedString(name))
-    for face, label in zip(part.faces, part.labels):
+    for face, label in zip(part.faces, part.labels, strict=True):
         sub = tool.AddSubShape(root, face)
         if sub.IsNull():
             raise CadError(f"face {label.id} is not a sub-shape of the part")
@@ -297,17 +298,29 @@ def feature_map(part: TestPart, m: Mesh | None = None) -> dict:
     if m is None:
         m = mesh(part, 0.05, 10.0)
     faces = []
-    for i, (face, lab) in enumerate(zip(part.faces, part.labels)):
+    for i, (face, lab) in enumerate(zip(part.faces, part.labels, strict=True)):
         point, normal = face_sample(face, m, i)
-        faces.append({
-            "id": lab.id, "feature": lab.feature, "role": lab.role, "kind": lab.kind,
-            "defect_type": lab.defect_type, "area": occ.area(face),
-            "sample_point": [round(c, 9) for c in point], "normal": [round(c, 12) for c in normal],
-        })
-    features = [{
-        "id": f.id, "defect_type": f.defect_type, "description": f.description,
-        "faces": [lab.id for lab in part.labels if lab.feature == f.id],
-    } for f in part.features]
+        faces.append(
+            {
+                "id": lab.id,
+                "feature": lab.feature,
+                "role": lab.role,
+                "kind": lab.kind,
+                "defect_type": lab.defect_type,
+                "area": occ.area(face),
+                "sample_point": [round(c, 9) for c in point],
+                "normal": [round(c, 12) for c in normal],
+            }
+        )
+    features = [
+        {
+            "id": f.id,
+            "defect_type": f.defect_type,
+            "description": f.description,
+            "faces": [lab.id for lab in part.labels if lab.feature == f.id],
+        }
+        for f in part.features
+    ]
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
 

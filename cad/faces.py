@@ -7,20 +7,22 @@ NURBS: degrees, knots, poles, weights), the sign that turns the surface's natura
 edges (lines and circles exactly, others as NURBS curves). Everything is a numpy array so
 that numba kernels can take it; nothing is approximated by a mesh.
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
+from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d, BRepAdaptor_Surface
 from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
-from OCP.Bnd import Bnd_Box
+from OCP.Geom import Geom_BSplineSurface, Geom_TrimmedCurve
 from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
 from OCP.GeomConvert import GeomConvert
-from OCP.Geom import Geom_BSplineSurface, Geom_TrimmedCurve
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_REVERSED, TopAbs_WIRE
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face
@@ -33,8 +35,10 @@ UV_SAMPLES_PER_CURVE = 512  # pcurve sampling of non-straight trimming curves (i
 NURBS_SEEDS = 24  # seed grid per direction for Newton on NURBS surfaces
 
 _KINDS = {
-    GeomAbs_SurfaceType.GeomAbs_Plane: PLANE, GeomAbs_SurfaceType.GeomAbs_Cylinder: CYLINDER,
-    GeomAbs_SurfaceType.GeomAbs_Cone: CONE, GeomAbs_SurfaceType.GeomAbs_Sphere: SPHERE,
+    GeomAbs_SurfaceType.GeomAbs_Plane: PLANE,
+    GeomAbs_SurfaceType.GeomAbs_Cylinder: CYLINDER,
+    GeomAbs_SurfaceType.GeomAbs_Cone: CONE,
+    GeomAbs_SurfaceType.GeomAbs_Sphere: SPHERE,
     GeomAbs_SurfaceType.GeomAbs_Torus: TORUS,
 }
 
@@ -133,7 +137,7 @@ def _uv_segments(face: TopoDS_Face) -> tuple[list[tuple[float, float, float, flo
             if edge.Orientation() == TopAbs_REVERSED:
                 ts = ts[::-1]
             pts = [c2.Value(float(t)) for t in ts]
-            for p, q in zip(pts, pts[1:]):
+            for p, q in pairwise(pts):
                 segs.append((p.X(), p.Y(), q.X(), q.Y(), 0.0 if n == 1 else 1.0))
             if n > 1:
                 for k in range(n):
@@ -200,9 +204,18 @@ def describe(faces: list[TopoDS_Face]) -> FaceSet:
         seg_list.extend(s)
         seg_start.append(len(seg_list))
     return FaceSet(
-        kind=kind, frame=frame, prm=prm, sgn=sgn, box=box, uv=uv, uper=uper, vper=vper,
-        seg=np.asarray(seg_list, np.float64).reshape(-1, 5), seg_start=np.asarray(seg_start, np.int64),
-        band=band, surf_id=surf_id,
+        kind=kind,
+        frame=frame,
+        prm=prm,
+        sgn=sgn,
+        box=box,
+        uv=uv,
+        uper=uper,
+        vper=vper,
+        seg=np.asarray(seg_list, np.float64).reshape(-1, 5),
+        seg_start=np.asarray(seg_start, np.int64),
+        band=band,
+        surf_id=surf_id,
         ns_int=np.asarray(ns_int, np.int64).reshape(-1, 8),
         ns_knots=np.asarray(ns_knots, np.float64),
         ns_poles=np.asarray(ns_poles, np.float64).reshape(-1, 4),
@@ -217,7 +230,9 @@ def _pack_surface(s: Geom_BSplineSurface, face, ns_int, ns_knots, ns_poles, ns_s
     ku = [s.UKnotSequence().Value(j) for j in range(1, s.UKnotSequence().Length() + 1)]
     kv = [s.VKnotSequence().Value(j) for j in range(1, s.VKnotSequence().Length() + 1)]
     rational = s.IsURational() or s.IsVRational()
-    ns_int.append([s.UDegree(), s.VDegree(), nu, nv, len(ns_knots), len(ns_knots) + len(ku), len(ns_poles), int(rational)])
+    ns_int.append(
+        [s.UDegree(), s.VDegree(), nu, nv, len(ns_knots), len(ns_knots) + len(ku), len(ns_poles), int(rational)]
+    )
     ns_knots.extend(ku)
     ns_knots.extend(kv)
     for a in range(1, nu + 1):
@@ -278,7 +293,9 @@ def _edges(faces: list[TopoDS_Face]):
             circ = c.Circle()
             ax = circ.Position()
             edge_kind[ei] = E_CIRCLE
-            edge_geo[ei, :12] = _xyz(ax.Location()) + _xyz(ax.XDirection()) + _xyz(ax.YDirection()) + _xyz(ax.Direction())
+            edge_geo[ei, :12] = (
+                _xyz(ax.Location()) + _xyz(ax.XDirection()) + _xyz(ax.YDirection()) + _xyz(ax.Direction())
+            )
             edge_geo[ei, 12:15] = circ.Radius(), t0, t1
         else:
             curve = BRep_Tool.Curve_s(edge, 0.0, 1.0)
@@ -294,10 +311,15 @@ def _edges(faces: list[TopoDS_Face]):
                 p = bs.Pole(j)
                 nc_poles.append([p.X(), p.Y(), p.Z(), bs.Weight(j)])
     return dict(
-        edge_kind=edge_kind, edge_geo=edge_geo, edge_faces=edge_faces, edge_box=edge_box,
-        face_edges=np.asarray(face_edges, np.int64), face_edge_start=np.asarray(face_edge_start, np.int64),
+        edge_kind=edge_kind,
+        edge_geo=edge_geo,
+        edge_faces=edge_faces,
+        edge_box=edge_box,
+        face_edges=np.asarray(face_edges, np.int64),
+        face_edge_start=np.asarray(face_edge_start, np.int64),
         **_vertex_pseudo_normals(faces, emap),
-        nc_int=np.asarray(nc_int, np.int64).reshape(-1, 5), nc_knots=np.asarray(nc_knots, np.float64),
+        nc_int=np.asarray(nc_int, np.int64).reshape(-1, 5),
+        nc_knots=np.asarray(nc_knots, np.float64),
         nc_poles=np.asarray(nc_poles, np.float64).reshape(-1, 4),
     )
 

@@ -2,6 +2,7 @@
 its arrays, the numba kernels of `service.geometry.kernels` switch on them (as OpenCAMLib's
 CCType names what a cutter touches). Plain ints, so that numba folds them into constants.
 """
+
 from __future__ import annotations
 
 # surface kinds (FaceSet.kind): the canonical ones in closed form, any other as a NURBS
@@ -15,4 +16,3 @@ E_LINE, E_CIRCLE, E_NURBS = range(3)
 # the drop-cutter's item): a face's interior, an edge's, or a vertex
 FACE, EDGE, VERTEX = range(3)
 CONTACT_KINDS = ("face", "edge", "vertex")
-

@@ -2,6 +2,7 @@
 
 Every OpenCascade status is checked here and turned into a `CadError` that says what failed.
 """
+
 from __future__ import annotations
 
 import math
@@ -20,8 +21,8 @@ from OCP.BRepGProp import BRepGProp
 from OCP.BRepPrimAPI import BRepPrimAPI_MakeBox, BRepPrimAPI_MakePrism
 from OCP.GeomAbs import GeomAbs_SurfaceType
 from OCP.GeomLProp import GeomLProp_SLProps
-from OCP.GProp import GProp_GProps
 from OCP.gp import gp_Pnt, gp_Vec
+from OCP.GProp import GProp_GProps
 from OCP.ShapeFix import ShapeFix_Solid
 from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED, TopAbs_SHELL
 from OCP.TopExp import TopExp_Explorer

@@ -1,4 +1,5 @@
 """A picture of the part: top view and isometric view, faces coloured by feature."""
+
 from __future__ import annotations
 
 import os
@@ -54,8 +55,10 @@ def render(part: TestPart, path: str | os.PathLike, m: Mesh | None = None, dpi: 
         ax.set_ylabel("y (mm)")
         if elev == 90:
             ax.set_zticks([])
-    handles = [Patch(color=colours[f.id], label=f"{f.id} (type {f.defect_type})" if f.defect_type else f.id)
-               for f in part.features]
+    handles = [
+        Patch(color=colours[f.id], label=f"{f.id} (type {f.defect_type})" if f.defect_type else f.id)
+        for f in part.features
+    ]
     fig.legend(handles=handles, loc="lower center", ncol=6, fontsize=8, frameon=False)
     fig.suptitle(f"millcert test part, tool radius R = {part.params.tool_radius:g} mm")
     fig.subplots_adjust(left=0.02, right=0.98, top=0.93, bottom=0.12, wspace=0.02)

@@ -7,28 +7,28 @@ one labelled cut whose OCC history carries the roles to the result faces.
 `build_surface_model(params)` returns the surface-model variant, where the type-2 defects are
 true CAD defects (gaps, overlap, missing face, crossing faces).
 """
+
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
 from functools import lru_cache
 
+from OCP.BRep import BRep_Builder
 from OCP.BRepAlgoAPI import BRepAlgoAPI_Common, BRepAlgoAPI_Cut, BRepAlgoAPI_Fuse
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeWire
-from OCP.GeomFill import GeomFill
+from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge, BRepBuilderAPI_MakeFace, BRepBuilderAPI_MakeWire
 from OCP.BRepPrimAPI import BRepPrimAPI_MakeCone, BRepPrimAPI_MakeCylinder, BRepPrimAPI_MakeRevol
 from OCP.BRepTools import BRepTools
-from OCP.BRep import BRep_Builder
 from OCP.GC import GC_MakeArcOfCircle, GC_MakeSegment
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeEdge
 from OCP.Geom import Geom_BSplineSurface
+from OCP.GeomFill import GeomFill
+from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt
 from OCP.TColgp import TColgp_Array2OfPnt
 from OCP.TColStd import TColStd_Array1OfInteger, TColStd_Array1OfReal
 from OCP.TopAbs import TopAbs_FACE
 from OCP.TopExp import TopExp
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell
 from OCP.TopTools import TopTools_IndexedMapOfShape, TopTools_ListOfShape
-from OCP.gp import gp_Ax1, gp_Ax2, gp_Dir, gp_Pnt
 
 from cad import occ
 from cad.occ import CadError
@@ -46,24 +46,56 @@ class Feature:
 
 
 FEATURES: tuple[Feature, ...] = (
-    Feature("block", None, "base block 200 x 200 x 40; its sides x = 0 and x = 200 are where the paper saw unexplained deviations"),
+    Feature(
+        "block",
+        None,
+        "base block 200 x 200 x 40; its sides x = 0 and x = 200 are where the paper saw unexplained deviations",
+    ),
     Feature("cuboids.top", 6, "four small cuboids (0.1R, 0.2R, 0.5R, 1R) on the horizontal block top"),
     Feature("groove.small", 1, "semicircular groove of radius 0.6R < R, next to the small cuboids"),
-    Feature("groove.tangent", 1, "slot of width exactly 2R with a half-cylinder bottom of radius R: the tool touches both walls"),
-    Feature("groove.evolving", 1, "half-cone groove whose radius grows from 0.4R to 1.6R along Y: smallest machinable concave radius"),
+    Feature(
+        "groove.tangent",
+        1,
+        "slot of width exactly 2R with a half-cylinder bottom of radius R: the tool touches both walls",
+    ),
+    Feature(
+        "groove.evolving",
+        1,
+        "half-cone groove whose radius grows from 0.4R to 1.6R along Y: smallest machinable concave radius",
+    ),
     Feature("cuboids.side", 6, "the same four cuboids on the vertical -X face of a wall 2R x 8R x 3R"),
     Feature("smooth", 5, "convex cylinder (radius 12R, axis along X), ruled surface, concave cone (radius 6R to 10R)"),
-    Feature("normal.blend", 3, "dome: sphere cap (radius 4R) blended into the block top by a concave torus (tube 1.5R); curvature jumps"),
-    Feature("normal.butterfly", 3, "bilinear B-spline patch between two oppositely oriented segments: its normal inverts; coplanar adjoined plane"),
+    Feature(
+        "normal.blend",
+        3,
+        "dome: sphere cap (radius 4R) blended into the block top by a concave torus (tube 1.5R); curvature jumps",
+    ),
+    Feature(
+        "normal.butterfly",
+        3,
+        "bilinear B-spline patch between two oppositely oriented segments: its normal inverts; coplanar adjoined plane",
+    ),
     Feature("discontinuity.pad", 2, "the pad 14R x 8R x 2R that carries the type-2 defects"),
     Feature("discontinuity.crossing", 2, "two planes crossing at a ridge (+-15 deg)"),
     Feature("discontinuity.hole", 2, "missing patches: square pockets 2R x 2R and 0.4R x 0.4R, depth 0.5R"),
     Feature("discontinuity.gap", 2, "narrow gaps 0.5, 0.1 and 0.02 mm wide between coplanar faces, depth 0.5R"),
     Feature("discontinuity.overlap", 2, "two coplanar faces overlapping over a 1R strip, the second 0.02 mm higher"),
-    Feature("normal.tetrahedron", 3, "tetrahedron (base side 6R, height 3R) whose lateral faces are bilinear patches collapsed at the apex"),
-    Feature("sharp.cylinder", 7, "right cylinder (diameter 8R, height 3R) with a sharp top edge; -X side milled upwards, +X downwards"),
+    Feature(
+        "normal.tetrahedron",
+        3,
+        "tetrahedron (base side 6R, height 3R) whose lateral faces are bilinear patches collapsed at the apex",
+    ),
+    Feature(
+        "sharp.cylinder",
+        7,
+        "right cylinder (diameter 8R, height 3R) with a sharp top edge; -X side milled upwards, +X downwards",
+    ),
     Feature("sharp.block", 7, "parallelepiped 8R x 6R x 3R with sharp edges and vertices"),
-    Feature("undercut", 4, "block 6R x 6R x 3R whose +X face overhangs by 10 deg: the region under it is out of reach in 3 axes"),
+    Feature(
+        "undercut",
+        4,
+        "block 6R x 6R x 3R whose +X face overhangs by 10 deg: the region under it is out of reach in 3 axes",
+    ),
 )
 FEATURE_BY_ID = {f.id: f for f in FEATURES}
 
@@ -163,9 +195,15 @@ def _footprint(fid: str, r: float) -> tuple[float, float]:
     if fid == "normal.tetrahedron":
         return 6 * r, 3 * math.sqrt(3) * r
     sizes = {
-        "sharp.cylinder": (8, 8), "sharp.block": (8, 6), "normal.butterfly": (6, 4),
-        "discontinuity.pad": (14, 8), "smooth": (36, 8), "cuboids.top": (1, 8),
-        "groove.small": (1.2, 8), "groove.tangent": (2, 8), "groove.evolving": (3.2, 8),
+        "sharp.cylinder": (8, 8),
+        "sharp.block": (8, 6),
+        "normal.butterfly": (6, 4),
+        "discontinuity.pad": (14, 8),
+        "smooth": (36, 8),
+        "cuboids.top": (1, 8),
+        "groove.small": (1.2, 8),
+        "groove.tangent": (2, 8),
+        "groove.evolving": (3.2, 8),
         "cuboids.side": (3, 8),
     }
     w, h = sizes[fid]
@@ -198,7 +236,7 @@ def layout(r: float) -> dict[str, tuple[float, float, float, float]]:
         )
     out: dict[str, tuple[float, float, float, float]] = {}
     y = (BLOCK[1] - total_h) / 2
-    for row, h in zip(rows, heights):
+    for row, h in zip(rows, heights, strict=True):
         total_w = sum(w for _, w, _ in row) + gap * (len(row) - 1)
         if total_w > BLOCK[0]:
             names = ", ".join(fid for fid, _, _ in row)
@@ -235,10 +273,16 @@ def _direction_tag(face: TopoDS_Face) -> str:
         return kind
     u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
     n = occ.outward_normal(face, (u0 + u1) / 2, (v0 + v1) / 2)
-    tags = {(0, 0, 1): "top", (0, 0, -1): "bottom", (1, 0, 0): "+x", (-1, 0, 0): "-x",
-            (0, 1, 0): "+y", (0, -1, 0): "-y"}
+    tags = {
+        (0, 0, 1): "top",
+        (0, 0, -1): "bottom",
+        (1, 0, 0): "+x",
+        (-1, 0, 0): "-x",
+        (0, 1, 0): "+y",
+        (0, -1, 0): "-y",
+    }
     for d, tag in tags.items():
-        if sum(a * b for a, b in zip(n, d)) > 1 - 1e-9:
+        if sum(a * b for a, b in zip(n, d, strict=True)) > 1 - 1e-9:
             return tag
     return "slope"
 
@@ -262,7 +306,9 @@ def _cylinder(origin, axis, xdir, radius: float, height: float, angle: float = 2
     return BRepPrimAPI_MakeCylinder(ax, radius, height, angle).Shape()
 
 
-def _bilinear_face(p00, p10, p01, p11, v_range: tuple[float, float] = (0.0, 1.0)) -> tuple[TopoDS_Face, Geom_BSplineSurface]:
+def _bilinear_face(
+    p00, p10, p01, p11, v_range: tuple[float, float] = (0.0, 1.0)
+) -> tuple[TopoDS_Face, Geom_BSplineSurface]:
     """A face on the degree-1x1 B-spline with poles p(u, v), restricted to v_range."""
     poles = TColgp_Array2OfPnt(1, 2, 1, 2)
     poles.SetValue(1, 1, occ.pnt(p00))
@@ -306,8 +352,10 @@ def _groove_small(r, x0, y0, x1, y1) -> list[Piece]:
 
 def _groove_tangent(r, x0, y0, x1, y1) -> list[Piece]:
     zc = -0.5 * r  # axis of the bottom; walls from the datum down to it, depth 1.5R
+
     def p(x, z):
         return gp_Pnt(x, y0, z)
+
     # one profile (walls, half-circle bottom) swept along Y: plane walls, one cylinder, one
     # planar face at each end
     curves = [
@@ -341,8 +389,21 @@ def _groove_evolving(r, x0, y0, x1, y1) -> list[Piece]:
 
 def _cuboids_side(r, x0, y0, x1, y1) -> list[Piece]:
     wx = x0 + r  # the wall's -X face, which carries the cuboids
-    out = [_piece("cuboids.side", occ.box(wx, y0, 0, x1, y1, 3 * r), "add",
-                  {"top": "wall:top", "-x": "wall:-x", "+x": "wall:+x", "-y": "wall:-y", "+y": "wall:+y", "bottom": "wall:bottom"})]
+    out = [
+        _piece(
+            "cuboids.side",
+            occ.box(wx, y0, 0, x1, y1, 3 * r),
+            "add",
+            {
+                "top": "wall:top",
+                "-x": "wall:-x",
+                "+x": "wall:+x",
+                "-y": "wall:-y",
+                "+y": "wall:+y",
+                "bottom": "wall:bottom",
+            },
+        )
+    ]
     for i, e in enumerate(CUBE_EDGES):
         s, cy, cz = e * r, y0 + (1 + 2 * i) * r, 1.5 * r
         shape = occ.box(wx - s, cy - s / 2, cz - s / 2, wx, cy + s / 2, cz + s / 2)
@@ -378,9 +439,8 @@ def _top_edge(face: TopoDS_Face):
 def _oriented_curve(edge, y_start: float):
     """The edge's 3D curve, trimmed, running from y = y_start."""
     from OCP.BRep import BRep_Tool
-    from OCP.Geom import Geom_TrimmedCurve
-
     from OCP.BRepAdaptor import BRepAdaptor_Curve
+    from OCP.Geom import Geom_TrimmedCurve
 
     adaptor = BRepAdaptor_Curve(edge)
     curve = BRep_Tool.Curve_s(edge, 0.0, 1.0)
@@ -407,7 +467,7 @@ def _smooth(r, x0, y0, x1, y1) -> list[Piece]:
     apex = (xb - 6 * r / sin_a, yc, r)
     s0, s1 = 4 * r / sin_a, 12 * r / sin_a  # along the generatrix: radius 4R .. 12R, past both ends
     t0, t1 = s0 * math.cos(alpha), s1 * math.cos(alpha)
-    base = tuple(a + t0 * di for a, di in zip(apex, d))
+    base = tuple(a + t0 * di for a, di in zip(apex, d, strict=True))
     ax = gp_Ax2(occ.pnt(base), gp_Dir(*d), gp_Dir(-math.sin(alpha), 0, math.cos(alpha)))
     cone = BRepPrimAPI_MakeCone(ax, t0 * math.tan(alpha), t1 * math.tan(alpha), t1 - t0).Shape()
     cut = BRepAlgoAPI_Cut(occ.box(xb, y0, 0, x1, y1, top + 1), cone)
@@ -424,12 +484,16 @@ def _smooth(r, x0, y0, x1, y1) -> list[Piece]:
         raise CadError("smooth: ruled face failed")
     za0, za1 = ca.StartPoint().Z(), ca.EndPoint().Z()
     zb0, zb1 = cb.StartPoint().Z(), cb.EndPoint().Z()
-    ruled = occ.sew_solid([
-        mk.Face(), end_a, end_b,
-        occ.polygon_face([(xa, y0, 0), (xb, y0, 0), (xb, y0, zb0), (xa, y0, za0)]),
-        occ.polygon_face([(xa, y1, 0), (xa, y1, za1), (xb, y1, zb1), (xb, y1, 0)]),
-        occ.polygon_face([(xa, y0, 0), (xa, y1, 0), (xb, y1, 0), (xb, y0, 0)]),
-    ])
+    ruled = occ.sew_solid(
+        [
+            mk.Face(),
+            end_a,
+            end_b,
+            occ.polygon_face([(xa, y0, 0), (xb, y0, 0), (xb, y0, zb0), (xa, y0, za0)]),
+            occ.polygon_face([(xa, y1, 0), (xa, y1, za1), (xb, y1, zb1), (xb, y1, 0)]),
+            occ.polygon_face([(xa, y0, 0), (xa, y1, 0), (xb, y1, 0), (xb, y0, 0)]),
+        ]
+    )
     names = {"+y": "side:+y", "-y": "side:-y", "-x": "end:-x", "+x": "end:+x", "bottom": "bottom"}
     out = [
         _piece("smooth", convex, "add", {**names, "cylinder": "convex"}),
@@ -446,9 +510,11 @@ def _blend(r, x0, y0, x1, y1) -> list[Piece]:
     k = rs / (rs + rt)  # tangent point between sphere and torus, on the line of centres
     tx, tz = rho * k, zc + (rt - zc) * k
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+
     # profile in the XZ plane through the axis: axis, sphere arc, concave torus arc, base
     def p(x, z):
         return gp_Pnt(cx + x, cy, z)
+
     a_sph = math.atan2(tz - zc, tx)
     mid_s = p(rs * math.cos((a_sph + math.pi / 2) / 2), zc + rs * math.sin((a_sph + math.pi / 2) / 2))
     ang_t = math.atan2(tz - rt, tx - rho)  # on the tube circle, centre (rho, rt)
@@ -512,7 +578,8 @@ def _pad_geometry(r, x0, y0):
     """Pad-local positions of the type-2 defects (mm, absolute)."""
     return {
         "top": 2 * r,
-        "ridge_x": x0 + 2 * r, "crossing_x1": x0 + 4 * r,
+        "ridge_x": x0 + 2 * r,
+        "crossing_x1": x0 + 4 * r,
         "ridge_h": 2 * r * math.tan(math.radians(CROSSING_ANGLE)),
         "pockets": [(x0 + 6 * r, y0 + 2.5 * r, 2 * r), (x0 + 6 * r, y0 + 6 * r, 0.4 * r)],
         "gaps": [(x0 + (8.75 + 0.75 * i) * r, w) for i, w in enumerate(GAP_WIDTHS)],
@@ -525,8 +592,10 @@ def _discontinuities(r, x0, y0, x1, y1) -> list[Piece]:
     g = _pad_geometry(r, x0, y0)
     top = g["top"]
     out = [_piece("discontinuity.pad", occ.box(x0, y0, 0, x1, y1, top), "add", BOX_ROLES)]
-    roof = occ.prism(occ.polygon_face([(x0, y0, top), (g["ridge_x"], y0, top + g["ridge_h"]),
-                                       (g["crossing_x1"], y0, top)]), (0, y1 - y0, 0))
+    roof = occ.prism(
+        occ.polygon_face([(x0, y0, top), (g["ridge_x"], y0, top + g["ridge_h"]), (g["crossing_x1"], y0, top)]),
+        (0, y1 - y0, 0),
+    )
     roles = []
     for f in occ.faces(roof):
         tag = _direction_tag(f)
@@ -591,11 +660,19 @@ def _undercut(r, x0, y0, x1, y1) -> list[Piece]:
 
 
 BUILDERS = {
-    "cuboids.top": _cuboids_top, "groove.small": _groove_small, "groove.tangent": _groove_tangent,
-    "groove.evolving": _groove_evolving, "cuboids.side": _cuboids_side, "smooth": _smooth,
-    "normal.blend": _blend, "normal.butterfly": _butterfly, "discontinuity.pad": _discontinuities,
-    "normal.tetrahedron": _tetrahedron, "sharp.cylinder": _sharp_cylinder,
-    "sharp.block": _sharp_block, "undercut": _undercut,
+    "cuboids.top": _cuboids_top,
+    "groove.small": _groove_small,
+    "groove.tangent": _groove_tangent,
+    "groove.evolving": _groove_evolving,
+    "cuboids.side": _cuboids_side,
+    "smooth": _smooth,
+    "normal.blend": _blend,
+    "normal.butterfly": _butterfly,
+    "discontinuity.pad": _discontinuities,
+    "normal.tetrahedron": _tetrahedron,
+    "sharp.cylinder": _sharp_cylinder,
+    "sharp.block": _sharp_block,
+    "undercut": _undercut,
 }
 
 
@@ -617,7 +694,9 @@ def _shape_list(shapes) -> TopTools_ListOfShape:
     return lst
 
 
-def _labelled_boolean(op, args: list[tuple[TopoDS_Shape, list[str]]], tools: list[tuple[TopoDS_Shape, list[str]]], what: str):
+def _labelled_boolean(
+    op, args: list[tuple[TopoDS_Shape, list[str]]], tools: list[tuple[TopoDS_Shape, list[str]]], what: str
+):
     """Run one Fuse/Cut with history; return the result and the base label of every face.
 
     `args` and `tools` are (shape, base label per face in `occ.faces` order).
@@ -635,7 +714,7 @@ def _labelled_boolean(op, args: list[tuple[TopoDS_Shape, list[str]]], tools: lis
     labels: dict[int, str] = {}
     conflicts = []
     for shape, names in [*args, *tools]:
-        for f, name in zip(occ.faces(shape), names):
+        for f, name in zip(occ.faces(shape), names, strict=True):
             if op.IsDeleted(f):
                 continue
             mods = list(op.Modified(f))
@@ -670,7 +749,7 @@ def _finish_labels(face_list: list[TopoDS_Face], bases: list[str]) -> tuple[list
             ids[i] = f"{b}:{k}"
     order = {f.id: n for n, f in enumerate(FEATURES)}
     labels = []
-    for f, fid in zip(face_list, ids):
+    for f, fid in zip(face_list, ids, strict=True):
         feature, role = fid.split(":", 1)
         labels.append(FaceLabel(fid, feature, role, occ.surface_kind(f), FEATURE_BY_ID[feature].defect_type))
     perm = sorted(range(len(labels)), key=lambda i: (order[labels[i].feature], _natural(labels[i].id)))
@@ -692,7 +771,9 @@ def build_testpart(params: TestPartParams = TestPartParams()) -> TestPart:
     adds = [(p.shape, _base_labels(p)) for p in ps if p.op == "add"]
     cuts = [(p.shape, _base_labels(p)) for p in ps if p.op == "cut"]
     fused, fused_faces, fused_names = _labelled_boolean(BRepAlgoAPI_Fuse(), adds[:1], adds[1:], "fuse of the features")
-    solid, result_faces, names = _labelled_boolean(BRepAlgoAPI_Cut(), [(fused, fused_names)], cuts, "cut of the grooves and pockets")
+    solid, result_faces, names = _labelled_boolean(
+        BRepAlgoAPI_Cut(), [(fused, fused_names)], cuts, "cut of the grooves and pockets"
+    )
     solid = _single_solid(solid)
     if not occ.is_valid(solid):
         raise CadError("the test part is not a valid solid")
@@ -728,35 +809,79 @@ def build_surface_model(params: TestPartParams = TestPartParams()) -> TestPart:
     g = _pad_geometry(r, x0, y0)
     top = g["top"]
     drop = {"discontinuity.crossing", "discontinuity.hole", "discontinuity.gap", "discontinuity.overlap"}
-    kept = [(f, lab.id) for f, lab in zip(part.faces, part.labels)
-            if lab.feature not in drop and lab.id.split(":")[:2] != ["discontinuity.pad", "top"]]
+    kept = [
+        (f, lab.id)
+        for f, lab in zip(part.faces, part.labels, strict=True)
+        if lab.feature not in drop and lab.id.split(":")[:2] != ["discontinuity.pad", "top"]
+    ]
     new: list[tuple[TopoDS_Face, str]] = []
     # crossing: each plane extended 1R past the ridge (horizontally), so they cross
     ext, slope = r, math.tan(math.radians(CROSSING_ANGLE))
     xr = g["ridge_x"]
     za = lambda x: top + (x - x0) * slope
     zb = lambda x: top + (g["crossing_x1"] - x) * slope
-    new.append((occ.polygon_face([(x0, y0, top), (xr + ext, y0, za(xr + ext)), (xr + ext, y1, za(xr + ext)), (x0, y1, top)]),
-                "discontinuity.crossing:plane:-x"))
-    new.append((occ.polygon_face([(xr - ext, y0, zb(xr - ext)), (g["crossing_x1"], y0, top), (g["crossing_x1"], y1, top), (xr - ext, y1, zb(xr - ext))]),
-                "discontinuity.crossing:plane:+x"))
+    new.append(
+        (
+            occ.polygon_face(
+                [(x0, y0, top), (xr + ext, y0, za(xr + ext)), (xr + ext, y1, za(xr + ext)), (x0, y1, top)]
+            ),
+            "discontinuity.crossing:plane:-x",
+        )
+    )
+    new.append(
+        (
+            occ.polygon_face(
+                [
+                    (xr - ext, y0, zb(xr - ext)),
+                    (g["crossing_x1"], y0, top),
+                    (g["crossing_x1"], y1, top),
+                    (xr - ext, y1, zb(xr - ext)),
+                ]
+            ),
+            "discontinuity.crossing:plane:+x",
+        )
+    )
     # hole: the pad top from the crossing to the first gap, the pockets missing (no walls)
     (c1, w1), (c2, w2), (c3, w3) = g["gaps"]
-    plate = occ.polygon_face([(g["crossing_x1"], y0, top), (c1 - w1 / 2, y0, top), (c1 - w1 / 2, y1, top), (g["crossing_x1"], y1, top)])
+    plate = occ.polygon_face(
+        [(g["crossing_x1"], y0, top), (c1 - w1 / 2, y0, top), (c1 - w1 / 2, y1, top), (g["crossing_x1"], y1, top)]
+    )
     for cx, cy, s in g["pockets"]:
-        hole = occ.prism(occ.polygon_face([(cx - s / 2, cy - s / 2, top - 1), (cx + s / 2, cy - s / 2, top - 1),
-                                           (cx + s / 2, cy + s / 2, top - 1), (cx - s / 2, cy + s / 2, top - 1)]), (0, 0, 2))
+        hole = occ.prism(
+            occ.polygon_face(
+                [
+                    (cx - s / 2, cy - s / 2, top - 1),
+                    (cx + s / 2, cy - s / 2, top - 1),
+                    (cx + s / 2, cy + s / 2, top - 1),
+                    (cx - s / 2, cy + s / 2, top - 1),
+                ]
+            ),
+            (0, 0, 2),
+        )
         plate = occ.faces(BRepAlgoAPI_Cut(plate, hole).Shape())[0]
     new.append((plate, "discontinuity.hole:top"))
     # gaps: strips between the slots; the last strip is the lower face of the overlap
     xo_upper, xo_lower_end = g["overlap"]
     strips = [(c1 + w1 / 2, c2 - w2 / 2), (c2 + w2 / 2, c3 - w3 / 2)]
     for k, (a, b) in enumerate(strips, start=1):
-        new.append((occ.polygon_face([(a, y0, top), (b, y0, top), (b, y1, top), (a, y1, top)]), f"discontinuity.gap:strip:{k}"))
-    new.append((occ.polygon_face([(c3 + w3 / 2, y0, top), (xo_lower_end, y0, top), (xo_lower_end, y1, top), (c3 + w3 / 2, y1, top)]),
-                "discontinuity.overlap:lower"))
+        new.append(
+            (occ.polygon_face([(a, y0, top), (b, y0, top), (b, y1, top), (a, y1, top)]), f"discontinuity.gap:strip:{k}")
+        )
+    new.append(
+        (
+            occ.polygon_face(
+                [(c3 + w3 / 2, y0, top), (xo_lower_end, y0, top), (xo_lower_end, y1, top), (c3 + w3 / 2, y1, top)]
+            ),
+            "discontinuity.overlap:lower",
+        )
+    )
     zu = top + OVERLAP_RISE
-    new.append((occ.polygon_face([(xo_upper, y0, zu), (x1, y0, zu), (x1, y1, zu), (xo_upper, y1, zu)]), "discontinuity.overlap:upper"))
+    new.append(
+        (
+            occ.polygon_face([(xo_upper, y0, zu), (x1, y0, zu), (x1, y1, zu), (xo_upper, y1, zu)]),
+            "discontinuity.overlap:upper",
+        )
+    )
     all_faces = kept + new
     # all faces in one open shell, not sewn: STEP writes a shell-based surface model and
     # XCAF keeps every face name (bare faces in a compound lose some of them)

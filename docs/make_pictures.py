@@ -1,6 +1,7 @@
 """Regenerate the README's pictures: docs/part.png (the render) and docs/report-page.png (the
 report page in headless chromium, after a drop-cutter path over the grooves was uploaded
 through the web form). Run: python docs/make_pictures.py"""
+
 from __future__ import annotations
 
 import shutil
@@ -15,8 +16,8 @@ from cad import catalog as parts  # noqa: E402
 from service.geometry.nominal import nominal_part  # noqa: E402
 from service.toolpath.formats.gcode import write_gcode  # noqa: E402
 from service.toolpath.generate import zigzag  # noqa: E402
-from tests.server import Server  # noqa: E402
 from tests.api.test_browser import FLAGS  # noqa: E402
+from tests.server import Server  # noqa: E402
 
 
 def main() -> None:

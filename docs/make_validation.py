@@ -3,6 +3,7 @@ the exact faces) and technique b (offset surfaces CL = CC + R n, no interference
 whole test part at Mt = hc = 0.01 mm, R = 5 mm, both checked on the same grid. Writes
 docs/validation.png (status and deviation maps side by side) and docs/validation.md (the
 table per feature). Run: python docs/make_validation.py [grid step, default 0.2]"""
+
 from __future__ import annotations
 
 import sys
@@ -15,10 +16,10 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from cad.testpart import FEATURE_BY_ID, FEATURES
-from service.check.run import EXCESS, GOUGE, STATUSES
-from service.geometry.nominal import nominal_part
 from service.check.report import summarize, write_comparison
+from service.check.run import EXCESS, GOUGE, STATUSES
 from service.check.validation import experiment
+from service.geometry.nominal import nominal_part
 
 R, MT, HC = 5.0, 0.01, 0.01
 TECHNIQUES = {"a": "technique a (drop-cutter)", "b": "technique b (offset surfaces)"}
@@ -50,11 +51,15 @@ def _why(a: dict | None, b: dict | None) -> str:
         if d is None:
             continue
         if d["toolpath"] and d["worst_gouge"] <= -2 * R + 0.1:
-            notes.append(f"{name}: the ball centred R on the wrong side of the face (its parametric normal points "
-                         "into the solid): gouges of 2R")
+            notes.append(
+                f"{name}: the ball centred R on the wrong side of the face (its parametric normal points "
+                "into the solid): gouges of 2R"
+            )
         if d["tight_gouges"]:
-            notes.append(f"{name}: {d['tight_gouges']:,} gouges on a concave face of radius below R (its offset "
-                         "crosses itself: the ball enters the opposite side)")
+            notes.append(
+                f"{name}: {d['tight_gouges']:,} gouges on a concave face of radius below R (its offset "
+                "crosses itself: the ball enters the opposite side)"
+            )
         if d["toolpath"] and -2 * R + 0.1 < d["worst_gouge"] < -MT and d["tight_gouges"] < d["toolpath"]:
             notes.append(f"{name}: the offset of one face runs the ball into a neighbour (no interference check)")
         elif d["toolpath"] and d["worst_gouge"] >= -MT:
@@ -72,8 +77,11 @@ def main(grid_step: float = 0.2) -> None:
     runs = experiment(part, R, MT, HC, grid_step=grid_step)
     seconds = time.perf_counter() - t
     results = {k: runs[k]["explained"].result for k in TECHNIQUES}
-    write_comparison([(TECHNIQUES[k], results[k]) for k in TECHNIQUES], ROOT / "docs" / "validation.png",
-                     "The paper's fig. 10 redone:")
+    write_comparison(
+        [(TECHNIQUES[k], results[k]) for k in TECHNIQUES],
+        ROOT / "docs" / "validation.png",
+        "The paper's fig. 10 redone:",
+    )
     lines = [
         "# Validation: the paper's experiment redone",
         "",
@@ -97,12 +105,22 @@ def main(grid_step: float = 0.2) -> None:
     lines.append("| verdict | " + " | ".join(f"`{summarize(results[t])['verdict']}`" for t in TECHNIQUES) + " |")
     for s, name in enumerate(STATUSES):
         lines.append(f"| {name} | " + " | ".join(f"{int(np.sum(results[t].status == s)):,}" for t in TECHNIQUES) + " |")
-    lines.append("| worst gouge (mm) | " + " | ".join(
-        f"{(results[t].e[results[t].status == GOUGE].min() if np.any(results[t].status == GOUGE) else 0):.3f}"
-        for t in TECHNIQUES) + " |")
-    lines.append("| worst excess (mm) | " + " | ".join(
-        f"{(results[t].e[results[t].status == EXCESS].max() if np.any(results[t].status == EXCESS) else 0):.3f}"
-        for t in TECHNIQUES) + " |")
+    lines.append(
+        "| worst gouge (mm) | "
+        + " | ".join(
+            f"{(results[t].e[results[t].status == GOUGE].min() if np.any(results[t].status == GOUGE) else 0):.3f}"
+            for t in TECHNIQUES
+        )
+        + " |"
+    )
+    lines.append(
+        "| worst excess (mm) | "
+        + " | ".join(
+            f"{(results[t].e[results[t].status == EXCESS].max() if np.any(results[t].status == EXCESS) else 0):.3f}"
+            for t in TECHNIQUES
+        )
+        + " |"
+    )
     lines += [
         "",
         "## Per feature",
@@ -119,8 +137,10 @@ def main(grid_step: float = 0.2) -> None:
     for f in FEATURES:
         a = runs["a"]["explained"].summary.get(f.id)
         b = runs["b"]["explained"].summary.get(f.id)
-        lines.append(f"| `{f.id}` | {f.defect_type or '-'} | {FEATURE_BY_ID[f.id].description} | {_cell(a)} | "
-                     f"{_cell(b)} | {_why(a, b)} |")
+        lines.append(
+            f"| `{f.id}` | {f.defect_type or '-'} | {FEATURE_BY_ID[f.id].description} | {_cell(a)} | "
+            f"{_cell(b)} | {_why(a, b)} |"
+        )
     lines += [
         "",
         "## Against the paper",

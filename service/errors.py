@@ -10,6 +10,7 @@
 Anything else that escapes is a bug: it is logged with its traceback under an error id
 (`new_error_id`), and the client, or the failed job, is given the id, never the traceback.
 """
+
 from __future__ import annotations
 
 import secrets

@@ -2,6 +2,7 @@
 bounds; from that one description come the checks of the core (`check_fields`, raising
 ParameterError), the pydantic models of the API and the options of the command line
 (api/params.py), so that a bound or a help text is never written twice."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -13,8 +14,16 @@ from service.errors import ParameterError
 BOUNDS = ("gt", "ge", "lt", "le")
 
 
-def param(default: Any, help: str, *, gt: float | None = None, ge: float | None = None, lt: float | None = None,
-          le: float | None = None, cli: str | None = None) -> Any:
+def param(
+    default: Any,
+    help: str,
+    *,
+    gt: float | None = None,
+    ge: float | None = None,
+    lt: float | None = None,
+    le: float | None = None,
+    cli: str | None = None,
+) -> Any:
     """A dataclass field with its help and bounds (numbers only; None bounds are absent).
     `cli` names the command-line option when it is not the field's name in kebab case."""
     meta = {"help": help, "cli": cli, **{k: v for k, v in zip(BOUNDS, (gt, ge, lt, le), strict=True) if v is not None}}

@@ -1,5 +1,6 @@
 """Fixtures shared by the whole suite, each built once per session: the test part (the B-rep,
 and the nominal part with its kernels ready) and a real server over HTTP."""
+
 import pytest
 
 from cad.testpart import TestPart, TestPartParams, build_testpart

@@ -1,5 +1,6 @@
 """A real millcert server over HTTP: `millcert serve` started in a subprocess on a free port
 with its own data folder, stopped (or killed) by the tests and the load benchmark."""
+
 import os
 import signal
 import socket
@@ -21,15 +22,24 @@ class Server:
     def __init__(self, data_dir: Path, **env):
         self.data_dir = data_dir
         self.port = free_port()
-        self.env = {**os.environ, "MILLCERT_DATA_DIR": str(data_dir), "MILLCERT_PORT": str(self.port),
-                    **{f"MILLCERT_{k.upper()}": str(v) for k, v in env.items()}}
+        self.env = {
+            **os.environ,
+            "MILLCERT_DATA_DIR": str(data_dir),
+            "MILLCERT_PORT": str(self.port),
+            **{f"MILLCERT_{k.upper()}": str(v) for k, v in env.items()},
+        }
         self.proc = None
         self.url = f"http://127.0.0.1:{self.port}"
 
     def start(self, timeout: float = 240) -> "Server":
         self.log = open(self.data_dir.parent / f"server-{self.port}.log", "ab")
-        self.proc = subprocess.Popen([sys.executable, "-m", "api.cli", "serve"], env=self.env,
-                                     stdout=self.log, stderr=subprocess.STDOUT, start_new_session=True)
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "api.cli", "serve"],
+            env=self.env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         t0 = time.time()
         while time.time() - t0 < timeout:
             if self.proc.poll() is not None:

@@ -1,4 +1,5 @@
 """Liveness and readiness."""
+
 from __future__ import annotations
 
 from fastapi import APIRouter
@@ -19,5 +20,7 @@ def healthz() -> dict:
 @router.get("/readyz", summary="The service can compute", responses={503: PROBLEM})
 def readyz(pool: PoolDep):
     if not pool.ready:
-        return problems.problem(503, "Not ready", "the worker processes are still starting", headers={"Retry-After": "2"})
+        return problems.problem(
+            503, "Not ready", "the worker processes are still starting", headers={"Retry-After": "2"}
+        )
     return {"status": "ready", "workers": len(pool.workers), "jobs": pool.busy()}

@@ -1,5 +1,6 @@
 """The web pages: the index with its two forms (check a toolpath, make a reference toolpath)
 and the report page. Forms post here and answer with pages, not problem+json."""
+
 from __future__ import annotations
 
 import json
@@ -31,15 +32,17 @@ router = APIRouter(include_in_schema=False)
 def index(request: Request, store: StoreDep):
     recs, total = store.list(20, 0)
     fm = catalog.feature_map(5.0)
-    return TEMPLATES.TemplateResponse(request, "index.html", {"reports": recs, "total": total, "features": fm["features"],
-                                                              "version": __version__})
+    return TEMPLATES.TemplateResponse(
+        request, "index.html", {"reports": recs, "total": total, "features": fm["features"], "version": __version__}
+    )
 
 
 async def _error_page(request: Request, exc: Exception):
     if isinstance(exc, ValidationError):
         exc = RequestValidationError(exc.errors())
-    resp = (problems.from_error(exc) if isinstance(exc, MillcertError)
-            else await problems.validation_handler(request, exc))
+    resp = (
+        problems.from_error(exc) if isinstance(exc, MillcertError) else await problems.validation_handler(request, exc)
+    )
     return problem_page(request, json.loads(resp.body), resp.status_code)
 
 

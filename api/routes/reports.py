@@ -1,11 +1,12 @@
 """Reports: check a toolpath (201 with the report for a small job, 202 and a job to follow for
 a large one), list them, read one, its files, and its progress as server-sent events."""
+
 from __future__ import annotations
 
 import asyncio
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi import Path as PathParam
@@ -17,9 +18,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
 from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
+from api.pages import report_page
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
-from api.pages import report_page
 from api.uploads import read_body, read_form
 from api.views import full_report, job_json, record
 from cad.testpart import FOOTPRINT
@@ -43,12 +44,18 @@ def _prepare(data: bytes, req: CheckRequest, settings: Settings, limits: AllLimi
     xs, ys = grid_axes((x0, y0, 0.0, x1, y1, 0.0), params.grid_step)
     n_grid = len(xs) * len(ys)
     if n_grid > limits.check.max_grid_points:
-        raise LimitError("max_grid_points", f"grid_step {params.grid_step} mm gives {n_grid:,} grid points, over the "
-                         f"limit of {limits.check.max_grid_points:,}")
+        raise LimitError(
+            "max_grid_points",
+            f"grid_step {params.grid_step} mm gives {n_grid:,} grid points, over the "
+            f"limit of {limits.check.max_grid_points:,}",
+        )
     if len(path) - 1 > limits.check.max_segments:
         raise LimitError("max_segments", "too many toolpath segments")
-    request_doc = {"check": params_to_json(params), "parameters": parameters_of(req, path, params),
-                   "warnings": path.warnings[:50]}
+    request_doc = {
+        "check": params_to_json(params),
+        "parameters": parameters_of(req, path, params),
+        "warnings": path.warnings[:50],
+    }
     small = n_grid <= settings.sync_max_grid_points and len(path) <= settings.sync_max_toolpath_points
     return path, request_doc, small
 
@@ -62,11 +69,14 @@ def validated_query(fields: dict) -> CheckRequest:
     return CheckRequest(**q.model_dump())
 
 
-async def submit(store: Store, pool: WorkerPool, data: bytes, filename: str, req: CheckRequest, settings: Settings,
-                 limits: AllLimits):
+async def submit(
+    store: Store, pool: WorkerPool, data: bytes, filename: str, req: CheckRequest, settings: Settings, limits: AllLimits
+):
     """(job record, None), or (None, a 503 answer) when the queue is full."""
     if not pool.has_room():
-        return None, problems.problem(503, "Busy", "the job queue is full; try again shortly", headers={"Retry-After": "5"})
+        return None, problems.problem(
+            503, "Busy", "the job queue is full; try again shortly", headers={"Retry-After": "5"}
+        )
     path, request_doc, small = await run_in_threadpool(_prepare, data, req, settings, limits)
     rid = await run_in_threadpool(store.create, request_doc, filename, data, path)
     done = pool.submit(rid)
@@ -75,21 +85,47 @@ async def submit(store: Store, pool: WorkerPool, data: bytes, filename: str, req
     return store.get(rid), None
 
 
-@router.post("", status_code=201, summary="Check a toolpath against the test part",
-             description="The body is the toolpath file itself (G-code, APT CLDATA, JSON or CSV CL points), or a "
-                         "multipart form with a `file` part and the parameters as fields. Small jobs answer 201 with "
-                         "the report; large ones 202 with a job whose `Location` can be followed (polling, or the "
-                         "server-sent events at `/v1/reports/{id}/events`).",
-             responses={201: {"model": ReportOut, "description": "the report"},
-                        202: {"model": JobOut, "description": "accepted: follow Location"},
-                        413: PROBLEM, 415: PROBLEM, 422: PROBLEM, 503: PROBLEM},
-             openapi_extra={"requestBody": {"required": True, "content": {
-                 "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
-                 "text/plain": {"schema": {"type": "string"}},
-                 "multipart/form-data": {"schema": {"type": "object", "required": ["file"],
-                                                    "properties": {"file": {"type": "string", "format": "binary"}}}}}}})
-async def create_report(request: Request, q: Annotated[CheckQuery, Query()],  # type: ignore[valid-type]
-                        settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep):
+@router.post(
+    "",
+    status_code=201,
+    summary="Check a toolpath against the test part",
+    description="The body is the toolpath file itself (G-code, APT CLDATA, JSON or CSV CL points), or a "
+    "multipart form with a `file` part and the parameters as fields. Small jobs answer 201 with "
+    "the report; large ones 202 with a job whose `Location` can be followed (polling, or the "
+    "server-sent events at `/v1/reports/{id}/events`).",
+    responses={
+        201: {"model": ReportOut, "description": "the report"},
+        202: {"model": JobOut, "description": "accepted: follow Location"},
+        413: PROBLEM,
+        415: PROBLEM,
+        422: PROBLEM,
+        503: PROBLEM,
+    },
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+                "text/plain": {"schema": {"type": "string"}},
+                "multipart/form-data": {
+                    "schema": {
+                        "type": "object",
+                        "required": ["file"],
+                        "properties": {"file": {"type": "string", "format": "binary"}},
+                    }
+                },
+            },
+        }
+    },
+)
+async def create_report(
+    request: Request,
+    q: Annotated[CheckQuery, Query()],  # type: ignore[valid-type]
+    settings: SettingsDep,
+    limits: LimitsDep,
+    store: StoreDep,
+    pool: PoolDep,
+):
     req = CheckRequest(**q.model_dump())
     if request.headers.get("content-type", "").startswith("multipart/form-data"):
         data, filename, fields = await read_form(request, settings.max_upload_bytes)
@@ -107,15 +143,20 @@ async def create_report(request: Request, q: Annotated[CheckQuery, Query()],  # 
 
 
 @router.get("", summary="Earlier reports, newest first", response_model=ReportList)
-def list_reports(store: StoreDep, limit: Annotated[int, Query(ge=1, le=500)] = 50,
-                 offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0):
+def list_reports(
+    store: StoreDep,
+    limit: Annotated[int, Query(ge=1, le=500)] = 50,
+    offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
+):
     recs, total = store.list(limit, offset)
     return {"total": total, "items": [job_json(r) for r in recs]}
 
 
-@router.get("/{report_id}", summary="A report, or its job while it runs",
-            responses={200: {"model": ReportOut, "description": "the report, or its job (JobOut) while it runs"},
-                       404: PROBLEM})
+@router.get(
+    "/{report_id}",
+    summary="A report, or its job while it runs",
+    responses={200: {"model": ReportOut, "description": "the report, or its job (JobOut) while it runs"}, 404: PROBLEM},
+)
 def get_report(store: StoreDep, report_id: ReportId):
     rec = record(store, report_id)
     if rec.status == "done":
@@ -130,27 +171,43 @@ async def _result_file(store: Store, report_id: str, name: str) -> Path:
     return await run_in_threadpool(ensure_file, store.folder(report_id), name)
 
 
-@router.get("/{report_id}/points.csv", summary="Every grid point of the report",
-            response_class=FileResponse, responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM})
+@router.get(
+    "/{report_id}/points.csv",
+    summary="Every grid point of the report",
+    response_class=FileResponse,
+    responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM},
+)
 async def points_csv(store: StoreDep, report_id: ReportId):
-    return FileResponse(await _result_file(store, report_id, "points.csv"), media_type="text/csv",
-                        filename=f"millcert-{report_id}-points.csv")
+    return FileResponse(
+        await _result_file(store, report_id, "points.csv"),
+        media_type="text/csv",
+        filename=f"millcert-{report_id}-points.csv",
+    )
 
 
-@router.get("/{report_id}/map.png", summary="Status and deviation maps",
-            response_class=FileResponse, responses={200: {"content": {"image/png": {}}}, 404: PROBLEM})
+@router.get(
+    "/{report_id}/map.png",
+    summary="Status and deviation maps",
+    response_class=FileResponse,
+    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM},
+)
 async def map_png(store: StoreDep, report_id: ReportId):
     return FileResponse(await _result_file(store, report_id, "map.png"), media_type="image/png")
 
 
-@router.get("/{report_id}/report.html", summary="The report as a page",
-            response_class=HTMLResponse, responses={404: PROBLEM})
+@router.get(
+    "/{report_id}/report.html", summary="The report as a page", response_class=HTMLResponse, responses={404: PROBLEM}
+)
 def report_html(request: Request, store: StoreDep, report_id: ReportId):
     return report_page(request, store, report_id)
 
 
-@router.get("/{report_id}/events", summary="Progress as server-sent events until the job ends",
-            response_class=StreamingResponse, responses={200: {"content": {"text/event-stream": {}}}, 404: PROBLEM})
+@router.get(
+    "/{report_id}/events",
+    summary="Progress as server-sent events until the job ends",
+    response_class=StreamingResponse,
+    responses={200: {"content": {"text/event-stream": {}}}, 404: PROBLEM},
+)
 async def events(request: Request, store: StoreDep, report_id: ReportId):
     record(store, report_id)
 

@@ -1,5 +1,6 @@
 """One entry point for a check, shared by the command line and the web service: validate the
 request, read the toolpath strictly, run the checking means, write the report."""
+
 from __future__ import annotations
 
 import json
@@ -8,11 +9,11 @@ from pathlib import Path
 
 from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest
-from service.check.run import CheckResult, run_check
-from service.geometry.nominal import nominal_part
-from service.errors import ParameterError
-from service.toolpath.formats import read_toolpath
 from service.check.report import ensure_file, save_result, summarize
+from service.check.run import CheckResult, run_check
+from service.errors import ParameterError
+from service.geometry.nominal import nominal_part
+from service.toolpath.formats import read_toolpath
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
 
 
@@ -20,30 +21,44 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
     """Read and validate (the request's own bounds were checked when it was made): raises
     ParseError, ParameterError, LimitError, GeometryError."""
     band = req.band()
-    path = read_toolpath(data, format=req.format, units=req.units, reference=req.reference,
-                         tool_radius=req.tool_radius, chord_tolerance=req.chord_tolerance, limits=limits)
+    path = read_toolpath(
+        data,
+        format=req.format,
+        units=req.units,
+        reference=req.reference,
+        tool_radius=req.tool_radius,
+        chord_tolerance=req.chord_tolerance,
+        limits=limits,
+    )
     radius = req.tool_radius if req.tool_radius is not None else path.tool_radius
     if radius is None:
         raise ParameterError("tool_radius", "required: the file does not give its tool (no CUTTER/TLDATA record)")
     try:
         part_params = TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
     except ValueError as exc:
-        raise ParameterError("part_tool_radius", f"{exc} (give part_tool_radius to check against another part)") from None
+        raise ParameterError(
+            "part_tool_radius", f"{exc} (give part_tool_radius to check against another part)"
+        ) from None
     return path, CheckParams(tool_radius=float(radius), grid_step=float(req.grid_step), band=band, part=part_params)
 
 
 def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dict:
     return {
         **{k: v for k, v in asdict(req).items()},
-        "format": path.source_format, "units": path.source_units, "reference": path.reference,
-        "tool_radius": params.tool_radius, "grid_step": params.grid_step,
+        "format": path.source_format,
+        "units": path.source_units,
+        "reference": path.reference,
+        "tool_radius": params.tool_radius,
+        "grid_step": params.grid_step,
         "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
-        "part": {"tool_radius": params.part.tool_radius}, "stock_allowance": params.stock_allowance,
+        "part": {"tool_radius": params.part.tool_radius},
+        "stock_allowance": params.stock_allowance,
     }
 
 
-def certify(data: bytes, req: CheckRequest, report_id: str | None = None, progress=None,
-            limits: Limits = DEFAULT_LIMITS) -> tuple[CheckResult, dict]:
+def certify(
+    data: bytes, req: CheckRequest, report_id: str | None = None, progress=None, limits: Limits = DEFAULT_LIMITS
+) -> tuple[CheckResult, dict]:
     path, params = prepare(data, req, limits)
     part = nominal_part(params.part)
     result = run_check(path, params, part, progress=progress)

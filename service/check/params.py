@@ -1,5 +1,6 @@
 """The parameters of a check: the numerical tolerances of the checking means, the tolerance
 band on the deviation, the check's own parameters and its limits."""
+
 from __future__ import annotations
 
 import math
@@ -39,11 +40,17 @@ class Band:
     source: str  # "cam" (Mt, hc), "explicit", "iso"
 
     @classmethod
-    def from_params(cls, chordal=None, scallop=None, lower=None, upper=None, iso_t=None) -> "Band":
+    def from_params(cls, chordal=None, scallop=None, lower=None, upper=None, iso_t=None) -> Band:
         styles = [chordal is not None or scallop is not None, lower is not None or upper is not None, iso_t is not None]
         if sum(styles) > 1:
             raise ParameterError("band", "give the band as chordal/scallop, or lower/upper, or iso_t — one of them")
-        for name, v in (("chordal", chordal), ("scallop", scallop), ("lower", lower), ("upper", upper), ("iso_t", iso_t)):
+        for name, v in (
+            ("chordal", chordal),
+            ("scallop", scallop),
+            ("lower", lower),
+            ("upper", upper),
+            ("iso_t", iso_t),
+        ):
             if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v)):
                 raise ParameterError(name, f"must be a finite number of mm, got {v!r}")
         if styles[1]:
@@ -112,8 +119,9 @@ class CheckRequest:
     lower: float | None = param(None, "explicit band, mm", ge=-10, le=10)
     upper: float | None = param(None, "explicit band, mm", ge=-10, le=10)
     iso_t: float | None = param(None, "ISO 1101 profile tolerance (total width t), mm", gt=0, le=10)
-    part_tool_radius: float | None = param(None, "R of the test part (default: the tool radius)",
-                                           ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    part_tool_radius: float | None = param(
+        None, "R of the test part (default: the tool radius)", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
+    )
     chord_tolerance: float = param(0.001, "the file's arcs are cut into chords within this, mm", gt=0, le=1)
 
     def __post_init__(self) -> None:

@@ -1,5 +1,6 @@
 """The report of a check: statistics per face, per feature and overall, the verdict, the
 worst points, the points CSV and the maps (paper fig. 10: status map and deviation map)."""
+
 from __future__ import annotations
 
 import csv
@@ -34,16 +35,31 @@ def _stats(e: np.ndarray, status: np.ndarray) -> dict:
     if n:
         gouge = ee[status[ev] == GOUGE]
         excess = ee[status[ev] == EXCESS]
-        out.update({
-            "min": _f(ee.min()), "max": _f(ee.max()), "mean": _f(ee.mean()), "std": _f(ee.std()),
-            "rms": _f(math.sqrt(float(np.mean(ee * ee)))),
-            "largest_gouge": _f(-gouge.min()) if len(gouge) else 0.0,
-            "largest_excess": _f(excess.max()) if len(excess) else 0.0,
-            "share_in_band": counts[IN_BAND] / n,
-        })
+        out.update(
+            {
+                "min": _f(ee.min()),
+                "max": _f(ee.max()),
+                "mean": _f(ee.mean()),
+                "std": _f(ee.std()),
+                "rms": _f(math.sqrt(float(np.mean(ee * ee)))),
+                "largest_gouge": _f(-gouge.min()) if len(gouge) else 0.0,
+                "largest_excess": _f(excess.max()) if len(excess) else 0.0,
+                "share_in_band": counts[IN_BAND] / n,
+            }
+        )
     else:
-        out.update({"min": None, "max": None, "mean": None, "std": None, "rms": None,
-                    "largest_gouge": 0.0, "largest_excess": 0.0, "share_in_band": None})
+        out.update(
+            {
+                "min": None,
+                "max": None,
+                "mean": None,
+                "std": None,
+                "rms": None,
+                "largest_gouge": 0.0,
+                "largest_excess": 0.0,
+                "share_in_band": None,
+            }
+        )
     out["verdict"] = "certified" if counts[EXCESS] == 0 and counts[GOUGE] == 0 else "not_certified"
     return out
 
@@ -71,30 +87,43 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         """The points of each key 0..n-1 (one sort, not a mask per group)."""
         order = np.argsort(key, kind="stable")
         bounds = np.searchsorted(key[order], np.arange(n + 1))
-        return [order[bounds[k]:bounds[k + 1]] for k in range(n)]
+        return [order[bounds[k] : bounds[k + 1]] for k in range(n)]
 
     def stats(m: np.ndarray) -> dict:
         s = _stats(e[m], status[m])
         s["worst_exceedance"] = float(over[m].max()) if len(m) else 0.0
         return s
 
-    for fid, m in zip(feature_ids, groups(feat_of_face[face], len(feature_ids))):  # face -1: the last entry, -1
+    for fid, m in zip(
+        feature_ids, groups(feat_of_face[face], len(feature_ids)), strict=True
+    ):  # face -1: the last entry, -1
         features.append({"feature": fid, **stats(m)})
-    for lab, m in zip(part.part.labels, groups(face, len(part.part.labels))):
+    for lab, m in zip(part.part.labels, groups(face, len(part.part.labels)), strict=True):
         faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **stats(m)})
     summary = _stats(e, status)
     verdict = summary.pop("verdict")
-    failing_features = sorted((f for f in features if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
+    failing_features = sorted(
+        (f for f in features if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"]
+    )
     failing_faces = sorted((f for f in faces if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
     worst = np.argsort(-over, kind="stable")[:WORST_POINTS]
     worst = worst[over[worst] > 0]
     jj, ii = res.ij[:, 0], res.ij[:, 1]
-    worst_points = [{
-        "x": float(res.xs[ii[k]]), "y": float(res.ys[jj[k]]), "z_machined": float(res.z_machined[jj[k], ii[k]]),
-        "z_nominal": float(res.z_nominal[k]), "deviation": float(e[k]), "exceedance": float(over[k]),
-        "face": part.face_ids[face[k]], "feature": part.face_features[face[k]],
-        "status": STATUSES[status[k]], "toolpath_line": int(res.line[k]),
-    } for k in worst]
+    worst_points = [
+        {
+            "x": float(res.xs[ii[k]]),
+            "y": float(res.ys[jj[k]]),
+            "z_machined": float(res.z_machined[jj[k], ii[k]]),
+            "z_nominal": float(res.z_nominal[k]),
+            "deviation": float(e[k]),
+            "exceedance": float(over[k]),
+            "face": part.face_ids[face[k]],
+            "feature": part.face_features[face[k]],
+            "status": STATUSES[status[k]],
+            "toolpath_line": int(res.line[k]),
+        }
+        for k in worst
+    ]
     return {
         "id": report_id,
         "status": "done",
@@ -103,14 +132,24 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         "verdict": verdict,
         "band": {"lower": band.lower, "upper": band.upper, "source": band.source},
         "sign_convention": "deviation e = (M - P) . n with n the outward normal at the nearest nominal point P: "
-                           "e > 0 is excess (material left), e < 0 is a gouge",
-        "parameters": parameters if parameters is not None else {
-            "tool_radius": res.params.tool_radius, "grid_step": res.params.grid_step,
-            "stock_allowance": res.params.stock_allowance, "part": {"tool_radius": res.params.part.tool_radius},
+        "e > 0 is excess (material left), e < 0 is a gouge",
+        "parameters": parameters
+        if parameters is not None
+        else {
+            "tool_radius": res.params.tool_radius,
+            "grid_step": res.params.grid_step,
+            "stock_allowance": res.params.stock_allowance,
+            "part": {"tool_radius": res.params.part.tool_radius},
         },
         "software": {"name": "millcert", "version": __version__},
-        "grid": {"x0": float(res.xs[0]), "y0": float(res.ys[0]), "step": res.params.grid_step,
-                 "nx": len(res.xs), "ny": len(res.ys), "points_on_part": int(len(e))},
+        "grid": {
+            "x0": float(res.xs[0]),
+            "y0": float(res.ys[0]),
+            "step": res.params.grid_step,
+            "nx": len(res.xs),
+            "ny": len(res.ys),
+            "points_on_part": int(len(e)),
+        },
         "toolpath": {"points": res.toolpath_points, "segments": res.toolpath_segments},
         "summary": summary,
         "failing": {"features": [f["feature"] for f in failing_features], "faces": [f["face"] for f in failing_faces]},
@@ -140,8 +179,19 @@ def write_points_csv(res: CheckResult, out: io.TextIOBase | str | os.PathLike) -
         names = np.array(STATUSES)[res.status]
         for k in range(len(res.e)):
             e = res.e[k]
-            w.writerow([f"{xs[k]:.6f}", f"{ys[k]:.6f}", f"{zm[k]:.9f}", f"{res.z_nominal[k]:.9f}",
-                        "" if not math.isfinite(e) else f"{e:.9f}", fids[k], feats[k], names[k], int(res.line[k])])
+            w.writerow(
+                [
+                    f"{xs[k]:.6f}",
+                    f"{ys[k]:.6f}",
+                    f"{zm[k]:.9f}",
+                    f"{res.z_nominal[k]:.9f}",
+                    "" if not math.isfinite(e) else f"{e:.9f}",
+                    fids[k],
+                    feats[k],
+                    names[k],
+                    int(res.line[k]),
+                ]
+            )
     finally:
         if close:
             out.close()
@@ -166,10 +216,22 @@ class StoredResult:
 
 def save_result(res, file: str | os.PathLike) -> None:
     np.savez_compressed(
-        file, xs=res.xs, ys=res.ys, z_machined=res.z_machined.astype(np.float64), ij=res.ij.astype(np.int32),
-        z_nominal=res.z_nominal, e=res.e, face=res.face.astype(np.int32), status=res.status, line=res.line.astype(np.int64),
-        band=np.array([res.params.band.lower, res.params.band.upper]), grid_step=res.params.grid_step,
-        tool_radius=res.params.tool_radius, face_ids=res.part.face_ids, face_features=res.part.face_features)
+        file,
+        xs=res.xs,
+        ys=res.ys,
+        z_machined=res.z_machined.astype(np.float64),
+        ij=res.ij.astype(np.int32),
+        z_nominal=res.z_nominal,
+        e=res.e,
+        face=res.face.astype(np.int32),
+        status=res.status,
+        line=res.line.astype(np.int64),
+        band=np.array([res.params.band.lower, res.params.band.upper]),
+        grid_step=res.params.grid_step,
+        tool_radius=res.params.tool_radius,
+        face_ids=res.part.face_ids,
+        face_features=res.part.face_features,
+    )
 
 
 def load_result(file: str | os.PathLike) -> StoredResult:
@@ -177,8 +239,19 @@ def load_result(file: str | os.PathLike) -> StoredResult:
     band = SimpleNamespace(lower=float(d["band"][0]), upper=float(d["band"][1]))
     params = SimpleNamespace(band=band, grid_step=float(d["grid_step"]), tool_radius=float(d["tool_radius"]))
     part = SimpleNamespace(face_ids=d["face_ids"], face_features=d["face_features"])
-    return StoredResult(d["xs"], d["ys"], d["z_machined"], d["ij"], d["z_nominal"], d["e"], d["face"], d["status"],
-                        d["line"], params, part)
+    return StoredResult(
+        d["xs"],
+        d["ys"],
+        d["z_machined"],
+        d["ij"],
+        d["z_nominal"],
+        d["e"],
+        d["face"],
+        d["status"],
+        d["line"],
+        params,
+        part,
+    )
 
 
 def ensure_file(folder: Path, name: str) -> Path:
@@ -200,8 +273,12 @@ def ensure_file(folder: Path, name: str) -> Path:
 
 
 STATUS_COLOURS = {
-    "in_band": "#3a9d5d", "excess": "#2b6cb0", "gouge": "#d62728", "unreachable": "#9e9e9e",
-    "uncut": "#f2c744", "not_checkable": "#8e44ad",
+    "in_band": "#3a9d5d",
+    "excess": "#2b6cb0",
+    "gouge": "#d62728",
+    "unreachable": "#9e9e9e",
+    "uncut": "#f2c744",
+    "not_checkable": "#8e44ad",
 }
 
 
@@ -224,10 +301,18 @@ def status_panel(ax, res: CheckResult, title: str = "status of each grid point")
 
     st, _, extent = _grids(res)
     cmap = ListedColormap([STATUS_COLOURS[s] for s in STATUSES])
-    ax.imshow(st, origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=len(STATUSES) - 0.5, interpolation="nearest")
+    ax.imshow(
+        st, origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=len(STATUSES) - 0.5, interpolation="nearest"
+    )
     counts = np.bincount(res.status, minlength=len(STATUSES))
-    ax.legend(handles=[Patch(color=STATUS_COLOURS[s], label=f"{s} ({counts[k]:,})") for k, s in enumerate(STATUSES)],
-              loc="upper center", bbox_to_anchor=(0.5, -0.08), ncol=3, fontsize=8, frameon=False)
+    ax.legend(
+        handles=[Patch(color=STATUS_COLOURS[s], label=f"{s} ({counts[k]:,})") for k, s in enumerate(STATUSES)],
+        loc="upper center",
+        bbox_to_anchor=(0.5, -0.08),
+        ncol=3,
+        fontsize=8,
+        frameon=False,
+    )
     ax.set_title(title)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
@@ -240,8 +325,14 @@ def deviation_panel(fig, ax, res: CheckResult, title: str | None = None) -> None
     _, ev, extent = _grids(res)
     band = res.params.band
     norm = TwoSlopeNorm(vmin=band.lower, vcenter=0.0, vmax=band.upper)
-    im = ax.imshow(np.clip(ev, band.lower, band.upper), origin="lower", extent=extent, cmap="RdBu", norm=norm,
-                   interpolation="nearest")
+    im = ax.imshow(
+        np.clip(ev, band.lower, band.upper),
+        origin="lower",
+        extent=extent,
+        cmap="RdBu",
+        norm=norm,
+        interpolation="nearest",
+    )
     cb = fig.colorbar(im, ax=ax, fraction=0.046, pad=0.02, extend="both")
     cb.set_label("deviation e (mm): > 0 excess, < 0 gouge; saturated at the band")
     ax.set_title(title or f"deviation, band [{band.lower:g}, {band.upper:g}] mm")
@@ -251,8 +342,10 @@ def deviation_panel(fig, ax, res: CheckResult, title: str | None = None) -> None
 
 def _caption(res: CheckResult) -> str:
     band = res.params.band
-    return (f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
-            f"band [{band.lower:g}, {band.upper:g}] mm")
+    return (
+        f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
+        f"band [{band.lower:g}, {band.upper:g}] mm"
+    )
 
 
 def write_maps(res: CheckResult, path: str | os.PathLike, title: str = "") -> None:

@@ -6,6 +6,7 @@ Sign convention: e > 0 is **excess** (material left, the tool did not go deep en
 is a **gouge** (material removed inside the nominal). The paper's "overcut"/"undercut" are
 not used.
 """
+
 from __future__ import annotations
 
 import time
@@ -74,9 +75,15 @@ def segments_of(path: Toolpath, tool_radius: float):
     return np.ascontiguousarray(c[ia]), np.ascontiguousarray(c[ib]), path.rapid[ib].copy(), ib
 
 
-def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = None,
-              limits: CheckLimits = CheckLimits(), tol: Tolerances = TOLERANCES, progress=None,
-              measure_memory: bool = False) -> CheckResult:
+def run_check(
+    path: Toolpath,
+    params: CheckParams,
+    part: NominalPart | None = None,
+    limits: CheckLimits = CheckLimits(),
+    tol: Tolerances = TOLERANCES,
+    progress=None,
+    measure_memory: bool = False,
+) -> CheckResult:
     """Simulate, project, classify. `progress(fraction, stage)` is called between stages."""
     timings: dict[str, float] = {}
     counters: dict[str, float] = {}
@@ -99,8 +106,11 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     if len(xs) == 0 or len(ys) == 0:
         raise ParameterError("window", "the window holds no grid point of the part")
     if len(xs) * len(ys) > limits.max_grid_points:
-        raise LimitError("max_grid_points", f"the grid has {len(xs) * len(ys):,} points, over the limit of "
-                         f"{limits.max_grid_points:,}: use a larger grid_step")
+        raise LimitError(
+            "max_grid_points",
+            f"the grid has {len(xs) * len(ys):,} points, over the limit of "
+            f"{limits.max_grid_points:,}: use a larger grid_step",
+        )
     a, b, rapid, seg_end = segments_of(path, R)
     if len(a) > limits.max_segments:
         raise LimitError("max_segments", f"the toolpath has {len(a):,} segments, over {limits.max_segments:,}")
@@ -115,11 +125,11 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     uncut_grid = ~(z_all < z_stock)
     z_m = np.minimum(z_all, z_stock)
     # rapids that remove material the feed moves did not: a collision on a real machine
-    rc = (z_rapid < np.minimum(z_feed, z_stock) - tol.rapid_cut)
+    rc = z_rapid < np.minimum(z_feed, z_stock) - tol.rapid_cut
     rapid_cuts = []
     if rc.any():
         segs, counts = np.unique(s_rapid[rc], return_counts=True)
-        for s_, c_ in sorted(zip(segs, counts), key=lambda x: -x[1])[:50]:
+        for s_, c_ in sorted(zip(segs, counts, strict=True), key=lambda x: -x[1])[:50]:
             depth = float(np.max((np.minimum(z_feed, z_stock) - z_rapid)[rc & (s_rapid == s_)]))
             rapid_cuts.append({"line": int(path.line[seg_end[s_]]), "grid_points": int(c_), "depth": depth})
     report(0.35, "nominal heights")
@@ -177,5 +187,21 @@ def run_check(path: Toolpath, params: CheckParams, part: NominalPart | None = No
     line = np.where(seg_k >= 0, path.line[seg_end[np.maximum(seg_k, 0)]], 0)
     ij = np.column_stack([jj, ii])
     report(1.0, "done")
-    return CheckResult(params, xs, ys, z_m, ij, zn[jj, ii], e, face, status, line, rapid_cuts, part,
-                       timings, counters, len(path), len(a))
+    return CheckResult(
+        params,
+        xs,
+        ys,
+        z_m,
+        ij,
+        zn[jj, ii],
+        e,
+        face,
+        status,
+        line,
+        rapid_cuts,
+        part,
+        timings,
+        counters,
+        len(path),
+        len(a),
+    )

@@ -12,6 +12,7 @@ An out-of-band point is put in one of three classes:
 - `toolpath`: anything else — the toolpath's own error, and every gouge (no place excuses
   a tool that entered the part).
 """
+
 from __future__ import annotations
 
 import math
@@ -34,7 +35,6 @@ def concave_edge_points(part: NominalPart, step: float = EDGE_STEP) -> np.ndarra
     """Points every `step` along the part's concave edges. An edge is concave where a point
     a little off it along n1 - n2 (n1, n2 the outward normals of its faces) is inside."""
     from OCP.BRepAdaptor import BRepAdaptor_Curve
-
     from OCP.TopAbs import TopAbs_EDGE
     from OCP.TopExp import TopExp_Explorer
     from OCP.TopoDS import TopoDS
@@ -57,8 +57,12 @@ def concave_edge_points(part: NominalPart, step: float = EDGE_STEP) -> np.ndarra
         p0, p1 = c.Value(t0), c.Value(t1)
         length = max(p0.Distance(p1), 1e-9)
         if c.GetType().name != "GeomAbs_Line":
-            length = max(length, sum(c.Value(t0 + (t1 - t0) * k / 16).Distance(c.Value(t0 + (t1 - t0) * (k + 1) / 16))
-                                     for k in range(16)))
+            length = max(
+                length,
+                sum(
+                    c.Value(t0 + (t1 - t0) * k / 16).Distance(c.Value(t0 + (t1 - t0) * (k + 1) / 16)) for k in range(16)
+                ),
+            )
         n = max(2, int(math.ceil(length / step)) + 1)
         pts = np.array([[c.Value(t).X(), c.Value(t).Y(), c.Value(t).Z()] for t in np.linspace(t0, t1, n)])
         mid = pts[n // 2]
@@ -72,10 +76,11 @@ def concave_edge_points(part: NominalPart, step: float = EDGE_STEP) -> np.ndarra
 
 
 def _normal(part: NominalPart, f: int, p: np.ndarray) -> np.ndarray:
-    from cad.occ import outward_normal
     from OCP.BRep import BRep_Tool
     from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
     from OCP.gp import gp_Pnt
+
+    from cad.occ import outward_normal
 
     face = part.projector.faces[f]
     proj = GeomAPI_ProjectPointOnSurf(gp_Pnt(*map(float, p)), BRep_Tool.Surface_s(face))
@@ -89,7 +94,7 @@ def concave_radius(part: NominalPart, face: np.ndarray, P: np.ndarray) -> np.nda
     radius."""
     fs = part.projector.fs
     out = np.full(len(face), np.inf)
-    for i, (f, p) in enumerate(zip(face, P)):
+    for i, (f, p) in enumerate(zip(face, P, strict=True)):
         if f < 0 or fs.sgn[f] > 0:
             continue
         k = fs.kind[f]
@@ -127,16 +132,20 @@ def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: n
     tight = np.zeros(len(res.e), bool)  # on a concave face of radius below R
     if len(out):
         proj = part.projector.project(M[out])
-        near_edge = (cKDTree(edges).query(M[out], distance_upper_bound=reach * (1 + 1e-9))[0] <= reach
-                     if len(edges) else np.zeros(len(out), bool))
+        near_edge = (
+            cKDTree(edges).query(M[out], distance_upper_bound=reach * (1 + 1e-9))[0] <= reach
+            if len(edges)
+            else np.zeros(len(out), bool)
+        )
         tight[out] = concave_radius(part, proj.face, proj.P) < R
         cls[out] = np.where((near_edge | tight[out]) & (res.status[out] == EXCESS), 1, 2)
     feats = {}
     for k in np.nonzero(cls >= 0)[0]:
         f = res.face[k]
         fid = part.face_features[f] if f >= 0 else "?"
-        d = feats.setdefault(fid, {c: 0 for c in CLASSES} | {"tight_gouges": 0, "worst_gouge": 0.0,
-                                                            "worst_excess": 0.0})
+        d = feats.setdefault(
+            fid, {c: 0 for c in CLASSES} | {"tight_gouges": 0, "worst_gouge": 0.0, "worst_excess": 0.0}
+        )
         d[CLASSES[cls[k]]] += 1
         if res.status[k] == GOUGE:
             d["worst_gouge"] = min(d["worst_gouge"], float(res.e[k]))
@@ -146,15 +155,22 @@ def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: n
     return Explained(res, cls, feats)
 
 
-def experiment(part: NominalPart, tool_radius: float = 5.0, chordal: float = 0.01, scallop: float = 0.01,
-               grid_step: float = 0.2) -> dict:
+def experiment(
+    part: NominalPart, tool_radius: float = 5.0, chordal: float = 0.01, scallop: float = 0.01, grid_step: float = 0.2
+) -> dict:
     """Both techniques at the given Mt and hc, checked on the whole part; per technique the
     toolpath, the check result and the explanation."""
     edges = concave_edge_points(part)
     out = {}
     for tech in ("a", "b"):
-        path = generate(part, GenerateParams(technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop,
-                                               reference="center"))
-        res = run_check(path, CheckParams(tool_radius, grid_step=grid_step, band=Band.from_params(chordal, scallop)), part)
+        path = generate(
+            part,
+            GenerateParams(
+                technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop, reference="center"
+            ),
+        )
+        res = run_check(
+            path, CheckParams(tool_radius, grid_step=grid_step, band=Band.from_params(chordal, scallop)), part
+        )
         out[tech] = {"path": path, "explained": explain(part, res, scallop, edges)}
     return out

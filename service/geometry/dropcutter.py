@@ -5,6 +5,7 @@ the exact faces, edges and vertices, through an XY index. `drop_cutter_traced` a
 `reachable_traced` are its slow, obviously correct twins: sphere tracing on the exact signed
 distance of the projection kernel (itself twinned with OpenCascade), used by the tests.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -84,7 +85,7 @@ class DropCutter:
         z, item, _, n, _ = drop_many(xs, ys, 0.0, *self._args)
         return z, np.where(item >= 0, self.items.idx[np.maximum(item, 0)], -1), n
 
-    def drop(self, xs, ys) -> "Drop":
+    def drop(self, xs, ys) -> Drop:
         """The ball dropped over each (x, y): see `Drop`."""
         xs = np.ascontiguousarray(np.asarray(xs, float).ravel())
         ys = np.ascontiguousarray(np.asarray(ys, float).ravel())
@@ -106,16 +107,23 @@ class DropCutter:
         lo = np.maximum(low, hi - SETTLE_RANGE)
         out = hi.copy()
         for i in range(len(xs)):
-            def g(z):
-                return float(self.projector.project(np.array([[xs[i], ys[i], z]])).e[0]) - R
+
+            def g(z, x=xs[i], y=ys[i]):
+                return float(self.projector.project(np.array([[x, y, z]])).e[0]) - R
+
             a, b = lo[i], hi[i]
             ga, gb = g(a), g(b)
             if gb < -SETTLE_TOL:  # the kernel's ball is not free: trace it from its height
-                out[i] = drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, b + R, b - 4 * R)[0]
+                out[i] = drop_cutter_traced(self.projector, xs[i : i + 1], ys[i : i + 1], R, b + R, b - 4 * R)[0]
                 continue
             if ga >= -SETTLE_TOL:  # free down to the bracket's low end: the contact below
-                out[i] = a if a == low[i] else drop_cutter_traced(self.projector, xs[i:i + 1], ys[i:i + 1], R, a,
-                                                                 low[i] if low[i] > -1e299 else a - 4 * R)[0]
+                out[i] = (
+                    a
+                    if a == low[i]
+                    else drop_cutter_traced(
+                        self.projector, xs[i : i + 1], ys[i : i + 1], R, a, low[i] if low[i] > -1e299 else a - 4 * R
+                    )[0]
+                )
                 continue
             side = 0
             for _ in range(60):
@@ -142,6 +150,7 @@ class DropCutter:
         c = np.ascontiguousarray(np.asarray(centres, float).reshape(-1, 3))
         return blocked_many(c, self.R, float(slack), *self._args)
 
+
 CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
 PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
 PROBE_MAX = 1e-2  # mm: the largest probe (a skipped grazing contact is below PROBE_MAX^2 / 8R)
@@ -149,8 +158,9 @@ REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reacha
 MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
-def drop_cutter_traced(projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float,
-                z_floor: float) -> np.ndarray:
+def drop_cutter_traced(
+    projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float, z_floor: float
+) -> np.ndarray:
     """Ball-centre heights (n,) touching the solid from above at (xs, ys), dropped from
     z_top; NaN where the ball meets nothing down to z_floor.
 
@@ -201,10 +211,9 @@ def drop_cutter_traced(projector: Projector, xs: np.ndarray, ys: np.ndarray, too
     return out
 
 
-
-
-def reachable_traced(projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float,
-                         probe_max: float = REACH_PROBE_MAX) -> np.ndarray:
+def reachable_traced(
+    projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float, probe_max: float = REACH_PROBE_MAX
+) -> np.ndarray:
     """(n,) bool: a ball of radius R can come down vertically from z_top to each centre
     without entering the solid (the centres themselves being free).
 

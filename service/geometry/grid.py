@@ -1,5 +1,6 @@
 """Grids over the part's XY extent: the checking grid (nested on the part's lower corner) and
 the XY index of boxes shared by the projection's faces and the drop-cutter's items."""
+
 from __future__ import annotations
 
 import math

@@ -1,5 +1,6 @@
 """The nominal part: a labelled test part with its exact-face kernels ready (projection and
 drop-cutters), built once per part parameters and cached."""
+
 from __future__ import annotations
 
 from functools import lru_cache
@@ -60,8 +61,14 @@ class NominalPart:
         """The slow twin of `nominal`: sign changes of the distance along each line, sampled
         every root_step mm and bisected (kernels.heights)."""
         p = self.projector
-        zn, fn, nz, _ = nominal_heights(np.ascontiguousarray(xs, dtype=np.float64),
-                                        np.ascontiguousarray(ys, dtype=np.float64), p.surf, p.trim, p.nurbs, root_step)
+        zn, fn, nz, _ = nominal_heights(
+            np.ascontiguousarray(xs, dtype=np.float64),
+            np.ascontiguousarray(ys, dtype=np.float64),
+            p.surf,
+            p.trim,
+            p.nurbs,
+            root_step,
+        )
         return np.where(np.isfinite(zn), zn, np.nan), fn, nz
 
 

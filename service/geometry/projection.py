@@ -6,6 +6,7 @@ its slow, obviously correct twin: OpenCascade's BRepExtrema_DistShapeShape per f
 BRepClass3d_SolidClassifier for the sign. Sign convention: e > 0 outside the solid (excess of
 material when the point is a machined point), e < 0 inside (gouge).
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass
@@ -84,8 +85,13 @@ _SUPPORT = {
 }
 
 
-def project_occ(faces: list[TopoDS_Face], shape: TopoDS_Shape, points: np.ndarray, boxes: np.ndarray | None = None,
-                classifier: BRepClass3d_SolidClassifier | None = None) -> Projection:
+def project_occ(
+    faces: list[TopoDS_Face],
+    shape: TopoDS_Shape,
+    points: np.ndarray,
+    boxes: np.ndarray | None = None,
+    classifier: BRepClass3d_SolidClassifier | None = None,
+) -> Projection:
     """The slow twin: for each point, OpenCascade's distance to each face whose bounding box
     could hold a nearer point (boxes visited nearest first). The sign: where OCC's nearest
     point is inside a face, from OCC's own outward normal there (BRepGProp_Face); on an edge
@@ -97,7 +103,9 @@ def project_occ(faces: list[TopoDS_Face], shape: TopoDS_Shape, points: np.ndarra
     if classifier is None:
         classifier = BRepClass3d_SolidClassifier(shape)
     n = len(pts)
-    out = Projection(np.empty(n), np.empty((n, 3)), np.zeros((n, 3)), np.empty(n, np.int64), np.empty(n, np.int8), np.ones(n, bool))
+    out = Projection(
+        np.empty(n), np.empty((n, 3)), np.zeros((n, 3)), np.empty(n, np.int64), np.empty(n, np.int8), np.ones(n, bool)
+    )
     lo, hi = boxes[:, :3], boxes[:, 3:]
     for i, q in enumerate(pts):
         lb = (np.maximum(0, np.maximum(lo - q, q - hi)) ** 2).sum(axis=1)

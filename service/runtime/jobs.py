@@ -7,6 +7,7 @@ workers, watches them, and when a worker dies or overruns the time limit marks i
 failed with the reason and starts a new worker. Jobs are never lost: the database holds
 them; the queue in memory is only their order.
 """
+
 from __future__ import annotations
 
 import logging
@@ -41,14 +42,23 @@ class PoolConfig:
 
 
 def params_to_json(params: CheckParams) -> dict:
-    return {"tool_radius": params.tool_radius, "grid_step": params.grid_step,
-            "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
-            "part_tool_radius": params.part.tool_radius, "stock_allowance": params.stock_allowance}
+    return {
+        "tool_radius": params.tool_radius,
+        "grid_step": params.grid_step,
+        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
+        "part_tool_radius": params.part.tool_radius,
+        "stock_allowance": params.stock_allowance,
+    }
 
 
 def params_from_json(d: dict) -> CheckParams:
-    return CheckParams(tool_radius=d["tool_radius"], grid_step=d["grid_step"], band=Band(**d["band"]),
-                       stock_allowance=d["stock_allowance"], part=TestPartParams(d["part_tool_radius"]))
+    return CheckParams(
+        tool_radius=d["tool_radius"],
+        grid_step=d["grid_step"],
+        band=Band(**d["band"]),
+        stock_allowance=d["stock_allowance"],
+        part=TestPartParams(d["part_tool_radius"]),
+    )
 
 
 def run_job(store: Store, report_id: str, progress=None) -> None:
@@ -71,19 +81,37 @@ def run_job(store: Store, report_id: str, progress=None) -> None:
         if rec.request.get("warnings"):
             rep["warnings"] = rec.request["warnings"]
         write_report_folder(result, rep, folder, files=False)  # CSV and map: on first request
-        store.update(report_id, status="done", progress=1.0, stage="done", verdict=rep["verdict"],
-                     summary={"verdict": rep["verdict"], **rep["summary"]})
+        store.update(
+            report_id,
+            status="done",
+            progress=1.0,
+            stage="done",
+            verdict=rep["verdict"],
+            summary={"verdict": rep["verdict"], **rep["summary"]},
+        )
     except MillcertError as exc:
-        store.update(report_id, status="failed", stage="failed",
-                     error={"type": "about:blank", "title": "Check failed", "status": 422, "detail": str(exc)})
+        store.update(
+            report_id,
+            status="failed",
+            stage="failed",
+            error={"type": "about:blank", "title": "Check failed", "status": 422, "detail": str(exc)},
+        )
     except Exception as exc:  # noqa: BLE001 — any bug must end the job as failed, with its reason
         # the traceback to the log under an id; the job (and so its client) gets the id
         eid = new_error_id()
         log.error("error %s: job %s failed", eid, report_id, exc_info=exc)
-        store.update(report_id, status="failed", stage="failed",
-                     error={"type": "about:blank", "title": "Internal error", "status": 500, "error_id": eid,
-                            "detail": f"the check failed inside the server; its log has the details under error id "
-                                      f"{eid}"})
+        store.update(
+            report_id,
+            status="failed",
+            stage="failed",
+            error={
+                "type": "about:blank",
+                "title": "Internal error",
+                "status": 500,
+                "error_id": eid,
+                "detail": f"the check failed inside the server; its log has the details under error id {eid}",
+            },
+        )
 
 
 def warm_up() -> None:
@@ -170,8 +198,12 @@ class WorkerPool:
         if rid:
             rec = self.store.get(rid)
             if rec and rec.status not in ("done", "failed"):
-                self.store.update(rid, status="failed", stage="failed",
-                                  error={"type": "about:blank", "title": "Worker failed", "status": 500, "detail": reason})
+                self.store.update(
+                    rid,
+                    status="failed",
+                    stage="failed",
+                    error={"type": "about:blank", "title": "Worker failed", "status": 500, "detail": reason},
+                )
         self._finish(w)
         try:
             w.proc.kill()
@@ -219,4 +251,3 @@ class WorkerPool:
             w.proc.join(timeout=2)
             if w.proc.is_alive():
                 w.proc.kill()
-

@@ -2,6 +2,7 @@
 processes) for the jobs' state, and a folder per report for the files (upload, parsed
 toolpath, report.json, points.csv, map.png). Everything survives a restart; `recover()`
 turns jobs that were running when the service stopped into failed ones, with the reason."""
+
 from __future__ import annotations
 
 import json
@@ -77,8 +78,11 @@ class Store:
         save_toolpath(path, folder / "toolpath.npz")
         now = time.time()
         with self._db() as db:
-            db.execute("INSERT INTO reports (id, created, updated, status, filename, request) VALUES (?, ?, ?, 'queued', ?, ?)",
-                       (rid, now, now, filename[:200], json.dumps(request)))
+            db.execute(
+                "INSERT INTO reports (id, created, updated, status, filename, request) "
+                "VALUES (?, ?, ?, 'queued', ?, ?)",
+                (rid, now, now, filename[:200], json.dumps(request)),
+            )
         return rid
 
     def update(self, report_id: str, **fields) -> None:
@@ -105,32 +109,66 @@ class Store:
 
     def list(self, limit: int = 50, offset: int = 0) -> tuple[list[JobRecord], int]:
         with self._db() as db:
-            rows = db.execute("SELECT * FROM reports ORDER BY created DESC LIMIT ? OFFSET ?", (limit, offset)).fetchall()
+            rows = db.execute(
+                "SELECT * FROM reports ORDER BY created DESC LIMIT ? OFFSET ?", (limit, offset)
+            ).fetchall()
             total = db.execute("SELECT COUNT(*) FROM reports").fetchone()[0]
         return [_record(r) for r in rows], total
 
     def recover(self) -> list[str]:
         """At start-up: jobs left running were interrupted — they fail, with the reason;
         queued jobs are returned to be queued again."""
-        problem = {"type": "about:blank", "title": "Interrupted", "status": 500,
-                   "detail": "the service stopped while this job was running; submit it again"}
+        problem = {
+            "type": "about:blank",
+            "title": "Interrupted",
+            "status": 500,
+            "detail": "the service stopped while this job was running; submit it again",
+        }
         with self._db() as db:
-            db.execute("UPDATE reports SET status = 'failed', error = ?, updated = ? WHERE status = 'running'",
-                       (json.dumps(problem), time.time()))
+            db.execute(
+                "UPDATE reports SET status = 'failed', error = ?, updated = ? WHERE status = 'running'",
+                (json.dumps(problem), time.time()),
+            )
             rows = db.execute("SELECT id FROM reports WHERE status = 'queued' ORDER BY created").fetchall()
         return [r[0] for r in rows]
 
 
 def _record(row) -> JobRecord:
     rid, created, updated, status, progress, stage, filename, request, verdict, summary, error = row
-    return JobRecord(rid, created, updated, status, progress, stage, filename, json.loads(request), verdict,
-                     json.loads(summary) if summary else None, json.loads(error) if error else None)
+    return JobRecord(
+        rid,
+        created,
+        updated,
+        status,
+        progress,
+        stage,
+        filename,
+        json.loads(request),
+        verdict,
+        json.loads(summary) if summary else None,
+        json.loads(error) if error else None,
+    )
 
 
 def save_toolpath(path: Toolpath, file: Path) -> None:
-    np.savez(file, points=path.points, rapid=path.rapid, feed=path.feed, line=path.line, breaks=path.breaks,
-             meta=np.array(json.dumps({"reference": path.reference, "tool_radius": path.tool_radius,
-                                       "source_format": path.source_format, "source_units": path.source_units})))
+    np.savez(
+        file,
+        points=path.points,
+        rapid=path.rapid,
+        feed=path.feed,
+        line=path.line,
+        breaks=path.breaks,
+        meta=np.array(
+            json.dumps(
+                {
+                    "reference": path.reference,
+                    "tool_radius": path.tool_radius,
+                    "source_format": path.source_format,
+                    "source_units": path.source_units,
+                }
+            )
+        ),
+    )
 
 
 def load_toolpath(file: Path) -> Toolpath:

@@ -1,1 +1,2 @@
-"""Toolpaths: the model every reader produces, the formats (readers, writers, detection), and the reference toolpaths (generate/)."""
+"""Toolpaths: the model every reader produces, the formats (readers, writers, detection), and
+the reference toolpaths (generate/)."""

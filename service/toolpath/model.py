@@ -1,5 +1,6 @@
 """The toolpath model every reader produces: CL points in mm with their move kind, feed,
 source line and pass breaks."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field
@@ -103,5 +104,11 @@ class PathBuilder:
         return len(self.x)
 
     def build(self, **kw) -> Toolpath:
-        pts = np.column_stack([np.asarray(self.x, np.float64), np.asarray(self.y, np.float64), np.asarray(self.z, np.float64)]) if self.x else np.empty((0, 3))
+        pts = (
+            np.column_stack(
+                [np.asarray(self.x, np.float64), np.asarray(self.y, np.float64), np.asarray(self.z, np.float64)]
+            )
+            if self.x
+            else np.empty((0, 3))
+        )
         return Toolpath(pts, self.rapid, self.feed, self.line, self.brk, **kw)

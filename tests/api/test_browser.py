@@ -1,5 +1,6 @@
 """The web form in a real headless browser (Debian's chromium driven by Playwright): upload a
 G-code file, follow the progress, see the verdict and the map."""
+
 import os
 import shutil
 
@@ -8,8 +9,16 @@ import pytest
 from tests.api.test_http import flat_zigzag_gcode
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-         "--disable-component-update", "--disable-quic", "--no-first-run", "--disable-sync"]
+FLAGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-sync",
+]
 
 if not CHROMIUM:
     if os.environ.get("CI"):

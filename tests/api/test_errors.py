@@ -1,5 +1,6 @@
 """Internal errors never reach a client as a traceback: a 500 and a failed job carry an error
 id, and the log has the traceback under that id."""
+
 import json
 import logging
 import re
@@ -7,9 +8,9 @@ import re
 import numpy as np
 
 from api.schemas import JobOut
+from service.check.params import CheckParams
 from service.runtime.jobs import params_to_json, run_job
 from service.runtime.storage import Store
-from service.check.params import CheckParams
 from service.toolpath.model import Toolpath
 from tests.api.test_http import assert_problem, flat_zigzag_gcode
 

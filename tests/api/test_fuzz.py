@@ -1,5 +1,6 @@
 """Schema-driven fuzzing (schemathesis) of every endpoint of the committed openapi.json
 against the running server: no server error, every response within the schema."""
+
 from pathlib import Path
 
 import schemathesis

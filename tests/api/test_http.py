@@ -1,5 +1,6 @@
 """The service over real HTTP (uvicorn started by the test): every endpoint, bad inputs as
 problem+json, 201/202, progress, restart, a killed worker."""
+
 import csv
 import io
 import json
@@ -76,29 +77,63 @@ def test_stl_download_is_watertight(client):
     assert mesh.is_watertight
 
 
-@pytest.mark.parametrize("path, params", [
-    ("/v1/testpart", {"tool_radius": 0}), ("/v1/testpart", {"tool_radius": -1}),
-    ("/v1/testpart", {"tool_radius": "abc"}), ("/v1/testpart/model.step", {"tool_radius": 7}),
-    ("/v1/testpart/model.stl", {"tolerance": 0}), ("/v1/testpart/model.stl", {"angle": 200}),
-    ("/v1/reports", {"limit": 0}),
-])
+@pytest.mark.parametrize(
+    "path, params",
+    [
+        ("/v1/testpart", {"tool_radius": 0}),
+        ("/v1/testpart", {"tool_radius": -1}),
+        ("/v1/testpart", {"tool_radius": "abc"}),
+        ("/v1/testpart/model.step", {"tool_radius": 7}),
+        ("/v1/testpart/model.stl", {"tolerance": 0}),
+        ("/v1/testpart/model.stl", {"angle": 200}),
+        ("/v1/reports", {"limit": 0}),
+    ],
+)
 def test_bad_parameters_are_422_problems(client, path, params):
     body = assert_problem(client.get(path, params=params), 422)
     assert body["detail"]
 
 
 def test_small_job_answers_201_with_the_report(client):
-    r = client.post("/v1/reports", params={"tool_radius": 5, "grid_step": 1}, content=flat_zigzag_gcode(),
-                    headers={"content-type": "application/octet-stream"})
+    r = client.post(
+        "/v1/reports",
+        params={"tool_radius": 5, "grid_step": 1},
+        content=flat_zigzag_gcode(),
+        headers={"content-type": "application/octet-stream"},
+    )
     assert r.status_code == 201, r.text
     rep = r.json()
     assert r.headers["location"] == f"/v1/reports/{rep['id']}"
-    for key in ("id", "status", "progress", "error", "verdict", "band", "parameters", "software", "summary", "features", "faces"):
+    for key in (
+        "id",
+        "status",
+        "progress",
+        "error",
+        "verdict",
+        "band",
+        "parameters",
+        "software",
+        "summary",
+        "features",
+        "faces",
+    ):
         assert key in rep
     assert rep["status"] == "done" and rep["progress"] == 1.0 and rep["error"] is None
     assert rep["band"] == {"lower": -0.01, "upper": 0.02, "source": "cam"}
     assert rep["software"]["version"]
-    for key in ("evaluated", "in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable", "min", "max", "mean", "rms"):
+    for key in (
+        "evaluated",
+        "in_band",
+        "excess",
+        "gouge",
+        "unreachable",
+        "uncut",
+        "not_checkable",
+        "min",
+        "max",
+        "mean",
+        "rms",
+    ):
         assert key in rep["summary"]
     feat = {f["feature"]: f for f in rep["features"]}
     assert feat["block"]["evaluated"] > 0 and feat["block"]["in_band"] > 0  # the rim of the path is excess
@@ -126,8 +161,11 @@ def test_small_job_answers_201_with_the_report(client):
 
 
 def test_multipart_upload_like_the_web_form(client):
-    r = client.post("/v1/reports", files={"file": ("../../etc/passwd.nc", flat_zigzag_gcode())},
-                    data={"tool_radius": "5", "grid_step": "1", "chordal": "0.02"})
+    r = client.post(
+        "/v1/reports",
+        files={"file": ("../../etc/passwd.nc", flat_zigzag_gcode())},
+        data={"tool_radius": "5", "grid_step": "1", "chordal": "0.02"},
+    )
     assert r.status_code == 201, r.text
     rep = r.json()
     assert rep["band"]["lower"] == -0.02
@@ -159,22 +197,25 @@ def test_large_job_answers_202_and_can_be_followed(client):
 GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
 
 
-@pytest.mark.parametrize("body, params, code", [
-    (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "cutter-compensation"),
-    (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
-    (b"G21\nG0 X0 Y0 Z5\nG81 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
-    (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
-    (b"G21\nG0 X0 Y0 Z5\n#1=2\n", {"tool_radius": 5}, "variable"),
-    (b"G21\nG0 X0 Y0 Z5 (open\n", {"tool_radius": 5}, "unclosed-comment"),
-    (b"G21\nG0 X0 Y0 Z5\x00\n", {"tool_radius": 5}, "nul-byte"),
-    (b"G21\nG0 X0 Y0 Z5 (\xff)\n", {"tool_radius": 5}, "encoding"),
-    (b"UNITS/MM\nGOTO/1,2,3\n", {}, "apt-tool-missing"),
-    (b"UNITS/MM\nCUTTER/10\nGOTO/1,2,3,0,1,0\n", {}, "apt-tool-axis"),
-    (b'{"units": "mm", "points": [[0,0,0]]}', {"tool_radius": 5}, "reference-missing"),
-    (b"x,y,z\n0,0,abc\n", {"tool_radius": 5, "units": "mm", "reference": "tip"}, "bad-number"),
-    (b"", {"tool_radius": 5}, "empty"),
-    (b"hello world\n", {"tool_radius": 5}, "format-unknown"),
-])
+@pytest.mark.parametrize(
+    "body, params, code",
+    [
+        (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "cutter-compensation"),
+        (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
+        (b"G21\nG0 X0 Y0 Z5\nG81 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
+        (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
+        (b"G21\nG0 X0 Y0 Z5\n#1=2\n", {"tool_radius": 5}, "variable"),
+        (b"G21\nG0 X0 Y0 Z5 (open\n", {"tool_radius": 5}, "unclosed-comment"),
+        (b"G21\nG0 X0 Y0 Z5\x00\n", {"tool_radius": 5}, "nul-byte"),
+        (b"G21\nG0 X0 Y0 Z5 (\xff)\n", {"tool_radius": 5}, "encoding"),
+        (b"UNITS/MM\nGOTO/1,2,3\n", {}, "apt-tool-missing"),
+        (b"UNITS/MM\nCUTTER/10\nGOTO/1,2,3,0,1,0\n", {}, "apt-tool-axis"),
+        (b'{"units": "mm", "points": [[0,0,0]]}', {"tool_radius": 5}, "reference-missing"),
+        (b"x,y,z\n0,0,abc\n", {"tool_radius": 5, "units": "mm", "reference": "tip"}, "bad-number"),
+        (b"", {"tool_radius": 5}, "empty"),
+        (b"hello world\n", {"tool_radius": 5}, "format-unknown"),
+    ],
+)
 def test_bad_toolpaths_are_422_with_line_and_column(client, body, params, code):
     r = client.post("/v1/reports", params={"grid_step": 2, **params}, content=body)
     problem = assert_problem(r, 422)
@@ -182,18 +223,21 @@ def test_bad_toolpaths_are_422_with_line_and_column(client, body, params, code):
     assert problem["errors"][0]["line"] >= 1 and problem["errors"][0]["column"] >= 1
 
 
-@pytest.mark.parametrize("params, parameter", [
-    ({"grid_step": 2}, "tool_radius"),
-    ({"tool_radius": 5, "grid_step": 0}, "grid_step"),
-    ({"tool_radius": -5}, "tool_radius"),
-    ({"tool_radius": 5, "format": "step"}, "format"),
-    ({"tool_radius": 5, "units": "furlong"}, "units"),
-    ({"tool_radius": 5, "lower": -0.1}, "upper"),
-    ({"tool_radius": 5, "chordal": 0.01, "iso_t": 0.05}, "band"),
-    ({"tool_radius": 8}, "part_tool_radius"),
-    ({"tool_radius": 5, "grid_step": 0.02}, "max_grid_points"),
-    ({"tool_radius": 5, "bogus": 1}, "bogus"),
-])
+@pytest.mark.parametrize(
+    "params, parameter",
+    [
+        ({"grid_step": 2}, "tool_radius"),
+        ({"tool_radius": 5, "grid_step": 0}, "grid_step"),
+        ({"tool_radius": -5}, "tool_radius"),
+        ({"tool_radius": 5, "format": "step"}, "format"),
+        ({"tool_radius": 5, "units": "furlong"}, "units"),
+        ({"tool_radius": 5, "lower": -0.1}, "upper"),
+        ({"tool_radius": 5, "chordal": 0.01, "iso_t": 0.05}, "band"),
+        ({"tool_radius": 8}, "part_tool_radius"),
+        ({"tool_radius": 5, "grid_step": 0.02}, "max_grid_points"),
+        ({"tool_radius": 5, "bogus": 1}, "bogus"),
+    ],
+)
 def test_bad_parameters_of_a_check(client, params, parameter):
     r = client.post("/v1/reports", params=params, content=GOOD.encode())
     body = assert_problem(r, 422)
@@ -208,10 +252,9 @@ def test_body_over_the_limit_is_413(client):
 
 
 def test_reference_toolpaths_download_and_read_back(client, server):
+    from cad.testpart import layout
     from service.toolpath.formats.apt import read_apt
     from service.toolpath.formats.gcode import read_gcode
-
-    from cad.testpart import layout
 
     x0, y0, x1, y1 = layout(5.0)["normal.blend"]
     body = {"technique": "b", "format": "apt", "window": [x0, y0, x1, y1]}
@@ -221,29 +264,43 @@ def test_reference_toolpaths_download_and_read_back(client, server):
     n = int(r.headers["x-millcert-cl-points"])
     path = read_apt(r.text, units="mm")
     assert len(path) == n > 1000 and path.tool_radius == 5.0
+
     def kept():  # the cached file of this request (other tests share the server's folder)
-        return {f: f.stat().st_mtime_ns for f in (server.data_dir / "toolpaths").glob("*.aptsource")
-                if f.read_bytes() == r.content}
+        return {
+            f: f.stat().st_mtime_ns
+            for f in (server.data_dir / "toolpaths").glob("*.aptsource")
+            if f.read_bytes() == r.content
+        }
 
     first = kept()
     assert len(first) == 1
     again = client.post("/v1/toolpaths", json=body)
     assert again.content == r.content  # the same file, kept: not generated (nor written) twice
     assert kept() == first
-    r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0, y0, x1, y1], "reference": "center"},
-                    timeout=300)
+    r = client.post(
+        "/v1/toolpaths", json={"technique": "a", "window": [x0, y0, x1, y1], "reference": "center"}, timeout=300
+    )
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/x-gcode")
     g = read_gcode(r.text, units="mm", reference="center")
     assert len(g) == int(r.headers["x-millcert-cl-points"]) and g.points[:, 2].min() > 0
 
 
-@pytest.mark.parametrize("body, field", [
-    ({"technique": "c"}, "technique"), ({"scallop": 7}, "scallop"), ({"tool_radius": 0.2}, "tool_radius"),
-    ({"window": [50, 50, 10, 10]}, "window"), ({"window": [500, 500, 510, 510], "technique": "b"}, "window"),
-    ({"window": [500, 500, 510, 510]}, "window"), ({"format": "stl"}, "format"), ({"extra": 1}, "extra"),
-    ({"scallop": 0.0001, "tool_radius": 1}, "scallop"),  # 28 um step-over: over MAX_PASSES passes
-    ({"step_over": 0.01}, "step_over"), ({"technique": "b", "scallop": 0.0001, "chordal": 0.0001}, "scallop"),
-])
+@pytest.mark.parametrize(
+    "body, field",
+    [
+        ({"technique": "c"}, "technique"),
+        ({"scallop": 7}, "scallop"),
+        ({"tool_radius": 0.2}, "tool_radius"),
+        ({"window": [50, 50, 10, 10]}, "window"),
+        ({"window": [500, 500, 510, 510], "technique": "b"}, "window"),
+        ({"window": [500, 500, 510, 510]}, "window"),
+        ({"format": "stl"}, "format"),
+        ({"extra": 1}, "extra"),
+        ({"scallop": 0.0001, "tool_radius": 1}, "scallop"),  # 28 um step-over: over MAX_PASSES passes
+        ({"step_over": 0.01}, "step_over"),
+        ({"technique": "b", "scallop": 0.0001, "chordal": 0.0001}, "scallop"),
+    ],
+)
 def test_bad_toolpath_requests_are_422(client, body, field):
     r = client.post("/v1/toolpaths", json=body, timeout=120)
     p = assert_problem(r, 422)
@@ -262,10 +319,13 @@ def test_a_reference_path_checks_in_band_where_it_machines(client):
     from cad.testpart import layout
 
     x0, y0, x1, y1 = layout(5.0)["normal.blend"]
-    r = client.post("/v1/toolpaths", json={"technique": "a", "window": [x0 - 10, y0 - 10, x1 + 10, y1 + 10]}, timeout=300)
+    r = client.post(
+        "/v1/toolpaths", json={"technique": "a", "window": [x0 - 10, y0 - 10, x1 + 10, y1 + 10]}, timeout=300
+    )
     assert r.status_code == 200
-    rep = client.post("/v1/reports", content=r.content, params={"tool_radius": 5, "grid_step": 0.5, "units": "mm"},
-                      timeout=300)
+    rep = client.post(
+        "/v1/reports", content=r.content, params={"tool_radius": 5, "grid_step": 0.5, "units": "mm"}, timeout=300
+    )
     assert rep.status_code in (201, 202), rep.text
     report = rep.json() if rep.status_code == 201 else wait_done(client, rep.headers["location"])
     blend = next(f for f in report["features"] if f["feature"] == "normal.blend")
@@ -282,13 +342,20 @@ def test_web_page(client):
     r = client.get("/")
     assert r.status_code == 200 and '<form action="/form"' in r.text and "groove.tangent" in r.text
     assert '<form action="/toolpath-form"' in r.text
-    r = client.post("/toolpath-form", data={"technique": "b", "format": "csv", "scallop": "0.02", "curvature_aware": "on"},
-                    timeout=300)
+    r = client.post(
+        "/toolpath-form",
+        data={"technique": "b", "format": "csv", "scallop": "0.02", "curvature_aware": "on"},
+        timeout=300,
+    )
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv") and r.text.count("\n") > 1000
     r = client.post("/toolpath-form", data={"technique": "a", "scallop": "-1"})
     assert r.status_code == 422 and "scallop" in r.text
-    r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5", "grid_step": "1"},
-                    follow_redirects=False)
+    r = client.post(
+        "/form",
+        files={"file": ("path.nc", flat_zigzag_gcode())},
+        data={"tool_radius": "5", "grid_step": "1"},
+        follow_redirects=False,
+    )
     assert r.status_code == 303 and r.headers["location"].startswith("/reports/")
     page = client.get(r.headers["location"]).text
     assert "Verdict" in page or "refresh" in page

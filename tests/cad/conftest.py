@@ -1,4 +1,5 @@
 """The cad tests' `part` is the B-rep itself (tests/conftest.py's testpart)."""
+
 import pytest
 
 

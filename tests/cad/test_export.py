@@ -1,5 +1,6 @@
 """Exports: STEP compared by re-import (faces, labels, volume), STL by an independent mesh
 library, the feature map by its own numbers."""
+
 import json
 import subprocess
 import sys
@@ -10,7 +11,7 @@ import trimesh
 
 from cad import occ
 from cad.export import feature_map, mesh, read_step, stl_bytes, write_step, write_stl
-from cad.testpart import TestPartParams, build_surface_model, build_testpart
+from cad.testpart import TestPartParams, build_surface_model
 
 
 def test_step_reimport_keeps_faces_labels_and_volume(part, tmp_path):
@@ -25,7 +26,7 @@ def test_step_reimport_keeps_faces_labels_and_volume(part, tmp_path):
     assert sorted(n for _, n in imp.face_names) == sorted(lab.id for lab in part.labels)
     assert occ.volume(imp.shape) == pytest.approx(occ.volume(part.shape), rel=1e-6)
     # names sit on the right faces: same kind and area as the original
-    by_id = {lab.id: (lab.kind, occ.area(f)) for f, lab in zip(part.faces, part.labels)}
+    by_id = {lab.id: (lab.kind, occ.area(f)) for f, lab in zip(part.faces, part.labels, strict=True)}
     for f, name in imp.face_names:
         kind, area = by_id[name]
         assert occ.surface_kind(f) == kind, name
@@ -37,6 +38,7 @@ def test_butterfly_orientation_survives_step(part, tmp_path):
     write_step(part, path)
     names = {n: f for f, n in read_step(path).face_names}
     from OCP.BRepTools import BRepTools
+
     for role in ("patch:up", "patch:down"):
         f = names[f"normal.butterfly:{role}"]
         u0, u1, v0, v1 = BRepTools.UVBounds_s(f)
@@ -66,8 +68,10 @@ def test_finer_stl_is_closer(part):
     vol = occ.volume(part.shape)
     coarse = mesh(part, 0.1, 20.0)
     fine = mesh(part, 0.005, 5.0)
+
     def v(m):
         return trimesh.Trimesh(m.vertices, m.triangles, process=False).volume
+
     assert abs(v(fine) - vol) < abs(v(coarse) - vol)
 
 
@@ -88,11 +92,12 @@ def test_binary_stl_layout(part):
 def test_feature_map_points_and_normals(part):
     fm = feature_map(part)
     assert len(fm["faces"]) == len(part.faces)
-    from OCP.BRepClass3d import BRepClass3d_SolidClassifier
-    from OCP.TopAbs import TopAbs_IN, TopAbs_OUT
-    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
     from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
-    faces = {lab.id: f for f, lab in zip(part.faces, part.labels)}
+    from OCP.BRepClass3d import BRepClass3d_SolidClassifier
+    from OCP.BRepExtrema import BRepExtrema_DistShapeShape
+    from OCP.TopAbs import TopAbs_IN, TopAbs_OUT
+
+    faces = {lab.id: f for f, lab in zip(part.faces, part.labels, strict=True)}
     for rec in fm["faces"]:
         p, n = np.array(rec["sample_point"]), np.array(rec["normal"])
         assert np.linalg.norm(n) == pytest.approx(1.0)
@@ -109,8 +114,9 @@ def test_feature_map_points_and_normals(part):
 
 
 def test_cli_build_writes_the_files(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "api.cli", "build", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-m", "api.cli", "build", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300
+    )
     assert r.returncode == 0, r.stderr
     for name in ("model.step", "surfaces.step", "model.stl", "features.json", "part.png"):
         assert (tmp_path / name).stat().st_size > 1000
@@ -118,6 +124,10 @@ def test_cli_build_writes_the_files(tmp_path):
 
 
 def test_cli_build_rejects_a_wrong_radius(tmp_path):
-    r = subprocess.run([sys.executable, "-m", "api.cli", "build", "--tool-radius", "-1", "--out", str(tmp_path)],
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "api.cli", "build", "--tool-radius", "-1", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 2 and "tool_radius" in r.stderr

@@ -1,5 +1,7 @@
 """The test part on the real kernel: validity, features, surface kinds, labels, errors."""
+
 import math
+from itertools import pairwise
 
 import pytest
 from OCP.BRep import BRep_Tool
@@ -13,8 +15,15 @@ from OCP.gp import gp_Pnt, gp_Vec
 from cad import occ
 from cad.occ import CadError
 from cad.testpart import (
-    FEATURES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, _blend_radii, build_surface_model,
-    build_testpart, layout, pieces,
+    FEATURES,
+    GAP_WIDTHS,
+    OVERLAP_RISE,
+    TestPartParams,
+    _blend_radii,
+    build_surface_model,
+    build_testpart,
+    layout,
+    pieces,
 )
 
 R = 5.0
@@ -35,9 +44,9 @@ def test_every_face_has_exactly_one_label(part):
     ids = [lab.id for lab in part.labels]
     assert len(set(ids)) == len(ids)
     # the labelled faces are exactly the faces of the solid
-    from OCP.TopTools import TopTools_IndexedMapOfShape
-    from OCP.TopExp import TopExp
     from OCP.TopAbs import TopAbs_FACE
+    from OCP.TopExp import TopExp
+    from OCP.TopTools import TopTools_IndexedMapOfShape
 
     fmap = TopTools_IndexedMapOfShape()
     TopExp.MapShapes_s(part.shape, TopAbs_FACE, fmap)
@@ -55,7 +64,7 @@ def test_two_builds_give_the_same_labels_in_the_same_order(part):
     again = build_testpart.__wrapped__(TestPartParams(R))
     assert [lab.id for lab in again.labels] == [lab.id for lab in part.labels]
     assert [lab.kind for lab in again.labels] == [lab.kind for lab in part.labels]
-    for a, b in zip(part.faces, again.faces):
+    for a, b in zip(part.faces, again.faces, strict=True):
         assert occ.area(a) == pytest.approx(occ.area(b), rel=1e-12)
 
 
@@ -115,7 +124,7 @@ def test_butterfly_is_one_bilinear_surface_whose_normal_inverts(part):
     n_wing = occ.outward_normal(part.face("normal.butterfly:wing:-x"), 0, 0)
     u0, u1, v0, v1 = BRepTools.UVBounds_s(up)
     n_up = occ.outward_normal(up, (u0 + u1) / 2, (v0 + v1) / 2)
-    assert sum(a * b for a, b in zip(n_wing, n_up)) == pytest.approx(1.0, abs=1e-12)
+    assert sum(a * b for a, b in zip(n_wing, n_up, strict=True)) == pytest.approx(1.0, abs=1e-12)
 
 
 def test_tetrahedron_lateral_faces_collapse_at_the_apex(part):
@@ -159,12 +168,13 @@ def test_blend_is_tangent_continuous_with_a_curvature_jump(part):
     def props(face):
         s = BRep_Tool.Surface_s(face)
         from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+
         u, v = GeomAPI_ProjectPointOnSurf(p, s).LowerDistanceParameters()
         sl = BRepLProp_SLProps(BRepAdaptor_Surface(face), u, v, 2, 1e-9)
         return occ.outward_normal(face, u, v), sorted(abs(k) for k in (sl.MinCurvature(), sl.MaxCurvature()))
 
     (n1, k1), (n2, k2) = props(cap), props(fillet)
-    assert sum(a * b for a, b in zip(n1, n2)) == pytest.approx(1.0, abs=1e-9)
+    assert sum(a * b for a, b in zip(n1, n2, strict=True)) == pytest.approx(1.0, abs=1e-9)
     assert k1 == pytest.approx([1 / (4 * R)] * 2)  # sphere: 1/4R both ways
     assert k2[1] == pytest.approx(1 / (1.5 * R))  # torus across the edge: 1/1.5R, a jump
     # and the torus is tangent to the block top: its tube centre at height rt
@@ -197,7 +207,12 @@ def test_cuboids_and_sharp_features(part):
     assert edges == pytest.approx([0.5, 1.0, 2.5, 5.0])
     side_cube = part.face("cuboids.side:cube4:side:-x")  # on the wall's vertical face
     assert abs(occ.outward_normal(side_cube, 0, 0)[0] + 1) < 1e-12
-    assert _kinds(part, "sharp.cylinder") == {"side:-x": "cylinder", "side:+x": "cylinder", "top:-x": "plane", "top:+x": "plane"}
+    assert _kinds(part, "sharp.cylinder") == {
+        "side:-x": "cylinder",
+        "side:+x": "cylinder",
+        "top:-x": "plane",
+        "top:+x": "plane",
+    }
     assert _radius(part.face("sharp.cylinder:side:-x")) == pytest.approx(4 * R)
 
 
@@ -219,7 +234,7 @@ def test_features_keep_two_r_of_clear_block_top():
     for i, a in enumerate(ids):
         ax0, ay0, ax1, ay1 = rects[a]
         assert 0 <= ax0 and ax1 <= 200 and 0 <= ay0 and ay1 <= 200
-        for b in ids[i + 1:]:
+        for b in ids[i + 1 :]:
             bx0, by0, bx1, by1 = rects[b]
             gap = max(bx0 - ax1, ax0 - bx1, by0 - ay1, ay0 - by1)
             assert gap >= 2 * R - 1e-9, (a, b, gap)
@@ -233,7 +248,7 @@ def test_features_stay_inside_their_footprint(part):
     owner = {f.id: f.id for f in FEATURES}
     for sub in ("crossing", "hole", "gap", "overlap"):
         owner[f"discontinuity.{sub}"] = "discontinuity.pad"
-    for f, lab in zip(part.faces, part.labels):
+    for f, lab in zip(part.faces, part.labels, strict=True):
         if lab.feature == "block":
             continue
         box = Bnd_Box()
@@ -244,10 +259,18 @@ def test_features_stay_inside_their_footprint(part):
         assert zmax <= 3 * R + 1e-6 and zmin >= -2 * R - 1e-6, lab.id
 
 
-@pytest.mark.parametrize("bad, words", [
-    (0.0, "> 0"), (-5.0, "> 0"), (float("nan"), "finite"), (float("inf"), "finite"),
-    (0.5, "below"), (6.0, "block"), ("5", "number"),
-])
+@pytest.mark.parametrize(
+    "bad, words",
+    [
+        (0.0, "> 0"),
+        (-5.0, "> 0"),
+        (float("nan"), "finite"),
+        (float("inf"), "finite"),
+        (0.5, "below"),
+        (6.0, "block"),
+        ("5", "number"),
+    ],
+)
 def test_wrong_parameters_give_a_clear_error(bad, words):
     with pytest.raises(CadError, match=words):
         TestPartParams(bad)
@@ -264,9 +287,13 @@ def test_surface_model_has_true_cad_defects():
     ids = {lab.id for lab in sm.labels}
     assert len(ids) == len(sm.labels)
     # gaps: real distances between neighbouring faces, as wide as specified
-    strips = [sm.face("discontinuity.hole:top"), sm.face("discontinuity.gap:strip:1"),
-              sm.face("discontinuity.gap:strip:2"), sm.face("discontinuity.overlap:lower")]
-    for (a, b), w in zip(zip(strips, strips[1:]), GAP_WIDTHS):
+    strips = [
+        sm.face("discontinuity.hole:top"),
+        sm.face("discontinuity.gap:strip:1"),
+        sm.face("discontinuity.gap:strip:2"),
+        sm.face("discontinuity.overlap:lower"),
+    ]
+    for (a, b), w in zip(pairwise(strips), GAP_WIDTHS, strict=True):
         assert BRepExtrema_DistShapeShape(a, b).Value() == pytest.approx(w, abs=1e-9)
     # overlap: the upper face is 0.02 above the lower one over a 1R strip
     lo, hi = sm.face("discontinuity.overlap:lower"), sm.face("discontinuity.overlap:upper")
@@ -284,6 +311,7 @@ def test_surface_model_has_true_cad_defects():
     x0 = layout(R)["discontinuity.pad"][0]
     from OCP.Bnd import Bnd_Box
     from OCP.BRepBndLib import BRepBndLib
+
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(a, box, False, False)
     assert box.Get()[3] == pytest.approx(x0 + 3 * R)  # reaches 1R past the ridge at 2R

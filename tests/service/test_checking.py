@@ -1,5 +1,6 @@
 """The checking means on the real kernel: fast kernels against their slow twins (OpenCascade,
 brute force) and against closed-form answers."""
+
 import math
 from concurrent.futures import ProcessPoolExecutor
 
@@ -12,15 +13,15 @@ from cad import occ
 from cad.export import mesh
 from cad.testpart import TestPartParams, _blend_radii, layout
 from service.check.params import Band, CheckParams
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
-from service.geometry.grid import grid_axes
-from service.geometry.nominal import nominal_part
-from service.errors import ParameterError
-from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
-from service.geometry.projection import project_occ
 from service.check.report import summarize
-from service.toolpath.model import Toolpath
+from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
+from service.errors import ParameterError
+from service.geometry.grid import grid_axes
+from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
+from service.geometry.nominal import nominal_part
+from service.geometry.projection import project_occ
 from service.toolpath.generate import zigzag
+from service.toolpath.model import Toolpath
 
 R = 5.0
 
@@ -188,8 +189,14 @@ def test_rapid_and_feed_are_kept_apart():
 def _path(pts, reference="tip", rapid=None):
     pts = np.asarray(pts, float)
     n = len(pts)
-    return Toolpath(pts, np.zeros(n, bool) if rapid is None else rapid, np.full(n, 1000.0), np.arange(1, n + 1),
-                    np.zeros(n, bool), reference=reference)
+    return Toolpath(
+        pts,
+        np.zeros(n, bool) if rapid is None else rapid,
+        np.full(n, 1000.0),
+        np.arange(1, n + 1),
+        np.zeros(n, bool),
+        reference=reference,
+    )
 
 
 def plane_zigzag(x0, x1, y0, y1, z, s, dx=1.0):
@@ -224,11 +231,13 @@ def test_drop_cutter_on_the_sphere_shifted_along_the_normal(part):
     s = 0.2
     for k, y in enumerate(np.arange(cy - rho_max - 6, cy + rho_max + 6 + 1e-9, s)):
         xs = np.arange(cx - rho_max - 6, cx + rho_max + 6 + 1e-9, s)
-        for x in (xs if k % 2 == 0 else xs[::-1]):
+        for x in xs if k % 2 == 0 else xs[::-1]:
             rho2 = (x - cx) ** 2 + (y - cy) ** 2
             pts.append([x, y, zc + math.sqrt((4 * R + R + delta) ** 2 - rho2)])
     tp = _path(pts, reference="center")
-    res = run_check(tp, CheckParams(R, grid_step=0.1, window=(cx - rho_max, cy - rho_max, cx + rho_max, cy + rho_max)), part)
+    res = run_check(
+        tp, CheckParams(R, grid_step=0.1, window=(cx - rho_max, cy - rho_max, cx + rho_max, cy + rho_max)), part
+    )
     on_cap = part.face_ids[res.face] == "normal.blend:cap"
     inner = np.hypot(res.xs[res.ij[:, 1]] - cx, res.ys[res.ij[:, 0]] - cy) < rho_max
     m = on_cap & inner
@@ -310,8 +319,14 @@ def test_band_forms():
     assert Band.from_params(chordal=0.02, scallop=0.005) == Band(-0.02, 0.025, "cam")
     assert Band.from_params(lower=-0.1, upper=0.05) == Band(-0.1, 0.05, "explicit")
     assert Band.from_params(iso_t=0.04) == Band(-0.02, 0.02, "iso")  # total width t, centred
-    for bad in (dict(lower=0.1, upper=0.2), dict(lower=-0.1), dict(iso_t=-1), dict(chordal=0.01, iso_t=0.1),
-                dict(chordal=float("nan")), dict(chordal=0, scallop=0)):
+    for bad in (
+        dict(lower=0.1, upper=0.2),
+        dict(lower=-0.1),
+        dict(iso_t=-1),
+        dict(chordal=0.01, iso_t=0.1),
+        dict(chordal=float("nan")),
+        dict(chordal=0, scallop=0),
+    ):
         with pytest.raises(ParameterError):
             Band.from_params(**bad)
 

@@ -1,15 +1,15 @@
 """The drop-cutter on the exact faces: its closed forms against sphere tracing on the exact
 distance (the slow twin), the nominal heights (R = 0) against the sampled twin, and
 closed-form heights on planes, spheres, cylinders, edges and vertices."""
+
 import math
 
 import numpy as np
 import pytest
 
-from cad.testpart import TestPartParams, _blend_radii, layout
-from service.geometry.nominal import nominal_part
-from service.geometry.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
 from cad.kinds import EDGE, FACE, VERTEX
+from cad.testpart import _blend_radii, layout
+from service.geometry.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
 
 R = 5.0
 

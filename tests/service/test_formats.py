@@ -1,5 +1,6 @@
 """Toolpath readers on files written as real posts write them, exact expected points, every
 reject case of the spec, and property tests (round trip, no foreign exception)."""
+
 import math
 from pathlib import Path
 
@@ -196,11 +197,14 @@ def test_gcode_reject_column_points_at_the_word():
     assert e.value.issues[0].column == 11
 
 
-@pytest.mark.parametrize("data, code", [
-    (b"G21\nG0 X0 Y0 Z0\x00\n", "nul-byte"),
-    (b"G21\nG0 X0 Y0 Z0 (\xe9t\xe9)\n", "encoding"),
-    (b"G21\rG0 X0\r", "bare-cr"),
-])
+@pytest.mark.parametrize(
+    "data, code",
+    [
+        (b"G21\nG0 X0 Y0 Z0\x00\n", "nul-byte"),
+        (b"G21\nG0 X0 Y0 Z0 (\xe9t\xe9)\n", "encoding"),
+        (b"G21\rG0 X0\r", "bare-cr"),
+    ],
+)
 def test_bytes_rejects(data, code):
     with pytest.raises(ParseError) as e:
         read_toolpath(data, format="gcode")
@@ -253,17 +257,20 @@ def test_apt_clockwise_circle_about_minus_z():
     assert_arc(tp, 6, [5, 0, 0], (0, 0), 5, ccw=False, sweep=90)
 
 
-@pytest.mark.parametrize("text, kw, code", [
-    ('{"units": "mm", "points": [[0,0,0]]}', {}, "reference-missing"),
-    ('{"reference": "tip", "points": [[0,0,0]]}', {}, "units-missing"),
-    ('{"units": "m", "reference": "tip", "points": [[0,0,0]]}', {}, "bad-units"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0]]}', {}, "json-point"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0,true]]}', {}, "json-point"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0,0]]', {}, "json-syntax"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0,0]], "extra": 1}', {}, "json-unknown-key"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0,0]]}', {"units": "inch"}, "units-conflict"),
-    ('{"units": "mm", "reference": "tip", "points": [[0,0,1e300]]}', {}, "coordinate-range"),
-])
+@pytest.mark.parametrize(
+    "text, kw, code",
+    [
+        ('{"units": "mm", "points": [[0,0,0]]}', {}, "reference-missing"),
+        ('{"reference": "tip", "points": [[0,0,0]]}', {}, "units-missing"),
+        ('{"units": "m", "reference": "tip", "points": [[0,0,0]]}', {}, "bad-units"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0]]}', {}, "json-point"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0,true]]}', {}, "json-point"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0,0]]', {}, "json-syntax"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0,0]], "extra": 1}', {}, "json-unknown-key"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0,0]]}', {"units": "inch"}, "units-conflict"),
+        ('{"units": "mm", "reference": "tip", "points": [[0,0,1e300]]}', {}, "coordinate-range"),
+    ],
+)
 def test_json_rejects(text, kw, code):
     with pytest.raises(ParseError) as e:
         read_toolpath(text.encode(), format="json", **kw)
@@ -277,14 +284,17 @@ def test_json_syntax_error_has_line_and_column():
     assert (i.line, i.column) == (3, 21)
 
 
-@pytest.mark.parametrize("text, kw, code, line", [
-    ("x,y,z\n0,0,0\n", {"reference": "tip"}, "units-missing", 1),
-    ("x,y,z\n0,0,0\n", {"units": "mm"}, "reference-missing", 1),
-    ("x,y\n0,0\n", {"units": "mm", "reference": "tip"}, "csv-header", 1),
-    ("x,y,z\n0,0,0\n1,2\n", {"units": "mm", "reference": "tip"}, "csv-columns", 3),
-    ("x,y,z\n0,0,0\n1,abc,2\n", {"units": "mm", "reference": "tip"}, "bad-number", 3),
-    ("x,y,z\n0,0,nan\n", {"units": "mm", "reference": "tip"}, "bad-number", 2),
-])
+@pytest.mark.parametrize(
+    "text, kw, code, line",
+    [
+        ("x,y,z\n0,0,0\n", {"reference": "tip"}, "units-missing", 1),
+        ("x,y,z\n0,0,0\n", {"units": "mm"}, "reference-missing", 1),
+        ("x,y\n0,0\n", {"units": "mm", "reference": "tip"}, "csv-header", 1),
+        ("x,y,z\n0,0,0\n1,2\n", {"units": "mm", "reference": "tip"}, "csv-columns", 3),
+        ("x,y,z\n0,0,0\n1,abc,2\n", {"units": "mm", "reference": "tip"}, "bad-number", 3),
+        ("x,y,z\n0,0,nan\n", {"units": "mm", "reference": "tip"}, "bad-number", 2),
+    ],
+)
 def test_csv_rejects(text, kw, code, line):
     with pytest.raises(ParseError) as e:
         read_toolpath(text.encode(), format="csv", **kw)
@@ -348,14 +358,26 @@ def test_write_then_read_gives_the_path_back(tp):
     assert back.breaks.tolist() == tp.breaks.tolist()
 
 
-gcode_alphabet = st.sampled_from(list("GXYZIJKRNFMSTPOABC#%();/ .-+0123456789\n\t") + ["G1 ", "G2 ", "G3 ", "G17", "G18", "G19", "G21\n", "G90.1 ", "\n"])
-apt_alphabet = st.sampled_from(list("/,$ .-0123456789\n") + ["GOTO/", "UNITS/MM\n", "CUTTER/10\n", "CIRCLE/", "FROM/", "RAPID\n", "FEDRAT/", "$$", "GODLTA/", "\n"])
+gcode_alphabet = st.sampled_from(
+    list("GXYZIJKRNFMSTPOABC#%();/ .-+0123456789\n\t")
+    + ["G1 ", "G2 ", "G3 ", "G17", "G18", "G19", "G21\n", "G90.1 ", "\n"]
+)
+apt_alphabet = st.sampled_from(
+    list("/,$ .-0123456789\n")
+    + ["GOTO/", "UNITS/MM\n", "CUTTER/10\n", "CIRCLE/", "FROM/", "RAPID\n", "FEDRAT/", "$$", "GODLTA/", "\n"]
+)
 
 
 @settings(max_examples=300, deadline=None)
-@given(st.one_of(st.binary(max_size=300), st.lists(gcode_alphabet, max_size=80).map(lambda s: "".join(s).encode()),
-                 st.lists(apt_alphabet, max_size=60).map(lambda s: "".join(s).encode())),
-       st.sampled_from([None, "gcode", "apt", "json", "csv"]), st.sampled_from([None, "mm"]))
+@given(
+    st.one_of(
+        st.binary(max_size=300),
+        st.lists(gcode_alphabet, max_size=80).map(lambda s: "".join(s).encode()),
+        st.lists(apt_alphabet, max_size=60).map(lambda s: "".join(s).encode()),
+    ),
+    st.sampled_from([None, "gcode", "apt", "json", "csv"]),
+    st.sampled_from([None, "mm"]),
+)
 def test_any_bytes_parse_or_raise_our_parse_error(data, fmt, units):
     try:
         tp = read_toolpath(data, format=fmt, units=units, reference="tip", tool_radius=5.0 if fmt == "apt" else None)

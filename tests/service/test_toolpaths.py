@@ -1,21 +1,21 @@
 """The reference toolpaths on the real part: technique a is certified (out of band only where
 the ball cannot reach), technique b shows the paper's failures, and both go through the
 formats' writers and back."""
+
 import math
 
 import numpy as np
 import pytest
 
-from cad.testpart import TestPartParams, layout
+from cad.testpart import layout
 from service.check.params import CheckParams
+from service.check.report import summarize
 from service.check.run import GOUGE, STATUSES, run_check
-from service.geometry.nominal import nominal_part
+from service.check.validation import CLASSES, experiment
 from service.errors import ParameterError
 from service.toolpath.formats.apt import read_apt, write_apt
 from service.toolpath.formats.gcode import read_gcode, write_gcode
-from service.check.report import summarize
 from service.toolpath.generate import GenerateParams, flat_step_over, generate
-from service.check.validation import CLASSES, experiment
 
 R = 5.0
 MT = HC = 0.01
@@ -33,11 +33,19 @@ def test_flat_step_over_leaves_the_scallop_height():
         assert r - math.sqrt(r * r - s * s / 4) == pytest.approx(h, rel=1e-12)
 
 
-@pytest.mark.parametrize("kwargs, field", [
-    ({"technique": "c"}, "technique"), ({"tool_radius": -1.0}, "tool_radius"), ({"chordal": 0.0}, "chordal"),
-    ({"scallop": 6.0}, "scallop"), ({"reference": "side"}, "reference"), ({"window": (10, 0, 0, 10)}, "window"),
-    ({"step_over": 11.0}, "step_over"), ({"feed": float("nan")}, "feed"),
-])
+@pytest.mark.parametrize(
+    "kwargs, field",
+    [
+        ({"technique": "c"}, "technique"),
+        ({"tool_radius": -1.0}, "tool_radius"),
+        ({"chordal": 0.0}, "chordal"),
+        ({"scallop": 6.0}, "scallop"),
+        ({"reference": "side"}, "reference"),
+        ({"window": (10, 0, 0, 10)}, "window"),
+        ({"step_over": 11.0}, "step_over"),
+        ({"feed": float("nan")}, "feed"),
+    ],
+)
 def test_bad_parameters_name_their_field(kwargs, field):
     with pytest.raises(ParameterError) as err:
         GenerateParams(**kwargs)

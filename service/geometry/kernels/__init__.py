@@ -7,6 +7,7 @@ edited kernel could leave a stale compiled caller behind. The cache therefore li
 folder named by a hash of all kernel sources and of cad/kinds.py (under MILLCERT_CACHE_DIR,
 default ~/.cache/millcert), unless NUMBA_CACHE_DIR says otherwise.
 """
+
 from __future__ import annotations
 
 import hashlib

@@ -1,11 +1,13 @@
 """XY cell lists: per cell of a grid, the boxes that come within a distance of it (the face
 index of the projection, the item index of the drop-cutter; see geometry.grid.xy_index)."""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 from numba import njit
+
 
 @njit(cache=True)
 def _cell_range(box, k, grow, x0, y0, cell, nx, ny):

@@ -2,6 +2,7 @@
 into jitted code), each built once per part from `cad.faces.FaceSet`, instead of dozens of
 positional arrays. numba types a namedtuple by its fields, so `surf.kind[f]` in a kernel
 costs what `kind[f]` did. The fields keep FaceSet's meaning and units (mm, radians)."""
+
 from __future__ import annotations
 
 from collections import namedtuple
@@ -16,8 +17,9 @@ Trims = namedtuple("Trims", ["seg", "band", "dims", "cell_start", "state", "cent
 
 # the boundary: edges (kind, geo, the two faces, box, end vertices), vertices (xyz and
 # angle-weighted pseudo-normal), and each face's edges (CSR)
-Edges = namedtuple("Edges", ["kind", "geo", "faces", "box", "verts", "vert_xyz", "vert_pn", "face_edges",
-                             "face_edge_start"])
+Edges = namedtuple(
+    "Edges", ["kind", "geo", "faces", "box", "verts", "vert_xyz", "vert_pn", "face_edges", "face_edge_start"]
+)
 
 # packed NURBS: per face its surface id (-1), the surfaces (ints, knots, poles, seed grid)
 # and the curves of the edges (ints, knots, poles); see cad.faces
@@ -40,10 +42,18 @@ def surfaces_of(fs) -> Surfaces:
 
 
 def edges_of(fs) -> Edges:
-    return Edges(fs.edge_kind, fs.edge_geo, fs.edge_faces, fs.edge_box, fs.edge_verts, fs.vert_xyz, fs.vert_pn,
-                 fs.face_edges, fs.face_edge_start)
+    return Edges(
+        fs.edge_kind,
+        fs.edge_geo,
+        fs.edge_faces,
+        fs.edge_box,
+        fs.edge_verts,
+        fs.vert_xyz,
+        fs.vert_pn,
+        fs.face_edges,
+        fs.face_edge_start,
+    )
 
 
 def nurbs_of(fs) -> Nurbs:
     return Nurbs(fs.surf_id, fs.ns_int, fs.ns_knots, fs.ns_poles, fs.ns_seed, fs.nc_int, fs.nc_knots, fs.nc_poles)
-

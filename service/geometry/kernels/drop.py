@@ -25,6 +25,7 @@ Candidates come from an XY grid: each primitive is registered in the cells its X
 by R covers, sorted by the top of its box, so that the scan of a cell stops as soon as no
 remaining primitive can hold a ball higher than the best one found.
 """
+
 from __future__ import annotations
 
 import math
@@ -92,8 +93,7 @@ def _accept(f, u, v, uv, trim):
 def _frame_coords(f, frame, px, py, pz):
     o, X, Y, Z = frame[f, 0], frame[f, 1], frame[f, 2], frame[f, 3]
     dx, dy, dz = px - o[0], py - o[1], pz - o[2]
-    return (dx * X[0] + dy * X[1] + dz * X[2], dx * Y[0] + dy * Y[1] + dz * Y[2],
-            dx * Z[0] + dy * Z[1] + dz * Z[2])
+    return (dx * X[0] + dy * X[1] + dz * X[2], dx * Y[0] + dy * Y[1] + dz * Y[2], dx * Z[0] + dy * Z[1] + dz * Z[2])
 
 
 @njit(cache=True)
@@ -327,8 +327,19 @@ def _offset_point(sid, u, v, sg, R, nurbs):
     n = sg * nh
     nu = sg * (Nu - nh * (nh[0] * Nu[0] + nh[1] * Nu[1] + nh[2] * Nu[2])) / L
     nv = sg * (Nv - nh * (nh[0] * Nv[0] + nh[1] * Nv[1] + nh[2] * Nv[2])) / L
-    return (True, D[0, 0, 0] + R * n[0], D[0, 0, 1] + R * n[1], D[0, 0, 2] + R * n[2],
-            Su[0] + R * nu[0], Sv[0] + R * nv[0], Su[1] + R * nu[1], Sv[1] + R * nv[1], n[0], n[1], n[2])
+    return (
+        True,
+        D[0, 0, 0] + R * n[0],
+        D[0, 0, 1] + R * n[1],
+        D[0, 0, 2] + R * n[2],
+        Su[0] + R * nu[0],
+        Sv[0] + R * nv[0],
+        Su[1] + R * nu[1],
+        Sv[1] + R * nv[1],
+        n[0],
+        n[1],
+        n[2],
+    )
 
 
 @njit(cache=True)
@@ -368,8 +379,12 @@ def _nurbs_drop(f, qx, qy, R, P, surf, trim, nurbs, seed_off):
             # on a bound of the box with Newton heading out past it: the tangency lies
             # beyond this face (its edge or its neighbour holds the contact)
             mu, mv = 1e-9 * (u1 - u0), 1e-9 * (v1 - v0)
-            if (u <= u0 + mu and u + du < u0 - mu) or (u >= u1 - mu and u + du > u1 + mu) or \
-                    (v <= v0 + mv and v + dv < v0 - mv) or (v >= v1 - mv and v + dv > v1 + mv):
+            if (
+                (u <= u0 + mu and u + du < u0 - mu)
+                or (u >= u1 - mu and u + du > u1 + mu)
+                or (v <= v0 + mv and v + dv < v0 - mv)
+                or (v >= v1 - mv and v + dv > v1 + mv)
+            ):
                 break
             lam = 1.0
             moved = False
@@ -379,8 +394,22 @@ def _nurbs_drop(f, qx, qy, R, P, surf, trim, nurbs, seed_off):
                 ok2, ox2, oy2, oz2, a2, b2_, c2, d2_, nx2, ny2, nz2 = _offset_point(sid, nu_, nv_, sg, R, nurbs)
                 r2 = math.hypot(ox2 - qx, oy2 - qy)
                 if ok2 and r2 < res:
-                    u, v, ok, ox, oy, oz, a, b, c, d, nx, ny, nz, res = (nu_, nv_, ok2, ox2, oy2, oz2, a2, b2_, c2,
-                                                                        d2_, nx2, ny2, nz2, r2)
+                    u, v, ok, ox, oy, oz, a, b, c, d, nx, ny, nz, res = (
+                        nu_,
+                        nv_,
+                        ok2,
+                        ox2,
+                        oy2,
+                        oz2,
+                        a2,
+                        b2_,
+                        c2,
+                        d2_,
+                        nx2,
+                        ny2,
+                        nz2,
+                        r2,
+                    )
                     moved = True
                     break
                 lam *= 0.5
@@ -644,7 +673,6 @@ def blocked_many(centres, R, slack, index, items, surf, trim, edges, nurbs):
         Pt = np.zeros(7)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
             lim = centres[q, 2] + slack
-            zz, it, ex = drop_one(centres[q, 0], centres[q, 1], R, lim, lim, Pt, index, items, surf, trim, edges,
-                                  nurbs)
+            zz, it, ex = drop_one(centres[q, 0], centres[q, 1], R, lim, lim, Pt, index, items, surf, trim, edges, nurbs)
             out[q] = zz > lim
     return out

@@ -5,6 +5,7 @@ Canonical faces: roots of the signed distance to the untrimmed surface along the
 then bisection to round-off); NURBS faces: Newton on S(u, v)_xy = (x, y). Each root counts
 only if its (u, v) is inside the face (the exact in-face test of the projection kernel).
 """
+
 from __future__ import annotations
 
 import math

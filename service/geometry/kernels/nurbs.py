@@ -1,5 +1,6 @@
 """NURBS evaluation (The NURBS Book, A2.1, A2.3, A4.4) for numba: curves and surfaces with
 derivatives up to order 2, on the packed arrays of `cad.faces.FaceSet`."""
+
 from __future__ import annotations
 
 import numpy as np

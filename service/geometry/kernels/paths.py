@@ -1,5 +1,6 @@
 """numba kernels of the reference toolpath generators: chord decimation along a pass, and
 points and parametric normals of the exact faces on UV grids (the offset-surface method)."""
+
 from __future__ import annotations
 
 import math

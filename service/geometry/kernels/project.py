@@ -14,6 +14,7 @@ Outputs: e (signed distance, > 0 outside), P (nearest point), face, support (cad
 FACE, EDGE, VERTEX), n (outward normal or pseudo-normal at P), flag (0 exact, > 0 flagged).
 The arrays come in the named tuples of `kernels.data` (surf, trim, edges, nurbs).
 """
+
 from __future__ import annotations
 
 import math
@@ -89,7 +90,11 @@ def canonical_foot(f, q, surf, P, n):
         rad = R + vv * sa
         if rad < 0:
             return False, u, vv, 0.0  # the foot would be past the apex
-        P[0], P[1], P[2] = o[0] + rad * rx0 + vv * ca * Z[0], o[1] + rad * rx1 + vv * ca * Z[1], o[2] + rad * rx2 + vv * ca * Z[2]
+        P[0], P[1], P[2] = (
+            o[0] + rad * rx0 + vv * ca * Z[0],
+            o[1] + rad * rx1 + vv * ca * Z[1],
+            o[2] + rad * rx2 + vv * ca * Z[2],
+        )
         n[0], n[1], n[2] = s * (ca * rx0 - sa * Z[0]), s * (ca * rx1 - sa * Z[1]), s * (ca * rx2 - sa * Z[2])
         return True, u, vv, s * ((rho - R) * ca - h * sa)
     if k == SPHERE:
@@ -151,7 +156,11 @@ def nurbs_foot(f, q, uv, sgn, nurbs):
         best_dir, best_t = 0.0, 0.0
         for k in range(17):
             t = (u0 + (u1 - u0) * k / 16.0) if su else (v0 + (v1 - v0) * k / 16.0)
-            Dk = surface_derivs(sid, t, v, ns_int, ns_knots, ns_poles) if su else surface_derivs(sid, u, t, ns_int, ns_knots, ns_poles)
+            Dk = (
+                surface_derivs(sid, t, v, ns_int, ns_knots, ns_poles)
+                if su
+                else surface_derivs(sid, u, t, ns_int, ns_knots, ns_poles)
+            )
             d = Dk[0, 1] if su else Dk[1, 0]
             # inwards from the bound the point sits on
             sign = 1.0
@@ -476,7 +485,6 @@ def project_one(q, cand, out_P, out_n, tmp, surf, trim, edges, nurbs):
     return best_e, best_f, best_support, flag
 
 
-
 @njit(parallel=True, cache=True)
 def project_many(points, index, surf, trim, edges, nurbs):
     """Every point: first over the faces of its index cell (index: a data.Index whose grid
@@ -505,7 +513,7 @@ def project_many(points, index, surf, trim, edges, nurbs):
             if 0 <= ci < nx and 0 <= cj < ny:
                 k = cj * nx + ci
                 if index_start[k + 1] > index_start[k]:
-                    cand = index_faces[index_start[k]:index_start[k + 1]]
+                    cand = index_faces[index_start[k] : index_start[k + 1]]
                     ei, fi, si, fl = project_one(q, cand, P[i], N[i], tmp, surf, trim, edges, nurbs)
                     done = fi >= 0 and abs(ei) <= reach
             if not done:

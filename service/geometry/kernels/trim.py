@@ -1,12 +1,14 @@
 """In-face tests in UV, exact to the trimming segments: a per-face cell raster over the UV
 box (cells out, in, or holding segments), built once per part, then per query point the
 segments of its cell only (numba)."""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 from numba import njit, prange
+
 
 @njit(cache=True)
 def _cross(ax, ay, bx, by, cx, cy):

@@ -6,6 +6,7 @@ root of (1 - uz^2) t^2 - 2 uz p t + |w|^2 - p^2 - R^2 = 0 (t = z - Cm_z) when th
 p + t uz lies on the segment, else the lowest point of the end spheres, Cz - sqrt(R^2 - d^2).
 Segments are binned by rows of the grid so that each thread owns its rows.
 """
+
 from __future__ import annotations
 
 import math

@@ -4,6 +4,7 @@ Records are `MAJOR/args`, continued by a trailing `$`, with `$$` comments. The C
 APT is the tool tip (end point of the tool) unless the caller says otherwise. A CIRCLE record
 describes the arc to the GOTO that follows it: counter-clockwise about its axis vector.
 """
+
 from __future__ import annotations
 
 import math
@@ -14,12 +15,37 @@ from service.toolpath.formats.arcs import arc_chords
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
-IGNORED = frozenset({
-    "PAINT", "PPRINT", "TOOL PATH", "END-OF-PATH", "FINI", "PARTNO", "MACHIN", "SPINDL",
-    "COOLNT", "SELCTL", "INTOL", "OUTTOL", "CLRSRF", "TPRINT", "OPSTOP", "STOP", "END",
-    "LOADTL", "MULTAX", "CLPRNT", "DISPLY", "AUTOPS", "OPERATION", "TOOL", "REMARK",
-    "INDIRV", "INDIRP",  # direction hints before a CIRCLE; the CIRCLE and its GOTO say it all
-})
+IGNORED = frozenset(
+    {
+        "PAINT",
+        "PPRINT",
+        "TOOL PATH",
+        "END-OF-PATH",
+        "FINI",
+        "PARTNO",
+        "MACHIN",
+        "SPINDL",
+        "COOLNT",
+        "SELCTL",
+        "INTOL",
+        "OUTTOL",
+        "CLRSRF",
+        "TPRINT",
+        "OPSTOP",
+        "STOP",
+        "END",
+        "LOADTL",
+        "MULTAX",
+        "CLPRNT",
+        "DISPLY",
+        "AUTOPS",
+        "OPERATION",
+        "TOOL",
+        "REMARK",
+        "INDIRV",
+        "INDIRP",  # direction hints before a CIRCLE; the CIRCLE and its GOTO say it all
+    }
+)
 FREE_TEXT = ("PARTNO", "PPRINT", "$$")  # records whose rest is free text, with or without /
 REJECTED = {
     "CUTCOM": ("cutter-compensation", "cutter compensation (CUTCOM) is not supported: send the compensated CL path"),
@@ -63,7 +89,9 @@ def _records(lines: list[str], issues: list[ParseIssue]):
             yield start, cols + 1, buf.strip()
         buf = ""
     if buf:
-        issues.append(ParseIssue(start, 1, "apt-dangling-continuation", "the last record ends with $ but nothing follows"))
+        issues.append(
+            ParseIssue(start, 1, "apt-dangling-continuation", "the last record ends with $ but nothing follows")
+        )
 
 
 def _split(line: int, col: int, text: str) -> _Record:
@@ -79,8 +107,14 @@ def _split(line: int, col: int, text: str) -> _Record:
     return _Record(line, col, " ".join(major.upper().split()), args, arg_cols)
 
 
-def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_radius: float | None = None,
-             chord_tolerance: float = 0.001, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
+def read_apt(
+    text: str,
+    units: str | None = None,
+    reference: str = "tip",
+    tool_radius: float | None = None,
+    chord_tolerance: float = 0.001,
+    limits: Limits = DEFAULT_LIMITS,
+) -> Toolpath:
     issues: list[ParseIssue] = []
     lines = split_lines(text, limits, "apt")
     path = PathBuilder()
@@ -122,7 +156,11 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
             err(rec, "apt-units-missing", "motion before UNITS: the units are unknown (give them in the request)")
             return False
         if radius is None and tool_radius is None:
-            err(rec, "apt-tool-missing", "motion before CUTTER/TLDATA: the tool is unknown (give tool_radius in the request)")
+            err(
+                rec,
+                "apt-tool-missing",
+                "motion before CUTTER/TLDATA: the tool is unknown (give tool_radius in the request)",
+            )
             return False
         return True
 
@@ -137,7 +175,12 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
     def check_axis(rec, ijk, first_arg):
         n = math.sqrt(sum(c * c for c in ijk))
         if n < 1e-12 or abs(ijk[0] / n) > AXIS_TOL or abs(ijk[1] / n) > AXIS_TOL or ijk[2] < 0:
-            err(rec, "apt-tool-axis", f"tool axis ({', '.join(f'{c:g}' for c in ijk)}) is not +Z: 3-axis only", first_arg)
+            err(
+                rec,
+                "apt-tool-axis",
+                f"tool axis ({', '.join(f'{c:g}' for c in ijk)}) is not +Z: 3-axis only",
+                first_arg,
+            )
             return False
         return True
 
@@ -152,7 +195,7 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
         if major == "MSYS":
             vals = numbers(rec, 3, 9)
             identity = [0, 0, 0, 1, 0, 0, 0, 1, 0][: len(vals)] if vals is not None else None
-            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity)):
+            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity, strict=True)):
                 err(rec, "transform", "MSYS moves the coordinate system: only the identity is accepted")
             continue
         if major in REJECTED:
@@ -187,14 +230,24 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
                 err(rec, "apt-tool", f"{major}: diameter must be > 0, got {d:g}", off)
                 continue
             if len(vals) > 1 and abs(vals[1] - d / 2) > 1e-6 * max(1.0, d):
-                err(rec, "apt-tool", f"{major}: corner radius {vals[1]:g} is not half the diameter {d:g}: not a ball-end tool", off + 1)
+                err(
+                    rec,
+                    "apt-tool",
+                    f"{major}: corner radius {vals[1]:g} is not half the diameter {d:g}: not a ball-end tool",
+                    off + 1,
+                )
                 continue
             if scale is None:
                 err(rec, "apt-units-missing", f"{major} before UNITS: its size has no unit")
                 continue
             r = d / 2 * scale
             if tool_radius is not None and abs(r - tool_radius) > 1e-6:
-                err(rec, "tool-radius-conflict", f"the file's tool radius {r:g} mm differs from the request's {tool_radius:g} mm", off)
+                err(
+                    rec,
+                    "tool-radius-conflict",
+                    f"the file's tool radius {r:g} mm differs from the request's {tool_radius:g} mm",
+                    off,
+                )
                 continue
             radius = r
         elif major == "RAPID":
@@ -204,7 +257,9 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
             nums = [a for a in rec.args if NUMBER.match(a)]
             minors = [w for w in words if not NUMBER.match(w)]
             if len(nums) != 1 or len(minors) > 1 or (minors and minors[0] not in ("MMPM", "IPM")):
-                err(rec, "apt-feed-units", f"FEDRAT/{','.join(rec.args)}: expected a feed and optionally MMPM or IPM", 0)
+                err(
+                    rec, "apt-feed-units", f"FEDRAT/{','.join(rec.args)}: expected a feed and optionally MMPM or IPM", 0
+                )
                 continue
             f = float(nums[0])
             if minors:
@@ -282,8 +337,12 @@ def read_apt(text: str, units: str | None = None, reference: str = "tip", tool_r
         raise ParseError(issues, "apt")
     if len(path) == 0:
         raise ParseError([ParseIssue(max(1, len(lines)), 1, "no-motion", "the file has no GOTO or FROM")], "apt")
-    return path.build(reference=reference, tool_radius=radius if radius is not None else tool_radius,
-                      source_format="apt", source_units=file_units or units or "mm")
+    return path.build(
+        reference=reference,
+        tool_radius=radius if radius is not None else tool_radius,
+        source_format="apt",
+        source_units=file_units or units or "mm",
+    )
 
 
 def _circle(circle, start, end, tol, err, scale):
@@ -295,7 +354,11 @@ def _circle(circle, start, end, tol, err, scale):
     r1 = math.hypot(end[a] - c2[0], end[b] - c2[1])
     for rr, what in ((r0, "start"), (r1, "end")):
         if abs(rr - r) > 0.005 and abs(rr - r) > 0.001 * r:
-            err(rec, "arc-radius-mismatch", f"CIRCLE radius {r:.6g} mm but its {what} point is {rr:.6g} mm from the centre")
+            err(
+                rec,
+                "arc-radius-mismatch",
+                f"CIRCLE radius {r:.6g} mm but its {what} point is {rr:.6g} mm from the centre",
+            )
             return None
     full = math.hypot(end[a] - start[a], end[b] - start[b]) < 1e-9
     return arc_chords(start, end, c2, axes, positive, full, tol)
@@ -310,7 +373,7 @@ def write_apt(path: Toolpath, digits: int = 4, partno: str = "MILLCERT") -> str:
         out.append(f"CUTTER/{fmt.format(d)},{fmt.format(path.tool_radius)}")
     out.append("MULTAX/OFF")
     last_feed = None
-    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks)):
+    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks, strict=True)):
         f = path.feed[i]
         if rapid or brk:
             out.append("RAPID")

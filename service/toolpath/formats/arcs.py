@@ -1,5 +1,6 @@
 """Arcs cut into chords within a tolerance: shared by the G-code (G2/G3) and APT (CIRCLE)
 readers."""
+
 from __future__ import annotations
 
 import math

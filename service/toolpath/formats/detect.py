@@ -1,4 +1,5 @@
 """Format detection and the one entry point `read_toolpath`."""
+
 from __future__ import annotations
 
 import re
@@ -9,7 +10,9 @@ from service.toolpath.formats.registry import ReadOptions
 from service.toolpath.formats.text import decode
 from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
 
-APT_LINE = re.compile(r"^\s*(GOTO|FROM|CUTTER|TLDATA|UNITS|FEDRAT|CIRCLE|PARTNO|MULTAX|LOADTL|GODLTA|RAPID\s*$|FINI\s*$|\$\$)", re.I)
+APT_LINE = re.compile(
+    r"^\s*(GOTO|FROM|CUTTER|TLDATA|UNITS|FEDRAT|CIRCLE|PARTNO|MULTAX|LOADTL|GODLTA|RAPID\s*$|FINI\s*$|\$\$)", re.I
+)
 GCODE_LINE = re.compile(r"^\s*(%|(N\d+\s*)?[GM]\s*\d|(N\d+\s*)?[XYZ]\s*[+-]?[\d.])", re.I)
 CSV_HEAD = re.compile(r"^\s*x\s*,\s*y\s*,\s*z\s*(,|$)", re.I)
 
@@ -24,18 +27,35 @@ def detect_format(text: str) -> str:
     apt = sum(1 for ln in lines if APT_LINE.match(ln))
     gcode = sum(1 for ln in lines if GCODE_LINE.match(ln))
     if apt and gcode:
-        raise ParseError([ParseIssue(1, 1, "format-ambiguous",
-                                     f"the file looks like both APT ({apt} lines) and G-code ({gcode} lines): give format")], "toolpath")
+        raise ParseError(
+            [
+                ParseIssue(
+                    1,
+                    1,
+                    "format-ambiguous",
+                    f"the file looks like both APT ({apt} lines) and G-code ({gcode} lines): give format",
+                )
+            ],
+            "toolpath",
+        )
     if apt:
         return "apt"
     if gcode:
         return "gcode"
-    raise ParseError([ParseIssue(1, 1, "format-unknown", "not G-code, APT CLDATA, JSON or CSV points: give format")], "toolpath")
+    raise ParseError(
+        [ParseIssue(1, 1, "format-unknown", "not G-code, APT CLDATA, JSON or CSV points: give format")], "toolpath"
+    )
 
 
-def read_toolpath(data: bytes | str, format: str | None = None, units: str | None = None,
-                  reference: str | None = None, tool_radius: float | None = None,
-                  chord_tolerance: float = 0.001, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
+def read_toolpath(
+    data: bytes | str,
+    format: str | None = None,
+    units: str | None = None,
+    reference: str | None = None,
+    tool_radius: float | None = None,
+    chord_tolerance: float = 0.001,
+    limits: Limits = DEFAULT_LIMITS,
+) -> Toolpath:
     """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
 
     format : gcode, apt, json, csv, or None to detect it

@@ -7,6 +7,7 @@ unclosed comments — never skipped, never guessed. Arcs (G2/G3, I J K or R, pla
 G17/G18/G19, helical) are cut into chords within `chord_tolerance`. The programmed point
 is the tool tip unless the caller says it is the ball centre.
 """
+
 from __future__ import annotations
 
 import math
@@ -29,14 +30,29 @@ FAST = re.compile(
 )
 # G codes in tenths (G90.1 -> 901): modal group of the accepted ones
 G_GROUP = {
-    0: "motion", 10: "motion", 20: "motion", 30: "motion", 800: "motion",
-    170: "plane", 180: "plane", 190: "plane",
-    200: "units", 210: "units",
-    900: "distance", 910: "distance",
-    901: "arc_distance", 911: "arc_distance",
-    400: "cutter_comp", 490: "tool_length", 540: "coordinate_system",
-    610: "path_control", 640: "path_control", 940: "feed_mode",
-    690: "rotation", 500: "scaling", 40: "dwell",
+    0: "motion",
+    10: "motion",
+    20: "motion",
+    30: "motion",
+    800: "motion",
+    170: "plane",
+    180: "plane",
+    190: "plane",
+    200: "units",
+    210: "units",
+    900: "distance",
+    910: "distance",
+    901: "arc_distance",
+    911: "arc_distance",
+    400: "cutter_comp",
+    490: "tool_length",
+    540: "coordinate_system",
+    610: "path_control",
+    640: "path_control",
+    940: "feed_mode",
+    690: "rotation",
+    500: "scaling",
+    40: "dwell",
 }
 G_REJECT = {
     410: ("cutter-compensation", "cutter radius compensation (G41) is not supported: send the compensated CL path"),
@@ -46,7 +62,8 @@ G_REJECT = {
     510: ("transform", "scaling (G51) is not supported"),
     520: ("transform", "local coordinate system (G52) is not supported"),
     920: ("transform", "coordinate system setting (G92) is not supported"),
-    921: ("transform", "G92.1 is not supported"), 922: ("transform", "G92.2 is not supported"),
+    921: ("transform", "G92.1 is not supported"),
+    922: ("transform", "G92.2 is not supported"),
     923: ("transform", "G92.3 is not supported"),
     930: ("inverse-time", "inverse-time feed (G93) is not supported"),
     950: ("unsupported-code", "feed per revolution (G95) is not supported"),
@@ -61,10 +78,23 @@ G_REJECT = {
 for _c in (730, 740, 760, *range(810, 900, 10)):
     G_REJECT[_c] = ("canned-cycle", f"canned cycle G{_c // 10} is not supported: send it expanded into moves")
 
-M_GROUP = {0: "stop", 1: "stop", 2: "stop", 30: "stop", 3: "spindle", 4: "spindle", 5: "spindle",
-           6: "tool_change", 7: "coolant", 8: "coolant", 9: "coolant"}
-M_REJECT = {98: ("subprogram", "subprogram call (M98) is not supported"),
-            99: ("subprogram", "subprogram return (M99) is not supported")}
+M_GROUP = {
+    0: "stop",
+    1: "stop",
+    2: "stop",
+    30: "stop",
+    3: "spindle",
+    4: "spindle",
+    5: "spindle",
+    6: "tool_change",
+    7: "coolant",
+    8: "coolant",
+    9: "coolant",
+}
+M_REJECT = {
+    98: ("subprogram", "subprogram call (M98) is not supported"),
+    99: ("subprogram", "subprogram return (M99) is not supported"),
+}
 
 VALUE_WORDS = frozenset("XYZIJKRFSTPDH")  # D and H only so that G41/G43 are named first
 LETTER_REJECT = {
@@ -72,7 +102,8 @@ LETTER_REJECT = {
     "A": ("rotary-axis", "rotary axis A is not supported (3-axis milling only)"),
     "B": ("rotary-axis", "rotary axis B is not supported (3-axis milling only)"),
     "C": ("rotary-axis", "rotary axis C is not supported (3-axis milling only)"),
-    "U": ("extra-axis", "axis U is not supported"), "V": ("extra-axis", "axis V is not supported"),
+    "U": ("extra-axis", "axis U is not supported"),
+    "V": ("extra-axis", "axis V is not supported"),
     "W": ("extra-axis", "axis W is not supported"),
 }
 CHAR_REJECT = {
@@ -124,8 +155,13 @@ def _strip_comments(raw: str, ln: int, issues: _Issues) -> str | None:
     return "".join(out)
 
 
-def read_gcode(text: str, units: str | None = None, reference: str = "tip", chord_tolerance: float = 0.001,
-               limits: Limits = DEFAULT_LIMITS) -> Toolpath:
+def read_gcode(
+    text: str,
+    units: str | None = None,
+    reference: str = "tip",
+    chord_tolerance: float = 0.001,
+    limits: Limits = DEFAULT_LIMITS,
+) -> Toolpath:
     """Read G-code text into a Toolpath (mm).
 
     units : "mm" or "inch" when the caller knows them; the file's G20/G21 must agree.
@@ -180,7 +216,12 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
                     f = feed if fs is None else float(fs)
                 except ValueError:
                     f = -1.0  # not a number: the general reader says where
-                if -max_abs <= x <= max_abs and -max_abs <= y <= max_abs and -max_abs <= z <= max_abs and 0 <= f <= MAX_NUMBER:
+                if (
+                    -max_abs <= x <= max_abs
+                    and -max_abs <= y <= max_abs
+                    and -max_abs <= z <= max_abs
+                    and 0 <= f <= MAX_NUMBER
+                ):
                     feed = f
                     motion = mode
                     pos = [x, y, z]
@@ -273,11 +314,11 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
         if bad:
             continue
 
-        def colw(letters: str) -> int:
+        def colw(letters: str, widx: dict[str, int] = widx, body: str = body) -> int:
             ts = [widx[k] for k in letters if k in widx]
             return _tok_col(body, min(ts)) if ts else 1
 
-        def colg(code: int) -> int:
+        def colg(code: int, gcodes: list[tuple[int, int]] = gcodes, body: str = body) -> int:
             return next((_tok_col(body, t) for c, t in gcodes if c == code), 1)
 
         # modal groups: accepted codes, one per group
@@ -293,7 +334,12 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
                 bad = True
                 break
             if grp in groups:
-                issues.add(ln, _tok_col(body, col), "modal-group", f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} are in the same modal group ({grp})")
+                issues.add(
+                    ln,
+                    _tok_col(body, col),
+                    "modal-group",
+                    f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} are in the same modal group ({grp})",
+                )
                 bad = True
                 break
             groups[grp] = code
@@ -309,7 +355,12 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
                 issues.add(ln, _tok_col(body, col), "unsupported-code", f"M{_fmt_code(code)} is not supported")
                 bad = True
             elif M_GROUP[mc] in mgroups:
-                issues.add(ln, _tok_col(body, col), "modal-group", f"M{mgroups[M_GROUP[mc]]} and M{mc} are in the same modal group")
+                issues.add(
+                    ln,
+                    _tok_col(body, col),
+                    "modal-group",
+                    f"M{mgroups[M_GROUP[mc]]} and M{mc} are in the same modal group",
+                )
                 bad = True
             else:
                 mgroups[M_GROUP[mc]] = mc
@@ -373,8 +424,12 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
             continue
         if scale is None:
             if units is None:
-                issues.add(ln, colw("XYZIJKR"), "units-missing",
-                           "no G20/G21 before the first move: the units are unknown (give them in the request)")
+                issues.add(
+                    ln,
+                    colw("XYZIJKR"),
+                    "units-missing",
+                    "no G20/G21 before the first move: the units are unknown (give them in the request)",
+                )
                 break
             scale = INCH if units == "inch" else 1.0
             file_units = units
@@ -392,7 +447,9 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
                     bad = True
                     break
                 if abs(target[k]) > max_abs:
-                    issues.add(ln, colw(letter), "coordinate-range", f"{letter} = {target[k]:g} mm is outside +-{max_abs:g} mm")
+                    issues.add(
+                        ln, colw(letter), "coordinate-range", f"{letter} = {target[k]:g} mm is outside +-{max_abs:g} mm"
+                    )
                     bad = True
                     break
         if bad:
@@ -401,8 +458,12 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
         if not all(tknown):
             if motion != 0:
                 missing = ", ".join("XYZ"[k] for k in range(3) if not tknown[k])
-                issues.add(ln, colw("XYZ"), "position-unknown",
-                           f"feed move from an unknown position: {missing} not given before")
+                issues.add(
+                    ln,
+                    colw("XYZ"),
+                    "position-unknown",
+                    f"feed move from an unknown position: {missing} not given before",
+                )
                 continue
             pos, known = target, tknown
             continue
@@ -436,7 +497,9 @@ def read_gcode(text: str, units: str | None = None, reference: str = "tip", chor
     if issues.items:
         raise ParseError(issues.items, "gcode")
     if len(path) == 0:
-        raise ParseError([ParseIssue(max(1, len(lines)), 1, "no-motion", "the program has no move from a known position")], "gcode")
+        raise ParseError(
+            [ParseIssue(max(1, len(lines)), 1, "no-motion", "the program has no move from a known position")], "gcode"
+        )
     return path.build(reference=reference, source_format="gcode", source_units=file_units or "mm", warnings=warnings)
 
 
@@ -470,7 +533,7 @@ def _arc(ln, colw, words, start, end, ccw, plane, arc_absolute, scale, tol, issu
         da, db = end[a] - start[a], end[b] - start[b]
         d = math.hypot(da, db)
         h2 = r * r - d * d / 4
-        if h2 < -(0.005 ** 2) and d / 2 - abs(r) > 0.005:
+        if h2 < -(0.005**2) and d / 2 - abs(r) > 0.005:
             issues.add(ln, colw("R"), "arc-radius", f"R = {abs(r):g} mm is smaller than half the chord ({d / 2:g} mm)")
             return None
         h = math.sqrt(max(h2, 0.0))
@@ -487,8 +550,12 @@ def _arc(ln, colw, words, start, end, ccw, plane, arc_absolute, scale, tol, issu
         issues.add(ln, colw("IJK"), "arc-radius", "arc centre at its start point (radius zero)")
         return None
     if abs(r1 - r0) > 0.005 and abs(r1 - r0) > 0.001 * r0:
-        issues.add(ln, colw("IJK"), "arc-radius-mismatch",
-                   f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm")
+        issues.add(
+            ln,
+            colw("IJK"),
+            "arc-radius-mismatch",
+            f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm",
+        )
         return None
     return arc_chords(start, end, centre, axes, ccw, same, tol)
 
@@ -515,7 +582,7 @@ def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, fee
     out = ["%", "(millcert toolpath, reference " + path.reference + ")", "G21 G90 G17 G40 G49 G54"]
     last_mode = None
     last_feed = None
-    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks)):
+    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks, strict=True)):
         mode = "G0" if (rapid or brk) else "G1"
         words = []
         if mode != last_mode:

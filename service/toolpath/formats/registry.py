@@ -1,6 +1,7 @@
 """The toolpath formats, named once: per format its reader, writer, media type and file
 extension. Detection, the writers, the API's literals and the CLI's choices all come from
 here; adding a format is one entry (see docs/architecture.md)."""
+
 from __future__ import annotations
 
 from collections.abc import Callable
@@ -38,17 +39,43 @@ class Format:
     write: Callable[[Toolpath], str]
 
 
-FORMATS: dict[str, Format] = {f.name: f for f in (
-    Format("gcode", "G-code (RS274 / ISO 6983)", "text/x-gcode", "nc",
-           lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits), write_gcode),
-    Format("apt", "APT CLDATA source", "text/plain", "aptsource",
-           lambda t, o: read_apt(t, o.units, o.reference or "tip", o.tool_radius, o.chord_tolerance, o.limits),
-           write_apt),
-    Format("json", "JSON CL points", "application/json", "json",
-           lambda t, o: read_json(t, o.units, o.reference, o.tool_radius, o.limits), write_json),
-    Format("csv", "CSV CL points", "text/csv", "csv", lambda t, o: read_csv(t, o.units, o.reference, o.limits),
-           write_csv),
-)}
+FORMATS: dict[str, Format] = {
+    f.name: f
+    for f in (
+        Format(
+            "gcode",
+            "G-code (RS274 / ISO 6983)",
+            "text/x-gcode",
+            "nc",
+            lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits),
+            write_gcode,
+        ),
+        Format(
+            "apt",
+            "APT CLDATA source",
+            "text/plain",
+            "aptsource",
+            lambda t, o: read_apt(t, o.units, o.reference or "tip", o.tool_radius, o.chord_tolerance, o.limits),
+            write_apt,
+        ),
+        Format(
+            "json",
+            "JSON CL points",
+            "application/json",
+            "json",
+            lambda t, o: read_json(t, o.units, o.reference, o.tool_radius, o.limits),
+            write_json,
+        ),
+        Format(
+            "csv",
+            "CSV CL points",
+            "text/csv",
+            "csv",
+            lambda t, o: read_csv(t, o.units, o.reference, o.limits),
+            write_csv,
+        ),
+    )
+}
 NAMES: tuple[str, ...] = tuple(FORMATS)
 if NAMES != get_args(FormatName):  # the Literal serves type checkers and the OpenAPI document
     raise ImportError(f"FormatName {get_args(FormatName)} disagrees with the registry {NAMES}")

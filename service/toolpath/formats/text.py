@@ -1,5 +1,6 @@
 """Bytes to lines, with the checks every text format shares: size, NUL bytes, UTF-8, line
 length — each an issue with line and column."""
+
 from __future__ import annotations
 
 from service.errors import LimitError, ParseError, ParseIssue
@@ -26,7 +27,9 @@ def decode(data: bytes | str, limits: Limits, fmt: str) -> str:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
         line, col = _line_col(data, exc.start)
-        raise ParseError([ParseIssue(line, col, "encoding", f"not UTF-8 (byte 0x{data[exc.start]:02x})")], fmt) from None
+        raise ParseError(
+            [ParseIssue(line, col, "encoding", f"not UTF-8 (byte 0x{data[exc.start]:02x})")], fmt
+        ) from None
     if text.startswith("\ufeff"):
         text = text[1:]
     return text
@@ -46,7 +49,10 @@ def split_lines(text: str, limits: Limits, fmt: str) -> list[str]:
         lines.pop()
     maxlen = limits.max_line_length
     if lines and max(map(len, lines)) > maxlen:
-        issues = [ParseIssue(i + 1, maxlen + 1, "line-too-long", f"line of {len(ln)} characters, over {maxlen}")
-                  for i, ln in enumerate(lines) if len(ln) > maxlen][: limits.max_errors]
+        issues = [
+            ParseIssue(i + 1, maxlen + 1, "line-too-long", f"line of {len(ln)} characters, over {maxlen}")
+            for i, ln in enumerate(lines)
+            if len(ln) > maxlen
+        ][: limits.max_errors]
         raise ParseError(issues, fmt)
     return lines

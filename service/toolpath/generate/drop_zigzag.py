@@ -11,6 +11,7 @@ stay within Mt/2 of every sample. Where the drop-cutter height jumps (the ball l
 edge for the floor, the exact 2R slot), the path climbs or descends vertically on the low
 side, where the ball is free.
 """
+
 from __future__ import annotations
 
 import math
@@ -22,8 +23,7 @@ from service.errors import ParameterError
 from service.geometry.kernels.drop import EXACT_FIT
 from service.geometry.kernels.paths import decimate
 from service.geometry.nominal import NominalPart
-from service.toolpath.generate.params import (BASE_SPACING, GenerateLimits, GenerateParams, flat_step_over,
-                                              to_toolpath)
+from service.toolpath.generate.params import BASE_SPACING, GenerateLimits, GenerateParams, flat_step_over, to_toolpath
 from service.toolpath.model import Toolpath
 
 MIN_INTERVAL = 1e-3  # mm: a chord still failing at this length spans a jump of the height
@@ -136,8 +136,14 @@ def _scallop(projector, Ca, Cb, Pa, Pb, ka, kb) -> np.ndarray:
     Ls = np.maximum(L, 1e-300)
     a = L / 2
     hh = R * R - a * a
-    ok = ((ka == FACE) & (kb == FACE) & (hh > 1e-6 * R * R) & (L > 1e-9) & (np.abs(slope) < 2.75)
-          & (np.sum(na * nb, axis=1) > math.cos(math.radians(30))))
+    ok = (
+        (ka == FACE)
+        & (kb == FACE)
+        & (hh > 1e-6 * R * R)
+        & (L > 1e-9)
+        & (np.abs(slope) < 2.75)
+        & (np.sum(na * nb, axis=1) > math.cos(math.radians(30)))
+    )
     h = np.full(len(Ca), np.nan)
     if not ok.any():
         return h
@@ -181,16 +187,25 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     s_flat = p.step_over or flat_step_over(R, hc)
     passes = (y1 - y0) / (s_flat * (STEP_RANGE[0] if p.step_over is None and p.curvature_aware else 1.0))
     if passes > limits.max_passes:
-        raise ParameterError("step_over" if p.step_over else "scallop",
-                             f"the window would need up to {passes:,.0f} passes (over {limits.max_passes:,}): a larger "
-                             f"{'step-over' if p.step_over else 'scallop height'} or a smaller window")
+        raise ParameterError(
+            "step_over" if p.step_over else "scallop",
+            f"the window would need up to {passes:,.0f} passes (over {limits.max_passes:,}): a larger "
+            f"{'step-over' if p.step_over else 'scallop height'} or a smaller window",
+        )
     critical = _wall_offsets(part, R, 1)
     critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
     fitted = p.step_over is None and p.curvature_aware
     xs = np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / BASE_SPACING)) + 1))
     wx = _wall_offsets(part, R, 0)
-    xs = np.unique(np.concatenate([xs, wx[(wx > x0) & (wx < x1)],
-                                   [x0 + t * (x1 - x0) for t in _exact_fit_crossings(part, R, (x0, y0), (x1, y0)) if 0 < t < 1]]))
+    xs = np.unique(
+        np.concatenate(
+            [
+                xs,
+                wx[(wx > x0) & (wx < x1)],
+                [x0 + t * (x1 - x0) for t in _exact_fit_crossings(part, R, (x0, y0), (x1, y0)) if 0 < t < 1],
+            ]
+        )
+    )
     lo, hi = (STEP_RANGE[0] * s_flat, STEP_RANGE[1] * s_flat) if fitted else (s_flat, s_flat)
 
     def row(y):
@@ -258,7 +273,9 @@ def drop_cutter_zigzag(part: NominalPart, p: GenerateParams, limits: GenerateLim
         chunks.append(pts)
         last = pts[-1]
         if sum(len(c) for c in chunks) > limits.max_cl_points:
-            raise ParameterError("chordal", f"the path would exceed {limits.max_cl_points:,} CL points: loosen the tolerances")
+            raise ParameterError(
+                "chordal", f"the path would exceed {limits.max_cl_points:,} CL points: loosen the tolerances"
+            )
     pts = np.vstack(chunks)
     pts = pts[np.isfinite(pts[:, 2])]
     if len(pts) < 2:
@@ -266,9 +283,15 @@ def drop_cutter_zigzag(part: NominalPart, p: GenerateParams, limits: GenerateLim
     return to_toolpath(pts, np.zeros(len(pts), bool), p, "millcert.technique_a")
 
 
-def zigzag(part: NominalPart, tool_radius: float, step_over: float, spacing: float,
-           window: tuple[float, float, float, float] | None = None, offset: float = 0.0,
-           reference: str = "center") -> Toolpath:
+def zigzag(
+    part: NominalPart,
+    tool_radius: float,
+    step_over: float,
+    spacing: float,
+    window: tuple[float, float, float, float] | None = None,
+    offset: float = 0.0,
+    reference: str = "center",
+) -> Toolpath:
     """A plain zig-zag of uniform spacing (no refinement): passes along X every `step_over`
     in Y, CL points every `spacing` along X from the exact drop-cutter; `offset` moves the
     whole path along Z (a test's deliberate error)."""
@@ -285,5 +308,3 @@ def zigzag(part: NominalPart, tool_radius: float, step_over: float, spacing: flo
     pts = pts[np.isfinite(pts[:, 2])]
     params = GenerateParams(tool_radius=tool_radius, reference=reference)
     return to_toolpath(pts, np.zeros(len(pts), bool), params, "millcert.zigzag")
-
-

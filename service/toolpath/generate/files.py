@@ -1,5 +1,6 @@
 """Reference toolpath files: generated once per parameters and kept in a folder under a hash
 of them (generation is deterministic: the same parameters give the same file)."""
+
 from __future__ import annotations
 
 import dataclasses
@@ -28,14 +29,22 @@ def generate(part: NominalPart, params: GenerateParams, limits: GenerateLimits =
     return offset_surfaces(part, params, limits)
 
 
-def toolpath_file(params: GenerateParams, fmt: str, part_tool_radius: float | None = None,
-                  cache_dir: Path | None = None, limits: GenerateLimits = GenerateLimits()) -> tuple[bytes, int]:
+def toolpath_file(
+    params: GenerateParams,
+    fmt: str,
+    part_tool_radius: float | None = None,
+    cache_dir: Path | None = None,
+    limits: GenerateLimits = GenerateLimits(),
+) -> tuple[bytes, int]:
     """(file bytes, CL points) of a reference toolpath on the test part of radius
     part_tool_radius (default the tool's), kept in cache_dir by a hash of its parameters."""
     writer = registry.get(fmt)
     part_r = float(part_tool_radius or params.tool_radius)
-    key = hashlib.sha256(json.dumps({"v": __version__, "params": dataclasses.asdict(params), "format": fmt,
-                                     "part": part_r}, sort_keys=True).encode()).hexdigest()[:24]
+    key = hashlib.sha256(
+        json.dumps(
+            {"v": __version__, "params": dataclasses.asdict(params), "format": fmt, "part": part_r}, sort_keys=True
+        ).encode()
+    ).hexdigest()[:24]
     cached = cache_dir / f"{key}.{writer.extension}" if cache_dir else None
     if cached and cached.exists():
         data = cached.read_bytes()

@@ -4,6 +4,7 @@ surface, as a CAM user picks it) and no interference check. Its classic failures
 butterfly's second triangle, where the parametric normal points down, and every concave
 place tighter than R and every foot of a wall, where the ball enters the neighbouring faces.
 """
+
 from __future__ import annotations
 
 import math
@@ -93,13 +94,17 @@ def offset_surfaces(part: NominalPart, p: GenerateParams, limits: GenerateLimits
         # along a pass: chords within Mt on the face's smallest radius (planes: BASE_SPACING,
         # which finds their trims)
         rho = _face_min_radius(fs, f)
-        spacing = BASE_SPACING if rho == math.inf else min(BASE_SPACING, 2 * math.sqrt(2 * rho * p.chordal - p.chordal ** 2))
+        spacing = (
+            BASE_SPACING if rho == math.inf else min(BASE_SPACING, 2 * math.sqrt(2 * rho * p.chordal - p.chordal**2))
+        )
         n_along = max(2, int(math.ceil(L_along / spacing)))
         n_across = max(1, int(math.ceil(L_across / s_flat)))
         total += (n_along + 1) * (n_across + 1)
         if total > limits.max_cc_samples:
-            raise ParameterError("scallop", f"the faces would need over {limits.max_cc_samples:,} CC points: larger "
-                                            "tolerances or a smaller window")
+            raise ParameterError(
+                "scallop",
+                f"the faces would need over {limits.max_cc_samples:,} CC points: larger tolerances or a smaller window",
+            )
         ta = np.linspace(0, 1, n_along + 1)
         tc = np.linspace(0, 1, n_across + 1)
         for j, c in enumerate(tc):
@@ -130,22 +135,28 @@ def offset_surfaces(part: NominalPart, p: GenerateParams, limits: GenerateLimits
     if not len(idx):
         raise ParameterError("window", "no face of the part lies in the window")
     if len(idx) > limits.max_cl_points:
-        raise ParameterError("scallop", f"the path would exceed {limits.max_cl_points:,} CL points ({len(idx):,}): a larger "
-                                        "scallop height or chordal deviation, or a smaller window")
+        raise ParameterError(
+            "scallop",
+            f"the path would exceed {limits.max_cl_points:,} CL points ({len(idx):,}): a larger "
+            "scallop height or chordal deviation, or a smaller window",
+        )
     brk = np.ones(len(idx), bool)
     brk[1:] = (np.diff(idx) != 1) | (np.diff(line[idx]) != 0)
     starts = np.nonzero(brk)[0]
     ends = np.append(starts[1:], len(idx))
     last = None
-    for s, e in zip(starts, ends):
+    for s, e in zip(starts, ends, strict=True):
         run = cl[idx[s:e]]
         f = fid[idx[s]]
         if last is None or f != prev_face or np.linalg.norm(run[0] - last) > 2 * s_flat + 1e-9:
             # retract: up to the safe height, across, down to the start (the plunge is fed)
             if last is not None:
-                pts.append((last[0], last[1], safe)); rapid.append(True)
-            pts.append((run[0, 0], run[0, 1], safe)); rapid.append(True)
-        pts.extend(map(tuple, run)); rapid.extend([False] * len(run))
+                pts.append((last[0], last[1], safe))
+                rapid.append(True)
+            pts.append((run[0, 0], run[0, 1], safe))
+            rapid.append(True)
+        pts.extend(map(tuple, run))
+        rapid.extend([False] * len(run))
         last, prev_face = run[-1], f
     pts = np.asarray(pts, float)
     return to_toolpath(pts, np.asarray(rapid, bool), p, "millcert.technique_b")
@@ -164,5 +175,3 @@ def _face_min_radius(fs, f) -> float:
     if k == TORUS:
         return float(fs.prm[f, 1])
     return 1.0
-
-

@@ -1,6 +1,7 @@
 """What the reference-toolpath generators take: the technique, the tool, the tolerances and
 options (GenerateParams), the limits on what one generation may cost (GenerateLimits), and
 the conversion of their CL points into a Toolpath."""
+
 from __future__ import annotations
 
 import math
@@ -40,15 +41,19 @@ class GenerateParams:
     """What a generator needs: the technique, the tool, the tolerances Mt (chordal) and hc
     (scallop) in mm, the CL reference written out, and options."""
 
-    technique: Technique = param("a", "a: drop-cutter zig-zag on the exact faces (inverse offset); "
-                                      "b: offset surfaces CL = CC + R n, parametric normal, no interference check")
+    technique: Technique = param(
+        "a",
+        "a: drop-cutter zig-zag on the exact faces (inverse offset); "
+        "b: offset surfaces CL = CC + R n, parametric normal, no interference check",
+    )
     tool_radius: float = param(5.0, "ball-end tool radius R, mm", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
     chordal: float = param(0.01, "Mt: chordal deviation along a pass, mm", ge=0.0001, le=1)
     scallop: float = param(0.01, "hc: scallop height between passes, mm", ge=0.0001, le=1)
     reference: Reference = param("tip", "the CL point written out")
     curvature_aware: bool = param(True, "technique a: step-over fitted to the surface (else the flat one)")
-    step_over: float | None = param(None, "a fixed step-over, mm, instead of one from hc", ge=0.001,
-                                    le=2 * MAX_TOOL_RADIUS)
+    step_over: float | None = param(
+        None, "a fixed step-over, mm, instead of one from hc", ge=0.001, le=2 * MAX_TOOL_RADIUS
+    )
     feed: float = param(1000.0, "feed rate, mm/min", gt=0, le=100_000)
     window: tuple[float, float, float, float] | None = param(None, "x0, y0, x1, y1: only this XY window, mm")
 
@@ -76,8 +81,9 @@ class ToolpathRequest(GenerateParams):
     generator's parameters, the file format, and the part it is made on."""
 
     format: FormatName = param("gcode", "the file format")
-    part_tool_radius: float | None = param(None, "R of the test part (default: the tool radius)",
-                                           ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    part_tool_radius: float | None = param(
+        None, "R of the test part (default: the tool radius)", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
+    )
 
     def generate_params(self) -> GenerateParams:
         return GenerateParams(**{f.name: getattr(self, f.name) for f in fields(GenerateParams)})
@@ -88,7 +94,13 @@ def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
     if p.reference == "tip":
         pts = pts - np.array([0.0, 0.0, p.tool_radius])
     feed = np.where(rapid, np.nan, p.feed)
-    return Toolpath(pts, rapid, feed, np.arange(1, n + 1), np.zeros(n, bool), reference=p.reference,
-                    tool_radius=p.tool_radius, source_format=fmt)
-
-
+    return Toolpath(
+        pts,
+        rapid,
+        feed,
+        np.arange(1, n + 1),
+        np.zeros(n, bool),
+        reference=p.reference,
+        tool_radius=p.tool_radius,
+        source_format=fmt,
+    )
