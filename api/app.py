@@ -3,6 +3,7 @@ handlers (every error as RFC 9457 problem+json) and the OpenAPI document."""
 
 from __future__ import annotations
 
+from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 
 from fastapi import FastAPI
@@ -21,7 +22,7 @@ from service.runtime.storage import Store
 
 
 @asynccontextmanager
-async def lifespan(app: FastAPI):
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings = get_settings()
     store = Store(settings.data_dir)
     pool = WorkerPool(

@@ -138,7 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")
     s.set_defaults(func=_serve)
     args = parser.parse_args(argv)
-    return args.func(args)
+    code: int = args.func(args)
+    return code
 
 
 if __name__ == "__main__":

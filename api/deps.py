@@ -41,11 +41,13 @@ def limits_of(settings: Settings) -> AllLimits:
 
 
 def get_store(request: Request) -> Store:
-    return request.app.state.store
+    store: Store = request.app.state.store
+    return store
 
 
 def get_pool(request: Request) -> WorkerPool:
-    return request.app.state.pool
+    pool: WorkerPool = request.app.state.pool
+    return pool
 
 
 def get_limits(settings: Annotated[Settings, Depends(get_settings)]) -> AllLimits:

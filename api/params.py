@@ -24,8 +24,12 @@ def model_of(cls: type, name: str, doc: str | None = None) -> type[BaseModel]:
     hints = _hints(cls)
     fields: dict[str, Any] = {}
     for f in dataclasses.fields(cls):
-        fields[f.name] = (hints[f.name], Field(f.default, description=f.metadata.get("help"), **bounds(f)))
-    model = create_model(name, __config__=ConfigDict(extra="forbid"), __doc__=doc or cls.__doc__, **fields)
+        default: Any = f.default
+        kw: dict[str, Any] = {"description": f.metadata.get("help"), **bounds(f)}
+        fields[f.name] = (hints[f.name], Field(default, **kw))
+    model: type[BaseModel] = create_model(
+        name, __config__=ConfigDict(extra="forbid"), __doc__=doc or cls.__doc__, **fields
+    )
     return model
 
 

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import logging
+from typing import Any
 
 from fastapi import Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
+from starlette.routing import Match
 
 from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError, new_error_id
 
@@ -18,7 +20,7 @@ BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter,
 
 
 def problem(
-    status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra
+    status: int, title: str, detail: str, kind: str = "about:blank", headers: dict | None = None, **extra: Any
 ) -> JSONResponse:
     body = {
         "type": kind if kind == "about:blank" else BASE + kind,
@@ -50,11 +52,16 @@ def from_error(exc: MillcertError) -> JSONResponse:
     return problem(422, "Invalid request", str(exc))
 
 
-async def millcert_handler(request: Request, exc: MillcertError) -> JSONResponse:
+# the handlers take any Exception (Starlette's signature) and are registered for one class each
+
+
+async def millcert_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, MillcertError)
     return from_error(exc)
 
 
-async def validation_handler(request: Request, exc: RequestValidationError) -> JSONResponse:
+async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, RequestValidationError)
     errors = [
         {"location": list(e.get("loc", ())), "message": e.get("msg", ""), "type": e.get("type", "")}
         for e in exc.errors()
@@ -64,7 +71,8 @@ async def validation_handler(request: Request, exc: RequestValidationError) -> J
     return problem(422, "Invalid parameter", f"{where}: {first['message']}", "invalid-parameter", errors=errors)
 
 
-async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONResponse:
+async def http_handler(request: Request, exc: Exception) -> JSONResponse:
+    assert isinstance(exc, StarletteHTTPException)
     if exc.status_code == 400 and exc.detail == "There was an error parsing the body":
         # FastAPI's answer to a body it cannot decode (JSON that is not UTF-8, broken
         # multipart): the request is wrong, like any other invalid body, so 422 with the type
@@ -80,7 +88,6 @@ async def http_handler(request: Request, exc: StarletteHTTPException) -> JSONRes
     headers = dict(getattr(exc, "headers", None) or {})
     if exc.status_code == 405:
         # every method of every route on this path (Starlette names only the first route's)
-        from starlette.routing import Match
 
         methods = {
             m

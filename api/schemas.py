@@ -4,7 +4,7 @@ validates real reports against them)."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -15,12 +15,16 @@ from service.toolpath.generate import ToolpathRequest
 
 # ---------------------------------------------------------------------------- requests
 
-CheckQuery = model_of(
-    CheckRequest, "CheckQuery", "The parameters of a check (query parameters, or form fields from the web page)."
-)
-ToolpathBody = model_of(
-    ToolpathRequest, "ToolpathRequest", "A reference toolpath on the test part: the paper's technique a or b."
-)
+if TYPE_CHECKING:  # made at run time from the dataclasses; to a type checker, models
+    CheckQuery = BaseModel
+    ToolpathBody = BaseModel
+else:
+    CheckQuery = model_of(
+        CheckRequest, "CheckQuery", "The parameters of a check (query parameters, or form fields from the web page)."
+    )
+    ToolpathBody = model_of(
+        ToolpathRequest, "ToolpathRequest", "A reference toolpath on the test part: the paper's technique a or b."
+    )
 
 # ---------------------------------------------------------------------------- problems
 

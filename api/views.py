@@ -40,7 +40,7 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
 
 
 def full_report(store: Store, rec: JobRecord) -> dict[str, Any]:
-    rep = json.loads((store.folder(rec.id) / "report.json").read_text())
+    rep: dict[str, Any] = json.loads((store.folder(rec.id) / "report.json").read_text())
     rep.update(
         {
             "id": rec.id,

@@ -11,7 +11,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+from OCP.Bnd import Bnd_Box
 from OCP.BRep import BRep_Tool
+from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepMesh import BRepMesh_IncrementalMesh
 from OCP.BRepTools import BRepTools
 from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
@@ -27,6 +29,9 @@ from OCP.TopAbs import TopAbs_REVERSED
 from OCP.TopLoc import TopLoc_Location
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
 from OCP.XCAFDoc import XCAFDoc_DocumentTool
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
 
 from cad import occ
 from cad.occ import CadError
@@ -191,7 +196,8 @@ def _repair_t_junctions(t: np.ndarray, own: np.ndarray, verts: np.ndarray):
     for a, b, k in open_edges:
         nxt.setdefault(b, []).append((a, k))  # the loop runs b -> a (against the face edge)
     t = t.copy()
-    extra_t, extra_own, used = [], [], set()
+    extra_t, extra_own = [], []
+    used: set[int] = set()
     for a, b, k in open_edges:
         if k in used:
             continue
@@ -232,9 +238,6 @@ MERGE_DISTANCE = 1e-9  # mm: nodes this close are one vertex (a collapsed isolin
 
 def _merge_vertices(xyz: np.ndarray, tris: np.ndarray, dist: float) -> tuple[np.ndarray, np.ndarray]:
     """Vertices within `dist` of each other merged (transitively); triangles re-indexed."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-    from scipy.spatial import cKDTree
 
     verts, inverse = np.unique(xyz, axis=0, return_inverse=True)
     pairs = cKDTree(verts).query_pairs(dist, output_type="ndarray")
@@ -321,8 +324,6 @@ def feature_map(part: TestPart, m: Mesh | None = None) -> dict:
         }
         for f in part.features
     ]
-    from OCP.Bnd import Bnd_Box
-    from OCP.BRepBndLib import BRepBndLib
 
     box = Bnd_Box()
     BRepBndLib.AddOptimal_s(part.shape, box, False, False)

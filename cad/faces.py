@@ -23,13 +23,14 @@ from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
 from OCP.Geom import Geom_BSplineSurface, Geom_TrimmedCurve
 from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
 from OCP.GeomConvert import GeomConvert
-from OCP.TopAbs import TopAbs_EDGE, TopAbs_REVERSED, TopAbs_WIRE
+from OCP.gp import gp_Pnt, gp_Vec
+from OCP.TopAbs import TopAbs_EDGE, TopAbs_REVERSED, TopAbs_VERTEX, TopAbs_WIRE
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
 from cad.kinds import CONE, CYLINDER, E_CIRCLE, E_LINE, E_NURBS, NURBS, PLANE, SPHERE, TORUS
-from cad.occ import CadError
+from cad.occ import CadError, outward_normal
 
 UV_SAMPLES_PER_CURVE = 512  # pcurve sampling of non-straight trimming curves (in-face test)
 NURBS_SEEDS = 24  # seed grid per direction for Newton on NURBS surfaces
@@ -119,7 +120,7 @@ def _bspline_surface(face: TopoDS_Face) -> Geom_BSplineSurface:
     return surf
 
 
-def _uv_segments(face: TopoDS_Face) -> tuple[list[tuple[float, float, float, float]], float]:
+def _uv_segments(face: TopoDS_Face) -> tuple[list[tuple[float, float, float, float, float]], float]:
     """The face's trimming loops in UV as straight segments (pcurves sampled), and the
     largest distance between a sampled pcurve and its chords (the in-face test's band)."""
     segs = []
@@ -168,7 +169,10 @@ def describe(faces: list[TopoDS_Face]) -> FaceSet:
     band = np.zeros(F)
     seg_list, seg_start = [], [0]
     surf_id = np.full(F, -1, np.int64)
-    ns_int, ns_knots, ns_poles, ns_seed = [], [], [], []
+    ns_int: list[list[int]] = []
+    ns_knots: list[float] = []
+    ns_poles: list[list[float]] = []
+    ns_seed: list[list[list[float]]] = []
     for i, face in enumerate(faces):
         ad = BRepAdaptor_Surface(face, True)
         k = _KINDS.get(ad.GetType(), NURBS)
@@ -270,7 +274,9 @@ def _edges(faces: list[TopoDS_Face]):
     edge_geo = np.zeros((E, 15))
     edge_faces = np.full((E, 2), -1, np.int64)
     edge_box = np.zeros((E, 6))
-    nc_int, nc_knots, nc_poles = [], [], []
+    nc_int: list[list[int]] = []
+    nc_knots: list[float] = []
+    nc_poles: list[list[float]] = []
     for ei in range(E):
         edge = TopoDS.Edge_s(emap.FindKey(ei + 1))
         fs = owners.get(ei, [])
@@ -328,8 +334,6 @@ def _vertex_pseudo_normals(faces: list[TopoDS_Face], emap: TopTools_IndexedMapOf
     """Angle-weighted pseudo-normals at vertices (Baerentzen & Aanaes 2005): the sum over the
     face corners at a vertex of corner angle x outward face normal. The sign of
     (Q - V) . N tells inside from outside when V is Q's nearest point."""
-    from OCP.gp import gp_Pnt, gp_Vec
-    from OCP.TopAbs import TopAbs_VERTEX
 
     vmap = TopTools_IndexedMapOfShape()
     for face in faces:
@@ -358,8 +362,6 @@ def _vertex_pseudo_normals(faces: list[TopoDS_Face], emap: TopTools_IndexedMapOf
             v = -v
         L = np.linalg.norm(v)
         return v / L if L > 1e-12 else None
-
-    from cad.occ import outward_normal
 
     for face in faces:
         wexp = TopExp_Explorer(face, TopAbs_WIRE)

@@ -23,6 +23,7 @@ from OCP.GeomAbs import GeomAbs_SurfaceType
 from OCP.GeomLProp import GeomLProp_SLProps
 from OCP.gp import gp_Pnt, gp_Vec
 from OCP.GProp import GProp_GProps
+from OCP.Message import Message, Message_Gravity
 from OCP.ShapeFix import ShapeFix_Solid
 from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED, TopAbs_SHELL
 from OCP.TopExp import TopExp_Explorer
@@ -159,7 +160,6 @@ def deg(a: float) -> float:
 
 def _quiet_occ() -> None:
     """OCC's STEP translators print transfer statistics to stdout; keep only failures."""
-    from OCP.Message import Message, Message_Gravity
 
     printers = Message.DefaultMessenger_s().Printers()
     for i in range(1, printers.Length() + 1):

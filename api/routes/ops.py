@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from fastapi import APIRouter
+from fastapi.responses import JSONResponse
 
 from api import problems
 from api.deps import PoolDep
@@ -18,9 +19,9 @@ def healthz() -> dict:
 
 
 @router.get("/readyz", summary="The service can compute", responses={503: PROBLEM})
-def readyz(pool: PoolDep):
+def readyz(pool: PoolDep) -> JSONResponse:
     if not pool.ready:
         return problems.problem(
             503, "Not ready", "the worker processes are still starting", headers={"Retry-After": "2"}
         )
-    return {"status": "ready", "workers": len(pool.workers), "jobs": pool.busy()}
+    return JSONResponse({"status": "ready", "workers": len(pool.workers), "jobs": pool.busy()})

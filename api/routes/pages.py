@@ -9,7 +9,7 @@ from typing import Annotated
 from fastapi import APIRouter, Request
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, RedirectResponse
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 
@@ -29,7 +29,7 @@ router = APIRouter(include_in_schema=False)
 
 
 @router.get("/", response_class=HTMLResponse)
-def index(request: Request, store: StoreDep):
+def index(request: Request, store: StoreDep) -> HTMLResponse:
     recs, total = store.list(20, 0)
     fm = catalog.feature_map(5.0)
     return TEMPLATES.TemplateResponse(
@@ -37,32 +37,34 @@ def index(request: Request, store: StoreDep):
     )
 
 
-async def _error_page(request: Request, exc: Exception):
+async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
     if isinstance(exc, ValidationError):
         exc = RequestValidationError(exc.errors())
     resp = (
         problems.from_error(exc) if isinstance(exc, MillcertError) else await problems.validation_handler(request, exc)
     )
-    return problem_page(request, json.loads(resp.body), resp.status_code)
+    return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
 
 
 @router.post("/form")
-async def form_submit(request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep):
+async def form_submit(
+    request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep
+) -> Response:
     try:
         data, filename, fields = await read_form(request, settings.max_upload_bytes)
         req = validated_query(fields)
-        rec, busy = await submit(store, pool, data, filename, req, settings, limits)
+        rec = await submit(store, pool, data, filename, req, settings, limits)
     except (MillcertError, RequestValidationError) as exc:
         return await _error_page(request, exc)
-    if busy:
-        return problem_page(request, json.loads(busy.body), 503)
+    if isinstance(rec, JSONResponse):
+        return problem_page(request, json.loads(bytes(rec.body)), 503)
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
 
 
 @router.post("/toolpath-form")
-async def toolpath_form(request: Request, settings: SettingsDep, limits: LimitsDep):
+async def toolpath_form(request: Request, settings: SettingsDep, limits: LimitsDep) -> Response:
     form = await request.form()
-    fields = {k: v for k, v in form.items() if isinstance(v, str) and v.strip() != ""}
+    fields: dict[str, str | bool] = {k: v for k, v in form.items() if isinstance(v, str) and v.strip() != ""}
     fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
     try:
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
@@ -73,5 +75,7 @@ async def toolpath_form(request: Request, settings: SettingsDep, limits: LimitsD
 
 
 @router.get("/reports/{report_id}", response_class=HTMLResponse)
-def report(request: Request, store: StoreDep, report_id: Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]):
+def report(
+    request: Request, store: StoreDep, report_id: Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]
+) -> HTMLResponse:
     return report_page(request, store, report_id)

@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import asyncio
 import json
+from collections.abc import AsyncIterator
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
 from fastapi import Path as PathParam
@@ -30,14 +31,17 @@ from service.check.report import ensure_file
 from service.errors import LimitError
 from service.geometry.grid import grid_axes
 from service.runtime.jobs import WorkerPool, params_to_json
-from service.runtime.storage import Store
+from service.runtime.storage import JobRecord, Store
+from service.toolpath.model import Toolpath
 
 router = APIRouter(prefix="/v1/reports", tags=["reports"])
 REPORT_ID = PathParam(pattern="^[0-9a-f]{32}$", description="report id")
 ReportId = Annotated[str, REPORT_ID]
 
 
-def _prepare(data: bytes, req: CheckRequest, settings: Settings, limits: AllLimits):
+def _prepare(
+    data: bytes, req: CheckRequest, settings: Settings, limits: AllLimits
+) -> tuple[Toolpath, dict[str, Any], bool]:
     path, params = prepare(data, req, limits.toolpath)
     # the grid size is known before the part is built: its footprint is the block's
     x0, y0, x1, y1 = FOOTPRINT
@@ -71,18 +75,16 @@ def validated_query(fields: dict) -> CheckRequest:
 
 async def submit(
     store: Store, pool: WorkerPool, data: bytes, filename: str, req: CheckRequest, settings: Settings, limits: AllLimits
-):
-    """(job record, None), or (None, a 503 answer) when the queue is full."""
+) -> JobRecord | JSONResponse:
+    """The stored job (done already when it was small), or a 503 answer when the queue is full."""
     if not pool.has_room():
-        return None, problems.problem(
-            503, "Busy", "the job queue is full; try again shortly", headers={"Retry-After": "5"}
-        )
+        return problems.problem(503, "Busy", "the job queue is full; try again shortly", headers={"Retry-After": "5"})
     path, request_doc, small = await run_in_threadpool(_prepare, data, req, settings, limits)
     rid = await run_in_threadpool(store.create, request_doc, filename, data, path)
     done = pool.submit(rid)
     if small:
         await run_in_threadpool(done.wait, settings.sync_timeout_s)
-    return store.get(rid), None
+    return record(store, rid)
 
 
 @router.post(
@@ -120,12 +122,12 @@ async def submit(
 )
 async def create_report(
     request: Request,
-    q: Annotated[CheckQuery, Query()],  # type: ignore[valid-type]
+    q: Annotated[CheckQuery, Query()],
     settings: SettingsDep,
     limits: LimitsDep,
     store: StoreDep,
     pool: PoolDep,
-):
+) -> JSONResponse:
     req = CheckRequest(**q.model_dump())
     if request.headers.get("content-type", "").startswith("multipart/form-data"):
         data, filename, fields = await read_form(request, settings.max_upload_bytes)
@@ -133,9 +135,9 @@ async def create_report(
             req = validated_query({**q.model_dump(exclude_none=True), **fields})
     else:
         data, filename = await read_body(request, settings.max_upload_bytes), ""
-    rec, busy = await submit(store, pool, data, filename, req, settings, limits)
-    if busy:
-        return busy
+    rec = await submit(store, pool, data, filename, req, settings, limits)
+    if isinstance(rec, JSONResponse):
+        return rec
     headers = {"Location": f"/v1/reports/{rec.id}"}
     if rec.status == "done":
         return JSONResponse(full_report(store, rec), status_code=201, headers=headers)
@@ -147,7 +149,7 @@ def list_reports(
     store: StoreDep,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
-):
+) -> dict[str, Any]:
     recs, total = store.list(limit, offset)
     return {"total": total, "items": [job_json(r) for r in recs]}
 
@@ -157,7 +159,7 @@ def list_reports(
     summary="A report, or its job while it runs",
     responses={200: {"model": ReportOut, "description": "the report, or its job (JobOut) while it runs"}, 404: PROBLEM},
 )
-def get_report(store: StoreDep, report_id: ReportId):
+def get_report(store: StoreDep, report_id: ReportId) -> JSONResponse:
     rec = record(store, report_id)
     if rec.status == "done":
         return JSONResponse(full_report(store, rec))
@@ -177,7 +179,7 @@ async def _result_file(store: Store, report_id: str, name: str) -> Path:
     response_class=FileResponse,
     responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM},
 )
-async def points_csv(store: StoreDep, report_id: ReportId):
+async def points_csv(store: StoreDep, report_id: ReportId) -> FileResponse:
     return FileResponse(
         await _result_file(store, report_id, "points.csv"),
         media_type="text/csv",
@@ -191,14 +193,14 @@ async def points_csv(store: StoreDep, report_id: ReportId):
     response_class=FileResponse,
     responses={200: {"content": {"image/png": {}}}, 404: PROBLEM},
 )
-async def map_png(store: StoreDep, report_id: ReportId):
+async def map_png(store: StoreDep, report_id: ReportId) -> FileResponse:
     return FileResponse(await _result_file(store, report_id, "map.png"), media_type="image/png")
 
 
 @router.get(
     "/{report_id}/report.html", summary="The report as a page", response_class=HTMLResponse, responses={404: PROBLEM}
 )
-def report_html(request: Request, store: StoreDep, report_id: ReportId):
+def report_html(request: Request, store: StoreDep, report_id: ReportId) -> HTMLResponse:
     return report_page(request, store, report_id)
 
 
@@ -208,13 +210,15 @@ def report_html(request: Request, store: StoreDep, report_id: ReportId):
     response_class=StreamingResponse,
     responses={200: {"content": {"text/event-stream": {}}}, 404: PROBLEM},
 )
-async def events(request: Request, store: StoreDep, report_id: ReportId):
+async def events(request: Request, store: StoreDep, report_id: ReportId) -> StreamingResponse:
     record(store, report_id)
 
-    async def stream():
+    async def stream() -> AsyncIterator[str]:
         last = None
         while True:
             rec = await run_in_threadpool(store.get, report_id)
+            if rec is None:  # deleted while followed
+                return
             state = (rec.status, rec.progress, rec.stage)
             if state != last:
                 last = state

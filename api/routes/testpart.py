@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from typing import Annotated
+from collections.abc import Callable
+from typing import Annotated, Any, TypeVar
 
 from fastapi import APIRouter, Query
 from fastapi.responses import Response
@@ -14,6 +15,7 @@ from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service.errors import ParameterError
 
 router = APIRouter(prefix="/v1/testpart", tags=["test part"])
+T = TypeVar("T")
 
 ToolRadius = Annotated[
     float,
@@ -26,7 +28,7 @@ ToolRadius = Annotated[
 ]
 
 
-def _part_call(fn, *args):
+def _part_call(fn: Callable[..., T], *args: Any) -> T:
     try:
         return fn(*args)
     except catalog.CadError as exc:
@@ -57,7 +59,7 @@ async def testpart(tool_radius: ToolRadius = 5.0) -> dict:
     response_class=Response,
     responses={200: {"content": {"model/step": {}}}, 422: PROBLEM},
 )
-async def model_step(tool_radius: ToolRadius = 5.0):
+async def model_step(tool_radius: ToolRadius = 5.0) -> Response:
     data = await run_in_threadpool(_part_call, catalog.step, float(tool_radius))
     return _download(data, "model/step", f"millcert-testpart-R{tool_radius:g}.step")
 
@@ -68,7 +70,7 @@ async def model_step(tool_radius: ToolRadius = 5.0):
     response_class=Response,
     responses={200: {"content": {"model/step": {}}}, 422: PROBLEM},
 )
-async def surfaces_step(tool_radius: ToolRadius = 5.0):
+async def surfaces_step(tool_radius: ToolRadius = 5.0) -> Response:
     data = await run_in_threadpool(_part_call, catalog.surfaces_step, float(tool_radius))
     return _download(data, "model/step", f"millcert-testpart-surfaces-R{tool_radius:g}.step")
 
@@ -83,7 +85,7 @@ async def model_stl(
     tool_radius: ToolRadius = 5.0,
     tolerance: Annotated[float, Query(ge=0.001, le=5, description="chordal tolerance, mm")] = 0.01,
     angle: Annotated[float, Query(ge=1, le=90, description="angular tolerance, degrees")] = 5.0,
-):
+) -> Response:
     data = await run_in_threadpool(_part_call, catalog.stl, float(tool_radius), float(tolerance), float(angle))
     return _download(data, "model/stl", f"millcert-testpart-R{tool_radius:g}.stl")
 
@@ -94,6 +96,6 @@ async def model_stl(
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}, 422: PROBLEM},
 )
-async def picture(tool_radius: ToolRadius = 5.0):
+async def picture(tool_radius: ToolRadius = 5.0) -> Response:
     data = await run_in_threadpool(_part_call, catalog.picture, float(tool_radius))
     return Response(data, media_type="image/png")

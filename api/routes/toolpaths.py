@@ -7,15 +7,16 @@ from fastapi import APIRouter
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
-from api.deps import LimitsDep, SettingsDep
+from api.deps import AllLimits, LimitsDep, SettingsDep
 from api.schemas import PROBLEM, ToolpathBody
+from api.settings import Settings
 from service.toolpath.formats import registry
 from service.toolpath.generate import ToolpathRequest, toolpath_file
 
 router = APIRouter(prefix="/v1/toolpaths", tags=["toolpaths"])
 
 
-def generate_file(req: ToolpathRequest, settings, limits) -> tuple[bytes, int]:
+def generate_file(req: ToolpathRequest, settings: Settings, limits: AllLimits) -> tuple[bytes, int]:
     """(file bytes, CL points), from the kept files when asked before."""
     return toolpath_file(
         req.generate_params(), req.format, req.part_tool_radius, settings.data_dir / "toolpaths", limits.generate
@@ -41,7 +42,7 @@ def toolpath_response(req: ToolpathRequest, data: bytes, n: int) -> Response:
         422: PROBLEM,
     },
 )
-async def create_toolpath(body: ToolpathBody, settings: SettingsDep, limits: LimitsDep):  # type: ignore[valid-type]
+async def create_toolpath(body: ToolpathBody, settings: SettingsDep, limits: LimitsDep) -> Response:
     """Generated on the exact faces and kept: the same parameters give the same file at once.
     The whole part takes some 30 s for technique a, a few for technique b."""
     req = ToolpathRequest(**body.model_dump())

@@ -7,6 +7,8 @@ import json
 from dataclasses import asdict
 from pathlib import Path
 
+import numpy as np
+
 from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest
 from service.check.report import ensure_file, save_result, summarize
@@ -81,7 +83,6 @@ def write_report_folder(result: CheckResult, report: dict, out: Path, files: boo
 
 
 def _json_default(o):
-    import numpy as np
 
     if isinstance(o, np.generic):
         return o.item()

@@ -40,7 +40,14 @@ class Band:
     source: str  # "cam" (Mt, hc), "explicit", "iso"
 
     @classmethod
-    def from_params(cls, chordal=None, scallop=None, lower=None, upper=None, iso_t=None) -> Band:
+    def from_params(
+        cls,
+        chordal: float | None = None,
+        scallop: float | None = None,
+        lower: float | None = None,
+        upper: float | None = None,
+        iso_t: float | None = None,
+    ) -> Band:
         styles = [chordal is not None or scallop is not None, lower is not None or upper is not None, iso_t is not None]
         if sum(styles) > 1:
             raise ParameterError("band", "give the band as chordal/scallop, or lower/upper, or iso_t — one of them")
@@ -61,7 +68,7 @@ class Band:
             if lower > 0 or upper < 0:
                 raise ParameterError("lower", "the band must contain 0 (the nominal surface)")
             return cls(float(lower), float(upper), "explicit")
-        if styles[2]:
+        if iso_t is not None:
             if not iso_t > 0:
                 raise ParameterError("iso_t", f"must be > 0 mm, got {iso_t}")
             # ISO 1101 profile tolerance: a zone of total width t centred on the nominal

@@ -4,13 +4,13 @@ worst points, the points CSV and the maps (paper fig. 10: status map and deviati
 from __future__ import annotations
 
 import csv
-import io
 import json
 import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Any, TextIO
 
 import numpy as np
 
@@ -30,7 +30,7 @@ def _stats(e: np.ndarray, status: np.ndarray) -> dict:
     ev = np.isin(status, EVALUATED)
     ee = e[ev]
     n = int(ev.sum())
-    out = {"evaluated": n}
+    out: dict[str, Any] = {"evaluated": n}
     out.update({name: int(counts[k]) for k, name in enumerate(STATUSES)})
     if n:
         gouge = ee[status[ev] == GOUGE]
@@ -161,40 +161,36 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
     }
 
 
-def write_points_csv(res: CheckResult, out: io.TextIOBase | str | os.PathLike) -> None:
+def write_points_csv(res: Result, out: TextIO | str | os.PathLike) -> None:
     """x,y,z_machined,z_nominal,deviation,face,feature,status,toolpath_line — one row per grid
     point on the part (deviation empty where not evaluated)."""
-    close = False
-    if not hasattr(out, "write"):
-        out = open(out, "w", newline="")
-        close = True
-    try:
-        w = csv.writer(out, lineterminator="\n")
-        w.writerow(["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"])
-        part = res.part
-        jj, ii = res.ij[:, 0], res.ij[:, 1]
-        xs, ys, zm = res.xs[ii], res.ys[jj], res.z_machined[jj, ii]
-        fids = np.where(res.face >= 0, part.face_ids[np.maximum(res.face, 0)], "")
-        feats = np.where(res.face >= 0, part.face_features[np.maximum(res.face, 0)], "")
-        names = np.array(STATUSES)[res.status]
-        for k in range(len(res.e)):
-            e = res.e[k]
-            w.writerow(
-                [
-                    f"{xs[k]:.6f}",
-                    f"{ys[k]:.6f}",
-                    f"{zm[k]:.9f}",
-                    f"{res.z_nominal[k]:.9f}",
-                    "" if not math.isfinite(e) else f"{e:.9f}",
-                    fids[k],
-                    feats[k],
-                    names[k],
-                    int(res.line[k]),
-                ]
-            )
-    finally:
-        if close:
-            out.close()
+    if isinstance(out, (str, os.PathLike)):
+        with open(out, "w", newline="") as f:
+            write_points_csv(res, f)
+        return
+    w = csv.writer(out, lineterminator="\n")
+    w.writerow(["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"])
+    part = res.part
+    jj, ii = res.ij[:, 0], res.ij[:, 1]
+    xs, ys, zm = res.xs[ii], res.ys[jj], res.z_machined[jj, ii]
+    fids = np.where(res.face >= 0, part.face_ids[np.maximum(res.face, 0)], "")
+    feats = np.where(res.face >= 0, part.face_features[np.maximum(res.face, 0)], "")
+    names = np.array(STATUSES)[res.status]
+    for k in range(len(res.e)):
+        e = res.e[k]
+        w.writerow(
+            [
+                f"{xs[k]:.6f}",
+                f"{ys[k]:.6f}",
+                f"{zm[k]:.9f}",
+                f"{res.z_nominal[k]:.9f}",
+                "" if not math.isfinite(e) else f"{e:.9f}",
+                fids[k],
+                feats[k],
+                names[k],
+                int(res.line[k]),
+            ]
+        )
 
 
 @dataclass
@@ -212,6 +208,9 @@ class StoredResult:
     line: np.ndarray
     params: SimpleNamespace
     part: SimpleNamespace
+
+
+Result = CheckResult | StoredResult  # what the CSV and the maps are drawn from
 
 
 def save_result(res, file: str | os.PathLike) -> None:
@@ -282,7 +281,7 @@ STATUS_COLOURS = {
 }
 
 
-def _grids(res: CheckResult):
+def _grids(res: Result):
     ny, nx = len(res.ys), len(res.xs)
     st = np.full((ny, nx), np.nan)
     ev = np.full((ny, nx), np.nan)
@@ -294,7 +293,7 @@ def _grids(res: CheckResult):
     return st, ev, extent
 
 
-def status_panel(ax, res: CheckResult, title: str = "status of each grid point") -> None:
+def status_panel(ax, res: Result, title: str = "status of each grid point") -> None:
     """The paper's fig. 10: top view coloured by status, with the counts in the legend."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -318,7 +317,7 @@ def status_panel(ax, res: CheckResult, title: str = "status of each grid point")
     ax.set_ylabel("y (mm)")
 
 
-def deviation_panel(fig, ax, res: CheckResult, title: str | None = None) -> None:
+def deviation_panel(fig, ax, res: Result, title: str | None = None) -> None:
     """The signed deviation e on a diverging map saturated at the band."""
     from matplotlib.colors import TwoSlopeNorm
 
@@ -340,7 +339,7 @@ def deviation_panel(fig, ax, res: CheckResult, title: str | None = None) -> None
     ax.set_ylabel("y (mm)")
 
 
-def _caption(res: CheckResult) -> str:
+def _caption(res: Result) -> str:
     band = res.params.band
     return (
         f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
@@ -348,7 +347,7 @@ def _caption(res: CheckResult) -> str:
     )
 
 
-def write_maps(res: CheckResult, path: str | os.PathLike, title: str = "") -> None:
+def write_maps(res: Result, path: str | os.PathLike, title: str = "") -> None:
     """PNG with the status map and the deviation map (diverging, saturated at the band)."""
     import matplotlib
 
@@ -366,7 +365,7 @@ def write_maps(res: CheckResult, path: str | os.PathLike, title: str = "") -> No
     plt.close(fig)
 
 
-def write_comparison(results: list[tuple[str, CheckResult]], path: str | os.PathLike, title: str = "") -> None:
+def write_comparison(results: list[tuple[str, Result]], path: str | os.PathLike, title: str = "") -> None:
     """PNG with one column per check (same part, same grid): status maps on top, deviation
     maps below: the paper's fig. 10 for several toolpaths side by side."""
     import matplotlib

@@ -19,9 +19,18 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from OCP.BRep import BRep_Tool
+from OCP.BRepAdaptor import BRepAdaptor_Curve
+from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
+from OCP.gp import gp_Pnt
+from OCP.TopAbs import TopAbs_EDGE
+from OCP.TopExp import TopExp_Explorer
+from OCP.TopoDS import TopoDS
+from OCP.TopTools import TopTools_IndexedMapOfShape
 from scipy.spatial import cKDTree
 
 from cad.kinds import CONE, CYLINDER, SPHERE, TORUS
+from cad.occ import outward_normal
 from service.check.params import Band, CheckParams
 from service.check.run import EXCESS, GOUGE, UNREACHABLE, CheckResult, run_check
 from service.geometry.nominal import NominalPart
@@ -34,11 +43,6 @@ CLASSES = ("unreachable", "concave", "toolpath")
 def concave_edge_points(part: NominalPart, step: float = EDGE_STEP) -> np.ndarray:
     """Points every `step` along the part's concave edges. An edge is concave where a point
     a little off it along n1 - n2 (n1, n2 the outward normals of its faces) is inside."""
-    from OCP.BRepAdaptor import BRepAdaptor_Curve
-    from OCP.TopAbs import TopAbs_EDGE
-    from OCP.TopExp import TopExp_Explorer
-    from OCP.TopoDS import TopoDS
-    from OCP.TopTools import TopTools_IndexedMapOfShape
 
     fs = part.projector.fs
     emap = TopTools_IndexedMapOfShape()  # in describe's order: edge i is fs.edge_* [i]
@@ -76,11 +80,6 @@ def concave_edge_points(part: NominalPart, step: float = EDGE_STEP) -> np.ndarra
 
 
 def _normal(part: NominalPart, f: int, p: np.ndarray) -> np.ndarray:
-    from OCP.BRep import BRep_Tool
-    from OCP.GeomAPI import GeomAPI_ProjectPointOnSurf
-    from OCP.gp import gp_Pnt
-
-    from cad.occ import outward_normal
 
     face = part.projector.faces[f]
     proj = GeomAPI_ProjectPointOnSurf(gp_Pnt(*map(float, p)), BRep_Tool.Surface_s(face))
@@ -139,7 +138,7 @@ def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: n
         )
         tight[out] = concave_radius(part, proj.face, proj.P) < R
         cls[out] = np.where((near_edge | tight[out]) & (res.status[out] == EXCESS), 1, 2)
-    feats = {}
+    feats: dict[str, dict] = {}
     for k in np.nonzero(cls >= 0)[0]:
         f = res.face[k]
         fid = part.face_features[f] if f >= 0 else "?"

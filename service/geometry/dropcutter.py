@@ -15,7 +15,8 @@ import numpy as np
 from cad.kinds import CYLINDER, E_LINE, EDGE, FACE, PLANE, VERTEX
 from service.geometry.grid import xy_index
 from service.geometry.kernels.data import Items
-from service.geometry.kernels.drop import VERTICAL, blocked_many, drop_many, offset_seeds
+from service.geometry.kernels.drop import blocked_many, drop_many
+from service.geometry.kernels.drop_faces import VERTICAL, offset_seeds
 from service.geometry.projection import Projector
 
 SETTLE_RANGE = 1e-5  # mm: bound on the height error of an ambiguous in-face answer (~1e-8)
@@ -53,7 +54,9 @@ class DropCutter:
                 continue  # faces down or vertical: never touched from above inside
             if k == CYLINDER and abs(Zz) >= VERTICAL:
                 continue
-            types.append(FACE), idx.append(f), boxes.append(fs.box[f])
+            types.append(FACE)
+            idx.append(f)
+            boxes.append(fs.box[f])
         if R > 0:
             for e in range(len(fs.edge_kind)):
                 if fs.edge_kind[e] == E_LINE:
@@ -61,12 +64,16 @@ class DropCutter:
                     L = np.linalg.norm(d)
                     if L < 1e-12 or abs(d[2]) >= VERTICAL * L:
                         continue  # a pole, or vertical: its upper vertex is touched first
-                types.append(EDGE), idx.append(e), boxes.append(fs.edge_box[e])
+                types.append(EDGE)
+                idx.append(e)
+                boxes.append(fs.edge_box[e])
             for v, p in enumerate(fs.vert_xyz):
-                types.append(VERTEX), idx.append(v), boxes.append(np.concatenate([p, p]))
-        boxes = np.asarray(boxes, float).reshape(-1, 6)
-        order = np.argsort(-boxes[:, 5], kind="stable")  # highest box top first
-        box = np.ascontiguousarray(boxes[order])
+                types.append(VERTEX)
+                idx.append(v)
+                boxes.append(np.concatenate([p, p]))
+        all_boxes = np.asarray(boxes, float).reshape(-1, 6)
+        order = np.argsort(-all_boxes[:, 5], kind="stable")  # highest box top first
+        box = np.ascontiguousarray(all_boxes[order])
         seed_off = offset_seeds(R, fs.sgn, projector.nurbs) if len(fs.ns_int) else np.zeros((fs.n_faces, 0, 5))
         self.items = Items(np.asarray(types, np.int64)[order], np.asarray(idx, np.int64)[order], box, seed_off)
         # per cell the items in their order: highest first

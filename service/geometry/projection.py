@@ -126,6 +126,7 @@ def project_occ(
         sign = None
         if best_s == FACE and best > 1e-9:
             pp, nv = gp_Pnt(), gp_Vec()
+            assert best_uv is not None  # found with the face support
             BRepGProp_Face(faces[best_f]).Normal(best_uv[0], best_uv[1], pp, nv)
             proj = float(np.dot(q - np.asarray(best_p), (nv.X(), nv.Y(), nv.Z())))
             if abs(proj) > 1e-6 * best * nv.Magnitude():

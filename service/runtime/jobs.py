@@ -15,7 +15,10 @@ import multiprocessing as mp
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
+from multiprocessing.connection import Connection
+from multiprocessing.context import SpawnContext
 from pathlib import Path
 
 import numpy as np
@@ -61,16 +64,19 @@ def params_from_json(d: dict) -> CheckParams:
     )
 
 
-def run_job(store: Store, report_id: str, progress=None) -> None:
+def run_job(store: Store, report_id: str, progress: Callable[[float, str], None] | None = None) -> None:
     """Compute one stored job and save its results (in whatever process calls it)."""
     rec = store.get(report_id)
+    if rec is None:
+        log.warning("job %s: no such job in the store", report_id)
+        return
     store.update(report_id, status="running", progress=0.01, stage="starting")
     folder = store.folder(report_id)
     try:
         params = params_from_json(rec.request["check"])
         path = load_toolpath(folder / "toolpath.npz")
 
-        def report(frac, stage):
+        def report(frac: float, stage: str) -> None:
             store.update(report_id, progress=round(0.95 * frac, 3), stage=stage)
             if progress:
                 progress(frac, stage)
@@ -123,7 +129,7 @@ def warm_up() -> None:
     run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part)
 
 
-def _worker_main(data_dir: str, conn) -> None:
+def _worker_main(data_dir: str, conn: Connection) -> None:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir))
     warm_up()
@@ -137,7 +143,7 @@ def _worker_main(data_dir: str, conn) -> None:
 
 
 class _Worker:
-    def __init__(self, ctx, data_dir: Path):
+    def __init__(self, ctx: SpawnContext, data_dir: Path) -> None:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(target=_worker_main, args=(str(data_dir), child), daemon=True)
         self.proc.start()

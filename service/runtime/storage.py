@@ -5,12 +5,14 @@ turns jobs that were running when the service stopped into failed ones, with the
 
 from __future__ import annotations
 
+import builtins
 import json
 import sqlite3
 import time
 import uuid
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -85,7 +87,7 @@ class Store:
             )
         return rid
 
-    def update(self, report_id: str, **fields) -> None:
+    def update(self, report_id: str, **fields: Any) -> None:
         cols = []
         vals = []
         for k, v in fields.items():
@@ -107,7 +109,7 @@ class Store:
             row = db.execute("SELECT * FROM reports WHERE id = ?", (report_id,)).fetchone()
         return _record(row) if row else None
 
-    def list(self, limit: int = 50, offset: int = 0) -> tuple[list[JobRecord], int]:
+    def list(self, limit: int = 50, offset: int = 0) -> tuple[builtins.list[JobRecord], int]:
         with self._db() as db:
             rows = db.execute(
                 "SELECT * FROM reports ORDER BY created DESC LIMIT ? OFFSET ?", (limit, offset)
@@ -115,7 +117,7 @@ class Store:
             total = db.execute("SELECT COUNT(*) FROM reports").fetchone()[0]
         return [_record(r) for r in rows], total
 
-    def recover(self) -> list[str]:
+    def recover(self) -> builtins.list[str]:
         """At start-up: jobs left running were interrupted — they fail, with the reason;
         queued jobs are returned to be queued again."""
         problem = {
@@ -133,7 +135,7 @@ class Store:
         return [r[0] for r in rows]
 
 
-def _record(row) -> JobRecord:
+def _record(row: tuple[Any, ...]) -> JobRecord:
     rid, created, updated, status, progress, stage, filename, request, verdict, summary, error = row
     return JobRecord(
         rid,

@@ -4,7 +4,7 @@ source line and pass breaks."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 import numpy as np
 
@@ -69,7 +69,7 @@ class Toolpath:
         """(n, 3) ball centres, mm."""
         if self.reference == "center":
             return self.points
-        return self.points + np.array([0.0, 0.0, tool_radius])
+        return np.asarray(self.points + np.array([0.0, 0.0, tool_radius]))
 
     def segments(self) -> tuple[np.ndarray, np.ndarray]:
         """Indices (a, b) of the segments a -> b: consecutive points not across a break."""
@@ -82,7 +82,7 @@ class PathBuilder:
 
     __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk")
 
-    def __init__(self):
+    def __init__(self) -> None:
         self.x: list[float] = []
         self.y: list[float] = []
         self.z: list[float] = []
@@ -91,7 +91,7 @@ class PathBuilder:
         self.line: list[int] = []
         self.brk: list[bool] = []
 
-    def add(self, x, y, z, rapid, feed, line, brk=False) -> None:
+    def add(self, x: float, y: float, z: float, rapid: bool, feed: float, line: int, brk: bool = False) -> None:
         self.x.append(x)
         self.y.append(y)
         self.z.append(z)
@@ -103,7 +103,7 @@ class PathBuilder:
     def __len__(self) -> int:
         return len(self.x)
 
-    def build(self, **kw) -> Toolpath:
+    def build(self, **kw: Any) -> Toolpath:
         pts = (
             np.column_stack(
                 [np.asarray(self.x, np.float64), np.asarray(self.y, np.float64), np.asarray(self.z, np.float64)]
@@ -111,4 +111,11 @@ class PathBuilder:
             if self.x
             else np.empty((0, 3))
         )
-        return Toolpath(pts, self.rapid, self.feed, self.line, self.brk, **kw)
+        return Toolpath(
+            pts,
+            np.asarray(self.rapid, bool),
+            np.asarray(self.feed, np.float64),
+            np.asarray(self.line, np.int64),
+            np.asarray(self.brk, bool),
+            **kw,
+        )

@@ -13,18 +13,10 @@ from OCP.Geom import Geom_BSplineSurface
 from OCP.gp import gp_Pnt, gp_Vec
 
 from cad import occ
+from cad.layout import FEATURES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, _blend_radii, layout
 from cad.occ import CadError
-from cad.testpart import (
-    FEATURES,
-    GAP_WIDTHS,
-    OVERLAP_RISE,
-    TestPartParams,
-    _blend_radii,
-    build_surface_model,
-    build_testpart,
-    layout,
-    pieces,
-)
+from cad.pieces import pieces
+from cad.testpart import build_surface_model, build_testpart
 
 R = 5.0
 

@@ -11,7 +11,7 @@ from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 
 from cad import occ
 from cad.export import mesh
-from cad.testpart import TestPartParams, _blend_radii, layout
+from cad.layout import TestPartParams, _blend_radii, layout
 from service.check.params import Band, CheckParams
 from service.check.report import summarize
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from cad.kinds import EDGE, FACE, VERTEX
-from cad.testpart import _blend_radii, layout
+from cad.layout import _blend_radii, layout
 from service.geometry.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
 
 R = 5.0

@@ -70,7 +70,7 @@ class _Record:
 
 def _records(lines: list[str], issues: list[ParseIssue]):
     """Logical records: `$` continuations joined, `$$` comments dropped."""
-    buf, start, cols = "", 0, None
+    buf, start, cols = "", 0, 0
     for ln, raw in enumerate(lines, start=1):
         cut = raw.find("$$")
         text = raw if cut < 0 else raw[:cut]
@@ -165,6 +165,7 @@ def read_apt(
         return True
 
     def target_of(rec, xyz):
+        assert scale is not None  # ready() said so
         t = [v * scale for v in xyz]
         for k in range(3):
             if abs(t[k]) > max_abs:
@@ -194,8 +195,8 @@ def read_apt(
             continue
         if major == "MSYS":
             vals = numbers(rec, 3, 9)
-            identity = [0, 0, 0, 1, 0, 0, 0, 1, 0][: len(vals)] if vals is not None else None
-            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity, strict=True)):
+            identity = [0, 0, 0, 1, 0, 0, 0, 1, 0]
+            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity[: len(vals)], strict=True)):
                 err(rec, "transform", "MSYS moves the coordinate system: only the identity is accepted")
             continue
         if major in REJECTED:
@@ -290,6 +291,7 @@ def read_apt(
                 if len(vals) == 2:
                     err(rec, "apt-arguments", "GODLTA takes 1 or 3 numbers")
                     continue
+                assert scale is not None  # ready() said so
                 xyz = [pos[k] / scale + delta[k] for k in range(3)]
             else:
                 if len(vals) not in (3, 6):

@@ -6,7 +6,7 @@ import re
 
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.formats import registry
-from service.toolpath.formats.registry import ReadOptions
+from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
 from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
 
@@ -76,4 +76,5 @@ def read_toolpath(
     if not text.strip():
         raise ParseError([ParseIssue(1, 1, "empty", "the file is empty")], fmt_hint)
     fmt = format or detect_format(text)
-    return registry.get(fmt).read(text, ReadOptions(units, reference, tool_radius, chord_tolerance, limits))
+    unit: Units | None = "inch" if units == "inch" else "mm" if units == "mm" else None
+    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits))

@@ -193,7 +193,7 @@ def read_gcode(
     arap, afeed, aline, abrk = path.rapid.append, path.feed.append, path.line.append, path.brk.append
     for ln, raw in enumerate(lines, start=1):
         m = fast(raw)
-        if m is not None and all_known and not ended and not percent_closed:
+        if m is not None and all_known and scale is not None and not ended and not percent_closed:
             g, xs, ys, zs, fs = m.groups()
             mode = motion if g is None else (0 if g == "0" else 10)
             if (xs or ys or zs) and (mode == 0 or mode == 10):
@@ -271,8 +271,8 @@ def read_gcode(
             if junk or not num:
                 col = _tok_col(body, t)
                 if junk:
-                    code, msg = CHAR_REJECT.get(junk, ("unexpected-character", f"unexpected character {junk!r}"))
-                    issues.add(ln, col, code, msg)
+                    why, msg = CHAR_REJECT.get(junk, ("unexpected-character", f"unexpected character {junk!r}"))
+                    issues.add(ln, col, why, msg)
                 else:
                     up = letter.upper()
                     if up in LETTER_REJECT:
@@ -366,9 +366,9 @@ def read_gcode(
                 mgroups[M_GROUP[mc]] = mc
         if bad:
             continue
-        for k in "DH":
-            if k in words:
-                issues.add(ln, colw(k), "unsupported-word", f"word {k} (tool offset number) is not supported")
+        for word in "DH":
+            if word in words:
+                issues.add(ln, colw(word), "unsupported-word", f"word {word} (tool offset number) is not supported")
                 bad = True
                 break
         if bad:

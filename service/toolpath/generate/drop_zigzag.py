@@ -20,11 +20,11 @@ import numpy as np
 
 from cad.kinds import CYLINDER, FACE, PLANE
 from service.errors import ParameterError
-from service.geometry.kernels.drop import EXACT_FIT
+from service.geometry.kernels.drop_faces import EXACT_FIT
 from service.geometry.kernels.paths import decimate
 from service.geometry.nominal import NominalPart
 from service.toolpath.generate.params import BASE_SPACING, GenerateLimits, GenerateParams, flat_step_over, to_toolpath
-from service.toolpath.model import Toolpath
+from service.toolpath.model import Reference, Toolpath
 
 MIN_INTERVAL = 1e-3  # mm: a chord still failing at this length spans a jump of the height
 MAX_REFINE = 12  # halvings of BASE_SPACING at most
@@ -290,7 +290,7 @@ def zigzag(
     spacing: float,
     window: tuple[float, float, float, float] | None = None,
     offset: float = 0.0,
-    reference: str = "center",
+    reference: Reference = "center",
 ) -> Toolpath:
     """A plain zig-zag of uniform spacing (no refinement): passes along X every `step_over`
     in Y, CL points every `spacing` along X from the exact drop-cutter; `offset` moves the

@@ -10,6 +10,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from OCP.BRepAdaptor import BRepAdaptor_Surface
+from OCP.gp import gp_Pnt, gp_Vec
 
 from cad.kinds import CONE, CYLINDER, NURBS, PLANE, SPHERE, TORUS
 from service.errors import ParameterError
@@ -56,8 +58,6 @@ def offset_surfaces(part: NominalPart, p: GenerateParams, limits: GenerateLimits
     """Technique b: each face's UV grid, CC points inside the face, CL = CC + R n with n the
     parametric normal on its surface's side; passes along the face's longer parameter
     direction, zig-zag, with a retract between faces."""
-    from OCP.BRepAdaptor import BRepAdaptor_Surface
-    from OCP.gp import gp_Pnt, gp_Vec
 
     fs = part.projector.fs
     R = p.tool_radius
@@ -158,8 +158,7 @@ def offset_surfaces(part: NominalPart, p: GenerateParams, limits: GenerateLimits
         pts.extend(map(tuple, run))
         rapid.extend([False] * len(run))
         last, prev_face = run[-1], f
-    pts = np.asarray(pts, float)
-    return to_toolpath(pts, np.asarray(rapid, bool), p, "millcert.technique_b")
+    return to_toolpath(np.asarray(pts, float), np.asarray(rapid, bool), p, "millcert.technique_b")
 
 
 def _face_min_radius(fs, f) -> float:
