@@ -1,5 +1,6 @@
 """numba's on-disk cache serves the kernels that take named tuples: a second process loads
 every kernel a check runs from the cache and compiles none (a first one may compile)."""
+
 import json
 import subprocess
 import sys
