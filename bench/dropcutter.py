@@ -23,7 +23,7 @@ import numpy as np
 import opencamlib as ocl
 
 from cad.export import mesh
-from service.geometry.dropcutter import drop_cutter_traced
+from service.geometry.dropcutter import drop_cutter_reference
 from service.geometry.nominal import nominal_part
 
 R = 5.0
@@ -116,7 +116,7 @@ def main(step: float = 1.0) -> None:
         worst.update(np.nonzero(on)[0][np.argsort(-diff)[:TWIN_CHECKS]].tolist())
     # the largest disagreements, settled by the slow exact twin (sphere tracing on the exact distance)
     idx = np.array(sorted(worst))
-    traced = drop_cutter_traced(part.projector, xs[idx], ys[idx], R, part.box[5] + 2 * R, part.box[2] - 2 * R)
+    traced = drop_cutter_reference(part.projector, xs[idx], ys[idx], R, part.box[5] + 2 * R, part.box[2] - 2 * R)
     print(
         f"\nat the {len(idx)} largest disagreements, ours - exact slow twin (sphere tracing): "
         f"max |dz| = {np.nanmax(np.abs(ours.z[idx] - traced)):.1e} mm"

@@ -4,7 +4,7 @@ band on the deviation, the check's own parameters and its limits."""
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import MISSING, dataclass, field
 
 from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
 from service.errors import ParameterError
@@ -93,22 +93,17 @@ class CheckLimits:
 
 @dataclass(frozen=True)
 class CheckParams:
-    tool_radius: float
-    grid_step: float = 0.5
+    """A check as the checking means run it: the tool, the grid, the band, the part."""
+
+    tool_radius: float = param(MISSING, "ball-end tool radius R, mm", gt=0)
+    grid_step: float = param(0.5, "Z-buffer grid step, mm", ge=0.001, le=50)
     band: Band = field(default_factory=Band.from_params)
-    stock_allowance: float = 1.0  # stock top above the part's highest point, mm
+    stock_allowance: float = param(1.0, "stock top above the part's highest point, mm", gt=0)
     part: TestPartParams = field(default_factory=TestPartParams)
     window: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1 of the grid, mm
 
     def __post_init__(self) -> None:
-        r = self.tool_radius
-        if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-            raise ParameterError("tool_radius", f"must be a number of mm > 0, got {r!r}")
-        g = self.grid_step
-        if not (isinstance(g, (int, float)) and math.isfinite(g) and 0.001 <= g <= 50):
-            raise ParameterError("grid_step", f"must be in [0.001, 50] mm, got {g!r}")
-        if not (math.isfinite(self.stock_allowance) and self.stock_allowance > 0):
-            raise ParameterError("stock_allowance", "must be > 0 mm")
+        check_fields(self)
 
 
 @dataclass(frozen=True)

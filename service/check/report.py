@@ -74,7 +74,7 @@ def _exceedance(e, status, lower, upper):
 
 
 def summarize(res: CheckResult, report_id: str | None = None, parameters: dict | None = None) -> dict:
-    """The report's JSON (the minimum contract of shared/spec/interfaces.md, and more)."""
+    """The report's JSON (docs/contract.md; api/schemas.py types every field)."""
     part = res.part
     band = res.params.band
     e, status, face = res.e, res.status.astype(np.int64), res.face

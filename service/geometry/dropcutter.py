@@ -1,8 +1,8 @@
 """Drop-cutter: a ball of radius R lowered along vertical lines onto a solid (inverse offset).
 
 `DropCutter` is the fast path: the closed-form contacts of `service.geometry.kernels.drop` against
-the exact faces, edges and vertices, through an XY index. `drop_cutter_traced` and
-`reachable_traced` are its slow, obviously correct twins: sphere tracing on the exact signed
+the exact faces, edges and vertices, through an XY index. `drop_cutter_reference` and
+`reachable_reference` are its slow, obviously correct twins: sphere tracing on the exact signed
 distance of the projection kernel (itself twinned with OpenCascade), used by the tests.
 """
 
@@ -121,13 +121,13 @@ class DropCutter:
             a, b = lo[i], hi[i]
             ga, gb = g(a), g(b)
             if gb < -SETTLE_TOL:  # the kernel's ball is not free: trace it from its height
-                out[i] = drop_cutter_traced(self.projector, xs[i : i + 1], ys[i : i + 1], R, b + R, b - 4 * R)[0]
+                out[i] = drop_cutter_reference(self.projector, xs[i : i + 1], ys[i : i + 1], R, b + R, b - 4 * R)[0]
                 continue
             if ga >= -SETTLE_TOL:  # free down to the bracket's low end: the contact below
                 out[i] = (
                     a
                     if a == low[i]
-                    else drop_cutter_traced(
+                    else drop_cutter_reference(
                         self.projector, xs[i : i + 1], ys[i : i + 1], R, a, low[i] if low[i] > -1e299 else a - 4 * R
                     )[0]
                 )
@@ -161,11 +161,11 @@ class DropCutter:
 CONTACT_TOL = 1e-9  # mm: the ball is touching when d - R is below this
 PROBE = 1e-3  # mm: below this clearance the ball is probed lower instead of traced
 PROBE_MAX = 1e-2  # mm: the largest probe (a skipped grazing contact is below PROBE_MAX^2 / 8R)
-REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reachable_traced)
+REACH_PROBE_MAX = 0.5  # mm: largest probe of the reachability trace (see reachable_reference)
 MAX_STEPS = 100_000  # descent by PROBE at worst: (part height + 3R) / PROBE
 
 
-def drop_cutter_traced(
+def drop_cutter_reference(
     projector: Projector, xs: np.ndarray, ys: np.ndarray, tool_radius: float, z_top: float, z_floor: float
 ) -> np.ndarray:
     """Ball-centre heights (n,) touching the solid from above at (xs, ys), dropped from
@@ -218,7 +218,7 @@ def drop_cutter_traced(
     return out
 
 
-def reachable_traced(
+def reachable_reference(
     projector: Projector, centres: np.ndarray, tool_radius: float, z_top: float, probe_max: float = REACH_PROBE_MAX
 ) -> np.ndarray:
     """(n,) bool: a ball of radius R can come down vertically from z_top to each centre
@@ -227,7 +227,7 @@ def reachable_traced(
     Traced upwards from the centre: with clearance g = d - R the interval [z - g, z + g] is
     free, so the ball climbs by g; in the open the clearance grows and a few steps reach
     z_top. Where g falls under PROBE (a wall about R away, the 2R slot) the ball is probed
-    higher by a growing step (up to probe_max), as in `drop_cutter_traced`; a probe that is not free
+    higher by a growing step (up to probe_max), as in `drop_cutter_reference`; a probe that is not free
     is an obstacle above: the centre is blocked. An obstacle the probes could step over would
     graze the ball by less than probe_max^2 / 8R (6e-3 mm for R = 5): below any band, and the
     price of not climbing every wall in 0.01 mm steps."""

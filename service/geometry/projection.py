@@ -1,7 +1,7 @@
 """Exact projection of points onto a solid's faces: signed distance, nearest point and face.
 
 `Projector(faces, shape).project(points)` is the fast path (numba kernels on the exact face
-descriptions; the few points the kernel flags are finished by OpenCascade). `project_occ` is
+descriptions; the few points the kernel flags are finished by OpenCascade). `project_reference` is
 its slow, obviously correct twin: OpenCascade's BRepExtrema_DistShapeShape per face and
 BRepClass3d_SolidClassifier for the sign. Sign convention: e > 0 outside the solid (excess of
 material when the point is a machined point), e < 0 inside (gouge).
@@ -72,7 +72,7 @@ class Projector:
         redo = np.nonzero(flag)[0]
         occ_done = np.zeros(len(e), bool)
         if len(redo):
-            slow = project_occ(self.faces, self.shape, pts[redo], self.fs.box, self._classifier)
+            slow = project_reference(self.faces, self.shape, pts[redo], self.fs.box, self._classifier)
             e[redo], P[redo], N[redo], face[redo], support[redo] = slow.e, slow.P, slow.n, slow.face, slow.support
             occ_done[redo] = True
         return Projection(e, P, N, face, support, occ_done)
@@ -85,7 +85,7 @@ _SUPPORT = {
 }
 
 
-def project_occ(
+def project_reference(
     faces: list[TopoDS_Face],
     shape: TopoDS_Shape,
     points: np.ndarray,

@@ -17,9 +17,9 @@ from service.check.report import summarize
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
 from service.errors import ParameterError
 from service.geometry.grid import grid_axes
-from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_brute
+from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_reference
 from service.geometry.nominal import nominal_part
-from service.geometry.projection import project_occ
+from service.geometry.projection import project_reference
 from service.toolpath.generate import zigzag
 from service.toolpath.model import Toolpath
 
@@ -40,7 +40,7 @@ def cloud(n: int, seed: int) -> np.ndarray:
 
 def _twin_chunk(pts):
     part = nominal_part(TestPartParams(R))
-    slow = project_occ(part.projector.faces, part.part.shape, pts, part.projector.fs.box)
+    slow = project_reference(part.projector.faces, part.part.shape, pts, part.projector.fs.box)
     return slow.e, slow.face
 
 
@@ -85,7 +85,7 @@ def test_projection_near_every_bspline_edge_agrees_with_opencascade(part):
     pts = np.array(pts)
     assert len(pts) >= 100
     fast = part.projector.project(pts)
-    slow = project_occ(part.projector.faces, part.part.shape, pts, fs.box)
+    slow = project_reference(part.projector.faces, part.part.shape, pts, fs.box)
     assert np.abs(fast.e - slow.e).max() < 1e-9
     assert (np.sign(fast.e) == np.sign(slow.e)).all()
 
@@ -129,7 +129,7 @@ def test_capsule_closed_form_against_brute_force():
     xs = np.arange(-2, 17.01, 0.75)
     ys = np.arange(-2, 17.01, 0.75)
     zf, zr, sf, sr, pairs = zbuffer(a, b, np.zeros(len(a), bool), R, xs[0], ys[0], 0.75, len(xs), len(ys))
-    brute = zbuffer_brute(a, b, R, xs, ys)
+    brute = zbuffer_reference(a, b, R, xs, ys)
     fin = np.isfinite(brute)
     assert (np.isfinite(zf) == fin).all()
     assert np.abs(zf[fin] - brute[fin]).max() < 1e-9
@@ -144,7 +144,7 @@ def test_zbuffer_on_a_zigzag_against_brute_force():
     pts = [(x, y, 3 + 0.1 * x + (y % 2)) for y in np.arange(0, 20.01, 2.5) for x in (0.0, 7.5, 15.0, 30.0)]
     a, b = np.array(pts[:-1]), np.array(pts[1:])
     zf, _, _, _, _ = zbuffer(a, b, np.zeros(len(a), bool), R, 0.0, 0.0, 0.5, len(xs), len(ys))
-    brute = zbuffer_brute(a, b, R, xs, ys)
+    brute = zbuffer_reference(a, b, R, xs, ys)
     fin = np.isfinite(brute)
     assert (np.isfinite(zf) == fin).all() and np.abs(zf[fin] - brute[fin]).max() < 1e-9
 

@@ -9,7 +9,7 @@ import pytest
 
 from cad.kinds import EDGE, FACE, VERTEX
 from cad.layout import _blend_radii, layout
-from service.geometry.dropcutter import DropCutter, drop_cutter_traced, reachable_traced
+from service.geometry.dropcutter import DropCutter, drop_cutter_reference, reachable_reference
 
 R = 5.0
 
@@ -29,7 +29,7 @@ def test_drop_agrees_with_sphere_tracing(part, radius):
     xs, ys = _points(part, 3000, seed=7 + int(radius))
     d = part.dropper(radius).drop(xs, ys)
     z, kind, P = d.z, d.kind, d.P
-    zt = drop_cutter_traced(part.projector, xs, ys, radius, part.box[5] + radius + 1, part.box[2] - 2 * radius)
+    zt = drop_cutter_reference(part.projector, xs, ys, radius, part.box[5] + radius + 1, part.box[2] - 2 * radius)
     assert np.array_equal(np.isnan(z), np.isnan(zt))
     hit = ~np.isnan(z)
     assert hit.sum() > 2000
@@ -55,7 +55,7 @@ def test_reachability_agrees_with_the_traced_climb(part):
     hit = ~np.isnan(d0.z)
     centres = d0.P[hit] + R * d0.n[hit] + np.array([0, 0, 1e-6])
     fast = ~d.blocked(centres, 1e-7)
-    slow = reachable_traced(part.projector, centres, R, part.box[5] + R + 1, probe_max=0.01)
+    slow = reachable_reference(part.projector, centres, R, part.box[5] + R + 1, probe_max=0.01)
     ok = np.abs(part.projector.project(centres).e - R) < 1e-5  # centres whose ball is free
     assert np.array_equal(fast[ok], slow[ok])
     assert 0 < fast[ok].sum() < ok.sum()

@@ -164,7 +164,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8):
     return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
 
 
-def capsule_low_brute(x: float, y: float, A, B, R: float) -> float:
+def capsule_low_reference(x: float, y: float, A, B, R: float) -> float:
     """The slow twin of `capsule_low`: the lowest point of the swept sphere, minimised over
     the sphere's position s on the segment. On the part of the segment within R of the line
     (an interval, found by bisection on the distance) the height C(s)_z - sqrt(R^2 - d(s)^2)
@@ -214,11 +214,11 @@ def capsule_low_brute(x: float, y: float, A, B, R: float) -> float:
     return min(height(s0), height(s1), height((lo + hi) / 2))
 
 
-def zbuffer_brute(a: np.ndarray, b: np.ndarray, R: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+def zbuffer_reference(a: np.ndarray, b: np.ndarray, R: float, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
     """Slow twin of `zbuffer` (feed and rapid together): every segment against every point."""
     out = np.full((len(ys), len(xs)), np.inf)
     for j, y in enumerate(ys):
         for i, x in enumerate(xs):
             for k in range(len(a)):
-                out[j, i] = min(out[j, i], capsule_low_brute(x, y, a[k], b[k], R))
+                out[j, i] = min(out[j, i], capsule_low_reference(x, y, a[k], b[k], R))
     return out
