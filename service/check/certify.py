@@ -31,6 +31,7 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
         tool_radius=req.tool_radius,
         chord_tolerance=req.chord_tolerance,
         limits=limits,
+        dialect=req.dialect,
     )
     radius = req.tool_radius if req.tool_radius is not None else path.tool_radius
     if radius is None:
@@ -50,6 +51,8 @@ def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dic
         "format": path.source_format,
         "units": path.source_units,
         "reference": path.reference,
+        "dialect": path.dialect,
+        "program": path.program,
         "tool_radius": params.tool_radius,
         "grid_step": params.grid_step,
         "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},

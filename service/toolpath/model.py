@@ -49,6 +49,8 @@ class Toolpath:
     source_format: str = ""
     source_units: str = "mm"
     warnings: list[str] = field(default_factory=list)
+    program: str | None = None  # the program number or name the file gives (O1001, :1234)
+    dialect: str | None = None  # the G-code dialect the file was read as
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)

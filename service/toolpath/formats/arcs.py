@@ -1,5 +1,5 @@
 """Arcs cut into chords within a tolerance: shared by the G-code (G2/G3) and APT (CIRCLE)
-readers."""
+readers; and a G-code arc's centre from its words (I J K or R), with what is wrong with them."""
 
 from __future__ import annotations
 
@@ -40,3 +40,69 @@ def arc_chords(start, end, centre, axes, ccw: bool, full: bool, tol: float):
         out.append(p)
     out.append(list(end))
     return out
+
+
+# plane (G17/G18/G19 in tenths) -> (first axis, second axis, normal axis) into (x, y, z); right-handed
+PLANES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
+OFFSET_LETTER = {0: "I", 1: "J", 2: "K"}
+
+
+def arc_points(
+    words: dict[str, float],
+    start: list[float],
+    end: list[float],
+    plane: int,
+    ccw: bool,
+    arc_absolute: bool,
+    scale: float,
+    tol: float,
+) -> tuple[list[list[float]] | None, tuple[str, str, str] | None]:
+    """The chord points of a G2/G3 block (words in file units, start and end in mm), or None
+    and the problem: (code, the letters it is about, message)."""
+    axes = PLANES[plane]
+    a, bb, _ = axes
+    name = {170: "G17", 180: "G18", 190: "G19"}[plane]
+    allowed = {OFFSET_LETTER[a], OFFSET_LETTER[bb]}
+    # an offset along the plane's normal is refused unless it is 0 (FreeCAD writes K0 on G17)
+    wrong = [k for k in "IJK" if k in words and k not in allowed and words[k] != 0.0]
+    if wrong:
+        return None, ("arc-plane", wrong[0], f"{wrong[0]} is not an offset of the {name} plane")
+    has_r = "R" in words
+    has_ijk = any(k in words for k in allowed)
+    if has_r and has_ijk:
+        return None, ("arc-r-and-ijk", "R", "an arc takes either R or I J K, not both")
+    if not has_r and not has_ijk:
+        return None, ("arc-centre-missing", "XYZ", "arc without I J K or R")
+    same = math.hypot(end[a] - start[a], end[bb] - start[bb]) < 1e-9
+    if has_r:
+        r = words["R"] * scale
+        if same:
+            return None, ("arc-full-circle-r", "R", "a full circle cannot be given by R: use I J K")
+        if abs(r) < 1e-9:
+            return None, ("arc-radius", "R", "arc radius R is zero")
+        ma, mb = (start[a] + end[a]) / 2, (start[bb] + end[bb]) / 2
+        da, db = end[a] - start[a], end[bb] - start[bb]
+        d = math.hypot(da, db)
+        h2 = r * r - d * d / 4
+        if h2 < -(0.005**2) and d / 2 - abs(r) > 0.005:
+            return None, ("arc-radius", "R", f"R = {abs(r):g} mm is smaller than half the chord ({d / 2:g} mm)")
+        h = math.sqrt(max(h2, 0.0))
+        # left of the chord for a counter-clockwise arc under 180 deg; R < 0 takes the other side
+        side = (1 if ccw else -1) * (1 if r > 0 else -1)
+        centre = (ma - side * h * db / d, mb + side * h * da / d)
+        return arc_chords(start, end, centre, axes, ccw, False, tol), None
+    oa = words.get(OFFSET_LETTER[a], 0.0) * scale
+    ob = words.get(OFFSET_LETTER[bb], 0.0) * scale
+    centre = (oa, ob) if arc_absolute else (start[a] + oa, start[bb] + ob)
+    r0 = math.hypot(start[a] - centre[0], start[bb] - centre[1])
+    r1 = math.hypot(end[a] - centre[0], end[bb] - centre[1])
+    if r0 < 1e-9:
+        return None, ("arc-radius", "IJK", "arc centre at its start point (radius zero)")
+    if abs(r1 - r0) > 0.005 and abs(r1 - r0) > 0.001 * r0:
+        hint = "" if arc_absolute else " (absolute centres need G90.1)"
+        return None, (
+            "arc-radius-mismatch",
+            "IJK",
+            f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm{hint}",
+        )
+    return arc_chords(start, end, centre, axes, ccw, same, tol), None

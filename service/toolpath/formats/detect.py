@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import re
+from typing import get_args
 
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.formats import registry
+from service.toolpath.formats.dialects import DIALECTS, DialectName
 from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
 from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
@@ -55,6 +57,7 @@ def read_toolpath(
     tool_radius: float | None = None,
     chord_tolerance: float = 0.001,
     limits: Limits = DEFAULT_LIMITS,
+    dialect: str | None = None,
 ) -> Toolpath:
     """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
 
@@ -62,6 +65,7 @@ def read_toolpath(
     units : mm or inch, when the file does not say (a file that says must agree)
     reference : tip or center; G-code and APT default to the tool tip, CSV needs it
     tool_radius : mm, for APT files without CUTTER/TLDATA (must agree with the file's)
+    dialect : the G-code dialect (formats.dialects), or None to detect it
     """
     if format is not None:
         registry.get(format)
@@ -69,6 +73,8 @@ def read_toolpath(
         raise ParameterError("units", f"must be mm or inch, got {units!r}")
     if reference is not None and reference not in REFERENCES:
         raise ParameterError("reference", f"must be tip or center, got {reference!r}")
+    if dialect is not None and dialect not in DIALECTS:
+        raise ParameterError("dialect", f"must be one of {', '.join(DIALECTS)}, got {dialect!r}")
     if not (chord_tolerance > 0 and chord_tolerance <= 1):
         raise ParameterError("chord_tolerance", f"must be in (0, 1] mm, got {chord_tolerance}")
     fmt_hint = format or "toolpath"
@@ -77,4 +83,5 @@ def read_toolpath(
         raise ParseError([ParseIssue(1, 1, "empty", "the file is empty")], fmt_hint)
     fmt = format or detect_format(text)
     unit: Units | None = "inch" if units == "inch" else "mm" if units == "mm" else None
-    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits))
+    name: DialectName | None = next((d for d in get_args(DialectName) if d == dialect), None)
+    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name))

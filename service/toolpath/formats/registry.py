@@ -10,6 +10,7 @@ from typing import Literal, get_args
 
 from service.errors import ParameterError
 from service.toolpath.formats.apt import read_apt, write_apt
+from service.toolpath.formats.dialects import DialectName
 from service.toolpath.formats.gcode import read_gcode, write_gcode
 from service.toolpath.formats.points import read_csv, read_json, write_csv, write_json
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
@@ -27,6 +28,7 @@ class ReadOptions:
     tool_radius: float | None = None  # mm, for APT files without CUTTER/TLDATA
     chord_tolerance: float = 0.001  # mm: arcs are cut into chords within this
     limits: Limits = DEFAULT_LIMITS
+    dialect: DialectName | None = None  # G-code: detected from the file when None
 
 
 @dataclass(frozen=True)
@@ -47,7 +49,7 @@ FORMATS: dict[str, Format] = {
             "G-code (RS274 / ISO 6983)",
             "text/x-gcode",
             "nc",
-            lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits),
+            lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect),
             write_gcode,
         ),
         Format(

@@ -1,0 +1,620 @@
+"""The G-code interpreter's state and its general path: the blocks the fast path of
+`gcode.read_gcode` does not take (modal codes, arcs, canned cycles, machine moves, every
+problem with its line and column). See gcode.py for what a program is taken to mean.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+
+from service.errors import LimitError, ParseError, ParseIssue
+from service.toolpath.formats.arcs import arc_points
+from service.toolpath.formats.cycles import CYCLES, DWELLS, Hole, hole_moves
+from service.toolpath.formats.dialects import (
+    CHAR_REJECT,
+    G_GROUP,
+    G_REJECT,
+    LETTER_REJECT,
+    M_GROUP,
+    M_REJECT,
+    SETTINGS_ONLY,
+    VALUE_WORDS,
+    Dialect,
+)
+from service.toolpath.model import INCH, Limits, PathBuilder, Toolpath
+
+TOKEN = re.compile(r"\s*(?:([A-Za-z])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))?|(\S))")
+MAX_NUMBER = 1e9
+# the dominant block of CAM output: [N] [G0|G1] [X] [Y] [Z] [F], in that order, read with a
+# loose number pattern (float() rejects "1.2.3", and such a line goes through the general
+# reader, which reports it); anything else goes through the general reader too
+_NUM = r"([+-]?[0-9.]+)"
+FAST = re.compile(
+    rf"[ \t]*(?:[Nn][0-9]+[ \t]*)?(?:[Gg]0?([01])(?![0-9.])[ \t]*)?(?:[Xx]{_NUM}[ \t]*)?(?:[Yy]{_NUM}[ \t]*)?"
+    rf"(?:[Zz]{_NUM}[ \t]*)?(?:[Ff]{_NUM}[ \t]*)?"
+)
+PROGRAM_NUMBER = re.compile(r"\s*(?:[Oo]\s*|:\s*)(\d+)\s*(\(.*\))?\s*$")
+AXES = "XYZ"
+
+
+class _Issues:
+    def __init__(self, limits: Limits):
+        self.items: list[ParseIssue] = []
+        self.limits = limits
+
+    def add(self, line: int, col: int, code: str, msg: str) -> None:
+        self.items.append(ParseIssue(line, col, code, msg))
+        if len(self.items) >= self.limits.max_errors:
+            raise ParseError(self.items, "gcode")
+
+
+def _strip_comments(raw: str, ln: int, issues: _Issues) -> str | None:
+    """The line without ( ) and ; comments, or None after an issue was recorded."""
+    out = []
+    i, n = 0, len(raw)
+    while i < n:
+        ch = raw[i]
+        if ch == ";":
+            break
+        if ch == "(":
+            j = raw.find(")", i + 1)
+            if j < 0:
+                issues.add(ln, i + 1, "unclosed-comment", "comment opened with ( is not closed on this line")
+                return None
+            nested = raw.find("(", i + 1, j)
+            if nested >= 0:
+                issues.add(ln, nested + 1, "nested-comment", "a comment cannot contain (")
+                return None
+            out.append(" " * (j - i + 1))  # keep columns
+            i = j + 1
+            continue
+        if ch == ")":
+            issues.add(ln, i + 1, "unmatched-parenthesis", ") without (")
+            return None
+        out.append(ch)
+        i += 1
+    return "".join(out)
+
+
+class _Block:
+    """One block's words, G and M codes, with their columns."""
+
+    __slots__ = ("ln", "body", "words", "widx", "gcodes", "mcodes")
+
+    def __init__(self, ln: int, body: str):
+        self.ln, self.body = ln, body
+        self.words: dict[str, float] = {}
+        self.widx: dict[str, int] = {}  # letter -> token ordinal, for columns
+        self.gcodes: list[tuple[int, int]] = []  # (code in tenths, token ordinal)
+        self.mcodes: list[tuple[int, int]] = []
+
+    def col(self, letters: str) -> int:
+        ts = [self.widx[k] for k in letters if k in self.widx]
+        return _tok_col(self.body, min(ts)) if ts else 1
+
+    def gcol(self, code: int) -> int:
+        return next((_tok_col(self.body, t) for c, t in self.gcodes if c == code), 1)
+
+    def has(self, letters: str) -> bool:
+        return any(k in self.words for k in letters)
+
+
+class _Reader:
+    """The interpreter's state, and the general path for every block the fast path does not take."""
+
+    def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits):
+        self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
+        self.issues = _Issues(limits)
+        self.path = PathBuilder()
+        self.pos = [0.0, 0.0, 0.0]
+        self.known = [False, False, False]
+        self.all_known = False
+        self.motion: int | None = None
+        self.base_motion: int | None = None  # the last of G0 G1 G2 G3: what G80 returns to on Fanuc
+        self.absolute, self.arc_absolute = True, False
+        self.plane = 170
+        self.file_units: str | None = None
+        self.scale: float | None = None
+        self.feed = math.nan
+        self.ended = False
+        self.tlo = False  # a tool length offset (G43) is active
+        self.uses_tlo = False
+        self.uncompensated: tuple[int, int] | None = None  # first feed move without G43: (line, column)
+        self.retract = dialect.default_retract  # G98: back to the initial level; G99: to the R plane
+        self.cycle_words: dict[str, float] = {}  # R, Z, Q, P: sticky within a cycle
+        self.cycle_initial: float | None = None  # the level where the current cycle began
+        self.lost_at: int | None = None  # the line where a machine move left the position unknown
+        self.program: str | None = None
+        self.warnings: list[str] = []
+        self.settings_seen: dict[str, int] = {}  # codes without geometry -> first line
+
+    # -------------------------------------------------------------------- blocks
+
+    def tokens(self, ln: int, body: str) -> _Block | None:
+        """The block's words, or None (an issue recorded) when a token cannot be read."""
+        b = _Block(ln, body)
+        toks = TOKEN.findall(body)
+        for t, (letter, num, junk) in enumerate(toks):
+            if junk or not num:
+                col = _tok_col(body, t)
+                if junk:
+                    why, msg = CHAR_REJECT.get(junk, ("unexpected-character", f"unexpected character {junk!r}"))
+                    self.issues.add(ln, col, why, msg)
+                else:
+                    up = letter.upper()
+                    self.issues.add(
+                        ln, col, *LETTER_REJECT.get(up, ("missing-number", f"letter {up} without a number"))
+                    )
+                return None
+            up = letter.upper()
+            if (
+                up == "E"
+                and t
+                and toks[t - 1][1]
+                and body[_tok_col(body, t) - 2 : _tok_col(body, t) - 1] in "0123456789."
+            ):
+                self.issues.add(
+                    ln,
+                    _tok_col(body, t),
+                    "bad-number",
+                    f"{toks[t - 1][0]}{toks[t - 1][1]}{letter}{num}: G-code numbers have no exponent",
+                )
+                return None
+            if up in VALUE_WORDS:
+                if up in b.words:
+                    self.issues.add(ln, _tok_col(body, t), "repeated-word", f"word {up} appears twice in the block")
+                    return None
+                v = float(num)
+                if abs(v) > MAX_NUMBER:
+                    self.issues.add(ln, _tok_col(body, t), "number-range", f"{up}{num} is out of range")
+                    return None
+                b.words[up] = v
+                b.widx[up] = t
+            elif up == "G":
+                b.gcodes.append((int(round(float(num) * 10)), t))
+            elif up == "M":
+                b.mcodes.append((int(round(float(num) * 10)), t))
+            elif up == "N":
+                if "." in num or num[0] in "+-":
+                    self.issues.add(ln, _tok_col(body, t), "bad-number", f"line number N{num} is not a whole number")
+                    return None
+            elif up in LETTER_REJECT:
+                self.issues.add(ln, _tok_col(body, t), *LETTER_REJECT[up])
+                return None
+            else:
+                self.issues.add(ln, _tok_col(body, t), "unsupported-word", f"word {up} is not supported")
+                return None
+        return b
+
+    def codes(self, b: _Block) -> tuple[dict[str, int], dict[str, int]]:
+        """The block's accepted G codes by modal group, and M codes by group. A refused code is
+        an issue and is left out: the block's other words still apply."""
+        ln = b.ln
+        groups: dict[str, int] = {}
+        mgroups: dict[str, int] = {}
+        for code, t in b.gcodes:
+            col = _tok_col(b.body, t)
+            if code in G_REJECT:
+                self.issues.add(ln, col, *G_REJECT[code])
+                continue
+            if code in self.dialect.lacks_g:
+                self.issues.add(
+                    ln,
+                    col,
+                    "unsupported-code",
+                    f"G{_fmt_code(code)} is not a code of {self.dialect.title} (give the dialect if it is another)",
+                )
+                continue
+            grp = self.dialect.g80_group if code == 800 else G_GROUP.get(code)
+            if grp is None or (code in SETTINGS_ONLY and code not in self.dialect.extra_g):
+                extra = f" on {self.dialect.title}" if code in SETTINGS_ONLY else ""
+                self.issues.add(ln, col, "unsupported-code", f"G{_fmt_code(code)} is not supported{extra}")
+                continue
+            if grp in groups and grp != "non_modal":
+                self.issues.add(
+                    ln,
+                    col,
+                    "modal-group",
+                    f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} are in the same modal group ({grp})",
+                )
+                continue
+            if grp == "non_modal" and "non_modal" in groups:
+                self.issues.add(
+                    ln, col, "modal-group", f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} cannot share a block"
+                )
+                continue
+            groups[grp] = code
+        for code, t in b.mcodes:
+            col = _tok_col(b.body, t)
+            mc = code // 10 if code % 10 == 0 else None
+            if mc in M_REJECT:
+                self.issues.add(ln, col, *M_REJECT[mc])
+            elif mc is None:
+                self.issues.add(ln, col, "unsupported-code", f"M{_fmt_code(code)} is not supported")
+            elif mc not in M_GROUP:
+                self.settings_seen.setdefault(f"M{mc}", ln)
+            elif M_GROUP[mc] in mgroups:
+                self.issues.add(
+                    ln, col, "modal-group", f"M{mgroups[M_GROUP[mc]]} and M{mc} are in the same modal group"
+                )
+            else:
+                mgroups[M_GROUP[mc]] = mc
+        return groups, mgroups
+
+    def block(self, b: _Block) -> None:
+        issues, ln, words = self.issues, b.ln, b.words
+        groups, mgroups = self.codes(b)
+        for axis in "ABC":  # a rotary axis held at its zero is the setup of a 3-axis job
+            if axis in words and words[axis] != 0.0:
+                issues.add(
+                    ln,
+                    b.col(axis),
+                    "rotary-axis",
+                    f"rotary axis {axis} moves to {words[axis]:g}: only "
+                    f"{axis}0, the setup's position, is accepted (3-axis milling)",
+                )
+        if "E" in words and words["E"] != 1.0:
+            issues.add(
+                ln,
+                b.col("E"),
+                "work-offset",
+                f"E{words['E']:g} selects a work offset the file does not "
+                "define; only the first (E1, like G54) is accepted",
+            )
+        tool_block = "tool_change" in mgroups or "T" in words  # registers named with the tool: no geometry
+        for code in groups.values():
+            if code in SETTINGS_ONLY:
+                self.settings_seen.setdefault(f"G{_fmt_code(code)}", ln)
+        nonmodal = groups.get("non_modal")
+        if "F" in words:
+            if words["F"] < 0:
+                issues.add(ln, b.col("F"), "bad-feed", "feed rate F must not be negative")
+                return
+            self.feed = words["F"]  # in file units per minute; scaled when units are known
+        if "units" in groups and not self._units(b, groups["units"]):
+            return
+        if "plane" in groups:
+            self.plane = groups["plane"]
+        if "distance" in groups:
+            self.absolute = groups["distance"] == 900
+        if "arc_distance" in groups:
+            self.arc_absolute = groups["arc_distance"] == 901
+        if "cycle_return" in groups:
+            self.retract = groups["cycle_return"]
+        if "tool_length" in groups:
+            self._tool_length(b, groups["tool_length"])
+        elif "H" in words and not tool_block:
+            issues.add(ln, b.col("H"), "unsupported-word", "word H (tool length offset number) goes with G43")
+        if "D" in words and not tool_block:
+            issues.add(ln, b.col("D"), "unsupported-word", "word D (cutter radius offset number) is not supported")
+        if nonmodal == 40:
+            if "P" not in words:
+                issues.add(ln, b.gcol(40), "dwell-without-p", "G4 needs its dwell time P")
+            elif b.has("XYZIJKR"):
+                issues.add(ln, b.gcol(40), "dwell-with-axes", "G4 takes no axis words")
+            return
+        if nonmodal == 100:
+            self._g10(b)
+            return
+        motion_code = groups.get("motion")
+        if motion_code is not None or groups.get("cycle_cancel") == 800:
+            new = None if motion_code in (None, 800) else motion_code
+            if motion_code is None and self.dialect.g80_group == "cycle_cancel":
+                new = self.base_motion  # Fanuc: the cycle group cancelled, group 01 goes on
+            if new in (0, 10, 20, 30):
+                self.base_motion = new
+            if new in CYCLES and new != self.motion:
+                self.cycle_initial = self.pos[2] if self.known[2] else None
+            if new not in CYCLES:
+                self.cycle_words, self.cycle_initial = {}, None
+            self.motion = new
+        if "P" in words and not (groups.get("path_control") == 640 or self.motion in DWELLS or self.motion in CYCLES):
+            issues.add(ln, b.col("P"), "unsupported-word", "word P is only accepted with G4, G64 or a canned cycle")
+            return
+        if "Q" in words and not (self.motion in (730, 830, 760) or groups.get("smoothing") == 51):
+            issues.add(ln, b.col("Q"), "unsupported-word", "word Q is only accepted with G73, G83, G76 or G5.1")
+            return
+        if "L" in words and not (self.motion in CYCLES and self.dialect.repeat_word == "L"):
+            issues.add(
+                ln,
+                b.col("L"),
+                "unsupported-word",
+                f"word L is not a canned cycle's repeat count on {self.dialect.title}",
+            )
+            return
+        has_axes = b.has("XYZ")
+        if nonmodal in (280, 300, 530):
+            self._machine_move(b, nonmodal)
+        elif has_axes or b.has("IJKR"):
+            self._move(b)
+        if "stop" in mgroups and mgroups["stop"] in (2, 30):
+            self.ended = True
+
+    def _units(self, b: _Block, code: int) -> bool:
+        u = "inch" if code == 200 else "mm"
+        if self.units is not None and u != self.units:
+            self.issues.add(b.ln, b.gcol(code), "units-conflict", f"the file says {u}, the request says {self.units}")
+            return False
+        if self.scale is not None and self.file_units is not None and u != self.file_units:
+            self.issues.add(b.ln, b.gcol(code), "units-change", "units change in the middle of the program")
+            return False
+        self.file_units, self.scale = u, (INCH if u == "inch" else 1.0)
+        return True
+
+    def _tool_length(self, b: _Block, code: int) -> None:
+        if code == 490:
+            self.tlo = False
+            return
+        if "H" not in b.words:
+            self.issues.add(b.ln, b.gcol(430), "tool-length-offset", "G43 needs the offset number H")
+            return
+        self.tlo = self.uses_tlo = True
+
+    def _g10(self, b: _Block) -> None:
+        # G10 L2/L20 set a work offset: the frame the file's coordinates are in would move
+        if b.words.get("L") in (2.0, 20.0):
+            self.issues.add(b.ln, b.gcol(100), "transform", "G10 L2/L20 changes a work offset: not supported")
+        else:
+            self.settings_seen.setdefault("G10 (tool data)", b.ln)
+
+    def _need_units(self, b: _Block) -> bool:
+        if self.scale is None:
+            if self.units is None:
+                self.issues.add(
+                    b.ln,
+                    b.col("XYZIJKR"),
+                    "units-missing",
+                    "no G20/G21 before the first move: the units are unknown (give them in the request)",
+                )
+                return False
+            self.scale, self.file_units = (INCH if self.units == "inch" else 1.0), self.units
+        return True
+
+    def _target(self, b: _Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
+        """The position the block's X Y Z name, mm, and which axes are known there."""
+        absolute = self.absolute if incremental is None else not incremental
+        target, tknown = list(self.pos), list(self.known)
+        scale = self.scale or 1.0
+        max_abs = self.limits.max_abs_coordinate
+        for k, letter in enumerate(AXES):
+            if letter in b.words:
+                v = b.words[letter] * scale
+                if absolute:
+                    target[k], tknown[k] = v, True
+                elif self.known[k]:
+                    target[k] = self.pos[k] + v
+                else:
+                    self.issues.add(
+                        b.ln, b.col(letter), "position-unknown", f"incremental {letter} from an unknown position"
+                    )
+                    return None
+                if abs(target[k]) > max_abs:
+                    self.issues.add(
+                        b.ln,
+                        b.col(letter),
+                        "coordinate-range",
+                        f"{letter} = {target[k]:g} mm is outside +-{max_abs:g} mm",
+                    )
+                    return None
+        return target, tknown
+
+    def _add(self, p, rapid: bool, ln: int, brk: bool = False) -> None:
+        fmm = self.feed * (self.scale or 1.0)
+        self.path.add(p[0], p[1], p[2], rapid, fmm, ln, brk)
+        if not rapid and not self.tlo and self.uncompensated is None:
+            self.uncompensated = (ln, 1)
+        if len(self.path) > self.limits.max_points:
+            raise LimitError("max_points", f"the toolpath has more than {self.limits.max_points} points")
+
+    def _arrive(self, target: list[float], tknown: list[bool], rapid: bool, ln: int) -> bool:
+        """Moves whose start is unknown: the first fully known position starts a pass (with a
+        warning), a move that leaves axes unknown only updates what is known. True when the
+        move was taken care of here."""
+        if self.all_known:
+            return False
+        self.pos, self.known = target, tknown
+        if all(tknown):
+            self.all_known = True
+            if self.lost_at is not None:
+                self.warnings.append(
+                    f"line {ln}: the path resumes here; the moves since line {self.lost_at} go "
+                    "through machine positions the file does not give (G28, G30, G53)"
+                )
+                self.lost_at = None
+            elif not len(self.path) and any(self.known):
+                self.warnings.append(f"line {ln}: the path starts here; the moves before it reach no known position")
+            self.path.add(target[0], target[1], target[2], rapid, self.feed * (self.scale or 1.0), ln, True)
+        return True
+
+    def _move(self, b: _Block) -> None:
+        ln, motion = b.ln, self.motion
+        if self.ended:
+            self.issues.add(ln, 1, "after-end", "motion after the end of the program (M2/M30)")
+            return
+        if motion is None:
+            self.issues.add(
+                ln,
+                b.col("XYZIJKR"),
+                "no-motion-mode",
+                "coordinates without a motion mode (G0, G1, G2, G3 or a canned cycle)",
+            )
+            return
+        if motion in CYCLES:
+            self._cycle(b)
+            return
+        if b.has("IJKR") and motion in (0, 10):
+            self.issues.add(ln, b.col("IJKR"), "arc-word-without-arc", "I, J, K or R given outside an arc (G2/G3)")
+            return
+        if not self._need_units(b):
+            raise ParseError(self.issues.items, "gcode")
+        t = self._target(b)
+        if t is None:
+            return
+        target, tknown = t
+        if not self.all_known:
+            if motion in (20, 30) and all(tknown):
+                self.issues.add(ln, 1, "position-unknown", "arc from an unknown position")
+            self._arrive(target, tknown, motion == 0, ln)
+            return
+        if motion in (0, 10):
+            self._add(target, motion == 0, ln)
+        else:
+            pts = self._arc(b, target, motion == 30)
+            if pts is None:
+                return
+            for p in pts:
+                self._add(p, False, ln)
+        self.pos = target
+
+    def _machine_move(self, b: _Block, code: int) -> None:
+        """G28/G30: through the intermediate point the axis words give (in the current distance
+        mode) to a home position the file does not know; G53: to machine coordinates. The axes
+        named (all of them for a bare G28/G30) are unknown afterwards."""
+        if not self._need_units(b):
+            raise ParseError(self.issues.items, "gcode")
+        named = [k for k, a in enumerate(AXES) if a in b.words]
+        if code in (280, 300) and named and self.all_known:  # the intermediate point, when it is known
+            t = self._target(b)
+            if t is None:
+                return
+            self._add(t[0], True, b.ln)
+            self.pos = t[0]
+        if code == 530 and not named and not b.has("ABC"):
+            self.issues.add(b.ln, b.gcol(code), "machine-move", "G53 without axis words moves nothing")
+            return
+        for k in named or range(3):
+            self.known[k] = False
+        if self.all_known:
+            self.lost_at = b.ln
+        self.all_known = False
+
+    def _cycle(self, b: _Block) -> None:
+        """One block of a canned cycle: its holes (the repeats) expanded into moves."""
+        ln, code, words = b.ln, self.motion, b.words
+        assert code is not None
+        if not self._need_units(b):
+            raise ParseError(self.issues.items, "gcode")
+        if self.plane != 170:
+            self.issues.add(ln, b.col("XYZR"), "canned-cycle", "canned cycles are accepted in the G17 plane only")
+            return
+        for k in "RZQP":
+            if k in words:
+                self.cycle_words[k] = words[k]
+        missing = [k for k in ("RZ" + ("Q" if code in (730, 830) else "")) if k not in self.cycle_words]
+        if missing:
+            self.issues.add(
+                ln,
+                b.col("XYZR"),
+                "canned-cycle",
+                f"G{code // 10} needs {' and '.join(missing)} (none given since the cycle began)",
+            )
+            return
+        if code in (730, 830) and not self.cycle_words["Q"] > 0:
+            self.issues.add(ln, b.col("Q"), "canned-cycle", f"G{code // 10} needs a peck depth Q > 0")
+            return
+        if not (self.all_known and self.cycle_initial is not None):
+            self.issues.add(
+                ln,
+                b.col("XYZR"),
+                "position-unknown",
+                "canned cycle from an unknown position: give X, Y and Z before it",
+            )
+            return
+        if b.has("IJ"):
+            self.issues.add(ln, b.col("IJ"), "canned-cycle", "I and J are not words of G81-G89 here")
+            return
+        repeat_word = self.dialect.repeat_word
+        other = "K" if repeat_word == "L" else "L"
+        if other in words:
+            self.issues.add(
+                ln,
+                b.col(other),
+                "canned-cycle",
+                f"{self.dialect.title} repeats a canned cycle by {repeat_word}, not {other}",
+            )
+            return
+        repeats = words.get(repeat_word, 1.0)
+        if repeats != int(repeats) or not 0 <= repeats <= 10_000:
+            self.issues.add(ln, b.col(repeat_word), "canned-cycle", f"{repeat_word} (repeats) must be a whole number")
+            return
+        scale = self.scale or 1.0
+        cw = self.cycle_words
+        if self.absolute:
+            r, bottom = cw["R"] * scale, cw["Z"] * scale
+        else:  # R from the level the block starts at, the bottom from R
+            r = self.pos[2] + cw["R"] * scale
+            bottom = r + cw["Z"] * scale
+        if bottom > r:
+            self.issues.add(ln, b.col("Z"), "canned-cycle", "the hole's bottom Z lies above its R plane")
+            return
+        clear = r if self.retract == 990 else max(self.cycle_initial, r)
+        xy = {k: v for k, v in words.items() if k in "XY"}
+        for _ in range(int(repeats)):
+            x, y = self.pos[0], self.pos[1]
+            if self.absolute:
+                x, y = xy.get("X", x / scale) * scale, xy.get("Y", y / scale) * scale
+            else:
+                x, y = x + xy.get("X", 0.0) * scale, y + xy.get("Y", 0.0) * scale
+            moves = hole_moves(
+                code,
+                Hole(x, y, r, bottom, clear, cw.get("Q", 0.0) * scale),
+                (self.pos[0], self.pos[1], self.pos[2]),
+                self.dialect.feed_out_to_clear,
+            )
+            for mx, my, mz, rapid in moves:
+                self._add((mx, my, mz), rapid, ln)
+            self.pos = [x, y, clear]
+
+    def _arc(self, b: _Block, end: list[float], ccw: bool) -> list[list[float]] | None:
+        pts, problem = arc_points(
+            b.words, self.pos, end, self.plane, ccw, self.arc_absolute, self.scale or 1.0, self.tol
+        )
+        if problem is not None:
+            code, letters, msg = problem
+            self.issues.add(b.ln, b.col(letters), code, msg)
+        return pts
+
+    # -------------------------------------------------------------------- the end
+
+    def finish(self, n_lines: int, percent_open: bool, percent_closed: bool, reference: str) -> Toolpath:
+        if percent_open and not percent_closed and not self.issues.items:
+            self.issues.add(n_lines, 1, "unclosed-percent", "the program opened with % is not closed by %")
+        if self.uses_tlo and self.uncompensated is not None and not self.issues.items:
+            ln, col = self.uncompensated
+            self.issues.add(
+                ln,
+                col,
+                "no-length-offset",
+                "a feed move without a tool length offset, in a program "
+                "that uses them (G43 H): its coordinates are not the tip's",
+            )
+        if self.issues.items:
+            raise ParseError(self.issues.items, "gcode")
+        if len(self.path) == 0:
+            raise ParseError(
+                [ParseIssue(max(1, n_lines), 1, "no-motion", "the program has no move from a known position")], "gcode"
+            )
+        if self.settings_seen:
+            named = ", ".join(f"{k} (line {v})" for k, v in sorted(self.settings_seen.items(), key=lambda kv: kv[1]))
+            self.warnings.append(f"taken as machine settings without geometry, ignored: {named}")
+        return self.path.build(
+            reference=reference,
+            source_format="gcode",
+            source_units=self.file_units or "mm",
+            warnings=self.warnings,
+            program=self.program,
+            dialect=self.dialect.name,
+        )
+
+
+def _fmt_code(code: int) -> str:
+    return str(code // 10) if code % 10 == 0 else f"{code // 10}.{code % 10}"
+
+
+def _tok_col(body: str, ordinal: int) -> int:
+    """1-based column of the token with this ordinal (computed only when reporting)."""
+    for k, m in enumerate(TOKEN.finditer(body)):
+        if k == ordinal:
+            return (m.start(1) if m.group(1) else m.start(3)) + 1
+    return 1
