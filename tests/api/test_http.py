@@ -202,7 +202,7 @@ GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
     [
         (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "cutter-compensation"),
         (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
-        (b"G21\nG0 X0 Y0 Z5\nG81 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
+        (b"G21\nG0 X0 Y0 Z5\nG87 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
         (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
         (b"G21\nG0 X0 Y0 Z5\n#1=2\n", {"tool_radius": 5}, "variable"),
         (b"G21\nG0 X0 Y0 Z5 (open\n", {"tool_radius": 5}, "unclosed-comment"),

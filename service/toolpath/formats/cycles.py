@@ -23,10 +23,9 @@ from dataclasses import dataclass
 
 PECK_CLEARANCE = 0.254  # mm (0.010 inch): G73 back-off, G83 stop short of the previous depth
 CYCLES = frozenset({730, 760, 810, 820, 830, 840, 740, 850, 860, 880, 890})  # G codes in tenths
-# how each cycle leaves the bottom of the hole: by a feed back to the R plane (tapping,
-# reaming) or by a rapid; whether it dwells there (P)
+# the cycles that leave the bottom of the hole by a feed back to the R plane (tapping, reaming,
+# boring with a dwell); the others by a rapid. A dwell (P) is time, not geometry.
 FEED_OUT = frozenset({740, 840, 850, 890})
-DWELLS = frozenset({820, 880, 890})
 
 Move = tuple[float, float, float, bool]  # x, y, z (mm), rapid
 

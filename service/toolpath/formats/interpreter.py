@@ -10,7 +10,7 @@ import re
 
 from service.errors import LimitError, ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_points
-from service.toolpath.formats.cycles import CYCLES, DWELLS, Hole, hole_moves
+from service.toolpath.formats.cycles import CYCLES, Hole, hole_moves
 from service.toolpath.formats.dialects import (
     CHAR_REJECT,
     G_GROUP,
@@ -309,8 +309,12 @@ class _Reader:
             if new not in CYCLES:
                 self.cycle_words, self.cycle_initial = {}, None
             self.motion = new
-        if "P" in words and not (groups.get("path_control") == 640 or self.motion in DWELLS or self.motion in CYCLES):
-            issues.add(ln, b.col("P"), "unsupported-word", "word P is only accepted with G4, G64 or a canned cycle")
+        if "P" in words and not (
+            groups.get("path_control") == 640 or groups.get("smoothing") == 1870 or self.motion in CYCLES
+        ):
+            issues.add(
+                ln, b.col("P"), "unsupported-word", "word P is only accepted with G4, G64, G187 or a canned cycle"
+            )
             return
         if "Q" in words and not (self.motion in (730, 830, 760) or groups.get("smoothing") == 51):
             issues.add(ln, b.col("Q"), "unsupported-word", "word Q is only accepted with G73, G83, G76 or G5.1")
@@ -319,7 +323,7 @@ class _Reader:
             issues.add(
                 ln,
                 b.col("L"),
-                "unsupported-word",
+                "canned-cycle" if self.motion in CYCLES else "unsupported-word",
                 f"word L is not a canned cycle's repeat count on {self.dialect.title}",
             )
             return

@@ -1,0 +1,169 @@
+"""G-code as CAM posts write it: each construct read as it means, positive and negative, per
+dialect. The programs are written here, in the style of the posts (Fusion, NX, Mastercam,
+FreeCAD); none is copied from one."""
+
+import numpy as np
+import pytest
+
+from service.errors import ParseError
+from service.toolpath.formats import read_toolpath
+from service.toolpath.formats.dialects import detect_dialect
+
+FANUC_HEAD = "%\nO1001 (DOME FINISH)\n(T1 D=10. CR=5. - BALL END MILL)\nN10 G90 G94 G17 G49 G40 G80\nN15 G21\n"
+FANUC_TAIL = "N900 M09\nN905 G28 G91 Z0.\nN910 G90\nN915 G49\nN920 M30\n%\n"
+
+
+def read(text: str, **kw):
+    return read_toolpath(text.encode(), format="gcode", **kw)
+
+
+def refused(text: str, **kw):
+    with pytest.raises(ParseError) as e:
+        read(text, **kw)
+    return e.value.issues
+
+
+def fusion_fanuc(body: str) -> str:
+    return (
+        FANUC_HEAD + "N20 G28 G91 Z0.\nN25 G90\nN30 T1 M06\nN35 S8000 M03\nN40 G54\nN45 M08\n"
+        "N50 G00 X10. Y20.\nN55 G43 Z15. H01\n" + body + FANUC_TAIL
+    )
+
+
+def test_a_fusion_style_fanuc_program_reads_whole():
+    tp = read(
+        fusion_fanuc("N60 G00 Z5.\nN65 G01 Z0. F300.\nN70 X30. F1200.\nN75 G03 X40. Y30. I0. J10.\nN80 G00 Z15.\n")
+    )
+    assert tp.program == "1001 (DOME FINISH)" and tp.dialect == "fanuc"
+    # the path starts where G43 makes every axis known, and ends at the retract before G28
+    assert tp.line[0] == 13 and np.allclose(tp.points[0], [10, 20, 15])
+    assert np.allclose(tp.points[-1], [40, 30, 15])
+    assert any("line 13: the path starts here" in w for w in tp.warnings)
+
+
+def test_g28_leaves_the_axes_it_names_unknown_and_the_path_resumes():
+    prog = fusion_fanuc(
+        "N60 G01 Z0. F300.\nN65 X30.\nN70 G28 G91 Z0.\nN75 G90\nN80 G00 X50. Y50.\nN85 G43 Z10. H01\nN90 G01 Z0.\n"
+    )
+    tp = read(prog)
+    # the intermediate point of G28 (here: where the tool is) is a rapid; the move home is not a move of ours
+    (g28,) = np.nonzero(tp.line == 16)[0]
+    assert tp.rapid[g28] and np.allclose(tp.points[g28], [30, 20, 0])
+    resumed = int(np.nonzero(tp.line == 19)[0][0])  # N85: the first block that knows Z again
+    assert tp.breaks[resumed] and np.allclose(tp.points[resumed], [50, 50, 10])
+    assert not (tp.line == 18).any()  # N80 moves X and Y only while Z is unknown: no segment
+    assert any("resumes" in w for w in tp.warnings)
+
+
+def test_g53_is_a_machine_move_and_a_feed_from_an_unknown_position_waits():
+    prog = "%\nG90 G17\nG21\nG53 G0 Z0.\nG54\nG1 X88. Y-42. F5000.\nG0 G43 Z15. H2\nG1 Z1. F500.\nX80.\nM30\n%\n"
+    tp = read(prog, dialect="haas")
+    assert tp.line[0] == 7 and np.allclose(tp.points[0], [88, -42, 15]) and tp.rapid[0]
+
+
+def test_a_feed_without_the_length_offset_in_a_program_that_uses_it_is_refused():
+    prog = "G21 G90\nG0 X0 Y0 Z10\nG1 Z0 F100\nX10\nG43 Z10 H1\nG1 X20\n"
+    (issue,) = refused(prog)
+    assert (issue.code, issue.line) == ("no-length-offset", 3)
+    # and a program that never uses G43 programs the tip directly: accepted
+    assert len(read("G21 G90\nG0 X0 Y0 Z10\nG1 Z0 F100\nX10\n")) == 3
+
+
+def test_g43_needs_its_h_and_h_alone_is_refused():
+    assert refused("G21 G90\nG0 X0 Y0 Z5\nG43 Z5\n")[0].code == "tool-length-offset"
+    assert refused("G21 G90\nG0 X0 Y0 Z5 H1\n")[0].code == "unsupported-word"
+    read("G21 G90\nT1 M6 D1 H1\nG0 X0 Y0\nG43 Z5 H1\nG1 Z0 F100\n")  # registers named with the tool
+
+
+@pytest.mark.parametrize(
+    "program, code, line",
+    [
+        ("G21 G90\nG0 X0 Y0 Z5\nG81 X1 Y1 Z-1\n", "canned-cycle", 3),  # no R
+        ("G21 G90\nG0 X0 Y0 Z5\nG83 X1 Y1 R1 Z-1\n", "canned-cycle", 3),  # no Q
+        ("G21 G90\nG0 X0 Y0 Z5\nG83 X1 Y1 R1 Z-1 Q0\n", "canned-cycle", 3),
+        ("G21 G90\nG0 X0 Y0 Z5\nG81 X1 Y1 R1 Z2\n", "canned-cycle", 3),  # bottom above R
+        ("G21 G90\nG0 X0 Y0 Z5\nG18 G81 X1 Y1 R1 Z-1\n", "canned-cycle", 3),
+        ("G21 G90\nG81 X1 Y1 R1 Z-1\n", "position-unknown", 2),
+        ("G21 G90\nG0 X0 Y0 Z5\nG81 X1 Y1 R1 Z-1 L2\n", "canned-cycle", 3),  # Fanuc repeats by K
+        ("G21 G90\nG0 X0 Y0 Z5\nG87 X1 Y1 R1 Z-1\n", "canned-cycle", 3),
+    ],
+)
+def test_canned_cycle_rejects(program, code, line):
+    issue = refused(program, dialect="fanuc")[0]
+    assert (issue.code, issue.line) == (code, line), issue
+
+
+def test_canned_cycles_by_dialect():
+    prog = "G21 G90\nG0 X0 Y0 Z10\nG81 X5 Y5 R2 Z-3 F100 {rep}\nG80\n"
+    fanuc = read(prog.format(rep="K2"), dialect="fanuc")
+    linux = read(prog.format(rep="L2"), dialect="linuxcnc")
+    # Fanuc retracts to the initial level by default, LinuxCNC to R; repeats in G90 drill the hole again
+    assert fanuc.points[:, 2].max() == 10 and np.isclose(fanuc.points[-1, 2], 10)
+    assert np.isclose(linux.points[-1, 2], 2)
+    assert (fanuc.points[:, 2] == -3).sum() == 2 and (linux.points[:, 2] == -3).sum() == 2
+    assert refused(prog.format(rep="K2"), dialect="linuxcnc")[0].code == "canned-cycle"
+    # G76 is fine boring on Fanuc (straight out), threading on LinuxCNC (refused)
+    boring = "G21 G90\nG0 X0 Y0 Z10\nG76 X5 Y5 R2 Z-3 Q0.1 P0.5 F100\nG80\n"
+    tp = read(boring, dialect="fanuc")
+    assert np.isclose(tp.points[:, 2].min(), -3) and np.isclose(tp.points[-1, 2], 10)
+    assert refused(boring, dialect="linuxcnc")[0].code == "unsupported-code"
+
+
+def test_g80_has_its_own_group_on_fanuc_and_is_a_motion_code_on_linuxcnc():
+    prog = "G21\nG00 G40 G80 G90\nG0 X0 Y0 Z5\nG1 Z0 F100\n"
+    read(prog, dialect="fanuc")
+    assert refused(prog, dialect="linuxcnc")[0].code == "modal-group"
+    # after G80 the Fanuc group-01 mode goes on; on LinuxCNC there is no motion mode left
+    after = "G21 G90\nG0 X0 Y0 Z10\nG81 X5 Y5 R2 Z-3 F100\nG80\nZ20\n"
+    assert np.isclose(read(after, dialect="fanuc").points[-1, 2], 20)
+    assert refused(after, dialect="linuxcnc")[0].code == "no-motion-mode"
+
+
+def test_program_numbers_and_where_an_o_word_is_refused():
+    assert read("O0000(T)\nG21 G90\nG0 X0 Y0 Z5\n").program == "0000 (T)"
+    assert read(":1234 (PROGRAM)\nG21 G90\nG0 X0 Y0 Z5\n").program == "1234 (PROGRAM)"
+    assert refused("G21 G90\nG0 X0 Y0 Z5\nO2000\n")[0].code == "subprogram"
+    assert refused("G21 G90\nG0 X0 Y0 Z5\nM98 P2000\n")[0].code == "subprogram"
+
+
+def test_a_rotary_axis_held_at_zero_is_the_setup_and_one_that_moves_is_refused():
+    read("G21 G90\nG0 A0. X0 Y0 Z5\nG53 G0 A-0\nG1 Z0 F100\n")
+    (issue,) = refused("G21 G90\nG0 A0. X0 Y0 Z5\nG1 X5 A36.4 F100\n")
+    assert (issue.code, issue.line, issue.column) == ("rotary-axis", 3, 7)
+
+
+def test_settings_without_geometry_are_warned_and_k0_on_a_g17_arc_is_accepted():
+    tp = read("G21 G90\nG187 P2\nG05.1 Q1\nG0 X0 Y0 Z5\nM45\nG1 Z0 F100\nG2 X10 Y0 I5 J0 K0\n", dialect="haas")
+    assert any("G187" in w and "G5.1" in w and "M45" in w for w in tp.warnings)
+    assert refused("G21 G90\nG187 P2\nG0 X0 Y0 Z5\n", dialect="linuxcnc")[0].code == "unsupported-code"
+    assert refused("G21 G90\nG0 X0 Y0 Z5\nG17 G2 X10 Y0 I5 J0 K1\n")[0].code == "arc-plane"
+
+
+def test_a_refused_block_carries_the_modal_state_on():
+    # G41 is refused, its G1 and coordinates still apply: the blocks after it are fine
+    prog = "G21 G90\nG0 X0 Y0 Z5\nG41 G1 X10 Y0 F100\nX20\nY10\nG40\n"
+    issues = refused(prog)
+    assert [(i.code, i.line) for i in issues] == [("cutter-compensation", 3)]
+
+
+@pytest.mark.parametrize(
+    "text, dialect",
+    [
+        ("O1001\nG21\n", "fanuc"),
+        ("G21\nG187 P3\n", "haas"),
+        ("G21\no100 sub\n", "linuxcnc"),
+        ("(MACH3 post)\nG21\n", "mach3"),
+        ("$H\nG21\n", "grbl"),
+        ("G21\nG0 X0\n", "fanuc"),
+    ],
+)
+def test_dialect_detection(text, dialect):
+    assert detect_dialect(text) == dialect
+
+
+def test_an_unknown_dialect_is_a_parameter_error():
+    from service.errors import ParameterError
+
+    with pytest.raises(ParameterError) as e:
+        read("G21\nG0 X0 Y0 Z0\n", dialect="sinumerik")
+    assert e.value.param == "dialect"
