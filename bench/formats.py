@@ -1,6 +1,7 @@
 """Reader speed: lines per second on a 1-million-line finishing program (G-code), with the
-same program in APT CLDATA, against a plain `str.split` walk of the same text as the
-in-process reference (the floor any reader pays)."""
+same program in APT CLDATA, and on a 1-million-line program as a Fanuc post writes it (program
+number, G43 H, a G28 retract between operations, arcs, canned drilling cycles), against a plain
+`str.split` walk of the same text as the in-process reference (the floor any reader pays)."""
 
 from __future__ import annotations
 
@@ -29,6 +30,42 @@ def finishing_program(n_lines: int = 1_000_000, seed: int = 1) -> tuple[str, str
     return "\n".join(g) + "\n", "\n".join(a) + "\n"
 
 
+def posted_program(n_lines: int = 1_000_000, seed: int = 2) -> str:
+    """Operations as a Fanuc post writes them: a finishing pass of G1 blocks with N numbers and
+    an arc at each end, then a drilling operation of G83 holes, each started from G28 and G43."""
+    rng = random.Random(seed)
+    g = ["%", "O1001 (BENCH)", "N10 G90 G94 G17 G49 G40 G80", "N15 G21"]
+    n = 20
+    while len(g) < n_lines:
+        g += [
+            f"N{n} G28 G91 Z0.",
+            f"N{n + 5} G90",
+            f"N{n + 10} T1 M06",
+            f"N{n + 15} S8000 M03",
+            f"N{n + 20} G00 X0. Y0.",
+            f"N{n + 25} G43 Z15. H01",
+            f"N{n + 30} G01 Z0. F300.",
+        ]
+        n += 35
+        for k in range(40):
+            y = 0.5 * k
+            for i in range(1, 120):
+                g.append(f"N{n} X{0.5 * i if k % 2 == 0 else 60 - 0.5 * i:.3f} Y{y:.3f} Z{rng.uniform(-1, 0):.4f}")
+                n += 5
+            g.append(f"N{n} G0{3 - k % 2} X{59.5 if k % 2 == 0 else 0.5:.3f} Y{y + 0.5:.3f} R0.25")
+            g.append(f"N{n + 5} G01")
+            n += 10
+        g += [f"N{n} G00 Z15.", f"N{n + 5} G98 G83 X5. Y5. Z-10. R2. Q3. F100."]
+        n += 10
+        for h in range(200):
+            g.append(f"N{n} X{5 + (h % 20) * 2.5:.3f} Y{5 + (h // 20) * 2.5:.3f}")
+            n += 5
+        g += [f"N{n} G80", f"N{n + 5} G00 Z15."]
+        n += 10
+    g += [f"N{n} G28 G91 Z0.", f"N{n + 5} G90", f"N{n + 10} M30", "%"]
+    return "\n".join(g) + "\n"
+
+
 def timed(fn, repeat: int = 3) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -51,6 +88,14 @@ def main() -> None:
         f"({tg:.2f} s, {tg / floor:.1f}x the reference walk; goal >= 300,000 lines/s)"
     )
     print(f"APT reader,    {n_a:,} lines ({len(ab) / 1e6:.1f} MB): {n_a / ta:12,.0f} lines/s  ({ta:.2f} s)")
+    posted = posted_program()
+    pb, n_p = posted.encode(), posted.count("\n")
+    tp = timed(lambda: read_toolpath(pb, format="gcode", dialect="fanuc"))
+    path = read_toolpath(pb, format="gcode", dialect="fanuc")
+    print(
+        f"G-code as posted (G43, G28, arcs, G83), {n_p:,} lines ({len(pb) / 1e6:.1f} MB): {n_p / tp:12,.0f} lines/s  "
+        f"({tp:.2f} s, {len(path):,} CL points; goal >= 300,000 lines/s)"
+    )
 
 
 if __name__ == "__main__":
