@@ -12,6 +12,7 @@ import re
 
 from service.errors import LimitError, ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_chords
+from service.toolpath.formats.splines import clamped_knots, spline_chords
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
@@ -54,9 +55,12 @@ REJECTED = {
     "INDEX": ("transform", "INDEX/COPY is not supported"),
     "ROTABL": ("rotary-axis", "rotary table moves are not supported (3-axis milling only)"),
     "ROTATE": ("rotary-axis", "rotary moves are not supported (3-axis milling only)"),
-    "INSERT": ("insert", "INSERT passes raw machine code that cannot be checked"),
     "CYCLE": ("canned-cycle", "CYCLE is not supported: send it expanded into GOTO records"),
 }
+# records that carry no geometry (tool data, selections, CAM settings): skipped, named in one warning
+NO_GEOMETRY = frozenset({"LOAD", "SELECT", "TRNTYP", "SEQNO", "SET", "PREFUN", "AUXFUN", "RETRCT"})
+NO_GEOMETRY_PREFIX = ("CSI_SET_",)
+MACHINE_CODE = re.compile(r"^\s*[GMXYZIJKFN]\s*[-+]?\d", re.I)  # INSERT text a control would execute
 NUMBER = re.compile(r"[+-]?(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?\Z")
 AXIS_TOL = 1e-6
 
@@ -125,6 +129,8 @@ def read_apt(
     rapid_next = False
     feed = math.nan
     circle = None  # (record, centre, axis, r) waiting for its GOTO
+    nurbs: dict | None = None  # a NURBS record collecting its KNOT and CNTRL records
+    skipped: dict[str, int] = {}  # records without geometry -> first line
     max_abs = limits.max_abs_coordinate
 
     def err(rec, code, msg, arg=None):
@@ -185,13 +191,70 @@ def read_apt(
             return False
         return True
 
+    def end_nurbs():
+        assert nurbs is not None and pos is not None
+        ctrl = [pos, *nurbs["ctrl"]]
+        try:
+            knots, degree = clamped_knots(nurbs["knots"], len(ctrl))
+        except ValueError as exc:
+            err(nurbs["rec"], "apt-nurbs", f"NURBS: {exc}")
+            return pos
+        for p in spline_chords(ctrl, knots, degree, chord_tolerance):
+            path.add(p[0], p[1], p[2], False, feed, nurbs["rec"].line)
+        if len(path) > limits.max_points:
+            raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
+        return ctrl[-1]
+
     for line, col, text in _records(lines, issues):
         rec = _split(line, col, text)
         major = rec.major
+        if nurbs is not None:
+            if major == "KNOT":
+                vals = numbers(rec, 1)
+                nurbs["knots"] += vals or []
+                continue
+            if major == "CNTRL":
+                vals = numbers(rec, 3, 4)
+                if vals is not None and len(vals) == 4 and vals[3] != 1.0:
+                    err(rec, "apt-nurbs", "CNTRL with a weight: rational CL curves are not supported", 3)
+                elif vals is not None:
+                    t = target_of(rec, vals[:3])
+                    if t is not None:
+                        nurbs["ctrl"].append(t)
+                continue
+            pos = end_nurbs()
+            nurbs = None
         if circle is not None and major != "GOTO" and major not in IGNORED:
             err(circle[0], "apt-circle-without-goto", "CIRCLE is not followed by the GOTO that ends it")
             circle = None
         if major in IGNORED or major.split(" ", 1)[0] in FREE_TEXT:
+            continue
+        if major in NO_GEOMETRY or major.startswith(NO_GEOMETRY_PREFIX):
+            skipped.setdefault(major, line)
+            continue
+        if major == "INSERT":
+            text_ = ",".join(rec.args)
+            if MACHINE_CODE.match(text_):
+                err(rec, "insert", f"INSERT/{text_[:40]} passes machine code that cannot be checked")
+            else:
+                skipped.setdefault("INSERT (text)", line)
+            continue
+        if major == "CSYS":
+            vals = numbers(rec, 12)
+            identity = [1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]
+            if vals is not None and any(abs(v - w) > 1e-9 for v, w in zip(vals, identity, strict=True)):
+                err(rec, "transform", "CSYS moves the coordinate system: only the identity is accepted")
+            elif vals is not None:
+                skipped.setdefault("CSYS (identity)", line)
+            continue
+        if major == "NURBS":
+            if not ready(rec):
+                continue
+            if pos is None:
+                err(rec, "position-unknown", "NURBS from an unknown position")
+                continue
+            nurbs = {"rec": rec, "knots": [], "ctrl": []}
+            rapid_next = False
             continue
         if major == "MSYS":
             vals = numbers(rec, 3, 9)
@@ -202,10 +265,10 @@ def read_apt(
         if major in REJECTED:
             err(rec, *REJECTED[major])
             continue
-        if major == "UNITS":
+        if major in ("UNITS", "UNIT"):  # CAMWorks writes UNIT
             u = rec.args[0].upper() if len(rec.args) == 1 else ""
             if u not in ("MM", "INCHES", "INCH"):
-                err(rec, "apt-units", f"UNITS/{','.join(rec.args)}: expected MM or INCHES", 0)
+                err(rec, "apt-units", f"{major}/{','.join(rec.args)}: expected MM or INCHES", 0)
                 continue
             u = "mm" if u == "MM" else "inch"
             if units is not None and u != units:
@@ -318,7 +381,7 @@ def read_apt(
             if len(path) > limits.max_points:
                 raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
         elif major == "CIRCLE":
-            vals = numbers(rec, 7, 16)
+            vals = numbers(rec, 6, 16)  # six numbers: the radius is the start point's (CAMWorks)
             if vals is None or not ready(rec):
                 continue
             if pos is None:
@@ -330,20 +393,33 @@ def read_apt(
             if n < 1e-12 or any(abs(axis[k] / n) > AXIS_TOL for k in range(3) if k != big):
                 err(rec, "apt-circle-axis", "CIRCLE axis must be along X, Y or Z", 3)
                 continue
-            circle = (rec, [v * scale for v in vals[:3]], big, axis[big] > 0, vals[6] * scale)
+            circle = (
+                rec,
+                [v * scale for v in vals[:3]],
+                big,
+                axis[big] > 0,
+                vals[6] * scale if len(vals) > 6 else None,
+            )
         else:
             err(rec, "apt-unknown-record", f"unknown record {major}")
+    if nurbs is not None:
+        end_nurbs()
     if circle is not None:
         err(circle[0], "apt-circle-without-goto", "CIRCLE is not followed by the GOTO that ends it")
     if issues:
         raise ParseError(issues, "apt")
     if len(path) == 0:
         raise ParseError([ParseIssue(max(1, len(lines)), 1, "no-motion", "the file has no GOTO or FROM")], "apt")
+    warnings = []
+    if skipped:
+        named = ", ".join(f"{k} (line {v})" for k, v in sorted(skipped.items(), key=lambda kv: kv[1]))
+        warnings.append(f"records without geometry, skipped: {named}")
     return path.build(
         reference=reference,
         tool_radius=radius if radius is not None else tool_radius,
         source_format="apt",
         source_units=file_units or units or "mm",
+        warnings=warnings,
     )
 
 
@@ -354,6 +430,7 @@ def _circle(circle, start, end, tol, err, scale):
     c2 = (centre[a], centre[b])
     r0 = math.hypot(start[a] - c2[0], start[b] - c2[1])
     r1 = math.hypot(end[a] - c2[0], end[b] - c2[1])
+    r = r0 if r is None else r
     for rr, what in ((r0, "start"), (r1, "end")):
         if abs(rr - r) > 0.005 and abs(rr - r) > 0.001 * r:
             err(
