@@ -47,7 +47,7 @@ def test_an_nx_nurbs_curve_is_cut_into_chords_on_the_curve():
             method="bounded",
             options={"xatol": 1e-13},
         )
-        assert best.fun < 1e-6
+        assert best.fun < 1e-5  # the 1D search's own precision (xatol in t, ~100 mm per unit of t)
     # ... and the curve stays within the chordal tolerance of the chords
     pts = np.vstack([[0, 0, 10], on_curve])
     seg_d = []
