@@ -66,6 +66,26 @@ def posted_program(n_lines: int = 1_000_000, seed: int = 2) -> str:
     return "\n".join(g) + "\n"
 
 
+def heidenhain_program(n_lines: int = 1_000_000, seed: int = 3) -> str:
+    """A finishing program as a TNC post writes it: numbered L blocks, R0, FMAX retracts, feeds."""
+    rng = random.Random(seed)
+    h = [
+        "0 BEGIN PGM BENCH MM",
+        "1 BLK FORM 0.1 Z X+0 Y+0 Z-40",
+        "2 BLK FORM 0.2 X+200 Y+200 Z+0",
+        "3 TOOL CALL 1 Z S8000",
+        "4 L X+0 Y+0 R0 FMAX M3",
+        "5 L Z+10 R0 FMAX",
+        "6 L Z+0 R0 F300",
+    ]
+    n = 7
+    while len(h) < n_lines:
+        h.append(f"{n} L X{rng.uniform(0, 200):+.4f} Y{rng.uniform(0, 200):+.4f} Z{rng.uniform(-1, 0):+.4f}")
+        n += 1
+    h.append(f"{n} END PGM BENCH MM")
+    return "\n".join(h) + "\n"
+
+
 def timed(fn, repeat: int = 3) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -95,6 +115,13 @@ def main() -> None:
     print(
         f"G-code as posted (G43, G28, arcs, G83), {n_p:,} lines ({len(pb) / 1e6:.1f} MB): {n_p / tp:12,.0f} lines/s  "
         f"({tp:.2f} s, {len(path):,} CL points; goal >= 300,000 lines/s)"
+    )
+    tnc = heidenhain_program().encode()
+    n_h = tnc.count(b"\n")
+    th = timed(lambda: read_toolpath(tnc, format="heidenhain"))
+    print(
+        f"Heidenhain reader, {n_h:,} lines ({len(tnc) / 1e6:.1f} MB): {n_h / th:12,.0f} lines/s  "
+        f"({th:.2f} s; goal >= 200,000 lines/s)"
     )
 
 

@@ -16,6 +16,7 @@ APT_LINE = re.compile(
     r"^\s*(GOTO|FROM|CUTTER|TLDATA|UNITS|FEDRAT|CIRCLE|PARTNO|MULTAX|LOADTL|GODLTA|RAPID\s*$|FINI\s*$|\$\$)", re.I
 )
 GCODE_LINE = re.compile(r"^\s*(%|(N\d+\s*)?[GM]\s*\d|(N\d+\s*)?[XYZ]\s*[+-]?[\d.])", re.I)
+HEIDENHAIN_START = re.compile(r"^\s*\d*\s*BEGIN\s+PGM\s+\S+\s+(MM|INCH)\b", re.I)
 CSV_HEAD = re.compile(r"^\s*x\s*,\s*y\s*,\s*z\s*(,|$)", re.I)
 
 
@@ -26,6 +27,8 @@ def detect_format(text: str) -> str:
     lines = [ln for ln in text.split("\n", 400)[:400] if ln.strip()]
     if lines and CSV_HEAD.match(lines[0]):
         return "csv"
+    if lines and HEIDENHAIN_START.match(lines[0]):
+        return "heidenhain"
     apt = sum(1 for ln in lines if APT_LINE.match(ln))
     gcode = sum(1 for ln in lines if GCODE_LINE.match(ln))
     if apt and gcode:
@@ -45,7 +48,8 @@ def detect_format(text: str) -> str:
     if gcode:
         return "gcode"
     raise ParseError(
-        [ParseIssue(1, 1, "format-unknown", "not G-code, APT CLDATA, JSON or CSV points: give format")], "toolpath"
+        [ParseIssue(1, 1, "format-unknown", "not G-code, Heidenhain, APT CLDATA, JSON or CSV points: give format")],
+        "toolpath",
     )
 
 

@@ -12,10 +12,11 @@ from service.errors import ParameterError
 from service.toolpath.formats.apt import read_apt, write_apt
 from service.toolpath.formats.dialects import DialectName
 from service.toolpath.formats.gcode import read_gcode, write_gcode
+from service.toolpath.formats.heidenhain import read_heidenhain, write_heidenhain
 from service.toolpath.formats.points import read_csv, read_json, write_csv, write_json
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
 
-FormatName = Literal["gcode", "apt", "json", "csv"]
+FormatName = Literal["gcode", "heidenhain", "apt", "json", "csv"]
 Units = Literal["mm", "inch"]
 
 
@@ -51,6 +52,14 @@ FORMATS: dict[str, Format] = {
             "nc",
             lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect),
             write_gcode,
+        ),
+        Format(
+            "heidenhain",
+            "Heidenhain conversational (TNC)",
+            "text/plain",
+            "h",
+            lambda t, o: read_heidenhain(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits),
+            write_heidenhain,
         ),
         Format(
             "apt",
