@@ -359,8 +359,77 @@ def test_write_then_read_gives_the_path_back(tp):
 
 
 gcode_alphabet = st.sampled_from(
-    list("GXYZIJKRNFMSTPOABC#%();/ .-+0123456789\n\t")
-    + ["G1 ", "G2 ", "G3 ", "G17", "G18", "G19", "G21\n", "G90.1 ", "\n"]
+    list('GXYZIJKRNFMSTPOABCDHQLE#%();/ .-+0123456789\n\t=":')
+    + [
+        "G1 ",
+        "G2 ",
+        "G3 ",
+        "G17",
+        "G18",
+        "G19",
+        "G21\n",
+        "G90.1 ",
+        "\n",
+        "G43 H1 ",
+        "G49 ",
+        "G28 G91 Z0\n",
+        "G53 ",
+        "G81 ",
+        "G83 ",
+        "G73 ",
+        "G84 ",
+        "G76 ",
+        "G98 ",
+        "G99 ",
+        "G80 ",
+        "O1001\n",
+        "M6 ",
+        "G187 ",
+        'MSG("a")',
+        "TRANS ",
+        "ATRANS ",
+        "SUPA ",
+        "=AC(",
+        "=IC(",
+        "CR=",
+        "G70 ",
+        "G71 ",
+        "TRAORI ",
+    ]
+)
+heidenhain_alphabet = st.sampled_from(
+    list("XYZIABCRFMQ+-.0123456789 ;*~\n")
+    + [
+        "BEGIN PGM T MM\n",
+        "L ",
+        "CC ",
+        "C ",
+        "CR ",
+        "CP ",
+        "LP ",
+        "IPA",
+        "PR",
+        "PA",
+        "DR+ ",
+        "DR- ",
+        "FMAX ",
+        "R0 ",
+        "M99",
+        "M92",
+        "CYCL DEF 200 ",
+        "CYCL DEF 203 ",
+        "CYCL DEF 7.1 ",
+        "Q200=",
+        "Q201=",
+        "Q203=",
+        "Q204=",
+        "FN 0: Q1=",
+        "LBL 1\n",
+        "LBL 0\n",
+        "CALL LBL 1 REP 2\n",
+        "END PGM T MM\n",
+        "\n",
+    ]
 )
 apt_alphabet = st.sampled_from(
     list("/,$ .-0123456789\n")
@@ -368,19 +437,23 @@ apt_alphabet = st.sampled_from(
 )
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=1500, deadline=None)
 @given(
     st.one_of(
         st.binary(max_size=300),
         st.lists(gcode_alphabet, max_size=80).map(lambda s: "".join(s).encode()),
         st.lists(apt_alphabet, max_size=60).map(lambda s: "".join(s).encode()),
+        st.lists(heidenhain_alphabet, max_size=60).map(lambda s: "".join(s).encode()),
     ),
-    st.sampled_from([None, "gcode", "apt", "json", "csv"]),
+    st.sampled_from([None, "gcode", "heidenhain", "apt", "json", "csv"]),
     st.sampled_from([None, "mm"]),
+    st.sampled_from([None, "fanuc", "linuxcnc", "sinumerik", "haas"]),
 )
-def test_any_bytes_parse_or_raise_our_parse_error(data, fmt, units):
+def test_any_bytes_parse_or_raise_our_parse_error(data, fmt, units, dialect):
     try:
-        tp = read_toolpath(data, format=fmt, units=units, reference="tip", tool_radius=5.0 if fmt == "apt" else None)
+        tp = read_toolpath(
+            data, format=fmt, units=units, reference="tip", tool_radius=5.0 if fmt == "apt" else None, dialect=dialect
+        )
     except ParseError as e:
         assert e.issues and all(i.line >= 1 and i.column >= 1 for i in e.issues)
     else:

@@ -165,5 +165,91 @@ def test_an_unknown_dialect_is_a_parameter_error():
     from service.errors import ParameterError
 
     with pytest.raises(ParameterError) as e:
-        read("G21\nG0 X0 Y0 Z0\n", dialect="sinumerik")
+        read("G21\nG0 X0 Y0 Z0\n", dialect="okuma")
     assert e.value.param == "dialect"
+
+
+# ---------------------------------------------------------------------------- Sinumerik
+
+SINUMERIK = (
+    'MSG(" AUTHOR: TEST ")\nN10 G54 G40 G90\nN20 G0 G53 Z0 D0\nN30 T1 D1\nN40 MSG("BALL 10")\nN50 M6\n'
+    "N60 G0 G17 G90 X10 Y20 G54 S900 M3\nN70 Z50 M8\nN80 G1 G642 Z0 F150 ; finishing\nN90 X30\n"
+)
+
+
+def test_a_sinumerik_program_reads_with_its_own_words():
+    tp = read("N5 G71\n" + SINUMERIK + "N100 G53 Z0 D0 M9\nN110 M30\n")
+    assert tp.dialect == "sinumerik"
+    assert np.allclose(tp.points[0], [10, 20, 50]) and np.allclose(tp.points[-1], [30, 20, 0])
+
+
+def test_sinumerik_frames_supa_and_per_word_modes():
+    prog = (
+        "G71 G90\nT1 D1\nG0 X0 Y0 Z10\nTRANS X100 Y50\nG1 X0 Y0 Z0 F100\nATRANS X10\nX0\n"
+        "TRANS\nX=IC(5) Y=AC(2)\nSUPA G0 Z0\nG0 X1 Y1 Z5\nCYCLE832(0.01,_FINISH,1)\n"
+    )
+    tp = read(prog, dialect="sinumerik")
+    assert np.allclose(tp.points[1], [100, 50, 0])  # TRANS shifts the absolute coordinates
+    assert np.allclose(tp.points[2], [110, 50, 0])  # ATRANS adds to it
+    assert np.allclose(tp.points[3], [115, 2, 0])  # X incremental from 110, Y absolute, no frame
+    resumed = int(np.nonzero(tp.line == 11)[0][0])  # SUPA made Z unknown; the next full position resumes
+    assert tp.breaks[resumed] and any("CYCLE832" in w for w in tp.warnings)
+    # the inch words too
+    assert np.allclose(read("G70 G90\nG0 X1 Y0 Z0\n", dialect="sinumerik").points[0], [25.4, 0, 0])
+
+
+@pytest.mark.parametrize(
+    "line, code",
+    [
+        ("TRAORI", "five-axis"),
+        ("R1=5", "variable"),
+        ("ROT Z30", "transform"),
+        ("ATRANS X5 AR30", "transform"),
+        ("CIP X10 Y10 I1=5 J1=5", "arc-centre-missing"),  # K1 missing
+        ("CIP X10 Y0 I1=5 J1=0 K1=5", "arc-radius"),  # three points on a line
+        ("G81 X1 Y1 R1 Z-1", "unsupported-code"),
+    ],
+)
+def test_what_sinumerik_refuses(line, code):
+    issue = refused(f"G71 G90\nT1 D1\nG0 X0 Y0 Z5\n{line}\n", dialect="sinumerik")[0]
+    assert (issue.code, issue.line) == (code, 4)
+
+
+def test_sinumerik_arcs_by_cr():
+    tp = read("G71 G90\nT1 D1\nG0 X0 Y0 Z0\nG2 X10 Y0 CR=5 F100\n", dialect="sinumerik")
+    arc = tp.points[tp.line == 4]
+    assert np.allclose(np.hypot(arc[:, 0] - 5, arc[:, 1]), 5) and np.allclose(arc[-1], [10, 0, 0])
+    assert refused("G71 G90\nT1 D1\nG0 X0 Y0 Z0\nG1 AP=30 RP=10\n", dialect="sinumerik")[0].code == "unsupported-word"
+
+
+def test_sinumerik_cip_is_the_arc_through_its_intermediate_point():
+    tp = read(
+        "G71 G90\nT1 D1\nG0 X10 Y0 Z0\nCIP X-10 Y0 Z0 I1=0 J1=10 K1=0 F100\nCIP X0 Y-10 Z10 I1=0 J1=0 K1=10\n",
+        dialect="sinumerik",
+    )
+    top = tp.points[tp.line == 4]
+    assert np.allclose(np.hypot(top[:, 0], top[:, 1]), 10) and top[:, 1].min() > -1e-9  # through (0, 10)
+    assert np.allclose(top[-1], [-10, 0, 0])
+    # a circle in a tilted plane: its centre solved here from the three points, every chord point on it
+    p0, p1, p2 = np.array([-10.0, 0, 0]), np.array([0.0, 0, 10]), np.array([0.0, -10, 10])
+    n = np.cross(p1 - p0, p2 - p0)
+    centre = np.linalg.solve(
+        np.array([2 * (p1 - p0), 2 * (p2 - p0), n]), [p1 @ p1 - p0 @ p0, p2 @ p2 - p0 @ p0, n @ p0]
+    )
+    tilted = tp.points[tp.line == 5]
+    assert np.allclose(np.linalg.norm(tilted - centre, axis=1), np.linalg.norm(p0 - centre))
+    assert np.allclose((tilted - p0) @ n, 0) and np.allclose(tilted[-1], p2)
+
+
+def test_sinumerik_d_is_its_length_offset():
+    # D1 makes the coordinates the tip's; a feed with D0 in a program that uses D is refused
+    assert (
+        refused("G71 G90\nD0\nG0 X0 Y0 Z5\nG1 Z0 F100\nD1\nG1 X5\n", dialect="sinumerik")[0].code == "no-length-offset"
+    )
+
+
+def test_an_arc_whose_centre_disagrees_says_which_reading_fits():
+    from_end = refused("G21 G90\nG0 X10 Y0 Z0\nG2 X0 Y-10 I0 J10 F100\n")[0]  # I J measured from the end
+    assert from_end.code == "arc-radius-mismatch" and "from the end point" in from_end.message
+    centre_abs = refused("G21 G90\nG0 X15 Y5 Z0\nG2 X5 Y-5 I5 J5 F100\n")[0]  # an absolute centre without G90.1
+    assert "G90.1" in centre_abs.message

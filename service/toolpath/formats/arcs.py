@@ -42,6 +42,16 @@ def arc_chords(start, end, centre, axes, ccw: bool, full: bool, tol: float):
     return out
 
 
+def _differ(r0: float, r1: float) -> bool:
+    return abs(r1 - r0) > 0.005 and abs(r1 - r0) > 0.001 * r0
+
+
+def _fits(start, end, centre, a: int, b: int) -> bool:
+    r0 = math.hypot(start[a] - centre[0], start[b] - centre[1])
+    r1 = math.hypot(end[a] - centre[0], end[b] - centre[1])
+    return r0 > 1e-9 and not _differ(r0, r1)
+
+
 # plane (G17/G18/G19 in tenths) -> (first axis, second axis, normal axis) into (x, y, z); right-handed
 PLANES = {170: (0, 1, 2), 180: (2, 0, 1), 190: (1, 2, 0)}
 OFFSET_LETTER = {0: "I", 1: "J", 2: "K"}
@@ -98,11 +108,53 @@ def arc_points(
     r1 = math.hypot(end[a] - centre[0], end[bb] - centre[1])
     if r0 < 1e-9:
         return None, ("arc-radius", "IJK", "arc centre at its start point (radius zero)")
-    if abs(r1 - r0) > 0.005 and abs(r1 - r0) > 0.001 * r0:
-        hint = "" if arc_absolute else " (absolute centres need G90.1)"
+    if _differ(r0, r1):
+        # say what the post must have meant, when another reading of I J K fits
+        from_end = (end[a] + oa, end[bb] + ob)
+        if not arc_absolute and _fits(start, end, (oa, ob), a, bb):
+            hint = ": the offsets fit as an absolute centre (the program needs G90.1)"
+        elif _fits(start, end, from_end, a, bb):
+            hint = ": I J K fit as offsets from the end point, where this post measures them (RS274 measures from the start)"
+        else:
+            hint = ""
         return None, (
             "arc-radius-mismatch",
             "IJK",
             f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm{hint}",
         )
     return arc_chords(start, end, centre, axes, ccw, same, tol), None
+
+
+def circle_through(p0, p1, p2, tol: float) -> list[list[float]] | None:
+    """Chord end points (p2 last) of the arc from p0 through p1 to p2, in whatever plane the
+    three points span (Sinumerik's CIP); None when they are collinear."""
+    a = [p1[k] - p0[k] for k in range(3)]
+    b = [p2[k] - p0[k] for k in range(3)]
+    n = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    nn = sum(c * c for c in n)
+    if nn < 1e-18 * max(1.0, sum(c * c for c in a) * sum(c * c for c in b)):
+        return None
+    aa, bb = sum(c * c for c in a), sum(c * c for c in b)
+    # the centre: p0 + (|a|^2 (b x n) + |b|^2 (n x a)) / (2 |n|^2)
+    bxn = [b[1] * n[2] - b[2] * n[1], b[2] * n[0] - b[0] * n[2], b[0] * n[1] - b[1] * n[0]]
+    nxa = [n[1] * a[2] - n[2] * a[1], n[2] * a[0] - n[0] * a[2], n[0] * a[1] - n[1] * a[0]]
+    c = [p0[k] + (aa * bxn[k] + bb * nxa[k]) / (2 * nn) for k in range(3)]
+    r = math.dist(c, p0)
+    u = [(p0[k] - c[k]) / r for k in range(3)]
+    ln = math.sqrt(nn)
+    w = [n[k] / ln for k in range(3)]
+    v = [w[1] * u[2] - w[2] * u[1], w[2] * u[0] - w[0] * u[2], w[0] * u[1] - w[1] * u[0]]
+
+    def angle(p):
+        d = [p[k] - c[k] for k in range(3)]
+        return math.atan2(sum(d[k] * v[k] for k in range(3)), sum(d[k] * u[k] for k in range(3))) % (2 * math.pi)
+
+    sweep = angle(p2) or 2 * math.pi  # n = a x b orients the turn from p0 through p1 to p2 positively
+    step = 2 * math.acos(1 - tol / r) if r > tol else math.pi
+    k = max(1, math.ceil(sweep / step - 1e-12))
+    out = []
+    for i in range(1, k):
+        t = sweep * i / k
+        out.append([c[j] + r * (math.cos(t) * u[j] + math.sin(t) * v[j]) for j in range(3)])
+    out.append(list(p2))
+    return out

@@ -12,12 +12,12 @@ the initial level on Fanuc, to the R plane on LinuxCNC.
 from __future__ import annotations
 
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal, get_args
 
 from service.toolpath.formats.cycles import CYCLES
 
-DialectName = Literal["fanuc", "haas", "mach3", "linuxcnc", "grbl"]
+DialectName = Literal["fanuc", "haas", "mach3", "linuxcnc", "grbl", "sinumerik"]
 
 
 @dataclass(frozen=True)
@@ -30,7 +30,12 @@ class Dialect:
     feed_out_to_clear: frozenset[int] = frozenset()  # cycles that feed out to the clearance plane (LinuxCNC)
     lacks_g: frozenset[int] = frozenset()  # codes (tenths) this dialect means otherwise: refused
     default_retract: int = 980  # a cycle's retract before any G98/G99: the initial level (Fanuc) or R (LinuxCNC)
+    aliases: dict[int, int] = field(default_factory=dict)  # codes (tenths) read as their ISO equivalents
+    sinumerik: bool = False  # the Sinumerik pre-pass (formats.sinumerik) runs on each block
 
+
+# G70/G700 inch, G71/G710 mm, G642/G641 continuous path, G60 exact stop, G500 (no settable frame)
+SINUMERIK_ALIASES = {700: 200, 7000: 200, 710: 210, 7100: 210, 6420: 640, 6410: 640, 600: 610, 5000: 540}
 
 DIALECTS: dict[str, Dialect] = {
     d.name: d
@@ -54,11 +59,25 @@ DIALECTS: dict[str, Dialect] = {
             lacks_g=frozenset({760}),
         ),
         Dialect("grbl", "grbl", "motion", "L", lacks_g=frozenset(CYCLES - {800})),
+        Dialect(
+            "sinumerik",
+            "Siemens Sinumerik 840D",
+            "motion",
+            "L",
+            lacks_g=frozenset(CYCLES | {800}),
+            aliases=SINUMERIK_ALIASES,
+            sinumerik=True,
+        ),
     )
 }
 if tuple(DIALECTS) != get_args(DialectName):
     raise ImportError("DialectName and DIALECTS disagree")
 
+_SINUMERIK = re.compile(
+    r"\bMSG\s*\(|\bTRAORI\b|\bSUPA\b|\bCYCLE8\d\d\b|\bG64[12]\b|\bA?TRANS\b|\bTRAFOOF\b|"
+    r"\bMCALL\b|\bG[67][01]0\b",
+    re.I,
+)
 _HAAS = re.compile(r"\bG\s*(187|103)\b|\bHAAS\b", re.I)
 _LINUXCNC = re.compile(
     r"^\s*(N\d+\s*)?o\s*(<[^>]*>|\d+)\s*(sub|endsub|call|if|elseif|else|endif|do|while|endwhile|repeat|endrepeat|"
@@ -74,6 +93,7 @@ def detect_dialect(text: str) -> str:
     """The dialect a program's own words tell (its first 2000 lines); fanuc when none does."""
     head = "\n".join(text.split("\n", 2000)[:2000])
     for name, pattern in (
+        ("sinumerik", _SINUMERIK),
         ("haas", _HAAS),
         ("linuxcnc", _LINUXCNC),
         ("mach3", _MACH3),

@@ -24,6 +24,7 @@ from __future__ import annotations
 from service.errors import LimitError
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
 from service.toolpath.formats.interpreter import FAST, MAX_NUMBER, PROGRAM_NUMBER, _Reader, _strip_comments
+from service.toolpath.formats.sinumerik import prepare
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
 
@@ -54,7 +55,14 @@ def read_gcode(
     arap, afeed, aline, abrk = path.rapid.append, path.feed.append, path.line.append, path.brk.append
     for ln, raw in enumerate(lines, start=1):
         m = fast(raw)
-        if m is not None and r.all_known and r.scale is not None and not r.ended and not percent_closed:
+        if (
+            m is not None
+            and r.all_known
+            and r.scale is not None
+            and not r.ended
+            and not percent_closed
+            and not r.framed
+        ):
             g, xs, ys, zs, fs = m.groups()
             mode = r.motion if g is None else (0 if g == "0" else 10)
             if (xs or ys or zs) and (mode == 0 or mode == 10):
@@ -124,13 +132,23 @@ def read_gcode(
         if pm and r.program is None and not len(path) and not any(r.known):
             r.program = pm.group(1) + (f" {pm.group(2)}" if pm.group(2) else "")
             continue
-        if "(" in raw or ";" in raw or ")" in raw:
-            body = _strip_comments(raw, ln, issues)
-            if body is None:
+        prepared = None
+        if r.dialect.sinumerik:  # comments are ; only: ( ) belong to MSG(), AC(), CYCLE832()
+            cut = raw.find(";")
+            prepared = prepare(raw if cut < 0 else raw[:cut])
+            if not r.sinumerik(ln, prepared):
                 continue
+            body = prepared.body
+        elif "(" in raw or ";" in raw or ")" in raw:
+            stripped_body = _strip_comments(raw, ln, issues)
+            if stripped_body is None:
+                continue
+            body = stripped_body
         else:
             body = raw
         b = r.tokens(ln, body)
+        if b is not None and prepared is not None:
+            b.per_word, b.machine, b.cip = prepared.per_word, prepared.machine, prepared.cip
         if b is not None and (b.words or b.gcodes or b.mcodes):
             r.block(b)
     return r.finish(len(lines), percent_open, percent_closed, reference)

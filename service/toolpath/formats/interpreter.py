@@ -9,7 +9,7 @@ import math
 import re
 
 from service.errors import LimitError, ParseError, ParseIssue
-from service.toolpath.formats.arcs import arc_points
+from service.toolpath.formats.arcs import arc_points, circle_through
 from service.toolpath.formats.cycles import CYCLES, Hole, hole_moves
 from service.toolpath.formats.dialects import (
     CHAR_REJECT,
@@ -22,6 +22,7 @@ from service.toolpath.formats.dialects import (
     VALUE_WORDS,
     Dialect,
 )
+from service.toolpath.formats.sinumerik import Prepared
 from service.toolpath.model import INCH, Limits, PathBuilder, Toolpath
 
 TOKEN = re.compile(r"\s*(?:([A-Za-z])[ \t]*([+-]?(?:\d+\.?\d*|\.\d+))?|(\S))")
@@ -36,6 +37,7 @@ FAST = re.compile(
 )
 PROGRAM_NUMBER = re.compile(r"\s*(?:[Oo]\s*|:\s*)(\d+)\s*(\(.*\))?\s*$")
 AXES = "XYZ"
+CIP = 99990  # the motion code of Sinumerik's CIP, beyond every G code
 
 
 class _Issues:
@@ -80,10 +82,13 @@ def _strip_comments(raw: str, ln: int, issues: _Issues) -> str | None:
 class _Block:
     """One block's words, G and M codes, with their columns."""
 
-    __slots__ = ("ln", "body", "words", "widx", "gcodes", "mcodes")
+    __slots__ = ("ln", "body", "words", "widx", "gcodes", "mcodes", "per_word", "machine", "cip")
 
     def __init__(self, ln: int, body: str):
         self.ln, self.body = ln, body
+        self.per_word: dict[str, str] = {}  # Sinumerik AC()/IC(): axis -> "abs" or "inc"
+        self.machine = False  # Sinumerik SUPA: the coordinates are machine positions
+        self.cip: dict[str, float] | None = None  # Sinumerik CIP: the intermediate point (file units)
         self.words: dict[str, float] = {}
         self.widx: dict[str, int] = {}  # letter -> token ordinal, for columns
         self.gcodes: list[tuple[int, int]] = []  # (code in tenths, token ordinal)
@@ -128,6 +133,7 @@ class _Reader:
         self.program: str | None = None
         self.warnings: list[str] = []
         self.settings_seen: dict[str, int] = {}  # codes without geometry -> first line
+        self.frame = [0.0, 0.0, 0.0]  # Sinumerik TRANS/ATRANS: added to absolute coordinates, mm
 
     # -------------------------------------------------------------------- blocks
 
@@ -172,7 +178,8 @@ class _Reader:
                 b.words[up] = v
                 b.widx[up] = t
             elif up == "G":
-                b.gcodes.append((int(round(float(num) * 10)), t))
+                code = int(round(float(num) * 10))
+                b.gcodes.append((self.dialect.aliases.get(code, code), t))
             elif up == "M":
                 b.mcodes.append((int(round(float(num) * 10)), t))
             elif up == "N":
@@ -267,6 +274,10 @@ class _Reader:
             if code in SETTINGS_ONLY:
                 self.settings_seen.setdefault(f"G{_fmt_code(code)}", ln)
         nonmodal = groups.get("non_modal")
+        if b.machine:
+            nonmodal = 530  # SUPA
+        if b.cip is not None:
+            self.motion = CIP  # modal, as G2/G3
         if "F" in words:
             if words["F"] < 0:
                 issues.add(ln, b.col("F"), "bad-feed", "feed rate F must not be negative")
@@ -286,7 +297,10 @@ class _Reader:
             self._tool_length(b, groups["tool_length"])
         elif "H" in words and not tool_block:
             issues.add(ln, b.col("H"), "unsupported-word", "word H (tool length offset number) goes with G43")
-        if "D" in words and not tool_block:
+        if "D" in words and self.dialect.sinumerik:  # D0 / Dn: Sinumerik's tool offset off / on (G49 / G43)
+            self.tlo = words["D"] != 0.0
+            self.uses_tlo |= self.tlo
+        elif "D" in words and not tool_block:
             issues.add(ln, b.col("D"), "unsupported-word", "word D (cutter radius offset number) is not supported")
         if nonmodal == 40:
             if "P" not in words:
@@ -335,6 +349,29 @@ class _Reader:
         if "stop" in mgroups and mgroups["stop"] in (2, 30):
             self.ended = True
 
+    @property
+    def framed(self) -> bool:
+        return self.frame != [0.0, 0.0, 0.0]
+
+    def sinumerik(self, ln: int, p: Prepared) -> bool:
+        """What the Sinumerik pre-pass found: a problem, a frame, settings. False when the block
+        is done with (a frame, or a problem)."""
+        for name in p.settings:
+            self.settings_seen.setdefault(name, ln)
+        if p.problem is not None:
+            col, code, msg = p.problem
+            self.issues.add(ln, col, code, msg)
+            return False
+        if p.frame is not None:
+            kind, words = p.frame
+            if words and self.scale is None:
+                self.issues.add(ln, 1, "units-missing", f"{kind} before G70/G71: its offsets have no unit")
+                return False
+            base = self.frame if kind == "ATRANS" else [0.0, 0.0, 0.0]
+            self.frame = [base[k] + words.get(a, 0.0) * (self.scale or 1.0) for k, a in enumerate(AXES)]
+            return False
+        return True
+
     def _units(self, b: _Block, code: int) -> bool:
         u = "inch" if code == 200 else "mm"
         if self.units is not None and u != self.units:
@@ -376,16 +413,18 @@ class _Reader:
         return True
 
     def _target(self, b: _Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
-        """The position the block's X Y Z name, mm, and which axes are known there."""
-        absolute = self.absolute if incremental is None else not incremental
+        """The position the block's X Y Z name, mm, and which axes are known there (absolute
+        coordinates through the programmable frame, Sinumerik's TRANS)."""
+        default = self.absolute if incremental is None else not incremental
         target, tknown = list(self.pos), list(self.known)
         scale = self.scale or 1.0
         max_abs = self.limits.max_abs_coordinate
         for k, letter in enumerate(AXES):
             if letter in b.words:
                 v = b.words[letter] * scale
+                absolute = {"abs": True, "inc": False}.get(b.per_word.get(letter, ""), default)
                 if absolute:
-                    target[k], tknown[k] = v, True
+                    target[k], tknown[k] = v + self.frame[k], True
                 elif self.known[k]:
                     target[k] = self.pos[k] + v
                 else:
@@ -447,6 +486,9 @@ class _Reader:
         if motion in CYCLES:
             self._cycle(b)
             return
+        if motion == CIP:
+            self._cip(b)
+            return
         if b.has("IJKR") and motion in (0, 10):
             self.issues.add(ln, b.col("IJKR"), "arc-word-without-arc", "I, J, K or R given outside an arc (G2/G3)")
             return
@@ -469,6 +511,30 @@ class _Reader:
                 return
             for p in pts:
                 self._add(p, False, ln)
+        self.pos = target
+
+    def _cip(self, b: _Block) -> None:
+        """Sinumerik's arc through an intermediate point."""
+        if b.cip is None:
+            self.issues.add(b.ln, 1, "arc-centre-missing", "CIP needs its intermediate point I1= J1= K1= in each block")
+            return
+        if not self._need_units(b):
+            raise ParseError(self.issues.items, "gcode")
+        t = self._target(b)
+        if t is None:
+            return
+        target, tknown = t
+        if not (self.all_known and all(tknown)):
+            self.issues.add(b.ln, 1, "position-unknown", "CIP from an unknown position")
+            return
+        scale = self.scale or 1.0
+        mid = [b.cip[a] * scale + self.frame[k] for k, a in enumerate("IJK")]
+        pts = circle_through(self.pos, mid, target, self.tol)
+        if pts is None:
+            self.issues.add(b.ln, 1, "arc-radius", "CIP: the start, intermediate and end points are on one line")
+            return
+        for p in pts:
+            self._add(p, False, b.ln)
         self.pos = target
 
     def _machine_move(self, b: _Block, code: int) -> None:
