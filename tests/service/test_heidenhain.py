@@ -93,6 +93,20 @@ def test_drilling_cycle_200_and_203_expand_to_their_moves():
     assert list(np.round(z[2:], 9)) == [2, -3, -2.8, -6, 2, -4, -9, 2, 20]
 
 
+def test_corners_rounded_chamfered_and_a_tangential_arc():
+    body = "4 L X+0 Y+0 Z+0 R0 F100\n5 L X+10\n6 RND R2\n7 L Y+10\n8 CHF 1\n9 L X+0\n10 CT X-5 Y+5\n"
+    tp = read(body)
+    rnd = tp.points[tp.line == line_of(body, "RND")]
+    # the first line now ends at (8, 0), the rounding of radius 2 about (8, 2) ends at (10, 2)
+    assert np.allclose(tp.points[tp.line == line_of(body, "5 L")][-1], [8, 0, 0])
+    assert np.allclose(np.hypot(rnd[:, 0] - 8, rnd[:, 1] - 2), 2) and np.allclose(rnd[-1], [10, 2, 0])
+    assert np.allclose(tp.points[tp.line == line_of(body, "7 L")][-1], [10, 9, 0])  # shortened by the chamfer
+    assert np.allclose(tp.points[tp.line == line_of(body, "CHF")][-1], [9, 10, 0])
+    ct = tp.points[tp.line == line_of(body, "CT")]
+    # tangent to the line along -X at (0, 10), through (-5, 5): the circle of radius 5 about (0, 5)
+    assert np.allclose(np.hypot(ct[:, 0], ct[:, 1] - 5), 5) and np.allclose(ct[-1], [-5, 5, 0])
+
+
 def test_datum_shift_labels_and_an_untilted_plane():
     tp = read(
         "4 CYCL DEF 7.0 DATUM SHIFT\n5 CYCL DEF 7.1 X+100\n6 CYCL DEF 7.2 Y+50\n7 PLANE RESET STAY\n"
@@ -113,7 +127,9 @@ def test_datum_shift_labels_and_an_untilted_plane():
         ("4 CYCL DEF 252 CIRCULAR POCKET\n", "canned-cycle"),
         ("4 CALL PGM OTHER.H\n", "subprogram"),
         ("4 L X+0 Y+0 Z+0 R0 FMAX\n5 M128\n", "five-axis"),
-        ("4 L X+0 Y+0 Z+0 R0 FMAX\n5 RND R2\n", "unsupported-block"),
+        ("4 L X+0 Y+0 Z+0 R0 FMAX\n5 CC X+0 Y+5\n6 L X+5 Y+5 F100\n7 RND R1\n8 C X+0 Y+10 DR+\n", "unsupported-block"),
+        ("4 L X+0 Y+0 Z+0 R0 F100\n5 L X+2\n6 RND R5\n7 L Y+10\n", "corner-size"),  # does not fit the 2 mm line
+        ("4 L X+0 Y+0 Z+0 R0 F100\n5 FL X+2\n", "unsupported-block"),
         ("4 L X+0 Y+0 Z+0 R0 F100 M99\n", "canned-cycle"),
     ],
 )

@@ -6,8 +6,10 @@ and column. What a program is taken to mean:
 - `L` lines with X Y Z (absolute) or IX IY IZ (incremental), `R0` (RL/RR, radius compensation,
   are refused), `F`, `FMAX`/`F MAX` (rapid), `FQn` (a Q parameter set by `FN 0`), `FAUTO`;
 - `CC` (circle centre; IX IY from the last position), `C … DR±` (arc about CC), `CR … R± DR±`
-  (arc by radius: R+ the shorter, R- the longer), `CP IPA± [IZ] DR±` (polar arc, helical with
-  IZ), `LP PR PA` / `IPR IPA` (polar line about CC); arcs cut into chords within the tolerance;
+  (arc by radius: R+ the shorter, R- the longer), `CT` (arc tangent to the last element),
+  `CP IPA± [IZ] DR±` (polar arc, helical with IZ), `LP PR PA` / `IPR IPA` (polar line about
+  CC); `RND R` and `CHF L` between two lines (the lines shortened, the rounding arc or the
+  chamfer put in); arcs cut into chords within the tolerance;
 - `M91`/`M92`: the block's coordinates are machine positions the file does not give: the axes
   named become unknown, and the path resumes (a new pass, with a warning) where all are known;
 - `CYCL DEF 200`/`203` (drilling, with Q200–Q213, Q256) called by `M99` or `CYCL CALL`, expanded:
@@ -21,7 +23,8 @@ and column. What a program is taken to mean:
   the program's end is not run but where called);
 - `TOOL CALL`, `TOOL DEF`, `BLK FORM`, spindle, coolant and other M codes: no geometry.
 Refused with their reason: RL/RR, a rotary axis that moves, a tilt other than 0, M128/TCPM, Q
-arithmetic (FN 1 and up), other cycles, RND/CHF/CT (not read yet).
+arithmetic (FN 1 and up), other cycles, RND/CHF next to an arc and FK free contours (not read
+yet).
 """
 
 from __future__ import annotations
@@ -74,6 +77,9 @@ class _Reader:
         self.lost_at: int | None = None
         self.warnings: list[str] = []
         self.labels: dict[int, list[tuple[int, str, int]]] = {}
+        self.prev: list[float] | None = None  # where the last contour element began
+        self.last_arc: tuple[tuple[float, float], bool] | None = None  # its centre and turn, when an arc
+        self.corner: tuple[str, float, int, int] | None = None  # a pending RND/CHF: kind, size, line, column
         self.depth = 0
 
     def add_issue(self, ln: int, col: int, code: str, msg: str) -> None:
@@ -85,6 +91,9 @@ class _Reader:
 
     def _go(self, ln: int, target: list[float], tknown: list[bool], rapid: bool) -> None:
         was_known = all(self.known)
+        if self.corner is not None and was_known and all(tknown):
+            self._round_corner(target)
+        self.prev, self.last_arc = self.pos, None
         self.pos, self.known = target, tknown
         if not all(tknown):
             return
@@ -155,18 +164,76 @@ class _Reader:
                 ln, col, "arc-radius-mismatch", f"start radius {r0:.6g} mm and end radius {r1:.6g} mm about CC differ"
             )
             return False
+        if self.corner is not None:
+            kind, _, cl, cc = self.corner
+            self.add_issue(cl, cc, "unsupported-block", f"{kind} next to an arc is not read yet (between lines it is)")
+            self.corner = None
+            return False
         full = math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) < 1e-9
         for p in arc_chords(self.pos, target, centre, (0, 1, 2), ccw, full, self.tol):
             self.path.add(p[0], p[1], p[2], False, self.feed * (self.scale or 1.0), ln)
+        self.prev, self.last_arc = self.pos, (centre, ccw)
         self.pos = target
         return True
+
+    def tangent(self) -> tuple[float, float] | None:
+        """The XY direction of the last contour element at its end (None after a plunge)."""
+        if self.last_arc is not None:
+            (cx, cy), ccw = self.last_arc
+            rx, ry = self.pos[0] - cx, self.pos[1] - cy
+            tx, ty = (-ry, rx) if ccw else (ry, -rx)
+        elif self.prev is not None:
+            tx, ty = self.pos[0] - self.prev[0], self.pos[1] - self.prev[1]
+        else:
+            return None
+        n = math.hypot(tx, ty)
+        return None if n < 1e-12 else (tx / n, ty / n)
+
+    def _round_corner(self, target: list[float]) -> None:
+        """RND (an arc of radius R) or CHF (a chamfer of side L) at the corner between the last
+        line and the next: the last line shortened, the rounding or chamfer added."""
+        assert self.corner is not None
+        kind, size, cl, cc = self.corner
+        self.corner = None
+        t1 = self.tangent() if self.last_arc is None else None
+        d2 = [target[k] - self.pos[k] for k in range(3)]
+        n2 = math.hypot(d2[0], d2[1])
+        if t1 is None or self.prev is None or n2 < 1e-12:
+            self.add_issue(
+                cl, cc, "unsupported-block", f"{kind} between anything but two lines in the plane is not read yet"
+            )
+            return
+        t2 = (d2[0] / n2, d2[1] / n2)
+        cross, dot = t1[0] * t2[1] - t1[1] * t2[0], t1[0] * t2[0] + t1[1] * t2[1]
+        turn = math.atan2(cross, dot)
+        if abs(turn) < 1e-9:
+            return  # no corner: nothing to round
+        back = size * math.tan(abs(turn) / 2) if kind == "RND" else size
+        n1 = math.hypot(self.pos[0] - self.prev[0], self.pos[1] - self.prev[1])
+        if back > n1 + 1e-9 or back > n2 + 1e-9:
+            self.add_issue(cl, cc, "corner-size", f"{kind} {size:g} mm does not fit the lines at its corner")
+            return
+        corner = self.pos
+        f1, f2 = back / n1, back / n2
+        a = [corner[k] - f1 * (corner[k] - self.prev[k]) for k in range(3)]
+        b = [corner[k] + f2 * d2[k] for k in range(3)]
+        self.path.x[-1], self.path.y[-1], self.path.z[-1] = a  # the last line now ends where the corner begins
+        feed = self.feed * (self.scale or 1.0)
+        if kind == "CHF":
+            self.path.add(b[0], b[1], b[2], False, feed, cl)
+        else:
+            side = 1.0 if turn > 0 else -1.0  # the centre on the inside of the turn
+            centre = (a[0] - side * size * t1[1], a[1] + side * size * t1[0])
+            for p in arc_chords(a, b, centre, (0, 1, 2), turn > 0, False, self.tol):
+                self.path.add(p[0], p[1], p[2], False, feed, cl)
+        self.pos = b
 
     # -------------------------------------------------------------------- blocks
 
     def fast(self, ln: int, text: str) -> bool:
         """The dominant L block when the position is known: True when it was taken here."""
         m = FAST.fullmatch(text)
-        if m is None or self.scale is None or self.ended or not all(self.known):
+        if m is None or self.scale is None or self.ended or self.corner is not None or not all(self.known):
             return False
         target = list(self.pos)
         scale = self.scale
@@ -182,6 +249,7 @@ class _Reader:
         if max(abs(c) for c in target) > self.limits.max_abs_coordinate:
             return False  # the general path says which
         self.path.add(target[0], target[1], target[2], rapid, self.feed * scale, ln, False)
+        self.prev, self.last_arc = self.pos, None
         self.pos = target
         if len(self.path) > self.limits.max_points:
             raise LimitError("max_points", f"the toolpath has more than {self.limits.max_points} points")
@@ -244,8 +312,15 @@ class _Reader:
         if self.scale is None:
             self.add_issue(ln, col0, "units-missing", "a block before BEGIN PGM … MM|INCH: the units are unknown")
             raise ParseError(self.issues, "heidenhain")
-        if head in ("RND", "CHF", "CT", "CTP", "LN", "FL", "FC", "FCT", "FLT", "FPOL", "RPR"):
-            self.add_issue(ln, col0, "unsupported-block", f"{head} blocks are not read yet")
+        if head in ("RND", "CHF"):
+            m = re.match(r"(RND|CHF)\s*R?\s*([+-]?(?:\d+\.?\d*|\.\d+))", text, re.I)
+            if m is None or float(m.group(2)) <= 0 or not all(self.known):
+                self.add_issue(ln, col0, "corner-size", f"{head} needs a size > 0 after a known position")
+                return
+            self.corner = (head, float(m.group(2)) * (self.scale or 1.0), ln, col0)
+            return
+        if head in ("CTP", "LN", "FL", "FC", "FCT", "FLT", "FPOL", "RPR"):
+            self.add_issue(ln, col0, "unsupported-block", f"{head} blocks (free contour programming) are not read yet")
             return
         if re.search(r"\bR[LR]\b", up):
             self.add_issue(
@@ -265,7 +340,7 @@ class _Reader:
             if 2 in mcodes or 30 in mcodes:
                 self.ended = True
             return
-        if head in ("L", "LP", "C", "CR", "CP", "CC"):
+        if head in ("L", "LP", "C", "CR", "CP", "CC", "CT"):
             self._motion(ln, head, rest, col0 + len(head) + 1, mcodes)
             return
         self.add_issue(ln, col0, "unsupported-block", f"block {head or text[:20]!r} is not read")
@@ -303,6 +378,19 @@ class _Reader:
             return
         if not all(self.known) or not all(tknown):
             self.add_issue(ln, col0, "position-unknown", "an arc from an unknown position")
+            return
+        if head == "CT":  # tangential arc: tangent to the last element, through the end point
+            tan = self.tangent()
+            if tan is None:
+                self.add_issue(ln, col0, "arc-centre-missing", "CT needs a contour element before it to be tangent to")
+                return
+            dx, dy = target[0] - self.pos[0], target[1] - self.pos[1]
+            dn = -tan[1] * dx + tan[0] * dy  # along the left normal of the tangent
+            if abs(dn) < 1e-12:
+                self.add_issue(ln, col0, "arc-radius", "CT: the end point lies on the tangent (a line, not an arc)")
+                return
+            rho = (dx * dx + dy * dy) / (2 * dn)
+            self._arc(ln, target, (self.pos[0] - rho * tan[1], self.pos[1] + rho * tan[0]), rho > 0, col0)
             return
         dr = re.search(r"DR\s*([+-])", rest, re.I)
         ccw = dr is not None and dr.group(1) == "+"
