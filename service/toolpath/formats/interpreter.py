@@ -134,6 +134,7 @@ class _Reader:
         self.warnings: list[str] = []
         self.settings_seen: dict[str, int] = {}  # codes without geometry -> first line
         self.frame = [0.0, 0.0, 0.0]  # Sinumerik TRANS/ATRANS: added to absolute coordinates, mm
+        self.framed = False  # a frame is on: the fast path (which knows none) stands aside
 
     # -------------------------------------------------------------------- blocks
 
@@ -349,10 +350,6 @@ class _Reader:
         if "stop" in mgroups and mgroups["stop"] in (2, 30):
             self.ended = True
 
-    @property
-    def framed(self) -> bool:
-        return self.frame != [0.0, 0.0, 0.0]
-
     def sinumerik(self, ln: int, p: Prepared) -> bool:
         """What the Sinumerik pre-pass found: a problem, a frame, settings. False when the block
         is done with (a frame, or a problem)."""
@@ -369,6 +366,7 @@ class _Reader:
                 return False
             base = self.frame if kind == "ATRANS" else [0.0, 0.0, 0.0]
             self.frame = [base[k] + words.get(a, 0.0) * (self.scale or 1.0) for k, a in enumerate(AXES)]
+            self.framed = self.frame != [0.0, 0.0, 0.0]
             return False
         return True
 
