@@ -397,7 +397,8 @@ class _Reader:
         else:
             self.settings_seen.setdefault("G10 (tool data)", b.ln)
 
-    def _need_units(self, b: _Block) -> bool:
+    def _units_known(self, b: _Block) -> None:
+        """The units of the first move: the file's, else the request's, else the end (every issue so far)."""
         if self.scale is None:
             if self.units is None:
                 self.issues.add(
@@ -406,9 +407,8 @@ class _Reader:
                     "units-missing",
                     "no G20/G21 before the first move: the units are unknown (give them in the request)",
                 )
-                return False
+                raise ParseError(self.issues.items, "gcode")
             self.scale, self.file_units = (INCH if self.units == "inch" else 1.0), self.units
-        return True
 
     def _target(self, b: _Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
         """The position the block's X Y Z name, mm, and which axes are known there (absolute
@@ -490,8 +490,7 @@ class _Reader:
         if b.has("IJKR") and motion in (0, 10):
             self.issues.add(ln, b.col("IJKR"), "arc-word-without-arc", "I, J, K or R given outside an arc (G2/G3)")
             return
-        if not self._need_units(b):
-            raise ParseError(self.issues.items, "gcode")
+        self._units_known(b)
         t = self._target(b)
         if t is None:
             return
@@ -516,8 +515,7 @@ class _Reader:
         if b.cip is None:
             self.issues.add(b.ln, 1, "arc-centre-missing", "CIP needs its intermediate point I1= J1= K1= in each block")
             return
-        if not self._need_units(b):
-            raise ParseError(self.issues.items, "gcode")
+        self._units_known(b)
         t = self._target(b)
         if t is None:
             return
@@ -539,8 +537,7 @@ class _Reader:
         """G28/G30: through the intermediate point the axis words give (in the current distance
         mode) to a home position the file does not know; G53: to machine coordinates. The axes
         named (all of them for a bare G28/G30) are unknown afterwards."""
-        if not self._need_units(b):
-            raise ParseError(self.issues.items, "gcode")
+        self._units_known(b)
         named = [k for k, a in enumerate(AXES) if a in b.words]
         if code in (280, 300) and named and self.all_known:  # the intermediate point, when it is known
             t = self._target(b)
@@ -561,8 +558,7 @@ class _Reader:
         """One block of a canned cycle: its holes (the repeats) expanded into moves."""
         ln, code, words = b.ln, self.motion, b.words
         assert code is not None
-        if not self._need_units(b):
-            raise ParseError(self.issues.items, "gcode")
+        self._units_known(b)
         if self.plane != 170:
             self.issues.add(ln, b.col("XYZR"), "canned-cycle", "canned cycles are accepted in the G17 plane only")
             return
