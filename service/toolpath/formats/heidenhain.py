@@ -39,7 +39,7 @@ from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
 NUMBER_PREFIX = re.compile(r"\s*\d*\s*")  # the block number
-WORD = re.compile(r"(I?P?[XYZABCRA]|IPA|PA|IPR|PR|DR|IZ|F|M|Q\d+|R)\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)
+POLAR_WORD = re.compile(r"(?<![A-Z])(IPA|PA|IPR|PR|IZ|Z)\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)  # LP, CP
 COORD = re.compile(r"(?<![A-Z])(I?)([XYZABC])\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)
 FEED = re.compile(r"\bF\s*(MAX\b|AUTO\b|Q(\d+)|([+-]?(?:\d+\.?\d*|\.\d+)))", re.I)
 MWORDS = re.compile(r"\bM\s*(\d+)\b", re.I)
@@ -422,7 +422,7 @@ class _Reader:
         if self.cc is None or not all(self.known):
             self.add_issue(ln, col0, "position-unknown", f"{head} needs CC and a known position")
             return
-        words = {m.group(1).upper(): float(m.group(2)) for m in WORD.finditer(rest)}
+        words = {m.group(1).upper(): float(m.group(2)) for m in POLAR_WORD.finditer(rest)}
         cx, cy = self.cc
         r0 = math.hypot(self.pos[0] - cx, self.pos[1] - cy)
         a0 = math.degrees(math.atan2(self.pos[1] - cy, self.pos[0] - cx))
