@@ -9,7 +9,7 @@ from hypothesis import strategies as st
 
 from service.errors import ParseError
 from service.toolpath.formats import detect_format, read_toolpath
-from service.toolpath.formats.heidenhain import write_heidenhain
+from service.toolpath.formats.klartext import write_heidenhain
 from service.toolpath.model import Toolpath
 
 HEAD = "0 BEGIN PGM TEST MM\n1 BLK FORM 0.1 Z X+0 Y+0 Z-40\n2 BLK FORM 0.2 X+200 Y+200 Z+0\n3 TOOL CALL 1 Z S8000\n"

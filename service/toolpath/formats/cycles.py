@@ -84,3 +84,34 @@ def _pecks(code: int, hole: Hole) -> list[Move]:
         depth = max(depth - hole.q, hole.bottom)
         out.append((hole.x, hole.y, depth, False))
     return out
+
+
+def heidenhain_drilling(
+    number: int, q: dict[int, float], scale: float, shift_z: float = 0.0
+) -> list[tuple[float, bool]]:
+    """The Z moves (mm, rapid) of a Heidenhain CYCL DEF 200 or 203 at one hole, from its Q
+    parameters (file units): to the set-up clearance above the surface (Q203 + Q200), pecks of
+    Q202 fed (203: less Q212 each time, not under Q205), between pecks back to the set-up clearance
+    and down to the set-up clearance above the depth reached (203 with Q213 > 0: back by Q256 only,
+    a full retract every Q213 breaks), then to the 2nd set-up clearance (Q203 + Q204)."""
+    s = scale
+    surface = q[203] * s + shift_z
+    setup, bottom = surface + q[200] * s, surface + q[201] * s
+    second = surface + max(q[204], q[200]) * s
+    peck = (q.get(202, 0.0) or -q[201]) * s
+    moves: list[tuple[float, bool]] = [(setup, True)]
+    depth, breaks = surface, 0
+    dec, min_peck = q.get(212, 0.0) * s, q.get(205, 0.0) * s
+    while depth > bottom + 1e-12:
+        depth = max(depth - peck, bottom)
+        moves.append((depth, False))
+        if depth <= bottom + 1e-12:
+            break
+        breaks += 1
+        if number == 203 and q.get(213, 0.0) > 0 and breaks % int(q[213]) != 0:
+            moves.append((depth + q.get(256, 0.2) * s, True))  # chip breaking: back off only
+        else:
+            moves += [(setup, True), (depth + q[200] * s, True)]
+        if number == 203 and dec:
+            peck = max(peck - dec, min_peck or dec)
+    return moves + [(setup, True), (second, True)]

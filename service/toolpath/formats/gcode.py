@@ -23,7 +23,8 @@ from __future__ import annotations
 
 from service.errors import LimitError
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
-from service.toolpath.formats.interpreter import FAST, MAX_NUMBER, PROGRAM_NUMBER, _Reader, _strip_comments
+from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, _strip_comments
+from service.toolpath.formats.interpreter import _Reader
 from service.toolpath.formats.sinumerik import prepare
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath

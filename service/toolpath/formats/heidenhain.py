@@ -1,4 +1,4 @@
-"""Heidenhain conversational (Klartext, TNC) reader and writer.
+"""Heidenhain conversational (Klartext, TNC) reader; its blocks and the writer are in klartext.py.
 
 Strict like the G-code reader: every block it does not understand is a `ParseIssue` with line
 and column. What a program is taken to mean:
@@ -35,10 +35,11 @@ from dataclasses import dataclass, field
 
 from service.errors import LimitError, ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_chords
+from service.toolpath.formats.cycles import heidenhain_drilling
+from service.toolpath.formats.klartext import _blocks
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
-NUMBER_PREFIX = re.compile(r"\s*\d*\s*")  # the block number
 POLAR_WORD = re.compile(r"(?<![A-Z])(IPA|PA|IPR|PR|IZ|Z)\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)  # LP, CP
 COORD = re.compile(r"(?<![A-Z])(I?)([XYZABC])\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)
 FEED = re.compile(r"\bF\s*(MAX\b|AUTO\b|Q(\d+)|([+-]?(?:\d+\.?\d*|\.\d+)))", re.I)
@@ -505,30 +506,10 @@ class _Reader:
         if not all(self.known):
             self.add_issue(ln, col0, "position-unknown", "a cycle call from an unknown position")
             return
-        q, s = self.cycle.q, self.scale or 1.0
+        q = self.cycle.q
+        moves = heidenhain_drilling(self.cycle.number, q, self.scale or 1.0, self.shift[2])
         x, y = self.pos[0], self.pos[1]
-        surface = q[203] * s + self.shift[2]
-        setup, bottom = surface + q[200] * s, surface + q[201] * s
-        second = surface + max(q[204], q[200]) * s
-        peck = (q.get(202, 0.0) or -q[201]) * s
         feed = q.get(206, self.feed)
-        moves: list[tuple[float, bool]] = [(setup, True)]
-        depth, breaks = surface, 0
-        dec, min_peck = q.get(212, 0.0) * s, q.get(205, 0.0) * s
-        while depth > bottom + 1e-12:
-            nxt = max(depth - peck, bottom)
-            moves.append((nxt, False))
-            depth = nxt
-            if depth <= bottom + 1e-12:
-                break
-            breaks += 1
-            if self.cycle.number == 203 and q.get(213, 0.0) > 0 and breaks % int(q[213]) != 0:
-                moves.append((depth + q.get(256, 0.2) * s, True))  # chip breaking: back off only
-            else:
-                moves += [(setup, True), (depth + q[200] * s, True)]
-            if self.cycle.number == 203 and dec:
-                peck = max(peck - dec, min_peck or dec)
-        moves += [(setup, True), (second, True)]
         keep = self.feed
         self.feed = feed
         for z, rapid in moves:
@@ -554,35 +535,6 @@ class _Reader:
                 self.block(bl, btext, bcol)
         self.ended = ended
         self.depth -= 1
-
-
-def _blocks(lines: list[str]) -> list[tuple[int, str, int]]:
-    """(line, text, column) per block: block numbers and comments stripped, `~` continuations
-    joined."""
-    out: list[tuple[int, str, int]] = []
-    prefix = NUMBER_PREFIX.match
-    pending: list | None = None
-    for ln, raw in enumerate(lines, start=1):
-        pm = prefix(raw)
-        start = pm.end() if pm else 0
-        cut = raw.find(";", start)
-        content = (raw[start:] if cut < 0 else raw[start:cut]).rstrip()
-        more = raw.rstrip().endswith("~")
-        if pending is not None:
-            pending[1] += " " + content.rstrip("~").strip()
-            if not more:
-                out.append((pending[0], pending[1], pending[2]))
-                pending = None
-            continue
-        if not content or content[0] == "*":
-            continue  # an empty or a comment block
-        if more:
-            pending = [ln, content.rstrip("~").strip(), start + 1]
-        else:
-            out.append((ln, content, start + 1))
-    if pending is not None:
-        out.append((pending[0], pending[1], pending[2]))
-    return out
 
 
 def read_heidenhain(
@@ -638,23 +590,3 @@ def read_heidenhain(
         warnings=r.warnings,
         program=r.program,
     )
-
-
-def write_heidenhain(path: Toolpath, digits: int = 4, name: str = "MILLCERT") -> str:
-    """A Heidenhain conversational program (MM) of a toolpath: L blocks, FMAX for rapids and
-    pass breaks."""
-    fmt = f"{{:+.{digits}f}}"
-    out = [f"0 BEGIN PGM {name} MM"]
-    last_feed = None
-    for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks, strict=True)):
-        words = f"L X{fmt.format(p[0])} Y{fmt.format(p[1])} Z{fmt.format(p[2])} R0"
-        f = path.feed[i]
-        if rapid or brk:
-            words += " FMAX"
-            last_feed = None
-        elif f == f and f != last_feed:
-            words += f" F{f:g}"
-            last_feed = f
-        out.append(f"{i + 1} {words}")
-    out.append(f"{len(path) + 1} END PGM {name} MM")
-    return "\n".join(out) + "\n"
