@@ -344,6 +344,7 @@ class _Reader:
     def _target(self, b: _Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
         """The position the block's X Y Z name, mm, and which axes are known there (absolute
         coordinates through the programmable frame, Sinumerik's TRANS)."""
+        self._units_known(b)
         default = self.absolute if incremental is None else not incremental
         target, tknown = list(self.pos), list(self.known)
         scale = self.scale or 1.0
@@ -421,7 +422,6 @@ class _Reader:
         if b.has("IJKR") and motion in (0, 10):
             self.issues.add(ln, b.col("IJKR"), "arc-word-without-arc", "I, J, K or R given outside an arc (G2/G3)")
             return
-        self._units_known(b)
         t = self._target(b)
         if t is None:
             return
@@ -446,7 +446,6 @@ class _Reader:
         if b.cip is None:
             self.issues.add(b.ln, 1, "arc-centre-missing", "CIP needs its intermediate point I1= J1= K1= in each block")
             return
-        self._units_known(b)
         t = self._target(b)
         if t is None:
             return
