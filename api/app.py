@@ -1,22 +1,29 @@
-"""The FastAPI application: the routers, the lifespan (store and worker pool), the error
-handlers (every error as RFC 9457 problem+json) and the OpenAPI document."""
+"""The FastAPI application: the routers, the lifespan (store and worker pool; open mode only
+on loopback), the guards (body limits, security headers), the error handlers (every error as
+RFC 9457 problem+json) and the OpenAPI document."""
 
 from __future__ import annotations
 
+import ipaddress
 from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
+from pathlib import Path
 
 from fastapi import FastAPI
 from fastapi.exceptions import RequestValidationError
 from fastapi.openapi.utils import get_openapi
+from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
+from api.middleware import BodyLimit, SecurityHeaders
 from api.routes import ops, pages, reports, testpart, toolpaths
+from api.routes.toolpaths import ToolpathFailed
 from api.schemas import COMPONENTS, PROBLEM
 from api.settings import get_settings
 from service import __version__
 from service.errors import MillcertError
+from service.runtime import tokens
 from service.runtime.jobs import PoolConfig, WorkerPool
 from service.runtime.storage import Store
 
@@ -25,9 +32,23 @@ from service.runtime.storage import Store
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings = get_settings()
     store = Store(settings.data_dir)
-    pool = WorkerPool(
-        PoolConfig(settings.data_dir, settings.workers, settings.queue_size, settings.job_timeout_s), store
+    if not is_loopback(settings.host) and not tokens.any_active(store):
+        raise SystemExit(
+            f"millcert: refusing to serve on {settings.host} without API tokens: anyone who reaches the port "
+            "could read every report and submit work. Create one first (millcert token create --name NAME "
+            "--tenant TENANT --scopes read,submit), or serve on 127.0.0.1."
+        )
+    config = PoolConfig(
+        settings.data_dir,
+        settings.workers,
+        settings.queue_size,
+        settings.job_timeout_s,
+        job_memory_bytes=settings.job_memory_bytes,
+        tenant_jobs=settings.tenant_jobs,
+        min_free_bytes=settings.min_free_bytes,
+        retention_s=settings.retention_days * 86400.0,
     )
+    pool = WorkerPool(config, store)
     pool.start()
     app.state.store, app.state.pool, app.state.settings = store, pool, settings
     try:
@@ -36,21 +57,38 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         pool.stop()
 
 
+def is_loopback(host: str) -> bool:
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return host == "localhost"
+
+
 def create_app() -> FastAPI:
+    settings = get_settings()
     app = FastAPI(
         title="millcert",
         version=__version__,
         summary="Certify free-form milling toolpaths against the exact test part of Thiebaut, Lartigue & Duc (1999).",
         description="Deviations are signed distances to the exact B-rep faces: e > 0 is excess (material left), "
-        "e < 0 a gouge. Errors are RFC 9457 problem+json; toolpath parse errors list line and column.",
+        "e < 0 a gouge. Errors are RFC 9457 problem+json; toolpath parse errors list line and column. "
+        "With API tokens (`millcert token create`), every /v1 call needs `Authorization: Bearer <token>`, "
+        "and a token reaches its tenant's reports only.",
         lifespan=lifespan,
+        docs_url="/docs" if settings.docs else None,
+        redoc_url="/redoc" if settings.docs else None,
+        openapi_url="/openapi.json" if settings.docs else None,
     )
     app.add_exception_handler(MillcertError, problems.millcert_handler)
     app.add_exception_handler(RequestValidationError, problems.validation_handler)
     app.add_exception_handler(StarletteHTTPException, problems.http_handler)
+    app.add_exception_handler(ToolpathFailed, problems.task_failed_handler)
     app.add_exception_handler(Exception, problems.unhandled_handler)
     for module in (ops, testpart, toolpaths, reports, pages):
         app.include_router(module.router)
+    app.mount("/static", StaticFiles(directory=Path(__file__).parent / "static"), name="static")
+    app.add_middleware(BodyLimit, upload_bytes=settings.max_upload_bytes, body_bytes=settings.max_body_bytes)
+    app.add_middleware(SecurityHeaders)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app
 

@@ -101,9 +101,71 @@ def _serve(args: argparse.Namespace) -> int:
     except ValidationError as exc:
         print(f"millcert serve: invalid settings:\n{exc}", file=sys.stderr)
         return 2
+    from api.app import is_loopback
+    from api.http import GuardedH11Protocol
+    from service.errors import StorageError
+    from service.runtime import tokens
+    from service.runtime.storage import Store
+
+    try:
+        has_tokens = tokens.any_active(Store(settings.data_dir))
+    except StorageError as exc:
+        print(f"millcert serve: the data directory {settings.data_dir}: {exc}", file=sys.stderr)
+        return 2
+    if not is_loopback(settings.host) and not has_tokens:
+        print(
+            f"millcert serve: refusing to serve on {settings.host} without API tokens: anyone who reaches the port "
+            "could read every report and submit work.\n  Create one first: millcert token create --name NAME "
+            "--tenant TENANT --scopes read,submit\n  or serve on 127.0.0.1 (the default).",
+            file=sys.stderr,
+        )
+        return 2
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
-    print(f"millcert: serving on http://{settings.host}:{settings.port} (data in {settings.data_dir.resolve()})")
-    uvicorn.run("api.main:app", host=settings.host, port=settings.port, log_level="info")
+    mode = "tokens required" if has_tokens else "open: no tokens, loopback only"
+    print(
+        f"millcert: serving on http://{settings.host}:{settings.port} ({mode}; data in {settings.data_dir.resolve()})"
+    )
+    GuardedH11Protocol.header_timeout_s = settings.header_timeout_s
+    GuardedH11Protocol.idle_timeout_s = settings.idle_timeout_s
+    uvicorn.run(
+        "api.main:app",
+        host=settings.host,
+        port=settings.port,
+        log_level="info",
+        http=GuardedH11Protocol,
+        timeout_keep_alive=int(max(1, settings.keep_alive_s)),
+        limit_concurrency=settings.max_connections,
+        backlog=min(4096, settings.max_connections),
+    )
+    return 0
+
+
+def _token(args: argparse.Namespace) -> int:
+    from api.settings import get_settings
+    from service.errors import MillcertError
+    from service.runtime import tokens
+    from service.runtime.storage import Store
+
+    try:
+        store = Store(get_settings().data_dir)
+        if args.token_command == "create":
+            scopes = tuple(s.strip() for s in args.scopes.split(",") if s.strip())
+            token, secret = tokens.create_token(store, args.name, args.tenant, scopes)
+            print(f"token {token.id} ({token.name}, tenant {token.tenant}, scopes {','.join(token.scopes)}):")
+            print(secret)
+            print("(shown once: it is stored hashed)", file=sys.stderr)
+        elif args.token_command == "list":
+            for t in tokens.list_tokens(store):
+                state = "revoked" if t.revoked else "active"
+                print(f"{t.id}  {state:7}  {t.tenant:20}  {','.join(t.scopes):18}  {t.name}")
+        else:
+            if not tokens.revoke_token(store, args.id):
+                print(f"millcert token revoke: no active token {args.id}", file=sys.stderr)
+                return 2
+            print(f"token {args.id} revoked")
+    except MillcertError as exc:
+        print(f"millcert token: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -137,6 +199,16 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")
     s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")
     s.set_defaults(func=_serve)
+    k = sub.add_parser("token", help="API tokens: create, list, revoke (in MILLCERT_DATA_DIR's database)")
+    ks = k.add_subparsers(dest="token_command", required=True)
+    kc = ks.add_parser("create", help="a new token, printed once")
+    kc.add_argument("--name", required=True, help="who or what uses it")
+    kc.add_argument("--tenant", required=True, help="whose reports it reaches")
+    kc.add_argument("--scopes", default="read,submit", help="read, submit, admin (default read,submit)")
+    ks.add_parser("list", help="every token, without its secret")
+    kr = ks.add_parser("revoke", help="a token no longer valid")
+    kr.add_argument("id", help="the token's id (from list)")
+    k.set_defaults(func=_token)
     args = parser.parse_args(argv)
     code: int = args.func(args)
     return code

@@ -31,7 +31,12 @@ class AllLimits:
 def limits_of(settings: Settings) -> AllLimits:
     return AllLimits(
         Limits(max_bytes=settings.max_upload_bytes, max_points=settings.max_toolpath_points),
-        CheckLimits(max_grid_points=settings.max_grid_points, max_segments=settings.max_segments),
+        CheckLimits(
+            max_grid_points=settings.max_grid_points,
+            max_segments=settings.max_segments,
+            max_cost=settings.max_job_cost,
+            max_memory_bytes=settings.job_memory_bytes,
+        ),
         GenerateLimits(
             max_cl_points=settings.max_generated_points,
             max_passes=settings.max_generated_passes,
@@ -40,21 +45,28 @@ def limits_of(settings: Settings) -> AllLimits:
     )
 
 
-def get_store(request: Request) -> Store:
+# async: FastAPI runs these on the event loop, not in the thread pool that a pile-up fills
+
+
+async def settings_of() -> Settings:
+    return get_settings()
+
+
+async def get_store(request: Request) -> Store:
     store: Store = request.app.state.store
     return store
 
 
-def get_pool(request: Request) -> WorkerPool:
+async def get_pool(request: Request) -> WorkerPool:
     pool: WorkerPool = request.app.state.pool
     return pool
 
 
-def get_limits(settings: Annotated[Settings, Depends(get_settings)]) -> AllLimits:
+async def get_limits(settings: Annotated[Settings, Depends(settings_of)]) -> AllLimits:
     return limits_of(settings)
 
 
-SettingsDep = Annotated[Settings, Depends(get_settings)]
+SettingsDep = Annotated[Settings, Depends(settings_of)]
 StoreDep = Annotated[Store, Depends(get_store)]
 PoolDep = Annotated[WorkerPool, Depends(get_pool)]
 LimitsDep = Annotated[AllLimits, Depends(get_limits)]

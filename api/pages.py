@@ -1,24 +1,36 @@
-"""The web pages' templates and the rendering they share (the report page, a problem page)."""
+"""The web pages' templates and the rendering they share: every page carries the CSRF token
+of its forms (and sets its cookie), the report page, a problem page."""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
+from api.auth import CSRF_COOKIE, TOKEN_COOKIE, cookie_options, csrf_token
 from api.views import full_report, job_json, record
 from service.runtime.storage import Store
 
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
 
 
-def report_page(request: Request, store: Store, report_id: str) -> HTMLResponse:
-    rec = record(store, report_id)
+def render(request: Request, name: str, context: dict[str, Any], status: int = 200) -> HTMLResponse:
+    token = csrf_token(request)
+    context = {**context, "csrf": token, "signed_in": bool(request.cookies.get(TOKEN_COOKIE))}
+    resp = TEMPLATES.TemplateResponse(request, name, context, status_code=status)
+    if request.cookies.get(CSRF_COOKIE) != token:
+        resp.set_cookie(CSRF_COOKIE, token, **cookie_options(request))
+    return resp
+
+
+def report_page(request: Request, store: Store, report_id: str, tenant: str | None = None) -> HTMLResponse:
+    rec = record(store, report_id, tenant)
     rep = full_report(store, rec) if rec.status == "done" else None
-    return TEMPLATES.TemplateResponse(request, "report.html", {"rec": rec, "rep": rep, "job": job_json(rec)})
+    return render(request, "report.html", {"rec": rec, "rep": rep, "job": job_json(rec)})
 
 
 def problem_page(request: Request, body: dict, status: int) -> HTMLResponse:
-    return TEMPLATES.TemplateResponse(request, "error.html", {"problem": body}, status_code=status)
+    return render(request, "error.html", {"problem": body}, status)

@@ -11,12 +11,21 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
-from service.errors import GeometryError, LimitError, MillcertError, ParameterError, ParseError, new_error_id
+from service.errors import (
+    BusyError,
+    GeometryError,
+    LimitError,
+    MillcertError,
+    ParameterError,
+    ParseError,
+    StorageError,
+    new_error_id,
+)
 
 log = logging.getLogger("millcert.api")
 
 MEDIA = "application/problem+json"
-BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter, limit, geometry
+BASE = "urn:millcert:problem:"  # problem types: parse-error, invalid-parameter, limit, geometry, storage, busy, ...
 
 
 def problem(
@@ -49,6 +58,16 @@ def from_error(exc: MillcertError) -> JSONResponse:
         return problem(422, "Invalid parameter", str(exc), "invalid-parameter", parameter=exc.param)
     if isinstance(exc, GeometryError):
         return problem(422, "The test part cannot be built", str(exc), "geometry")
+    if isinstance(exc, StorageError):
+        if exc.kind == "damaged":
+            return problem(410, "Stored report damaged", str(exc), "stored-report-damaged")
+        # full: 507 until space is freed; read-only or failing: 503 until the store recovers
+        status = 507 if exc.kind == "full" else 503
+        return problem(status, "Storage unavailable", str(exc), "storage", headers={"Retry-After": "30"})
+    if isinstance(exc, BusyError):
+        status = 503 if exc.scope == "queue" else 429
+        title = "Busy" if exc.scope == "queue" else "Too many requests"
+        return problem(status, title, str(exc), "busy", headers={"Retry-After": str(exc.retry_after)}, scope=exc.scope)
     return problem(422, "Invalid request", str(exc))
 
 
@@ -73,6 +92,9 @@ async def validation_handler(request: Request, exc: Exception) -> JSONResponse:
 
 async def http_handler(request: Request, exc: Exception) -> JSONResponse:
     assert isinstance(exc, StarletteHTTPException)
+    if request.scope.get("millcert.too_large"):  # the body limit stopped FastAPI's own reading
+        limit = request.scope["millcert.too_large"]
+        return problem(413, "Payload too large", f"the body is over the limit of {limit:,} bytes", "limit")
     if exc.status_code == 400 and exc.detail == "There was an error parsing the body":
         # FastAPI's answer to a body it cannot decode (JSON that is not UTF-8, broken
         # multipart): the request is wrong, like any other invalid body, so 422 with the type
@@ -84,7 +106,16 @@ async def http_handler(request: Request, exc: Exception) -> JSONResponse:
             "invalid-parameter",
             errors=[{"location": ["body"], "message": f"cannot be read as {kind}", "type": "body_decode"}],
         )
-    titles = {404: "Not found", 405: "Method not allowed", 413: "Payload too large", 503: "Service unavailable"}
+    titles = {
+        401: "Unauthorized",
+        403: "Forbidden",
+        404: "Not found",
+        405: "Method not allowed",
+        408: "Request timeout",
+        409: "Conflict",
+        413: "Payload too large",
+        503: "Service unavailable",
+    }
     headers = dict(getattr(exc, "headers", None) or {})
     if exc.status_code == 405:
         # every method of every route on this path (Starlette names only the first route's)
@@ -103,8 +134,22 @@ async def http_handler(request: Request, exc: Exception) -> JSONResponse:
 async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
     # a bug: the traceback goes to the log under an id, the client gets the id, never the
     # exception's text (it may carry paths and internals)
+    if request.scope.get("millcert.too_large"):  # the body limit, met inside a parser
+        limit = request.scope["millcert.too_large"]
+        return problem(413, "Payload too large", f"the body is over the limit of {limit:,} bytes", "limit")
     eid = new_error_id()
     log.error("error %s: %s %s", eid, request.method, request.url.path, exc_info=exc)
     return problem(
         500, "Internal error", f"the server failed; its log has the details under error id {eid}", error_id=eid
     )
+
+
+def task_failed(error: dict) -> JSONResponse:
+    """A worker's task that ended without its result (it died, ran out of time or memory)."""
+    status = int(error.get("status", 503))
+    status = status if 400 <= status < 500 or status in (503, 507) else 503
+    return problem(status, error.get("title", "Worker failed"), str(error.get("detail", "")))
+
+
+async def task_failed_handler(request: Request, exc: Exception) -> JSONResponse:
+    return task_failed(getattr(exc, "problem", {}))

@@ -49,8 +49,9 @@ class ParseIssueOut(BaseModel):
 
 # ---------------------------------------------------------------------------- jobs and reports
 
-JobStatus = Literal["queued", "running", "done", "failed"]
+JobStatus = Literal["queued", "running", "done", "failed", "cancelled", "damaged"]
 Verdict = Literal["certified", "not_certified"]
+GroupVerdict = Literal["certified", "not_certified", "not_checked"]
 
 
 class Strict(BaseModel):
@@ -61,6 +62,7 @@ class JobLinks(Strict):
     self: str
     events: str
     page: str
+    cancel: str | None = None
     points: str | None = None
     map: str | None = None
     html: str | None = None
@@ -116,7 +118,7 @@ class Summary(Stats):
 
 class FeatureStats(Stats):
     feature: str
-    verdict: Verdict
+    verdict: GroupVerdict = Field(description="not_checked: no grid point of it was judged (vertical, left out)")
     worst_exceedance: float = Field(description="mm past the band, 0 when in band")
 
 
@@ -158,6 +160,19 @@ class Failing(Strict):
     faces: list[str] = Field(description="worst first")
 
 
+class Coverage(Strict):
+    """What the check covered: the region and features asked (null: the whole part), and how
+    many of its grid points were judged. Uncut points count against the verdict."""
+
+    region: list[float] | None = Field(description="x0, y0, x1, y1 (mm), or null for the whole part")
+    features: list[str] | None = Field(description="the features certified, or null for all")
+    points: int = Field(description="grid points on the part in the region and features")
+    evaluated: int
+    uncut: int
+    not_checkable: int
+    share_evaluated: float = Field(ge=0, le=1)
+
+
 class ReportOut(JobOut):
     """A finished report: the verdict, the band, statistics overall, per feature and per face,
     the worst points with the toolpath line that made them."""
@@ -169,6 +184,7 @@ class ReportOut(JobOut):
     software: dict[str, str]
     grid: Grid
     toolpath: dict[str, int] = Field(description="points and segments")
+    coverage: Coverage
     summary: Summary
     failing: Failing
     worst_points: list[WorstPoint]

@@ -32,6 +32,25 @@ class Settings(BaseSettings):
     max_generated_passes: int = Field(_GENERATE.max_passes, ge=1, description="passes of technique a")
     max_generated_cc_samples: int = Field(_GENERATE.max_cc_samples, ge=100, description="CC samples of technique b")
     job_timeout_s: float = Field(900.0, gt=0)
+    job_memory_bytes: int = Field(
+        _CHECK.max_memory_bytes, ge=256 << 20, description="resident memory of a worker on one job"
+    )
+    max_job_cost: float = Field(
+        _CHECK.max_cost, gt=0, description="work a job may ask: grid points + the grid cells under the tool"
+    )
+    max_body_bytes: int = Field(1 << 20, ge=1024, description="a JSON or form body other than an upload")
+    min_free_bytes: int = Field(64 << 20, ge=0, description="below this free space the store counts as full")
+    # tenants (with API tokens; see `millcert token`)
+    tenant_jobs: int = Field(0, ge=0, description="queued + running jobs of one tenant (0: the queue's bound)")
+    tenant_quota_bytes: int = Field(0, ge=0, description="stored bytes of one tenant (0: no quota)")
+    rate_per_minute: int = Field(0, ge=0, description="submissions a minute of one tenant (0: no limit)")
+    retention_days: float = Field(0, ge=0, description="ended reports older than this are deleted (0: kept)")
+    docs: bool = Field(True, description="serve /docs, /redoc and /openapi.json")
+    # connections
+    header_timeout_s: float = Field(10.0, gt=0, description="time for a request's headers to arrive")
+    idle_timeout_s: float = Field(30.0, gt=0, description="a request body silent this long is dropped")
+    keep_alive_s: float = Field(5.0, gt=0, description="an idle kept-alive connection is closed after this")
+    max_connections: int = Field(4096, ge=16, description="open connections before 503")
     # a job this small is waited for and answered 201 with its report; larger ones 202
     sync_max_grid_points: int = Field(300_000, ge=0)
     sync_max_toolpath_points: int = Field(200_000, ge=0)

@@ -28,6 +28,8 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
         "events": f"/v1/reports/{rec.id}/events",
         "page": f"/reports/{rec.id}",
     }
+    if rec.status in ("queued", "running"):
+        out["links"]["cancel"] = f"/v1/reports/{rec.id}/cancel"
     if rec.status == "done":
         out["links"].update(
             {
@@ -40,7 +42,9 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
 
 
 def full_report(store: Store, rec: JobRecord) -> dict[str, Any]:
-    rep: dict[str, Any] = json.loads((store.folder(rec.id) / "report.json").read_text())
+    """The stored report of a done job, checked against its checksum (StorageError "damaged"
+    when it does not match: the job is then marked damaged)."""
+    rep: dict[str, Any] = json.loads(store.verified(rec, "report.json").read_bytes())
     rep.update(
         {
             "id": rec.id,
@@ -55,8 +59,9 @@ def full_report(store: Store, rec: JobRecord) -> dict[str, Any]:
     return rep
 
 
-def record(store: Store, report_id: str) -> JobRecord:
-    rec = store.get(report_id)
+def record(store: Store, report_id: str, tenant: str | None = None) -> JobRecord:
+    """The job, if `tenant` (None: any) may see it; else 404, as for no job at all."""
+    rec = store.get(report_id, tenant)
     if rec is None:
         raise StarletteHTTPException(404, f"no report {report_id}")
     return rec

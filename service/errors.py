@@ -5,7 +5,11 @@
     │                                  (line, column, code, message), 1-based
     ├── ParameterError                 a parameter has a wrong value: .param names it
     ├── LimitError                     an input is over a limit (size, points, grid): .limit
-    └── GeometryError                  the part cannot be built (wraps cad.occ.CadError)
+    ├── GeometryError                  the part cannot be built (wraps cad.occ.CadError)
+    ├── StorageError                   the data store cannot be written or read (disk full,
+    │                                  read-only, I/O error): .kind is full | read-only | io
+    └── BusyError                      no room for more work now (the queue, a tenant's share,
+                                       a rate): .scope names which, .retry_after in seconds
 
 Anything else that escapes is a bug: it is logged with its traceback under an error id
 (`new_error_id`), and the client, or the failed job, is given the id, never the traceback.
@@ -48,11 +52,18 @@ class ParseError(MillcertError, ValueError):
         more = f" (and {len(self.issues) - 1} more)" if len(self.issues) > 1 else ""
         super().__init__(f"{fmt}: {first}{more}" if first else f"{fmt}: unreadable")
 
+    def __reduce__(self) -> tuple[type, tuple]:  # whole across a process pipe (a worker's error to the service)
+        return (type(self), (self.issues, self.format))
+
 
 class ParameterError(MillcertError, ValueError):
     def __init__(self, param: str, message: str):
         self.param = param
+        self.message = message
         super().__init__(f"{param}: {message}")
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        return (type(self), (self.param, self.message))
 
 
 class LimitError(MillcertError, ValueError):
@@ -60,6 +71,41 @@ class LimitError(MillcertError, ValueError):
         self.limit = limit
         super().__init__(message)
 
+    def __reduce__(self) -> tuple[type, tuple]:
+        return (type(self), (self.limit, str(self)))
+
 
 class GeometryError(MillcertError, ValueError):
     pass
+
+
+class StorageError(MillcertError, OSError):
+    """The store failed, not the request: `kind` is "full" (no space, over a quota),
+    "read-only" or "io". The message names neither paths nor the underlying exception."""
+
+    MESSAGES = {
+        "full": "the data store is full",
+        "read-only": "the data store cannot be written (read-only)",
+        "io": "the data store cannot be read or written (I/O error)",
+        "damaged": "a stored file is damaged",
+    }
+
+    def __init__(self, kind: str, message: str | None = None):
+        self.kind = kind
+        super().__init__(message or self.MESSAGES[kind])
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        return (type(self), (self.kind, str(self)))
+
+
+class BusyError(MillcertError):
+    """Not now: `scope` is "queue" (the service's queue is full), "tenant" (the caller's
+    share of it is used up) or "rate" (too many requests); retry after `retry_after` s."""
+
+    def __init__(self, scope: str, message: str, retry_after: int = 5):
+        self.scope = scope
+        self.retry_after = retry_after
+        super().__init__(message)
+
+    def __reduce__(self) -> tuple[type, tuple]:
+        return (type(self), (self.scope, str(self), self.retry_after))

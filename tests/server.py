@@ -91,3 +91,10 @@ def wait_done(client: httpx.Client, location: str, timeout: float = 300) -> dict
             return body
         time.sleep(0.3)
     raise AssertionError("job did not end")
+
+
+def csrf_of(client: httpx.Client) -> str:
+    """The CSRF token of the web page's forms (its cookie stays in the client)."""
+    page = client.get("/").text
+    at = page.index('name="csrf" value="') + len('name="csrf" value="')
+    return page[at : page.index('"', at)]

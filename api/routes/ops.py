@@ -1,4 +1,5 @@
-"""Liveness and readiness."""
+"""Liveness and readiness. Both run on the event loop and read only what the dispatcher keeps
+in memory: they answer while every worker and thread is busy."""
 
 from __future__ import annotations
 
@@ -14,12 +15,16 @@ router = APIRouter(tags=["operations"])
 
 
 @router.get("/healthz", summary="The service is alive")
-def healthz() -> dict:
+async def healthz() -> dict:
     return {"status": "ok", "version": __version__}
 
 
-@router.get("/readyz", summary="The service can compute", responses={503: PROBLEM})
-def readyz(pool: PoolDep) -> JSONResponse:
+@router.get("/readyz", summary="The service can compute and store", responses={503: PROBLEM})
+async def readyz(pool: PoolDep) -> JSONResponse:
+    if pool.storage_error is not None:
+        return problems.problem(
+            503, "Not ready", f"storage: {pool.storage_error}", "storage", headers={"Retry-After": "10"}
+        )
     if not pool.ready:
         return problems.problem(
             503, "Not ready", "the worker processes are still starting", headers={"Retry-After": "2"}

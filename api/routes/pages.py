@@ -1,5 +1,6 @@
-"""The web pages: the index with its two forms (check a toolpath, make a reference toolpath)
-and the report page. Forms post here and answer with pages, not problem+json."""
+"""The web pages: the index with its two forms (check a toolpath, make a reference toolpath),
+the report page, and the sign-in page when the service has tokens. Forms post here, carry
+the page's CSRF token, and answer with pages, not problem+json."""
 
 from __future__ import annotations
 
@@ -9,30 +10,44 @@ from typing import Annotated
 from fastapi import APIRouter, Request
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
+from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
-from api.pages import TEMPLATES, problem_page, report_page
+from api.pages import problem_page, render, report_page
 from api.routes.reports import submit, validated_query
-from api.routes.toolpaths import generate_file, toolpath_response
+from api.routes.toolpaths import ToolpathFailed, generate_file, toolpath_response
 from api.schemas import ToolpathBody
-from api.uploads import read_form
+from api.uploads import read_fields, read_form
 from cad import catalog
 from service import __version__
 from service.errors import MillcertError
+from service.runtime import tokens
+from service.runtime.storage import Store
 from service.toolpath.generate import ToolpathRequest
 
 router = APIRouter(include_in_schema=False)
 
 
+def _page_caller(request: Request, store: Store) -> Caller | None:
+    try:
+        return caller_of(request, store)
+    except StarletteHTTPException:
+        return None
+
+
 @router.get("/", response_class=HTMLResponse)
 def index(request: Request, store: StoreDep) -> HTMLResponse:
-    recs, total = store.list(20, 0)
+    caller = _page_caller(request, store)
+    if caller is None:
+        return render(request, "signin.html", {"failed": bool(request.cookies.get(TOKEN_COOKIE))})
+    recs, total = store.list(20, 0, caller.sees)
     fm = catalog.feature_map(5.0)
-    return TEMPLATES.TemplateResponse(
+    return render(
         request, "index.html", {"reports": recs, "total": total, "features": fm["features"], "version": __version__}
     )
 
@@ -40,10 +55,42 @@ def index(request: Request, store: StoreDep) -> HTMLResponse:
 async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
     if isinstance(exc, ValidationError):
         exc = RequestValidationError(exc.errors())
-    resp = (
-        problems.from_error(exc) if isinstance(exc, MillcertError) else await problems.validation_handler(request, exc)
-    )
+    if isinstance(exc, StarletteHTTPException):
+        resp = await problems.http_handler(request, exc)
+    elif isinstance(exc, MillcertError):
+        resp = problems.from_error(exc)
+    elif isinstance(exc, ToolpathFailed):
+        resp = problems.task_failed(exc.problem)
+    else:
+        resp = await problems.validation_handler(request, exc)
     return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
+
+
+@router.post("/signin")
+async def signin(request: Request, settings: SettingsDep, store: StoreDep) -> Response:
+    fields = await read_fields(request, settings.max_body_bytes)
+    try:
+        check_csrf(request, fields)
+    except StarletteHTTPException as exc:
+        return await _error_page(request, exc)
+    secret = fields.get("token", "").strip()
+    if await run_in_threadpool(tokens.token_of, store, secret) is None:
+        return render(request, "signin.html", {"failed": True}, 401)
+    resp = RedirectResponse("/", status_code=303)
+    resp.set_cookie(TOKEN_COOKIE, secret, max_age=30 * 86400, **cookie_options(request))
+    return resp
+
+
+@router.post("/signout")
+async def signout(request: Request, settings: SettingsDep) -> Response:
+    fields = await read_fields(request, settings.max_body_bytes)
+    try:
+        check_csrf(request, fields)
+    except StarletteHTTPException as exc:
+        return await _error_page(request, exc)
+    resp = RedirectResponse("/", status_code=303)
+    resp.delete_cookie(TOKEN_COOKIE, path="/")
+    return resp
 
 
 @router.post("/form")
@@ -52,24 +99,36 @@ async def form_submit(
 ) -> Response:
     try:
         data, filename, fields = await read_form(request, settings.max_upload_bytes)
+        check_csrf(request, fields)
+        caller = rate_limited(request, _needs_submit(request, store), settings)
+        fields.pop("csrf", None)
         req = validated_query(fields)
-        rec = await submit(store, pool, data, filename, req, settings, limits)
-    except (MillcertError, RequestValidationError) as exc:
+        rec = await submit(store, pool, (data, filename), req, settings, limits, caller)
+    except (MillcertError, RequestValidationError, StarletteHTTPException) as exc:
         return await _error_page(request, exc)
-    if isinstance(rec, JSONResponse):
-        return problem_page(request, json.loads(bytes(rec.body)), 503)
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
 
 
+def _needs_submit(request: Request, store: Store) -> Caller:
+    caller = caller_of(request, store)
+    if not caller.may("submit"):
+        raise StarletteHTTPException(403, "this token may not submit work")
+    return caller
+
+
 @router.post("/toolpath-form")
-async def toolpath_form(request: Request, settings: SettingsDep, limits: LimitsDep) -> Response:
-    form = await request.form()
-    fields: dict[str, str | bool] = {k: v for k, v in form.items() if isinstance(v, str) and v.strip() != ""}
-    fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
+async def toolpath_form(
+    request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep
+) -> Response:
     try:
+        form = await read_fields(request, settings.max_body_bytes)
+        check_csrf(request, form)
+        caller = rate_limited(request, _needs_submit(request, store), settings)
+        fields: dict[str, str | bool] = {k: v for k, v in form.items() if k != "csrf" and v.strip() != ""}
+        fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
-        data, n = await run_in_threadpool(generate_file, req, settings, limits)
-    except (ValidationError, MillcertError) as exc:
+        data, n = await generate_file(req, settings, limits, pool, caller)
+    except (ValidationError, MillcertError, StarletteHTTPException, ToolpathFailed) as exc:
         return await _error_page(request, exc)
     return toolpath_response(req, data, n)
 
@@ -77,5 +136,12 @@ async def toolpath_form(request: Request, settings: SettingsDep, limits: LimitsD
 @router.get("/reports/{report_id}", response_class=HTMLResponse)
 def report(
     request: Request, store: StoreDep, report_id: Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]
-) -> HTMLResponse:
-    return report_page(request, store, report_id)
+) -> Response:
+    caller = _page_caller(request, store)
+    if caller is None:
+        return RedirectResponse("/", status_code=303)
+    try:
+        return report_page(request, store, report_id, caller.sees)
+    except MillcertError as exc:
+        resp = problems.from_error(exc)
+        return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)

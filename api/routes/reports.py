@@ -4,6 +4,7 @@ a large one), list them, read one, its files, and its progress as server-sent ev
 from __future__ import annotations
 
 import asyncio
+import concurrent.futures as cf
 import json
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -12,27 +13,29 @@ from typing import Annotated, Any
 from fastapi import APIRouter, Query, Request
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, StreamingResponse
+from fastapi.responses import FileResponse, HTMLResponse, JSONResponse, Response, StreamingResponse
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from api import problems
+from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
 from api.pages import report_page
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
 from api.uploads import read_body, read_form
 from api.views import full_report, job_json, record
-from cad.testpart import FOOTPRINT
 from service.check.certify import parameters_of, prepare
+from service.check.cost import check_cost
 from service.check.params import CheckRequest
-from service.check.report import ensure_file
-from service.errors import LimitError
-from service.geometry.grid import grid_axes
-from service.runtime.jobs import WorkerPool, params_to_json
+from service.errors import BusyError, StorageError
+from service.runtime.jobs import Task, WorkerPool
 from service.runtime.storage import JobRecord, Store
+from service.runtime.work import params_to_json
 from service.toolpath.model import Toolpath
+
+FILE_WAIT_S = 120.0  # a derived file is waited for this long, then 503 Retry-After
+HEARTBEAT_S = 15.0  # a followed job quiet this long gets a comment line
 
 router = APIRouter(prefix="/v1/reports", tags=["reports"])
 REPORT_ID = PathParam(pattern="^[0-9a-f]{32}$", description="report id")
@@ -43,18 +46,7 @@ def _prepare(
     data: bytes, req: CheckRequest, settings: Settings, limits: AllLimits
 ) -> tuple[Toolpath, dict[str, Any], bool]:
     path, params = prepare(data, req, limits.toolpath)
-    # the grid size is known before the part is built: its footprint is the block's
-    x0, y0, x1, y1 = FOOTPRINT
-    xs, ys = grid_axes((x0, y0, 0.0, x1, y1, 0.0), params.grid_step)
-    n_grid = len(xs) * len(ys)
-    if n_grid > limits.check.max_grid_points:
-        raise LimitError(
-            "max_grid_points",
-            f"grid_step {params.grid_step} mm gives {n_grid:,} grid points, over the "
-            f"limit of {limits.check.max_grid_points:,}",
-        )
-    if len(path) - 1 > limits.check.max_segments:
-        raise LimitError("max_segments", "too many toolpath segments")
+    n_grid = check_cost(path, params, limits.check)  # known before the part is built
     request_doc = {
         "check": params_to_json(params),
         "parameters": parameters_of(req, path, params),
@@ -73,18 +65,46 @@ def validated_query(fields: dict) -> CheckRequest:
     return CheckRequest(**q.model_dump())
 
 
+async def finished(fut: cf.Future[dict | None], timeout: float) -> bool:
+    """Wait for a task without holding a thread; False when the time ran out."""
+    try:
+        await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(fut)), timeout)
+        return True
+    except TimeoutError:
+        return False
+
+
 async def submit(
-    store: Store, pool: WorkerPool, data: bytes, filename: str, req: CheckRequest, settings: Settings, limits: AllLimits
-) -> JobRecord | JSONResponse:
-    """The stored job (done already when it was small), or a 503 answer when the queue is full."""
-    if not pool.has_room():
-        return problems.problem(503, "Busy", "the job queue is full; try again shortly", headers={"Retry-After": "5"})
-    path, request_doc, small = await run_in_threadpool(_prepare, data, req, settings, limits)
-    rid = await run_in_threadpool(store.create, request_doc, filename, data, path)
-    done = pool.submit(rid)
+    store: Store,
+    pool: WorkerPool,
+    upload: tuple[bytes, str],
+    req: CheckRequest,
+    settings: Settings,
+    limits: AllLimits,
+    caller: Caller,
+) -> JobRecord:
+    """The stored job (done already when it was small). Raises BusyError when there is no
+    room (the queue's slot is taken before any work), StorageError when the store is full."""
+    data, filename = upload
+    if pool.storage_error is not None:
+        raise pool.storage_error
+    if settings.tenant_quota_bytes:
+        used, _ = await run_in_threadpool(store.usage, caller.tenant)
+        if used + len(data) > settings.tenant_quota_bytes:
+            raise StorageError(
+                "full", f"your storage quota of {settings.tenant_quota_bytes:,} bytes is used: delete reports"
+            )
+    slot = pool.reserve(caller.tenant)
+    try:
+        path, request_doc, small = await run_in_threadpool(_prepare, data, req, settings, limits)
+        rid = await run_in_threadpool(store.create, request_doc, filename, data, path, caller.tenant)
+    except BaseException:
+        pool.release(slot)
+        raise
+    fut = pool.submit(Task("check", rid, caller.tenant), slot)
     if small:
-        await run_in_threadpool(done.wait, settings.sync_timeout_s)
-    return record(store, rid)
+        await finished(fut, settings.sync_timeout_s)
+    return await run_in_threadpool(record, store, rid, caller.sees)
 
 
 @router.post(
@@ -98,10 +118,14 @@ async def submit(
     responses={
         201: {"model": ReportOut, "description": "the report"},
         202: {"model": JobOut, "description": "accepted: follow Location"},
+        401: PROBLEM,
+        403: PROBLEM,
         413: PROBLEM,
         415: PROBLEM,
         422: PROBLEM,
+        429: PROBLEM,
         503: PROBLEM,
+        507: PROBLEM,
     },
     openapi_extra={
         "requestBody": {
@@ -127,6 +151,7 @@ async def create_report(
     limits: LimitsDep,
     store: StoreDep,
     pool: PoolDep,
+    caller: Submission,
 ) -> JSONResponse:
     req = CheckRequest(**q.model_dump())
     if request.headers.get("content-type", "").startswith("multipart/form-data"):
@@ -135,53 +160,92 @@ async def create_report(
             req = validated_query({**q.model_dump(exclude_none=True), **fields})
     else:
         data, filename = await read_body(request, settings.max_upload_bytes), ""
-    rec = await submit(store, pool, data, filename, req, settings, limits)
-    if isinstance(rec, JSONResponse):
-        return rec
+    rec = await submit(store, pool, (data, filename), req, settings, limits, caller)
     headers = {"Location": f"/v1/reports/{rec.id}"}
     if rec.status == "done":
-        return JSONResponse(full_report(store, rec), status_code=201, headers=headers)
+        return JSONResponse(await run_in_threadpool(full_report, store, rec), status_code=201, headers=headers)
     return JSONResponse(job_json(rec), status_code=202, headers=headers)
 
 
 @router.get("", summary="Earlier reports, newest first", response_model=ReportList)
 def list_reports(
     store: StoreDep,
+    caller: Reader,
     limit: Annotated[int, Query(ge=1, le=500)] = 50,
     offset: Annotated[int, Query(ge=0, le=10_000_000)] = 0,
 ) -> dict[str, Any]:
-    recs, total = store.list(limit, offset)
+    recs, total = store.list(limit, offset, caller.sees)
     return {"total": total, "items": [job_json(r) for r in recs]}
 
 
 @router.get(
     "/{report_id}",
     summary="A report, or its job while it runs",
-    responses={200: {"model": ReportOut, "description": "the report, or its job (JobOut) while it runs"}, 404: PROBLEM},
+    responses={
+        200: {"model": ReportOut, "description": "the report, or its job (JobOut) while it runs"},
+        404: PROBLEM,
+        410: PROBLEM,
+    },
 )
-def get_report(store: StoreDep, report_id: ReportId) -> JSONResponse:
-    rec = record(store, report_id)
+def get_report(store: StoreDep, caller: Reader, report_id: ReportId) -> JSONResponse:
+    rec = record(store, report_id, caller.sees)
     if rec.status == "done":
         return JSONResponse(full_report(store, rec))
     return JSONResponse(job_json(rec))
 
 
-async def _result_file(store: Store, report_id: str, name: str) -> Path:
-    rec = record(store, report_id)
+@router.delete(
+    "/{report_id}",
+    status_code=204,
+    summary="Delete a report (a queued or running job is cancelled first)",
+    responses={204: {"description": "deleted"}, 404: PROBLEM},
+)
+def delete_report(store: StoreDep, pool: PoolDep, caller: Submitter, report_id: ReportId) -> Response:
+    rec = record(store, report_id, caller.sees)
+    if rec.status in ("queued", "running"):
+        pool.cancel(report_id)
+    store.delete(report_id)
+    return Response(status_code=204)
+
+
+@router.post(
+    "/{report_id}/cancel",
+    summary="Cancel a queued or running job",
+    response_model=JobOut,
+    responses={404: PROBLEM, 409: PROBLEM},
+)
+def cancel_report(store: StoreDep, pool: PoolDep, caller: Submitter, report_id: ReportId) -> dict[str, Any]:
+    rec = record(store, report_id, caller.sees)
+    if not pool.cancel(report_id):
+        raise StarletteHTTPException(409, f"report {report_id} has ended ({rec.status}): nothing to cancel")
+    return job_json(record(store, report_id, caller.sees))
+
+
+async def _result_file(store: Store, pool: WorkerPool, caller: Caller, report_id: str, name: str) -> Path:
+    """A derived file of a done report, made by a worker (once: a second asker waits for the
+    same task) and checked against its checksum."""
+    rec = await run_in_threadpool(record, store, report_id, caller.sees)
     if rec.status != "done":
         raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name} yet")
-    return await run_in_threadpool(ensure_file, store.folder(report_id), name)
+    if name not in (rec.files or {}):
+        fut = pool.active(report_id) or pool.submit(Task("files", report_id, rec.tenant))
+        if not await finished(fut, FILE_WAIT_S):
+            raise BusyError("queue", f"the {name} of this report is being made", retry_after=5)
+        rec = await run_in_threadpool(record, store, report_id, caller.sees)
+        if name not in (rec.files or {}):
+            raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name}")
+    return await run_in_threadpool(store.verified, rec, name)
 
 
 @router.get(
     "/{report_id}/points.csv",
     summary="Every grid point of the report",
     response_class=FileResponse,
-    responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM},
+    responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM, 410: PROBLEM},
 )
-async def points_csv(store: StoreDep, report_id: ReportId) -> FileResponse:
+async def points_csv(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
     return FileResponse(
-        await _result_file(store, report_id, "points.csv"),
+        await _result_file(store, pool, caller, report_id, "points.csv"),
         media_type="text/csv",
         filename=f"millcert-{report_id}-points.csv",
     )
@@ -191,17 +255,20 @@ async def points_csv(store: StoreDep, report_id: ReportId) -> FileResponse:
     "/{report_id}/map.png",
     summary="Status and deviation maps",
     response_class=FileResponse,
-    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM},
+    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
 )
-async def map_png(store: StoreDep, report_id: ReportId) -> FileResponse:
-    return FileResponse(await _result_file(store, report_id, "map.png"), media_type="image/png")
+async def map_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
+    return FileResponse(await _result_file(store, pool, caller, report_id, "map.png"), media_type="image/png")
 
 
 @router.get(
-    "/{report_id}/report.html", summary="The report as a page", response_class=HTMLResponse, responses={404: PROBLEM}
+    "/{report_id}/report.html",
+    summary="The report as a page",
+    response_class=HTMLResponse,
+    responses={404: PROBLEM, 410: PROBLEM},
 )
-def report_html(request: Request, store: StoreDep, report_id: ReportId) -> HTMLResponse:
-    return report_page(request, store, report_id)
+def report_html(request: Request, store: StoreDep, caller: Reader, report_id: ReportId) -> HTMLResponse:
+    return report_page(request, store, report_id, caller.sees)
 
 
 @router.get(
@@ -210,24 +277,31 @@ def report_html(request: Request, store: StoreDep, report_id: ReportId) -> HTMLR
     response_class=StreamingResponse,
     responses={200: {"content": {"text/event-stream": {}}}, 404: PROBLEM},
 )
-async def events(request: Request, store: StoreDep, report_id: ReportId) -> StreamingResponse:
-    record(store, report_id)
+async def events(
+    request: Request, store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId
+) -> StreamingResponse:
+    first = await run_in_threadpool(record, store, report_id, caller.sees)
 
     async def stream() -> AsyncIterator[str]:
-        last = None
-        while True:
-            rec = await run_in_threadpool(store.get, report_id)
-            if rec is None:  # deleted while followed
-                return
-            state = (rec.status, rec.progress, rec.stage)
-            if state != last:
-                last = state
-                yield f"event: progress\ndata: {json.dumps(job_json(rec))}\n\n"
-            if rec.status in ("done", "failed"):
-                yield f"event: {rec.status}\ndata: {json.dumps(job_json(rec))}\n\n"
-                return
-            if await request.is_disconnected():
-                return
-            await asyncio.sleep(0.25)
+        # the first state from the store, every later one from the notifier: one query for
+        # all followers, whatever their number
+        async with pool.notifier.follow(report_id) as changes:
+            rec: JobRecord | None = await run_in_threadpool(store.get, report_id) or first
+            last = None
+            while rec is not None:
+                state = (rec.status, rec.progress, rec.stage)
+                if state != last:
+                    last = state
+                    yield f"event: progress\ndata: {json.dumps(job_json(rec))}\n\n"
+                if rec.status not in ("queued", "running"):
+                    yield f"event: {rec.status}\ndata: {json.dumps(job_json(rec))}\n\n"
+                    return
+                try:
+                    rec = await asyncio.wait_for(changes.get(), HEARTBEAT_S)
+                except TimeoutError:
+                    if await request.is_disconnected():
+                        return
+                    yield ": still running\n\n"  # a comment line keeps proxies from closing the stream
+                    rec = await run_in_threadpool(store.get, report_id)  # deleted meanwhile: None
 
     return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})

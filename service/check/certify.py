@@ -3,15 +3,19 @@ request, read the toolpath strictly, run the checking means, write the report.""
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import json
+import math
 from dataclasses import asdict
 from pathlib import Path
 
 import numpy as np
 
+from cad.layout import FEATURES
 from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest
-from service.check.report import ensure_file, save_result, summarize
+from service.check.report import DERIVED_FILES, ensure_file, save_result, summarize
 from service.check.run import CheckResult, run_check
 from service.errors import ParameterError
 from service.geometry.nominal import nominal_part
@@ -36,13 +40,53 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
     radius = req.tool_radius if req.tool_radius is not None else path.tool_radius
     if radius is None:
         raise ParameterError("tool_radius", "required: the file does not give its tool (no CUTTER/TLDATA record)")
+    if req.tool_radius is None:  # the file's value is held to the bounds of the parameter
+        try:
+            dataclasses.replace(req, tool_radius=radius)
+        except ParameterError as exc:
+            raise ParameterError("tool_radius", f"the file's tool: {exc.message}") from None
     try:
         part_params = TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
     except ValueError as exc:
         raise ParameterError(
             "part_tool_radius", f"{exc} (give part_tool_radius to check against another part)"
         ) from None
-    return path, CheckParams(tool_radius=float(radius), grid_step=float(req.grid_step), band=band, part=part_params)
+    params = CheckParams(
+        tool_radius=float(radius),
+        grid_step=float(req.grid_step),
+        band=band,
+        part=part_params,
+        window=region_of(req.region),
+        features=features_of(req.features),
+    )
+    return path, params
+
+
+def region_of(text: str | None) -> tuple[float, float, float, float] | None:
+    """`x0,y0,x1,y1` (mm) as a window, checked: four finite numbers, x0 < x1, y0 < y1."""
+    if text is None:
+        return None
+    try:
+        x0, y0, x1, y1 = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ParameterError("region", f"give four numbers x0,y0,x1,y1 in mm, got {text[:60]!r}") from None
+    if not all(math.isfinite(v) and abs(v) <= 1e5 for v in (x0, y0, x1, y1)):
+        raise ParameterError("region", "the numbers must be finite and within 100 m")
+    if not (x0 < x1 and y0 < y1):
+        raise ParameterError("region", f"needs x0 < x1 and y0 < y1, got {text[:60]!r}")
+    return x0, y0, x1, y1
+
+
+def features_of(text: str | None) -> tuple[str, ...] | None:
+    """Comma-separated feature ids, each one of the test part's."""
+    if text is None:
+        return None
+    known = [f.id for f in FEATURES]
+    wanted = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    bad = [f for f in wanted if f not in known]
+    if bad or not wanted:
+        raise ParameterError("features", f"unknown feature {bad[0] if bad else '(none)'!r}: one of {', '.join(known)}")
+    return wanted
 
 
 def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dict:
@@ -73,16 +117,19 @@ def certify(
     return result, report
 
 
-def write_report_folder(result: CheckResult, report: dict, out: Path, files: bool = True) -> list[Path]:
-    """report.json and result.npz in `out`; with `files`, points.csv and map.png too (else
-    they are made from result.npz on first request: see service.check.report.ensure_file)."""
+def report_bytes(result: CheckResult, report: dict) -> dict[str, bytes]:
+    """report.json and result.npz, as the bytes to store."""
+    buf = io.BytesIO()
+    save_result(result, buf)
+    return {"report.json": json.dumps(report, indent=2, default=_json_default).encode(), "result.npz": buf.getvalue()}
+
+
+def write_report_folder(result: CheckResult, report: dict, out: Path) -> list[Path]:
+    """report.json, result.npz, points.csv and map.png in `out`."""
     out.mkdir(parents=True, exist_ok=True)
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default))
-    save_result(result, out / "result.npz")
-    written = [out / "report.json", out / "result.npz"]
-    if files:
-        written += [ensure_file(out, "points.csv"), ensure_file(out, "map.png")]
-    return written
+    for name, data in report_bytes(result, report).items():
+        (out / name).write_bytes(data)
+    return [out / "report.json", out / "result.npz"] + [ensure_file(out, name) for name in DERIVED_FILES]
 
 
 def _json_default(o):

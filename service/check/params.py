@@ -90,6 +90,12 @@ class Band:
 class CheckLimits:
     max_grid_points: int = 25_000_000
     max_segments: int = 10_000_000
+    # the work a job may ask (service.check.cost.job_cost): grid points, plus the grid cells
+    # under the tool along every segment; about 4 min of one worker on the 2-core machine
+    # it was measured on (~8e7 cells/s)
+    max_cost: float = 2e10
+    # the resident memory of a worker on one job (its estimate: service.check.cost)
+    max_memory_bytes: int = 6 << 30
 
 
 @dataclass(frozen=True)
@@ -102,6 +108,7 @@ class CheckParams:
     stock_allowance: float = param(1.0, "stock top above the part's highest point, mm", gt=0)
     part: TestPartParams = field(default_factory=TestPartParams)
     window: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1 of the grid, mm
+    features: tuple[str, ...] | None = None  # only the points whose nominal face is of these
 
     def __post_init__(self) -> None:
         check_fields(self)
@@ -129,6 +136,8 @@ class CheckRequest:
     dialect: DialectName | None = param(
         None, "G-code dialect (fanuc, haas, mach3, linuxcnc, grbl); detected when absent"
     )
+    region: str | None = param(None, "x0,y0,x1,y1: certify only this XY window of the part, mm")
+    features: str | None = param(None, "comma-separated feature ids: certify only these features")
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -10,12 +10,12 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, TextIO
+from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
 from service import __version__
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, CheckResult
+from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE, CheckResult
 
 EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
 WORST_POINTS = 25
@@ -60,8 +60,17 @@ def _stats(e: np.ndarray, status: np.ndarray) -> dict:
                 "share_in_band": None,
             }
         )
-    out["verdict"] = "certified" if counts[EXCESS] == 0 and counts[GOUGE] == 0 else "not_certified"
+    out["verdict"] = verdict_of(counts, n)
     return out
+
+
+def verdict_of(counts: np.ndarray, evaluated: int) -> str:
+    """certified: some points evaluated, none out of the band, none left uncut (a verdict is
+    never better than the evidence); not_checked: no point to judge by (a vertical face, a
+    feature left out of the check)."""
+    if counts[EXCESS] or counts[GOUGE] or counts[UNCUT]:
+        return "not_certified"
+    return "certified" if evaluated else "not_checked"
 
 
 def _exceedance(e, status, lower, upper):
@@ -102,10 +111,12 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **stats(m)})
     summary = _stats(e, status)
     verdict = summary.pop("verdict")
+    if verdict == "not_checked":  # the toolpath evidenced nothing: not a certificate
+        verdict = "not_certified"
     failing_features = sorted(
-        (f for f in features if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"]
+        (f for f in features if f["verdict"] == "not_certified"), key=lambda f: -f["worst_exceedance"]
     )
-    failing_faces = sorted((f for f in faces if f["verdict"] != "certified"), key=lambda f: -f["worst_exceedance"])
+    failing_faces = sorted((f for f in faces if f["verdict"] == "not_certified"), key=lambda f: -f["worst_exceedance"])
     worst = np.argsort(-over, kind="stable")[:WORST_POINTS]
     worst = worst[over[worst] > 0]
     jj, ii = res.ij[:, 0], res.ij[:, 1]
@@ -151,6 +162,15 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
             "points_on_part": int(len(e)),
         },
         "toolpath": {"points": res.toolpath_points, "segments": res.toolpath_segments},
+        "coverage": {
+            "region": list(res.params.window) if res.params.window else None,
+            "features": list(res.params.features) if res.params.features else None,
+            "points": int(len(e)),
+            "evaluated": summary["evaluated"],
+            "uncut": summary["uncut"],
+            "not_checkable": summary["not_checkable"],
+            "share_evaluated": summary["evaluated"] / len(e) if len(e) else 0.0,
+        },
         "summary": summary,
         "failing": {"features": [f["feature"] for f in failing_features], "faces": [f["face"] for f in failing_faces]},
         "worst_points": worst_points,
@@ -213,7 +233,7 @@ class StoredResult:
 Result = CheckResult | StoredResult  # what the CSV and the maps are drawn from
 
 
-def save_result(res, file: str | os.PathLike) -> None:
+def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
     np.savez_compressed(
         file,
         xs=res.xs,
@@ -253,20 +273,28 @@ def load_result(file: str | os.PathLike) -> StoredResult:
     )
 
 
+DERIVED_FILES = ("points.csv", "map.png")  # made from result.npz and report.json
+
+
+def make_file(folder: Path, name: str, out: Path) -> None:
+    """Write points.csv or map.png of the report stored in `folder` to `out`."""
+    res = load_result(folder / "result.npz")
+    if name == "points.csv":
+        write_points_csv(res, out)
+    elif name == "map.png":
+        verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
+        write_maps(res, out, f"verdict: {verdict}")
+    else:
+        raise KeyError(name)
+
+
 def ensure_file(folder: Path, name: str) -> Path:
-    """points.csv or map.png of a stored report, made from result.npz on first use."""
+    """points.csv or map.png of a report folder (the command line's), made on first use."""
     target = folder / name
     if target.exists():
         return target
-    res = load_result(folder / "result.npz")
     tmp = folder / f".{name}.{os.getpid()}.tmp"
-    if name == "points.csv":
-        write_points_csv(res, tmp)
-    elif name == "map.png":
-        verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
-        write_maps(res, tmp, f"verdict: {verdict}")
-    else:
-        raise KeyError(name)
+    make_file(folder, name, tmp)
     os.replace(tmp, target)  # atomic: a concurrent reader sees the whole file or none
     return target
 

@@ -137,6 +137,11 @@ def run_check(
     nz = nn[..., 2]
     t = stage("nominal heights", t)
     hit = np.isfinite(zn)
+    if params.features is not None:  # a part of the part, certified on purpose
+        wanted = np.isin(part.face_features, params.features)
+        hit &= np.append(wanted, False)[np.where(fn >= 0, fn, len(wanted))]
+        if not hit.any():
+            raise ParameterError("features", "no grid point of these features lies in the checked region")
     jj, ii = np.nonzero(hit)
     k = len(jj)
     status = np.full(k, IN_BAND, np.int8)

@@ -1,39 +1,42 @@
-"""Running checks in a bounded pool of long-lived worker processes.
+"""Running work in a bounded pool of long-lived worker processes: checks, the files derived
+from a report (points.csv, map.png) and reference toolpaths.
 
-Each worker keeps the nominal part and the compiled kernels warm, takes one job at a time
+Each worker keeps the nominal part and the compiled kernels warm, takes one task at a time
 and writes its results (files and database) itself, so that a finished job is saved even
-if the service goes down. The dispatcher thread in the service hands queued jobs to idle
-workers, watches them, and when a worker dies or overruns the time limit marks its job
-failed with the reason and starts a new worker. Jobs are never lost: the database holds
-them; the queue in memory is only their order.
+if the service goes down; it exits when the service's process dies. The dispatcher thread
+in the service hands queued tasks to idle workers, watches them (death, time limit, memory
+limit: the job fails with the reason and a new worker starts), probes the store, feeds the
+notifier, and survives any error of the store: a job whose end cannot be written is retried
+until it can. Jobs are never lost: the database holds them; the queue in memory is only
+their order. Queue slots are reserved before a job is made, so the bound holds under any
+pile-up; the API waits on futures, never on a thread.
 """
 
 from __future__ import annotations
 
+import concurrent.futures as cf
+import ctypes
+import dataclasses
 import logging
 import multiprocessing as mp
+import os
+import signal
 import threading
 import time
 from collections import deque
-from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from multiprocessing.context import SpawnContext
 from pathlib import Path
+from typing import Any
 
-import numpy as np
-
-from cad.testpart import TestPartParams
-from service.check.certify import write_report_folder
-from service.check.params import Band, CheckParams
-from service.check.report import summarize
-from service.check.run import run_check
-from service.errors import MillcertError, new_error_id
-from service.geometry.nominal import nominal_part
-from service.runtime.storage import Store, load_toolpath
-from service.toolpath.model import Toolpath
+from service.errors import BusyError, StorageError
+from service.runtime.notify import Notifier
+from service.runtime.storage import Store
+from service.runtime.work import run_task, warm_up
 
 log = logging.getLogger("millcert.jobs")
+RETENTION_SWEEP_S = 600.0  # how often expired reports are looked for
 
 
 @dataclass(frozen=True)
@@ -42,133 +45,107 @@ class PoolConfig:
     workers: int = 2
     queue_size: int = 16
     job_timeout_s: float = 900.0
+    job_memory_bytes: int = 8 << 30  # resident memory of a worker computing a task
+    tenant_jobs: int = 0  # queued + running jobs of one tenant (0: only the queue's bound)
+    min_free_bytes: int = 64 << 20  # below this free space the store counts as full
+    retention_s: float = 0.0  # ended jobs older than this are deleted (0: kept)
+    notify_interval_s: float = 0.25
+    probe_interval_s: float = 2.0
 
 
-def params_to_json(params: CheckParams) -> dict:
-    return {
-        "tool_radius": params.tool_radius,
-        "grid_step": params.grid_step,
-        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
-        "part_tool_radius": params.part.tool_radius,
-        "stock_allowance": params.stock_allowance,
-    }
+@dataclass(frozen=True)
+class Task:
+    """A unit of work: `kind` check (id: report id), files (id: report id) or toolpath
+    (id: the key of the kept file; payload: its parameters)."""
+
+    kind: str
+    id: str
+    tenant: str = ""
+    payload: dict[str, Any] = field(default_factory=dict)
 
 
-def params_from_json(d: dict) -> CheckParams:
-    return CheckParams(
-        tool_radius=d["tool_radius"],
-        grid_step=d["grid_step"],
-        band=Band(**d["band"]),
-        stock_allowance=d["stock_allowance"],
-        part=TestPartParams(d["part_tool_radius"]),
-    )
-
-
-def run_job(store: Store, report_id: str, progress: Callable[[float, str], None] | None = None) -> None:
-    """Compute one stored job and save its results (in whatever process calls it)."""
-    rec = store.get(report_id)
-    if rec is None:
-        log.warning("job %s: no such job in the store", report_id)
-        return
-    store.update(report_id, status="running", progress=0.01, stage="starting")
-    folder = store.folder(report_id)
+def _die_with_parent(parent: int) -> None:
+    """A worker must not outlive the service: it would write to jobs that a restarted
+    service has already failed. SIGKILL on the parent's death (Linux), and a watchdog."""
     try:
-        params = params_from_json(rec.request["check"])
-        path = load_toolpath(folder / "toolpath.npz")
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
 
-        def report(frac: float, stage: str) -> None:
-            store.update(report_id, progress=round(0.95 * frac, 3), stage=stage)
-            if progress:
-                progress(frac, stage)
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(3)
 
-        result = run_check(path, params, nominal_part(params.part), progress=report)
-        rep = summarize(result, report_id, rec.request.get("parameters"))
-        rep["filename"] = rec.filename
-        if rec.request.get("warnings"):
-            rep["warnings"] = rec.request["warnings"]
-        write_report_folder(result, rep, folder, files=False)  # CSV and map: on first request
-        store.update(
-            report_id,
-            status="done",
-            progress=1.0,
-            stage="done",
-            verdict=rep["verdict"],
-            summary={"verdict": rep["verdict"], **rep["summary"]},
-        )
-    except MillcertError as exc:
-        store.update(
-            report_id,
-            status="failed",
-            stage="failed",
-            error={"type": "about:blank", "title": "Check failed", "status": 422, "detail": str(exc)},
-        )
-    except Exception as exc:  # noqa: BLE001 — any bug must end the job as failed, with its reason
-        # the traceback to the log under an id; the job (and so its client) gets the id
-        eid = new_error_id()
-        log.error("error %s: job %s failed", eid, report_id, exc_info=exc)
-        store.update(
-            report_id,
-            status="failed",
-            stage="failed",
-            error={
-                "type": "about:blank",
-                "title": "Internal error",
-                "status": 500,
-                "error_id": eid,
-                "detail": f"the check failed inside the server; its log has the details under error id {eid}",
-            },
-        )
+    if os.getppid() != parent:
+        os._exit(3)
+    threading.Thread(target=watch, name="millcert-parent-watch", daemon=True).start()
 
 
-def warm_up() -> None:
-    """Build the default part and run a tiny check, so that numba's kernels are compiled (or
-    loaded from their cache) before the first job: the first job is then as fast as the rest."""
-    part = nominal_part()
-    pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0], [4.0, 2.0, 0.0]])
-    path = Toolpath(pts, np.zeros(3, bool), np.full(3, np.nan), np.arange(1, 4), np.zeros(3, bool), reference="tip")
-    run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part)
-
-
-def _worker_main(data_dir: str, conn: Connection) -> None:
+def _worker_main(data_dir: str, parent: int, conn: Connection) -> None:
+    _die_with_parent(parent)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir))
     warm_up()
-    conn.send(("ready", None))
+    conn.send(("ready", None, None))
     while True:
-        msg = conn.recv()
-        if msg is None:
+        task = conn.recv()
+        if task is None:
             return
-        run_job(store, msg)
-        conn.send(("finished", msg))
+        try:
+            error = run_task(store, task)
+        except Exception as exc:  # noqa: BLE001 — the worker lives on; the dispatcher records the failure
+            log.error("task %s %s: its end could not be recorded", task.kind, task.id, exc_info=exc)
+            error = {"title": "Storage fault", "status": 507, "detail": str(StorageError("io"))}
+            if isinstance(exc, StorageError):
+                error["detail"] = f"{exc}: the job's results could not be saved"
+        conn.send(("finished", task.id, error))
 
 
 class _Worker:
     def __init__(self, ctx: SpawnContext, data_dir: Path) -> None:
         self.conn, child = ctx.Pipe()
-        self.proc = ctx.Process(target=_worker_main, args=(str(data_dir), child), daemon=True)
+        self.proc = ctx.Process(target=_worker_main, args=(str(data_dir), os.getpid(), child), daemon=True)
         self.proc.start()
         child.close()
         self.ready = False
-        self.job: str | None = None
+        self.task: Task | None = None
         self.started = 0.0
+
+    def rss(self) -> int:
+        try:
+            with open(f"/proc/{self.proc.pid}/statm") as f:
+                return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+        except (OSError, ValueError, IndexError):
+            return 0
 
 
 class WorkerPool:
-    def __init__(self, config: PoolConfig, store: Store):
+    def __init__(self, config: PoolConfig, store: Store, notifier: Notifier | None = None):
         self.config = config
         self.store = store
+        self.notifier = notifier or Notifier()
         self.ctx = mp.get_context("spawn")  # no fork of a threaded server
-        self.queue: deque[str] = deque()
         self.lock = threading.Lock()
-        self.events: dict[str, threading.Event] = {}
+        self.queue: deque[Task] = deque()
+        self.futures: dict[str, cf.Future[dict | None]] = {}  # queued or running tasks by id
+        self.tenants: dict[str, str] = {}  # their tenants
+        self.reserved: dict[int, str] = {}  # slot → tenant, between reserve() and submit()
+        self._slots = 0
+        self.pending_failures: dict[str, dict] = {}  # job ends not yet written (store faults)
+        self.storage_error: StorageError | None = None
         self.workers = [_Worker(self.ctx, config.data_dir) for _ in range(config.workers)]
         self._stop = threading.Event()
         self._thread = threading.Thread(target=self._loop, name="millcert-dispatcher", daemon=True)
 
     def start(self) -> None:
-        for rid in self.store.recover():
-            self.queue.append(rid)
+        self.store.sweep()
+        for rid, tenant in self.store.recover():
+            self._enqueue(Task("check", rid, tenant))
+        self._probe()
         self._thread.start()
+
+    # --- what the API asks -------------------------------------------------------------------
 
     @property
     def ready(self) -> bool:
@@ -176,78 +153,183 @@ class WorkerPool:
 
     def busy(self) -> int:
         with self.lock:
-            return len(self.queue) + sum(1 for w in self.workers if w.job)
+            return len(self.futures) + len(self.reserved)
 
-    def has_room(self) -> bool:
-        return self.busy() < self.config.queue_size
-
-    def submit(self, report_id: str) -> threading.Event:
+    def reserve(self, tenant: str = "") -> int:
+        """A slot for one task, taken at once (raises BusyError when the queue, or the tenant's
+        share of it, is full); give it to `submit`, or back with `release`."""
         with self.lock:
-            ev = self.events.setdefault(report_id, threading.Event())
-            self.queue.append(report_id)
-        return ev
+            if len(self.futures) + len(self.reserved) >= self.config.queue_size:
+                raise BusyError("queue", "the job queue is full; try again shortly", retry_after=5)
+            limit = self.config.tenant_jobs
+            if limit:
+                mine = sum(1 for t in self.tenants.values() if t == tenant)
+                mine += sum(1 for t in self.reserved.values() if t == tenant)
+                if mine >= limit:
+                    raise BusyError("tenant", f"{limit} jobs of yours are queued or running already", retry_after=10)
+            self._slots += 1
+            self.reserved[self._slots] = tenant
+            return self._slots
 
-    def event(self, report_id: str) -> threading.Event:
+    def release(self, slot: int) -> None:
         with self.lock:
-            return self.events.setdefault(report_id, threading.Event())
+            self.reserved.pop(slot, None)
 
-    def _finish(self, w: _Worker) -> None:
-        rid, w.job = w.job, None
-        if rid:
-            with self.lock:
-                ev = self.events.pop(rid, None)
-            if ev:
-                ev.set()
+    def submit(self, task: Task, slot: int | None = None) -> cf.Future[dict | None]:
+        """Queue a task (in a reserved slot); its future ends with None or the error of the
+        task. A task whose id is already queued or running is not queued twice."""
+        with self.lock:
+            if slot is not None:
+                self.reserved.pop(slot, None)
+            return self._enqueue_locked(task)
+
+    def _enqueue(self, task: Task) -> cf.Future[dict | None]:
+        with self.lock:
+            return self._enqueue_locked(task)
+
+    def _enqueue_locked(self, task: Task) -> cf.Future[dict | None]:
+        if task.id in self.futures:
+            return self.futures[task.id]
+        fut: cf.Future[dict | None] = cf.Future()
+        self.futures[task.id] = fut
+        self.tenants[task.id] = task.tenant
+        self.queue.append(task)
+        return fut
+
+    def active(self, task_id: str) -> cf.Future[dict | None] | None:
+        with self.lock:
+            return self.futures.get(task_id)
+
+    def cancel(self, report_id: str) -> bool:
+        """Cancel a queued or running job: it ends `cancelled`; a running one's worker is
+        stopped. False when the job had ended."""
+        if not self.store.cancel(report_id):
+            return False
+        with self.lock:
+            queued = [t for t in self.queue if t.id == report_id]
+            for t in queued:
+                self.queue.remove(t)
+        if queued:
+            self._resolve(report_id, {"title": "Cancelled", "status": 409, "detail": "cancelled on request"})
+        for w in list(self.workers):
+            if w.task is not None and w.task.id == report_id:
+                self._replace(w, "cancelled on request")
+        return True
+
+    # --- the dispatcher ----------------------------------------------------------------------
+
+    def _resolve(self, task_id: str, error: dict | None) -> None:
+        with self.lock:
+            fut = self.futures.pop(task_id, None)
+            self.tenants.pop(task_id, None)
+        if fut is not None and not fut.done():
+            fut.set_result(error)
+
+    def _fail_job(self, task: Task, title: str, detail: str, status: int = 500) -> None:
+        """Record a job's failure; kept to retry while the store cannot be written."""
+        if task.kind != "check":
+            return
+        try:
+            self.store.fail(task.id, title, detail, status)
+            self.pending_failures.pop(task.id, None)
+        except StorageError:
+            self.pending_failures[task.id] = {"title": title, "detail": detail, "status": status}
 
     def _replace(self, w: _Worker, reason: str) -> None:
-        rid = w.job
-        if rid:
-            rec = self.store.get(rid)
-            if rec and rec.status not in ("done", "failed"):
-                self.store.update(
-                    rid,
-                    status="failed",
-                    stage="failed",
-                    error={"type": "about:blank", "title": "Worker failed", "status": 500, "detail": reason},
-                )
-        self._finish(w)
+        task, w.task = w.task, None
         try:
             w.proc.kill()
         except Exception:  # noqa: BLE001
             pass
-        i = self.workers.index(w)
-        self.workers[i] = _Worker(self.ctx, self.config.data_dir)
+        if task is not None:
+            self._fail_job(task, "Worker failed", reason)
+            self._resolve(task.id, {"title": "Worker failed", "status": 500, "detail": reason})
+        self.workers[self.workers.index(w)] = _Worker(self.ctx, self.config.data_dir)
+
+    def _receive(self, w: _Worker) -> None:
+        while w.conn.poll():
+            kind, task_id, error = w.conn.recv()
+            if kind == "ready":
+                w.ready = True
+            elif kind == "finished" and w.task is not None and w.task.id == task_id:
+                task, w.task = w.task, None
+                if error is not None and error.get("status") == 507:
+                    self._fail_job(task, error["title"], error["detail"], 507)
+                self._resolve(task_id, error)
+
+    def _watch(self, w: _Worker, now: float) -> None:
+        try:
+            self._receive(w)
+        except (EOFError, OSError):
+            pass
+        if not w.proc.is_alive():
+            code = w.proc.exitcode
+            why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
+            self._replace(w, f"the worker process computing this job died ({why})")
+        elif w.task is not None and now - w.started > self.config.job_timeout_s:
+            self._replace(w, f"the job took longer than the limit of {self.config.job_timeout_s:g} s")
+        elif w.task is not None and w.rss() > self.config.job_memory_bytes:
+            self._replace(
+                w,
+                f"the job needed more than the memory limit of {self.config.job_memory_bytes / 2**30:.1f} GiB "
+                "(MILLCERT_JOB_MEMORY_BYTES): use a coarser grid_step or a smaller region",
+            )
+        elif w.ready and w.task is None:
+            with self.lock:
+                task = self.queue.popleft() if self.queue else None
+            if task is not None:
+                w.task, w.started = task, now
+                w.conn.send(task)
+
+    def _probe(self) -> None:
+        try:
+            self.store.probe(self.config.min_free_bytes)
+            if self.storage_error is not None:
+                log.warning("storage: writable again")
+            self.storage_error = None
+        except StorageError as exc:
+            if self.storage_error is None:
+                log.error("storage: %s", exc)
+            self.storage_error = exc
+
+    def _notify(self, since: float) -> float:
+        if not self.notifier.followed():
+            return time.time()
+        changed = self.store.changed_since(since)
+        for rec in changed:
+            self.notifier.publish(rec)
+        return max([since] + [r.updated for r in changed])
 
     def _loop(self) -> None:
+        last_notify = last_probe = last_sweep = 0.0
+        since = time.time() - 1.0
         while not self._stop.is_set():
-            for w in list(self.workers):
-                try:
-                    while w.conn.poll():
-                        kind, _ = w.conn.recv()
-                        if kind == "ready":
-                            w.ready = True
-                        elif kind == "finished":
-                            self._finish(w)
-                except (EOFError, OSError):
-                    pass
-                if not w.proc.is_alive():
-                    code = w.proc.exitcode
-                    why = f"signal {-code}" if code is not None and code < 0 else f"exit code {code}"
-                    self._replace(w, f"the worker process computing this job died ({why})")
-                    continue
-                if w.job and time.time() - w.started > self.config.job_timeout_s:
-                    self._replace(w, f"the job took longer than the limit of {self.config.job_timeout_s:g} s")
-                    continue
-                if w.ready and w.job is None:
-                    with self.lock:
-                        rid = self.queue.popleft() if self.queue else None
-                    if rid:
-                        w.job, w.started = rid, time.time()
-                        w.conn.send(rid)
+            now = time.time()
+            try:
+                for w in list(self.workers):
+                    self._watch(w, now)
+                if now - last_notify >= self.config.notify_interval_s:
+                    last_notify = now
+                    since = self._notify(since)
+                if now - last_probe >= self.config.probe_interval_s:
+                    last_probe = now
+                    self._probe()
+                    for rid, f in list(self.pending_failures.items()):
+                        self._fail_job(Task("check", rid), f["title"], f["detail"], f["status"])
+                if self.config.retention_s and now - last_sweep >= RETENTION_SWEEP_S:
+                    last_sweep = now
+                    for rid in self.store.expired(now - self.config.retention_s):
+                        self.store.delete(rid)
+            except StorageError as exc:
+                self.storage_error = exc
+            except Exception:  # noqa: BLE001 — the dispatcher must outlive any bug of a round
+                log.exception("dispatcher: a round failed; going on")
+                time.sleep(0.5)
             time.sleep(0.02)
 
     def stop(self) -> None:
         self._stop.set()
+        self._thread.join(timeout=5)
         for w in self.workers:
             try:
                 w.conn.send(None)
@@ -257,3 +339,8 @@ class WorkerPool:
             w.proc.join(timeout=2)
             if w.proc.is_alive():
                 w.proc.kill()
+
+
+def task_payload(obj: Any) -> dict[str, Any]:
+    """A dataclass as a task's payload (plain values only: it crosses the process pipe)."""
+    return dataclasses.asdict(obj)

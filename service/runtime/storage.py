@@ -1,39 +1,102 @@
 """Stored reports: an embedded SQLite database (WAL, safe across the service and its worker
-processes) for the jobs' state, and a folder per report for the files (upload, parsed
-toolpath, report.json, points.csv, map.png). Everything survives a restart; `recover()`
-turns jobs that were running when the service stopped into failed ones, with the reason."""
+processes) for the jobs' state, and a folder per report for its files (upload, parsed
+toolpath, report.json, result.npz, points.csv, map.png).
+
+What a user can rely on:
+- **Nothing half-made.** A report's folder is written under a temporary name and renamed, then
+  its row is inserted; if the row cannot be written the folder goes too. `sweep()` at start
+  removes what a killed process left (temporary folders, folders without a row) and fails
+  rows whose files are gone.
+- **A terminal state is final.** `update` only changes a queued or running job: a late write
+  (an orphan worker, a job cancelled meanwhile) changes nothing.
+- **Damage is seen.** Every file is written atomically (temporary file, fsync, rename) and
+  its SHA-256 recorded in the row; `verified` checks it on read, and a damaged report is
+  marked `damaged` rather than served.
+- **Faults are named, and pass.** A full disk, a read-only or failing data directory raises
+  StorageError (full | read-only | io) without paths or exception text; every operation
+  opens and closes its own connection, so the store works again once the fault is gone.
+"""
 
 from __future__ import annotations
 
 import builtins
+import errno
+import hashlib
+import io
 import json
+import logging
+import os
+import shutil
 import sqlite3
 import time
 import uuid
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from service.errors import StorageError
 from service.toolpath.model import Toolpath
 
-SCHEMA = """
+log = logging.getLogger("millcert.storage")
+
+ACTIVE = ("queued", "running")
+TERMINAL = ("done", "failed", "cancelled", "damaged")
+SCHEMA_VERSION = 2
+SCHEMA = f"""
 CREATE TABLE IF NOT EXISTS reports (
     id TEXT PRIMARY KEY,
+    tenant TEXT NOT NULL DEFAULT '',
     created REAL NOT NULL,
     updated REAL NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ('queued', 'running', 'done', 'failed')),
+    status TEXT NOT NULL CHECK (status IN ({", ".join(f"'{s}'" for s in ACTIVE + TERMINAL)})),
     progress REAL NOT NULL DEFAULT 0,
     stage TEXT NOT NULL DEFAULT '',
     filename TEXT NOT NULL DEFAULT '',
     request TEXT NOT NULL,
     verdict TEXT,
     summary TEXT,
-    error TEXT
+    error TEXT,
+    files TEXT NOT NULL DEFAULT '{{}}',
+    bytes INTEGER NOT NULL DEFAULT 0
 );
 CREATE INDEX IF NOT EXISTS reports_created ON reports (created);
+CREATE INDEX IF NOT EXISTS reports_updated ON reports (updated);
+CREATE INDEX IF NOT EXISTS reports_tenant ON reports (tenant, created);
+CREATE TABLE IF NOT EXISTS tokens (
+    id TEXT PRIMARY KEY,
+    name TEXT NOT NULL,
+    tenant TEXT NOT NULL,
+    scopes TEXT NOT NULL,
+    hash TEXT NOT NULL UNIQUE,
+    created REAL NOT NULL,
+    revoked REAL
+);
+CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 """
+# version 1 had neither tenants, checksums, nor the cancelled and damaged states
+_COLUMNS_V1 = "id, created, updated, status, progress, stage, filename, request, verdict, summary, error"
+
+
+def fault(exc: BaseException) -> StorageError:
+    """The StorageError an OSError or a SQLite error stands for."""
+    if isinstance(exc, StorageError):
+        return exc
+    if isinstance(exc, OSError):
+        if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            return StorageError("full")
+        if exc.errno in (errno.EROFS, errno.EACCES, errno.EPERM):
+            return StorageError("read-only")
+        return StorageError("io")
+    text = str(exc).lower()
+    if "full" in text:
+        return StorageError("full")
+    if "readonly" in text or "read-only" in text:
+        return StorageError("read-only")
+    return StorageError("io")
 
 
 @dataclass
@@ -49,47 +112,121 @@ class JobRecord:
     verdict: str | None
     summary: dict | None
     error: dict | None
+    tenant: str = ""
+    files: dict | None = None
+    bytes: int = 0
 
 
 class Store:
     def __init__(self, data_dir: Path):
         self.root = Path(data_dir)
-        self.root.mkdir(parents=True, exist_ok=True)
-        (self.root / "reports").mkdir(exist_ok=True)
+        self.reports = self.root / "reports"
         self.db_path = self.root / "millcert.sqlite3"
-        with self._db() as db:
-            db.executescript(SCHEMA)
+        try:
+            self.reports.mkdir(parents=True, exist_ok=True)
+            with self._db() as db:
+                _migrate(db)
+        except (OSError, sqlite3.Error) as exc:
+            raise fault(exc) from exc
 
-    def _db(self) -> sqlite3.Connection:
-        db = sqlite3.connect(self.db_path, timeout=30, isolation_level=None)
-        db.execute("PRAGMA journal_mode=WAL")
-        db.execute("PRAGMA synchronous=NORMAL")
-        return db
+    @contextmanager
+    def _db(self) -> Iterator[sqlite3.Connection]:
+        """One connection per operation, always closed (a fault leaves no connection behind),
+        in autocommit mode; SQLite and OS errors come out as StorageError."""
+        try:
+            db = sqlite3.connect(self.db_path, timeout=30, isolation_level=None)
+        except sqlite3.Error as exc:
+            raise fault(exc) from exc
+        try:
+            db.execute("PRAGMA journal_mode=WAL")
+            db.execute("PRAGMA synchronous=NORMAL")
+            yield db
+        except sqlite3.Error as exc:
+            raise fault(exc) from exc
+        finally:
+            db.close()
 
     def folder(self, report_id: str) -> Path:
         # ids are generated here (uuid4 hex); never a path from a request
         if not (len(report_id) == 32 and all(c in "0123456789abcdef" for c in report_id)):
             raise KeyError(report_id)
-        return self.root / "reports" / report_id
+        return self.reports / report_id
 
-    def create(self, request: dict, filename: str, upload: bytes, path: Toolpath) -> str:
-        rid = uuid.uuid4().hex
-        folder = self.folder(rid)
-        folder.mkdir()
-        (folder / "upload.bin").write_bytes(upload)
-        save_toolpath(path, folder / "toolpath.npz")
-        now = time.time()
+    # --- files -------------------------------------------------------------------------------
+
+    def write_file(self, report_id: str, name: str, data: bytes) -> str:
+        """Write one file of a report atomically; its SHA-256 (to record with `add_files`)."""
+        write_atomic(self.folder(report_id) / name, data)
+        return hashlib.sha256(data).hexdigest()
+
+    def add_files(self, report_id: str, digests: dict[str, str]) -> None:
+        """Record the checksums of files written to a report's folder (any state)."""
+        folder = self.folder(report_id)
         with self._db() as db:
-            db.execute(
-                "INSERT INTO reports (id, created, updated, status, filename, request) "
-                "VALUES (?, ?, ?, 'queued', ?, ?)",
-                (rid, now, now, filename[:200], json.dumps(request)),
-            )
+            row = db.execute("SELECT files FROM reports WHERE id = ?", (report_id,)).fetchone()
+            if row is None:
+                return
+            files = {**json.loads(row[0]), **digests}
+            size = sum((folder / n).stat().st_size for n in files if (folder / n).exists())
+            db.execute("UPDATE reports SET files = ?, bytes = ? WHERE id = ?", (json.dumps(files), size, report_id))
+
+    def verified(self, rec: JobRecord, name: str) -> Path:
+        """The path of a stored file whose content matches its recorded checksum; a missing or
+        changed file marks the report damaged and raises StorageError("damaged")."""
+        path = self.folder(rec.id) / name
+        want = (rec.files or {}).get(name)
+        try:
+            ok = want is not None and _sha256(path) == want
+        except FileNotFoundError:
+            ok = False
+        except OSError as exc:
+            raise fault(exc) from exc
+        if not ok:
+            self.mark_damaged(rec.id, name)
+            raise StorageError("damaged", f"stored report damaged: its {name} is missing or changed; submit it again")
+        return path
+
+    # --- rows --------------------------------------------------------------------------------
+
+    def create(self, request: dict, filename: str, upload: bytes, path: Toolpath, tenant: str = "") -> str:
+        """A queued job: its folder (upload and parsed toolpath) and its row, or neither."""
+        rid = uuid.uuid4().hex
+        folder, tmp = self.folder(rid), self.reports / f".new-{rid}"
+        try:
+            tmp.mkdir()
+            files = {"upload.bin": upload, "toolpath.npz": toolpath_bytes(path)}
+            for name, data in files.items():
+                write_atomic(tmp / name, data, fsync_dir=False)
+            _fsync_dir(tmp)
+            os.rename(tmp, folder)
+            digests = {n: hashlib.sha256(d).hexdigest() for n, d in files.items()}
+            now = time.time()
+            with self._db() as db:
+                db.execute(
+                    "INSERT INTO reports (id, tenant, created, updated, status, filename, request, files, bytes) "
+                    "VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?)",
+                    (
+                        rid,
+                        tenant,
+                        now,
+                        now,
+                        filename[:200],
+                        json.dumps(request),
+                        json.dumps(digests),
+                        sum(map(len, files.values())),
+                    ),
+                )
+        except BaseException as exc:
+            shutil.rmtree(tmp, ignore_errors=True)
+            shutil.rmtree(folder, ignore_errors=True)
+            if isinstance(exc, OSError | sqlite3.Error):
+                raise fault(exc) from exc
+            raise
         return rid
 
-    def update(self, report_id: str, **fields: Any) -> None:
-        cols = []
-        vals = []
+    def update(self, report_id: str, **fields: Any) -> bool:
+        """Change a queued or running job; False (and nothing written) once it has ended."""
+        cols, vals = [], []
         for k, v in fields.items():
             if k in ("summary", "error", "request"):
                 v = None if v is None else json.dumps(v)
@@ -98,28 +235,100 @@ class Store:
         cols.append("updated = ?")
         vals.append(time.time())
         with self._db() as db:
-            db.execute(f"UPDATE reports SET {', '.join(cols)} WHERE id = ?", (*vals, report_id))
+            cur = db.execute(
+                f"UPDATE reports SET {', '.join(cols)} WHERE id = ? AND status IN ('queued', 'running')",
+                (*vals, report_id),
+            )
+            return cur.rowcount == 1
 
-    def get(self, report_id: str) -> JobRecord | None:
+    def fail(self, report_id: str, title: str, detail: str, status: int = 500, **extra: Any) -> bool:
+        error = {"type": "about:blank", "title": title, "status": status, "detail": detail, **extra}
+        return self.update(report_id, status="failed", stage="failed", error=error)
+
+    def cancel(self, report_id: str) -> bool:
+        """A queued or running job cancelled; False when it had ended already."""
+        error = {"type": "about:blank", "title": "Cancelled", "status": 409, "detail": "cancelled on request"}
+        return self.update(report_id, status="cancelled", stage="cancelled", error=error)
+
+    def mark_damaged(self, report_id: str, name: str) -> None:
+        error = {
+            "type": "about:blank",
+            "title": "Stored report damaged",
+            "status": 410,
+            "detail": f"its stored {name} is missing or does not match its checksum; submit the toolpath again",
+        }
+        log.error("report %s: stored %s is damaged", report_id, name)
+        with self._db() as db:
+            db.execute(
+                "UPDATE reports SET status = 'damaged', stage = 'damaged', error = ?, updated = ? "
+                "WHERE id = ? AND status = 'done'",
+                (json.dumps(error), time.time(), report_id),
+            )
+
+    def get(self, report_id: str, tenant: str | None = None) -> JobRecord | None:
+        """The job, or None; with `tenant`, None too when another tenant owns it."""
         try:
             self.folder(report_id)
         except KeyError:
             return None
         with self._db() as db:
-            row = db.execute("SELECT * FROM reports WHERE id = ?", (report_id,)).fetchone()
-        return _record(row) if row else None
+            row = db.execute(f"SELECT {_COLUMNS} FROM reports WHERE id = ?", (report_id,)).fetchone()
+        rec = _record(row) if row else None
+        if rec is not None and tenant is not None and rec.tenant != tenant:
+            return None
+        return rec
 
-    def list(self, limit: int = 50, offset: int = 0) -> tuple[builtins.list[JobRecord], int]:
+    def list(self, limit: int = 50, offset: int = 0, tenant: str | None = None) -> tuple[builtins.list[JobRecord], int]:
+        where, args = ("WHERE tenant = ?", (tenant,)) if tenant is not None else ("", ())
         with self._db() as db:
             rows = db.execute(
-                "SELECT * FROM reports ORDER BY created DESC LIMIT ? OFFSET ?", (limit, offset)
+                f"SELECT {_COLUMNS} FROM reports {where} ORDER BY created DESC LIMIT ? OFFSET ?",
+                (*args, limit, offset),
             ).fetchall()
-            total = db.execute("SELECT COUNT(*) FROM reports").fetchone()[0]
+            total = db.execute(f"SELECT COUNT(*) FROM reports {where}", args).fetchone()[0]
         return [_record(r) for r in rows], total
 
-    def recover(self) -> builtins.list[str]:
+    def changed_since(self, t: float) -> builtins.list[JobRecord]:
+        """Jobs updated after time t (the notifier's one query for every follower)."""
+        with self._db() as db:
+            rows = db.execute(f"SELECT {_COLUMNS} FROM reports WHERE updated > ? ORDER BY updated", (t,)).fetchall()
+        return [_record(r) for r in rows]
+
+    def usage(self, tenant: str) -> tuple[int, int]:
+        """(bytes stored, jobs queued or running) of a tenant."""
+        with self._db() as db:
+            size, active = db.execute(
+                "SELECT COALESCE(SUM(bytes), 0), COALESCE(SUM(status IN ('queued', 'running')), 0) "
+                "FROM reports WHERE tenant = ?",
+                (tenant,),
+            ).fetchone()
+        return int(size), int(active)
+
+    def delete(self, report_id: str) -> None:
+        """The row, then the folder (renamed first, so that a half-deleted folder is swept)."""
+        with self._db() as db:
+            db.execute("DELETE FROM reports WHERE id = ?", (report_id,))
+        folder = self.folder(report_id)
+        gone = self.reports / f".del-{report_id}"
+        try:
+            os.rename(folder, gone)
+        except FileNotFoundError:
+            return
+        except OSError as exc:
+            raise fault(exc) from exc
+        shutil.rmtree(gone, ignore_errors=True)
+
+    def expired(self, before: float) -> builtins.list[str]:
+        """Ended jobs created before `before` (retention)."""
+        with self._db() as db:
+            rows = db.execute(
+                "SELECT id FROM reports WHERE created < ? AND status NOT IN ('queued', 'running')", (before,)
+            ).fetchall()
+        return [r[0] for r in rows]
+
+    def recover(self) -> builtins.list[tuple[str, str]]:
         """At start-up: jobs left running were interrupted — they fail, with the reason;
-        queued jobs are returned to be queued again."""
+        (id, tenant) of the queued jobs are returned to be queued again."""
         problem = {
             "type": "about:blank",
             "title": "Interrupted",
@@ -128,15 +337,74 @@ class Store:
         }
         with self._db() as db:
             db.execute(
-                "UPDATE reports SET status = 'failed', error = ?, updated = ? WHERE status = 'running'",
+                "UPDATE reports SET status = 'failed', stage = 'failed', error = ?, updated = ? "
+                "WHERE status = 'running'",
                 (json.dumps(problem), time.time()),
             )
-            rows = db.execute("SELECT id FROM reports WHERE status = 'queued' ORDER BY created").fetchall()
-        return [r[0] for r in rows]
+            rows = db.execute("SELECT id, tenant FROM reports WHERE status = 'queued' ORDER BY created").fetchall()
+        return [(r[0], r[1]) for r in rows]
+
+    def sweep(self) -> dict[str, int]:
+        """At start-up: remove what interrupted creations and deletions left, and fail the jobs
+        whose folder is gone. The counts of each, also logged."""
+        with self._db() as db:
+            ids = {r[0] for r in db.execute("SELECT id FROM reports")}
+        removed = 0
+        for entry in self.reports.iterdir():
+            if entry.name.startswith((".new-", ".del-")) or (entry.is_dir() and entry.name not in ids):
+                shutil.rmtree(entry, ignore_errors=True)
+                removed += 1
+        lost = [rid for rid in ids if not (self.reports / rid).is_dir()]
+        for rid in lost:
+            self.fail(rid, "Stored files lost", "the folder of this job was missing at start; submit it again")
+        if removed or lost:
+            log.warning("sweep: removed %d leftover folders, %d jobs had lost their files", removed, len(lost))
+        return {"removed": removed, "lost": len(lost)}
+
+    def probe(self, min_free_bytes: int = 0) -> None:
+        """Raise StorageError unless the data directory can be written now: free space above
+        `min_free_bytes`, a file written and synced, a database write."""
+        try:
+            if shutil.disk_usage(self.root).free < min_free_bytes:
+                raise StorageError("full")
+            write_atomic(self.root / ".probe", str(time.time()).encode(), fsync_dir=False)
+        except OSError as exc:
+            raise fault(exc) from exc
+        with self._db() as db:
+            db.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('probe', ?)", (str(time.time()),))
+
+
+_COLUMNS = _COLUMNS_V1 + ", tenant, files, bytes"
+
+
+def _migrate(db: sqlite3.Connection) -> None:
+    if db.execute("PRAGMA user_version").fetchone()[0] >= SCHEMA_VERSION:
+        return
+    db.execute("BEGIN IMMEDIATE")  # one process migrates; the others wait, then see it done
+    try:
+        if db.execute("PRAGMA user_version").fetchone()[0] >= SCHEMA_VERSION:
+            db.execute("COMMIT")
+            return
+        old = db.execute("SELECT name FROM sqlite_master WHERE type = 'table' AND name = 'reports'").fetchone()
+        if old:  # version 1: rebuild the table (SQLite cannot change a CHECK constraint in place)
+            db.execute("ALTER TABLE reports RENAME TO reports_v1")
+            db.execute("DROP INDEX IF EXISTS reports_created")
+        for statement in SCHEMA.split(";"):  # not executescript: it would commit
+            if statement.strip():
+                db.execute(statement)
+        if old:
+            db.execute(f"INSERT INTO reports ({_COLUMNS_V1}) SELECT {_COLUMNS_V1} FROM reports_v1")
+            db.execute("DROP TABLE reports_v1")
+        db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        db.execute("COMMIT")
+    except BaseException:
+        db.execute("ROLLBACK")
+        raise
 
 
 def _record(row: tuple[Any, ...]) -> JobRecord:
-    rid, created, updated, status, progress, stage, filename, request, verdict, summary, error = row
+    rid, created, updated, status, progress, stage, filename, request, verdict, summary, error = row[:11]
+    tenant, files, size = row[11:]
     return JobRecord(
         rid,
         created,
@@ -149,28 +417,62 @@ def _record(row: tuple[Any, ...]) -> JobRecord:
         verdict,
         json.loads(summary) if summary else None,
         json.loads(error) if error else None,
+        tenant,
+        json.loads(files),
+        size,
     )
 
 
-def save_toolpath(path: Toolpath, file: Path) -> None:
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _fsync_dir(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: Path, data: bytes, fsync_dir: bool = True) -> None:
+    """The whole file or none: a temporary file beside it, synced, renamed over it."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if fsync_dir:
+        _fsync_dir(path.parent)
+
+
+def toolpath_bytes(path: Toolpath) -> bytes:
+    buf = io.BytesIO()
+    meta = {
+        "reference": path.reference,
+        "tool_radius": path.tool_radius,
+        "source_format": path.source_format,
+        "source_units": path.source_units,
+    }
     np.savez(
-        file,
+        buf,
         points=path.points,
         rapid=path.rapid,
         feed=path.feed,
         line=path.line,
         breaks=path.breaks,
-        meta=np.array(
-            json.dumps(
-                {
-                    "reference": path.reference,
-                    "tool_radius": path.tool_radius,
-                    "source_format": path.source_format,
-                    "source_units": path.source_units,
-                }
-            )
-        ),
+        meta=np.array(json.dumps(meta)),
     )
+    return buf.getvalue()
 
 
 def load_toolpath(file: Path) -> Toolpath:

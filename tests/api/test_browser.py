@@ -40,6 +40,8 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     gcode = tmp_path / "finishing.nc"
     gcode.write_bytes(flat_zigzag_gcode())
     page = browser.new_page(viewport={"width": 1300, "height": 900})
+    blocked = []  # the page's own policy must not block anything of the page
+    page.on("console", lambda m: blocked.append(m.text) if "Content Security Policy" in m.text else None)
     page.goto(server.url + "/")
     assert "Check a toolpath" in page.content()
     page.set_input_files("#file", str(gcode))
@@ -50,8 +52,14 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     page.wait_for_selector("#verdict", timeout=240_000)  # the page refreshes itself until done
     verdict = page.inner_text("#verdict")
     assert verdict in ("certified", "not certified")
-    page.wait_for_function("document.querySelector('#map').complete && document.querySelector('#map').naturalWidth > 0")
-    assert page.evaluate("document.querySelector('#map').naturalWidth") > 500
+    # no script of the test runs in the page (its policy allows none): the map's laid-out width
+    # tells that it loaded (a broken image has no size)
+    page.wait_for_selector("#map")
+    page.wait_for_load_state("load")
+    assert page.locator("#map").bounding_box()["width"] > 500
+    header = page.locator("header").bounding_box()
+    assert header and header["height"] > 20  # the stylesheet applied
+    assert not blocked, blocked
     assert "Per feature" in page.content() and "block" in page.content()
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000

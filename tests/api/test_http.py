@@ -15,7 +15,7 @@ import trimesh
 from api.schemas import JobOut, ReportList, ReportOut
 from service.toolpath.formats.gcode import write_gcode
 from service.toolpath.model import Toolpath
-from tests.server import Server, wait_done
+from tests.server import Server, csrf_of, wait_done
 
 PROBLEM = "application/problem+json"
 
@@ -342,25 +342,29 @@ def test_web_page(client):
     r = client.get("/")
     assert r.status_code == 200 and '<form action="/form"' in r.text and "groove.tangent" in r.text
     assert '<form action="/toolpath-form"' in r.text
+    csrf = csrf_of(client)
     r = client.post(
         "/toolpath-form",
-        data={"technique": "b", "format": "csv", "scallop": "0.02", "curvature_aware": "on"},
+        data={"technique": "b", "format": "csv", "scallop": "0.02", "curvature_aware": "on", "csrf": csrf},
         timeout=300,
     )
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv") and r.text.count("\n") > 1000
-    r = client.post("/toolpath-form", data={"technique": "a", "scallop": "-1"})
+    r = client.post("/toolpath-form", data={"technique": "a", "scallop": "-1", "csrf": csrf})
     assert r.status_code == 422 and "scallop" in r.text
     r = client.post(
         "/form",
         files={"file": ("path.nc", flat_zigzag_gcode())},
-        data={"tool_radius": "5", "grid_step": "1"},
+        data={"tool_radius": "5", "grid_step": "1", "csrf": csrf},
         follow_redirects=False,
     )
     assert r.status_code == 303 and r.headers["location"].startswith("/reports/")
     page = client.get(r.headers["location"]).text
     assert "Verdict" in page or "refresh" in page
-    r = client.post("/form", files={"file": ("bad.nc", b"G21\nG41 X1\n")}, data={"tool_radius": "5"})
+    r = client.post("/form", files={"file": ("bad.nc", b"G21\nG41 X1\n")}, data={"tool_radius": "5", "csrf": csrf})
     assert r.status_code == 422 and "cutter" in r.text
+    # without the page's token, a form post is refused (another site cannot post it)
+    r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5"})
+    assert r.status_code == 403 and "CSRF" in r.text
 
 
 @pytest.mark.slow

@@ -51,9 +51,15 @@ def _choose(fmt, what, in_file, requested, allowed, text, key):
     return value
 
 
+def _int(digits: str) -> int | float:
+    """A JSON integer; one too long for a float (a 400-digit coordinate) becomes inf, which
+    the checks below refuse as not finite, with its place."""
+    return int(digits) if len(digits) <= 18 else float(digits)
+
+
 def read_json(text: str, units=None, reference=None, tool_radius=None, limits: Limits = DEFAULT_LIMITS) -> Toolpath:
     try:
-        doc = json.loads(text)
+        doc = json.loads(text, parse_int=_int)
     except json.JSONDecodeError as exc:
         raise ParseError([ParseIssue(exc.lineno, exc.colno, "json-syntax", exc.msg)], "json") from None
     except RecursionError:
@@ -127,7 +133,7 @@ def read_json(text: str, units=None, reference=None, tool_radius=None, limits: L
         not isinstance(tr, (int, float)) or isinstance(tr, bool) or not tr > 0 or not math.isfinite(tr)
     ):
         line, col = _pos_of(text, '"tool_radius"')
-        raise ParseError([ParseIssue(line, col, "json-tool-radius", "tool_radius must be a number > 0")], "json")
+        raise ParseError([ParseIssue(line, col, "json-tool-radius", "tool_radius must be a finite number > 0")], "json")
     scale = INCH if u == "inch" else 1.0
     pts = np.asarray(flat, dtype=np.float64) * scale
     _check_range(pts, limits, "json")

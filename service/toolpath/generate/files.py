@@ -29,6 +29,22 @@ def generate(part: NominalPart, params: GenerateParams, limits: GenerateLimits =
     return offset_surfaces(part, params, limits)
 
 
+def cache_key(params: GenerateParams, fmt: str, part_tool_radius: float | None = None) -> str:
+    """The name of the kept file of these parameters (the same parameters, the same file)."""
+    part_r = float(part_tool_radius or params.tool_radius)
+    doc = {"v": __version__, "params": dataclasses.asdict(params), "format": fmt, "part": part_r}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def cached_file(cache_dir: Path, key: str, fmt: str) -> tuple[bytes, int] | None:
+    """(file bytes, CL points) of a kept file, or None."""
+    cached = cache_dir / f"{key}.{registry.get(fmt).extension}"
+    try:
+        return cached.read_bytes(), int(cached.with_suffix(".n").read_text())
+    except (FileNotFoundError, ValueError):
+        return None
+
+
 def toolpath_file(
     params: GenerateParams,
     fmt: str,
@@ -40,23 +56,18 @@ def toolpath_file(
     part_tool_radius (default the tool's), kept in cache_dir by a hash of its parameters."""
     writer = registry.get(fmt)
     part_r = float(part_tool_radius or params.tool_radius)
-    key = hashlib.sha256(
-        json.dumps(
-            {"v": __version__, "params": dataclasses.asdict(params), "format": fmt, "part": part_r}, sort_keys=True
-        ).encode()
-    ).hexdigest()[:24]
-    cached = cache_dir / f"{key}.{writer.extension}" if cache_dir else None
-    if cached and cached.exists():
-        data = cached.read_bytes()
-        return data, int(cached.with_suffix(".n").read_text())
+    key = cache_key(params, fmt, part_r)
+    if cache_dir and (hit := cached_file(cache_dir, key, fmt)):
+        return hit
     with _GENERATING:
         path = generate(nominal_part(TestPartParams(part_r)), params, limits)
     data = writer.write(path).encode()
-    if cached and cache_dir:
+    if cache_dir:
+        cached = cache_dir / f"{key}.{writer.extension}"
         cached.parent.mkdir(parents=True, exist_ok=True)
         tmp = cached.with_suffix(".tmp")
         tmp.write_bytes(data)
-        cached.with_suffix(".n").write_text(str(len(path)))
+        cached.with_suffix(".n").write_text(str(len(path)))  # first: a file is kept with its count
         tmp.replace(cached)
         kept = sorted(cache_dir.glob("*.n"), key=lambda f: f.stat().st_mtime)
         for old in kept[:-CACHE_FILES]:

@@ -1,0 +1,68 @@
+"""What a check will cost, known before it is queued: the grid points it projects, plus the
+grid cells the Z-buffer visits (under the tool's footprint, a band 2R wide along each
+segment and 2R beyond its ends). A job over the limit is refused with what to change, not
+found out after a worker has spent its time limit or its memory on it."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cad.testpart import FOOTPRINT
+from service.check.params import CheckLimits, CheckParams
+from service.errors import LimitError
+from service.geometry.grid import grid_axes
+from service.toolpath.model import Toolpath
+
+# measured peak resident memory of a worker on a check (run_check(measure_memory=True)):
+# ~0.6 GB with the part and its kernels loaded, then 100-350 bytes per grid point
+WORKER_BASE_BYTES = 700_000_000
+BYTES_PER_GRID_POINT = 200
+
+
+def grid_size(params: CheckParams) -> int:
+    """Grid points of the check: the block's footprint, or the window, at the grid step."""
+    x0, y0, x1, y1 = FOOTPRINT
+    xs, ys = grid_axes((x0, y0, 0.0, x1, y1, 0.0), params.grid_step, params.window)
+    return len(xs) * len(ys)
+
+
+def job_cost(path: Toolpath, params: CheckParams) -> tuple[int, float]:
+    """(grid points, cost): cost = grid points + Σ over segments of (L + 2R)·2R / g², the cells
+    under the tool along each, clipped to the grid."""
+    n_grid = grid_size(params)
+    r, g = params.tool_radius, params.grid_step
+    p = path.points[:, :2]
+    length = np.hypot(*(p[1:] - p[:-1]).T) if len(p) > 1 else np.zeros(0)
+    cells = np.minimum((length + 2 * r) * (2 * r) / (g * g), n_grid)
+    return n_grid, float(n_grid + cells.sum() + (2 * r / g) ** 2 * int(path.breaks.sum()))
+
+
+def check_cost(path: Toolpath, params: CheckParams, limits: CheckLimits) -> int:
+    """Raise LimitError, saying what to change, when the check is over a limit; its grid size."""
+    n_grid, cost = job_cost(path, params)
+    if n_grid > limits.max_grid_points:
+        raise LimitError(
+            "max_grid_points",
+            f"grid_step {params.grid_step} mm gives {n_grid:,} grid points, over the limit of "
+            f"{limits.max_grid_points:,}: use a larger grid_step or a smaller region",
+        )
+    if len(path) - 1 > limits.max_segments:
+        raise LimitError(
+            "max_segments", f"the toolpath has {len(path) - 1:,} segments, over the limit of {limits.max_segments:,}"
+        )
+    need = WORKER_BASE_BYTES + BYTES_PER_GRID_POINT * n_grid
+    if need > limits.max_memory_bytes:
+        raise LimitError(
+            "max_memory_bytes",
+            f"grid_step {params.grid_step} mm gives {n_grid:,} grid points, about {need / 2**30:.1f} GiB of memory, "
+            f"over the limit of {limits.max_memory_bytes / 2**30:.1f} GiB: use a larger grid_step or a smaller region",
+        )
+    if cost > limits.max_cost:
+        factor = cost / limits.max_cost
+        raise LimitError(
+            "max_cost",
+            f"this check would visit {cost:.3g} grid cells (tool radius {params.tool_radius:g} mm over "
+            f"{len(path):,} points at grid_step {params.grid_step:g} mm), over the limit of {limits.max_cost:.3g}: "
+            f"use a grid_step about {factor**0.5:.2g} times larger, a smaller region, or fewer points",
+        )
+    return n_grid

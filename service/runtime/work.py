@@ -1,0 +1,155 @@
+"""What a worker process does with a task: compute a stored check and save its results, make
+a report's derived files, or make a reference toolpath file. Each task's end is written by the
+worker itself; a fault of the store while writing it propagates, for the dispatcher to record
+(service.runtime.jobs)."""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cad.testpart import TestPartParams
+from service.check.certify import report_bytes
+from service.check.params import Band, CheckParams
+from service.check.report import DERIVED_FILES, make_file, summarize
+from service.check.run import run_check
+from service.errors import MillcertError, StorageError, new_error_id
+from service.geometry.nominal import nominal_part
+from service.runtime.storage import Store, fault, load_toolpath
+from service.toolpath.generate import GenerateLimits, GenerateParams, toolpath_file
+from service.toolpath.model import Toolpath
+
+log = logging.getLogger("millcert.jobs")
+
+
+def params_to_json(params: CheckParams) -> dict:
+    return {
+        "tool_radius": params.tool_radius,
+        "grid_step": params.grid_step,
+        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
+        "part_tool_radius": params.part.tool_radius,
+        "stock_allowance": params.stock_allowance,
+        "window": list(params.window) if params.window else None,
+        "features": list(params.features) if params.features else None,
+    }
+
+
+def params_from_json(d: dict) -> CheckParams:
+    return CheckParams(
+        tool_radius=d["tool_radius"],
+        grid_step=d["grid_step"],
+        band=Band(**d["band"]),
+        stock_allowance=d["stock_allowance"],
+        part=TestPartParams(d["part_tool_radius"]),
+        window=tuple(d["window"]) if d.get("window") else None,
+        features=tuple(d["features"]) if d.get("features") else None,
+    )
+
+
+def run_task(store: Store, task: Any) -> dict | None:
+    """Do one task (service.runtime.jobs.Task); None, or the problem it ended with."""
+    if task.kind == "check":
+        error = run_job(store, task.id)
+        if error is None:
+            make_files(store, task.id)
+        return error
+    if task.kind == "files":
+        make_files(store, task.id)
+        return None
+    if task.kind == "toolpath":
+        p = task.payload
+        try:
+            toolpath_file(
+                GenerateParams(**{**p["params"], "window": _window(p["params"]["window"])}),
+                p["format"],
+                p["part_tool_radius"],
+                store.root / "toolpaths",
+                GenerateLimits(**p["limits"]),
+            )
+        except MillcertError as exc:
+            return {"title": "Invalid request", "status": 422, "detail": str(exc), "error": exc}
+        return None
+    raise ValueError(f"unknown task kind {task.kind!r}")
+
+
+def _window(w: list | tuple | None) -> tuple | None:
+    return None if w is None else tuple(w)
+
+
+def run_job(store: Store, report_id: str, progress: Callable[[float, str], None] | None = None) -> dict | None:
+    """Compute one stored job and save its results; None, or the problem it failed with. A job
+    no longer queued (cancelled, or ended by a restarted service) is left as it is."""
+    rec = store.get(report_id)
+    if rec is None or rec.status != "queued":
+        log.warning("job %s: not queued (%s); left as it is", report_id, rec.status if rec else "no such job")
+        return None
+    if not store.update(report_id, status="running", progress=0.01, stage="starting"):
+        return None
+    try:
+        params = params_from_json(rec.request["check"])
+        path = load_toolpath(store.verified(rec, "toolpath.npz"))
+
+        def report(frac: float, stage: str) -> None:
+            store.update(report_id, progress=round(0.95 * frac, 3), stage=stage)
+            if progress:
+                progress(frac, stage)
+
+        result = run_check(path, params, nominal_part(params.part), progress=report)
+        rep = summarize(result, report_id, rec.request.get("parameters"))
+        rep["filename"] = rec.filename
+        if rec.request.get("warnings"):
+            rep["warnings"] = rec.request["warnings"]
+        digests = {n: store.write_file(report_id, n, data) for n, data in report_bytes(result, rep).items()}
+        store.add_files(report_id, digests)
+        summary = {"verdict": rep["verdict"], **rep["summary"]}
+        store.update(report_id, status="done", progress=1.0, stage="done", verdict=rep["verdict"], summary=summary)
+        return None
+    except (StorageError, OSError, sqlite3.Error) as exc:
+        if isinstance(exc, StorageError) and exc.kind == "damaged":
+            store.fail(report_id, "Stored toolpath damaged", str(exc), 410)
+            return {"status": 410, "detail": str(exc)}
+        raise fault(exc) from exc  # the dispatcher records it, when the store lets it
+    except MillcertError as exc:
+        store.fail(report_id, "Check failed", str(exc), 422)
+        return {"status": 422, "detail": str(exc)}
+    except Exception as exc:  # noqa: BLE001 — any bug must end the job as failed, with its reason
+        # the traceback to the log under an id; the job (and so its client) gets the id
+        eid = new_error_id()
+        log.error("error %s: job %s failed", eid, report_id, exc_info=exc)
+        detail = f"the check failed inside the server; its log has the details under error id {eid}"
+        store.fail(report_id, "Internal error", detail, 500, error_id=eid)
+        return {"status": 500, "detail": detail}
+
+
+def make_files(store: Store, report_id: str) -> None:
+    """points.csv and map.png of a done report, each made once, atomically, with its checksum."""
+    rec = store.get(report_id)
+    if rec is None or rec.status != "done":
+        return
+    folder = store.folder(report_id)
+    store.verified(rec, "result.npz")
+    store.verified(rec, "report.json")
+    made = {}
+    for name in DERIVED_FILES:
+        if name in (rec.files or {}):
+            continue
+        tmp = folder / f".{name}.make.tmp"
+        make_file(folder, name, tmp)
+        data = tmp.read_bytes()
+        tmp.unlink()
+        made[name] = store.write_file(report_id, name, data)
+    if made:
+        store.add_files(report_id, made)
+
+
+def warm_up() -> None:
+    """Build the default part and run a tiny check, so that numba's kernels are compiled (or
+    loaded from their cache) before the first job: the first job is then as fast as the rest."""
+    part = nominal_part()
+    pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0], [4.0, 2.0, 0.0]])
+    path = Toolpath(pts, np.zeros(3, bool), np.full(3, np.nan), np.arange(1, 4), np.zeros(3, bool), reference="tip")
+    run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part)
