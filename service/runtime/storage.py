@@ -1,5 +1,5 @@
-"""Stored reports: an embedded SQLite database (WAL, safe across the service and its worker
-processes) for the jobs' state, and a folder per report for its files (upload, parsed
+"""Stored reports: an embedded SQLite database (rollback journal, safe across the service and
+its worker processes) for the jobs' state, and a folder per report for its files (upload, parsed
 toolpath, report.json, result.npz, points.csv, map.png).
 
 What a user can rely on:
@@ -81,10 +81,18 @@ CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 _COLUMNS_V1 = "id, created, updated, status, progress, stage, filename, request, verdict, summary, error"
 
 
-def fault(exc: BaseException) -> StorageError:
-    """The StorageError an OSError or a SQLite error stands for."""
+def fault(exc: BaseException, root: Path | None = None) -> StorageError:
+    """The StorageError an OSError or a SQLite error stands for (with `root`, an I/O error on
+    a file system without free space is the full disk that it is: SQLite says "disk I/O
+    error" when it cannot even make its shared-memory file)."""
     if isinstance(exc, StorageError):
         return exc
+    if root is not None:
+        try:
+            if shutil.disk_usage(root).free < (1 << 20):
+                return StorageError("full")
+        except OSError:
+            pass
     if isinstance(exc, OSError):
         if exc.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
             return StorageError("full")
@@ -127,7 +135,7 @@ class Store:
             with self._db() as db:
                 _migrate(db)
         except (OSError, sqlite3.Error) as exc:
-            raise fault(exc) from exc
+            raise fault(exc, self.root) from exc
 
     @contextmanager
     def _db(self) -> Iterator[sqlite3.Connection]:
@@ -136,13 +144,16 @@ class Store:
         try:
             db = sqlite3.connect(self.db_path, timeout=30, isolation_level=None)
         except sqlite3.Error as exc:
-            raise fault(exc) from exc
+            raise fault(exc, self.root) from exc
         try:
-            db.execute("PRAGMA journal_mode=WAL")
-            db.execute("PRAGMA synchronous=NORMAL")
+            # a rollback journal, not WAL: a reader then needs no file of its own, so reads work
+            # on a full disk and on a read-only one; writes are few (states, progress)
+            if db.execute("PRAGMA journal_mode").fetchone()[0] != "delete":
+                db.execute("PRAGMA journal_mode=DELETE")
+            db.execute("PRAGMA synchronous=FULL")
             yield db
         except sqlite3.Error as exc:
-            raise fault(exc) from exc
+            raise fault(exc, self.root) from exc
         finally:
             db.close()
 
@@ -220,7 +231,7 @@ class Store:
             shutil.rmtree(tmp, ignore_errors=True)
             shutil.rmtree(folder, ignore_errors=True)
             if isinstance(exc, OSError | sqlite3.Error):
-                raise fault(exc) from exc
+                raise fault(exc, self.root) from exc
             raise
         return rid
 
@@ -356,7 +367,8 @@ class Store:
                 removed += 1
         lost = [rid for rid in ids if not (self.reports / rid).is_dir()]
         for rid in lost:
-            self.fail(rid, "Stored files lost", "the folder of this job was missing at start; submit it again")
+            if not self.fail(rid, "Stored files lost", "the folder of this job was missing at start; submit it again"):
+                self.mark_damaged(rid, "folder")  # a report that had ended
         if removed or lost:
             log.warning("sweep: removed %d leftover folders, %d jobs had lost their files", removed, len(lost))
         return {"removed": removed, "lost": len(lost)}
