@@ -32,7 +32,7 @@ from service.runtime.storage import Store
 async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     settings = get_settings()
     store = Store(settings.data_dir)
-    if not is_loopback(settings.host) and not tokens.any_active(store):
+    if not is_loopback(settings.host) and not tokens.closed(store):
         raise SystemExit(
             f"millcert: refusing to serve on {settings.host} without API tokens: anyone who reaches the port "
             "could read every report and submit work. Create one first (millcert token create --name NAME "

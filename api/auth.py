@@ -45,7 +45,7 @@ OPEN = Caller("", frozenset(tokens.SCOPES))
 def caller_of(request: Request, store: StoreDep) -> Caller:
     """The caller of a request: its bearer token, or (for reading, and for the pages) the
     sign-in cookie; 401 without a valid one once the service has tokens."""
-    if not tokens.any_active(store):
+    if not tokens.closed(store):
         return OPEN
     auth = request.headers.get("authorization", "")
     secret = auth[7:].strip() if auth[:7].lower() == "bearer " else ""

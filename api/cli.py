@@ -108,7 +108,7 @@ def _serve(args: argparse.Namespace) -> int:
     from service.runtime.storage import Store
 
     try:
-        has_tokens = tokens.any_active(Store(settings.data_dir))
+        has_tokens = tokens.closed(Store(settings.data_dir))
     except StorageError as exc:
         print(f"millcert serve: the data directory {settings.data_dir}: {exc}", file=sys.stderr)
         return 2

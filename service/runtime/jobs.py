@@ -316,7 +316,7 @@ class WorkerPool:
                     self._probe()
                     for rid, f in list(self.pending_failures.items()):
                         self._fail_job(Task("check", rid), f["title"], f["detail"], f["status"])
-                if self.config.retention_s and now - last_sweep >= RETENTION_SWEEP_S:
+                if self.config.retention_s and now - last_sweep >= min(RETENTION_SWEEP_S, self.config.retention_s / 2):
                     last_sweep = now
                     for rid in self.store.expired(now - self.config.retention_s):
                         self.store.delete(rid)

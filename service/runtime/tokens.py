@@ -1,7 +1,8 @@
 """API tokens: random secrets shown once and stored as their SHA-256, each with a name, the
 tenant whose reports it reaches, and its scopes (read, submit, admin). While no token is
-active the service is open (every caller is the one tenant ""): the embedded default, for
-loopback only."""
+made the service is open (every caller is the one tenant ""): the embedded default, for
+loopback only; once a token has been made the service stays closed, even with every token
+revoked."""
 
 from __future__ import annotations
 
@@ -60,9 +61,11 @@ def revoke_token(store: Store, token_id: str) -> bool:
         return cur.rowcount == 1
 
 
-def any_active(store: Store) -> bool:
+def closed(store: Store) -> bool:
+    """Whether calls need a token: once one was made. Revoking every token does not open the
+    service again (it locks it)."""
     with store._db() as db:
-        return db.execute("SELECT 1 FROM tokens WHERE revoked IS NULL LIMIT 1").fetchone() is not None
+        return db.execute("SELECT 1 FROM tokens LIMIT 1").fetchone() is not None
 
 
 def token_of(store: Store, secret: str) -> Token | None:

@@ -1,0 +1,234 @@
+"""Access control on a real server with API tokens made by `millcert token`: every /v1 call
+needs a token, a tenant sees only its reports (another's answer 404 on every endpoint), scopes
+hold, the web page signs in with a cookie and its forms carry a CSRF token; delete, cancel,
+retention, quota, rate and concurrency limits; the open mode refuses a public address."""
+
+import os
+import subprocess
+import sys
+import time
+
+import httpx
+import pytest
+
+from tests.api.faults import long_job, status_of, wait_for
+from tests.api.test_http import assert_problem, flat_zigzag_gcode
+from tests.server import Server, free_port
+
+SMALL = {"tool_radius": 5, "grid_step": 1}
+
+
+def millcert(data, *args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "MILLCERT_DATA_DIR": str(data)}
+    return subprocess.run(
+        [sys.executable, "-m", "api.cli", *args], env=env, capture_output=True, text=True, timeout=120
+    )
+
+
+def make_token(data, name: str, tenant: str, scopes: str = "read,submit") -> str:
+    out = millcert(data, "token", "create", "--name", name, "--tenant", tenant, "--scopes", scopes)
+    assert out.returncode == 0, out.stderr
+    secret = out.stdout.strip().splitlines()[-1]
+    assert secret.startswith("mct_")
+    return secret
+
+
+@pytest.fixture(scope="module")
+def secured(tmp_path_factory):
+    data = tmp_path_factory.mktemp("secured")
+    tokens = {
+        "a": make_token(data, "cam-a", "acme"),
+        "b": make_token(data, "cam-b", "bolt"),
+        "reader": make_token(data, "dash", "acme", "read"),
+        "admin": make_token(data, "ops", "ops", "admin"),
+    }
+    s = Server(data, workers=1, queue_size=6, tenant_jobs=2, rate_per_minute=30, sync_timeout_s=120).start()
+    yield s, tokens
+    s.stop()
+
+
+def client(s, token: str | None = None) -> httpx.Client:
+    headers = {"Authorization": f"Bearer {token}"} if token else {}
+    return httpx.Client(base_url=s.url, timeout=120, headers=headers)
+
+
+def test_every_v1_call_needs_a_valid_token(secured):
+    s, tok = secured
+    with client(s) as c:
+        assert c.get("/healthz").status_code == 200 and c.get("/readyz").status_code == 200
+        for method, url in [("GET", "/v1/reports"), ("POST", "/v1/reports"), ("GET", "/v1/reports/" + "0" * 32)]:
+            r = c.request(method, url, params=SMALL, content=b"G21")
+            body = assert_problem(r, 401)
+            assert r.headers["www-authenticate"].startswith("Bearer") and "token" in body["detail"]
+    with client(s, "mct_not-a-token") as c:
+        assert_problem(c.get("/v1/reports"), 401)
+
+
+def test_a_tenant_sees_only_its_own_reports(secured):
+    s, tok = secured
+    with client(s, tok["a"]) as a, client(s, tok["b"]) as b, client(s, tok["admin"]) as admin:
+        r = a.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
+        assert r.status_code == 201
+        rid = r.json()["id"]
+        assert rid in {j["id"] for j in a.get("/v1/reports").json()["items"]}
+        assert rid not in {j["id"] for j in b.get("/v1/reports").json()["items"]}
+        for path in ("", "/points.csv", "/map.png", "/report.html", "/events"):
+            assert_problem(b.get(f"/v1/reports/{rid}{path}"), 404)
+            assert a.get(f"/v1/reports/{rid}{path}").status_code == 200
+        assert_problem(b.post(f"/v1/reports/{rid}/cancel"), 404)
+        assert_problem(b.delete(f"/v1/reports/{rid}"), 404)
+        assert admin.get(f"/v1/reports/{rid}").status_code == 200  # admin sees every tenant's
+        assert a.get(f"/v1/reports/{rid}").status_code == 200  # still there after b's attempts
+
+
+def test_scopes_hold(secured):
+    s, tok = secured
+    with client(s, tok["reader"]) as reader:
+        assert reader.get("/v1/reports").status_code == 200
+        body = assert_problem(reader.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 403)
+        assert "submit" in body["detail"]
+        assert_problem(reader.post("/v1/toolpaths", json={"technique": "b", "window": [60, 60, 62, 62]}), 403)
+
+
+def test_delete_and_cancel(secured):
+    s, tok = secured
+    with client(s, tok["a"]) as a:
+        rid = a.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).json()["id"]
+        folder = s.data_dir / "reports" / rid
+        assert folder.is_dir()
+        assert a.delete(f"/v1/reports/{rid}").status_code == 204
+        assert not folder.exists()
+        assert_problem(a.get(f"/v1/reports/{rid}"), 404)
+        # a running job cancelled: it ends cancelled, and its worker is free for the next job
+        running = long_job(a)
+        wait_for(lambda: status_of(a, running) == "running")
+        r = a.post(f"/v1/reports/{running}/cancel")
+        assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        assert_problem(a.post(f"/v1/reports/{running}/cancel"), 409)  # once ended, ended
+        time.sleep(1)
+        assert status_of(a, running) == "cancelled"
+        r = a.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
+        assert r.status_code == 201 and r.json()["status"] == "done"
+
+
+def test_a_tenant_has_its_share_of_the_queue_and_of_the_rate(secured):
+    s, tok = secured
+    with client(s, tok["b"]) as b, client(s, tok["a"]) as a:
+        first, second = long_job(b), long_job(b)
+        body = assert_problem(b.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 429)
+        assert body["scope"] == "tenant" and b.post("/v1/reports", params=SMALL, content=b"").headers["retry-after"]
+        # another tenant is not held up by b's share
+        assert a.post("/v1/reports", params={**SMALL, "grid_step": 0.3}, content=flat_zigzag_gcode()).status_code in (
+            201,
+            202,
+        )
+        for rid in (first, second):
+            assert b.delete(f"/v1/reports/{rid}").status_code == 204
+
+
+def test_the_rate_limit_answers_429_with_retry_after(tmp_path):
+    data = tmp_path / "data"
+    token = make_token(data, "burst", "t")
+    s = Server(data, workers=1, rate_per_minute=3).start()
+    try:
+        with client(s, token) as c:
+            codes = [c.post("/v1/reports", params=SMALL, content=b"G21\n").status_code for _ in range(5)]
+            assert codes[:3] == [422, 422, 422] and codes[3:] == [429, 429]
+            r = c.post("/v1/reports", params=SMALL, content=b"G21\n")
+            assert r.json()["scope"] == "rate" and int(r.headers["retry-after"]) >= 1
+    finally:
+        s.stop()
+
+
+def test_quota_and_retention(tmp_path):
+    data = tmp_path / "data"
+    token = make_token(data, "small", "t")
+    s = Server(data, workers=1, tenant_quota_bytes=3_000_000, retention_days=4 / 86400).start()
+    try:
+        with client(s, token) as c:
+            first = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
+            assert first.status_code == 201
+            # the report's files (points.csv is made after) fill the quota of this tenant
+            wait_for(lambda: c.get(f"/v1/reports/{first.json()['id']}/points.csv").status_code == 200)
+            body = assert_problem(c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 507)
+            assert "quota" in body["detail"]
+            # retention: an ended report older than 4 s is deleted by the dispatcher
+            wait_for(lambda: c.get(f"/v1/reports/{first.json()['id']}").status_code == 404, timeout=30)
+            assert c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).status_code == 201
+    finally:
+        s.stop()
+
+
+def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(secured):
+    s, tok = secured
+    with httpx.Client(base_url=s.url, timeout=120) as web:
+        page = web.get("/")
+        assert "Sign in" in page.text and "Check a toolpath" not in page.text
+        csrf = web.cookies["millcert_csrf"]
+        set_cookie = page.headers["set-cookie"].lower()
+        assert "httponly" in set_cookie and "samesite=strict" in set_cookie
+        r = web.post("/signin", data={"token": "mct_wrong", "csrf": csrf})
+        assert r.status_code == 401
+        r = web.post("/signin", data={"token": tok["a"]})  # no CSRF token: refused
+        assert r.status_code == 403
+        r = web.post("/signin", data={"token": tok["a"], "csrf": csrf}, follow_redirects=False)
+        assert r.status_code == 303
+        assert "httponly" in r.headers["set-cookie"].lower() and "samesite=strict" in r.headers["set-cookie"].lower()
+        page = web.get("/")
+        assert "Check a toolpath" in page.text
+        r = web.post(
+            "/form",
+            files={"file": ("p.nc", flat_zigzag_gcode())},
+            data={**{k: str(v) for k, v in SMALL.items()}, "csrf": csrf},
+            follow_redirects=False,
+        )
+        assert r.status_code == 303
+        rid = r.headers["location"].rsplit("/", 1)[1]
+        assert web.get(f"/reports/{rid}").status_code == 200
+        assert web.get(f"/v1/reports/{rid}/map.png").status_code == 200  # the page's images, by cookie
+        # the cookie does not authorise writes to /v1: a cross-site script cannot use it
+        assert_problem(web.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 401)
+        with client(s, tok["b"]) as b:
+            assert_problem(b.get(f"/v1/reports/{rid}"), 404)  # the page's report is tenant a's
+
+
+def test_security_headers_and_no_internals(secured):
+    s, tok = secured
+    with client(s, tok["a"]) as c:
+        for path in ("/", "/healthz", "/v1/reports"):
+            r = c.get(path)
+            csp = r.headers["content-security-policy"]
+            assert "frame-ancestors 'none'" in csp and "script-src 'self'" in csp
+            assert r.headers["x-content-type-options"] == "nosniff"
+        r = c.post("/v1/reports", params=SMALL, content=b"--x\r\n", headers={"content-type": "multipart/form-data"})
+        assert r.status_code == 422 and "Traceback" not in r.text and str(s.data_dir) not in r.text
+
+
+def test_open_mode_is_for_loopback_only(tmp_path):
+    out = subprocess.run(
+        [sys.executable, "-m", "api.cli", "serve", "--host", "0.0.0.0", "--port", str(free_port())],
+        env={**os.environ, "MILLCERT_DATA_DIR": str(tmp_path / "d")},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert out.returncode == 2 and "without API tokens" in out.stderr and "token create" in out.stderr
+
+
+def test_tokens_are_listed_without_their_secret_and_revoked(tmp_path):
+    data = tmp_path / "data"
+    secret = make_token(data, "temp", "t")
+    listing = millcert(data, "token", "list").stdout
+    assert "temp" in listing and secret not in listing and "active" in listing
+    token_id = listing.split()[0]
+    s = Server(data, workers=1).start()
+    try:
+        with client(s, secret) as c:
+            assert c.get("/v1/reports").status_code == 200
+            assert millcert(data, "token", "revoke", token_id).returncode == 0
+            assert_problem(c.get("/v1/reports"), 401)
+    finally:
+        s.stop()
+    assert "revoked" in millcert(data, "token", "list").stdout
+    bad = millcert(data, "token", "create", "--name", "x", "--tenant", "t", "--scopes", "root")
+    assert bad.returncode == 2 and "scopes" in bad.stderr
