@@ -7,16 +7,18 @@ from __future__ import annotations
 import secrets
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Annotated
 
 from fastapi import Depends, Request
+from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.deps import SettingsDep, StoreDep
 from service.errors import BusyError
 from service.runtime import tokens
+from service.runtime.storage import Store
 
 TOKEN_COOKIE = "millcert_token"
 CSRF_COOKIE = "millcert_csrf"
@@ -42,11 +44,29 @@ class Caller:
 OPEN = Caller("", frozenset(tokens.SCOPES))
 
 
-def caller_of(request: Request, store: StoreDep) -> Caller:
+_CLOSED = {"since": 0.0, "checked": -1e9}  # once closed, closed for good (tokens are never deleted)
+CLOSED_RECHECK_S = 1.0  # an open service sees its first token within this
+
+
+def _closed(store: StoreDep) -> bool:
+    now = time.monotonic()
+    if not _CLOSED["since"] and now - _CLOSED["checked"] > CLOSED_RECHECK_S:
+        _CLOSED["checked"] = now
+        if tokens.closed(store):
+            _CLOSED["since"] = now
+    return bool(_CLOSED["since"])
+
+
+async def caller_of(request: Request, store: StoreDep) -> Caller:
     """The caller of a request: its bearer token, or (for reading, and for the pages) the
-    sign-in cookie; 401 without a valid one once the service has tokens."""
-    if not tokens.closed(store):
+    sign-in cookie; 401 without a valid one once the service has tokens. On the event loop:
+    the store is asked (in a thread) only for a token."""
+    if not _closed(store):
         return OPEN
+    return await run_in_threadpool(_token_caller, request, store)
+
+
+def _token_caller(request: Request, store: Store) -> Caller:
     auth = request.headers.get("authorization", "")
     secret = auth[7:].strip() if auth[:7].lower() == "bearer " else ""
     from_cookie = not secret and (request.method in SAFE_METHODS or not request.url.path.startswith("/v1"))
@@ -62,8 +82,8 @@ def caller_of(request: Request, store: StoreDep) -> Caller:
     return Caller(tok.tenant, frozenset(tok.scopes), tok.id)
 
 
-def _needs(scope: str) -> Callable[[Caller], Caller]:
-    def dependency(caller: Annotated[Caller, Depends(caller_of)]) -> Caller:
+def _needs(scope: str) -> Callable[[Caller], Awaitable[Caller]]:
+    async def dependency(caller: Annotated[Caller, Depends(caller_of)]) -> Caller:
         if not caller.may(scope):
             raise StarletteHTTPException(403, f"this token may not {scope} (its scopes: {', '.join(caller.scopes)})")
         return caller
@@ -98,7 +118,7 @@ class RateLimiter:
             self._buckets[tenant] = (level - 1.0, now)
 
 
-def rate_limited(request: Request, caller: Submitter, settings: SettingsDep) -> Caller:
+async def rate_limited(request: Request, caller: Submitter, settings: SettingsDep) -> Caller:
     limiter: RateLimiter | None = getattr(request.app.state, "rate_limiter", None)
     if limiter is None:
         limiter = request.app.state.rate_limiter = RateLimiter(settings.rate_per_minute)

@@ -33,20 +33,20 @@ from service.toolpath.generate import ToolpathRequest
 router = APIRouter(include_in_schema=False)
 
 
-def _page_caller(request: Request, store: Store) -> Caller | None:
+async def _page_caller(request: Request, store: Store) -> Caller | None:
     try:
-        return caller_of(request, store)
+        return await caller_of(request, store)
     except StarletteHTTPException:
         return None
 
 
 @router.get("/", response_class=HTMLResponse)
-def index(request: Request, store: StoreDep) -> HTMLResponse:
-    caller = _page_caller(request, store)
+async def index(request: Request, store: StoreDep) -> HTMLResponse:
+    caller = await _page_caller(request, store)
     if caller is None:
         return render(request, "signin.html", {"failed": bool(request.cookies.get(TOKEN_COOKIE))})
-    recs, total = store.list(20, 0, caller.sees)
-    fm = catalog.feature_map(5.0)
+    recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
+    fm = await run_in_threadpool(catalog.feature_map, 5.0)
     return render(
         request, "index.html", {"reports": recs, "total": total, "features": fm["features"], "version": __version__}
     )
@@ -100,7 +100,7 @@ async def form_submit(
     try:
         data, filename, fields = await read_form(request, settings.max_upload_bytes)
         check_csrf(request, fields)
-        caller = rate_limited(request, _needs_submit(request, store), settings)
+        caller = await rate_limited(request, await _needs_submit(request, store), settings)
         fields.pop("csrf", None)
         req = validated_query(fields)
         rec = await submit(store, pool, (data, filename), req, settings, limits, caller)
@@ -109,8 +109,8 @@ async def form_submit(
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
 
 
-def _needs_submit(request: Request, store: Store) -> Caller:
-    caller = caller_of(request, store)
+async def _needs_submit(request: Request, store: Store) -> Caller:
+    caller = await caller_of(request, store)
     if not caller.may("submit"):
         raise StarletteHTTPException(403, "this token may not submit work")
     return caller
@@ -123,7 +123,7 @@ async def toolpath_form(
     try:
         form = await read_fields(request, settings.max_body_bytes)
         check_csrf(request, form)
-        caller = rate_limited(request, _needs_submit(request, store), settings)
+        caller = await rate_limited(request, await _needs_submit(request, store), settings)
         fields: dict[str, str | bool] = {k: v for k, v in form.items() if k != "csrf" and v.strip() != ""}
         fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
@@ -134,14 +134,14 @@ async def toolpath_form(
 
 
 @router.get("/reports/{report_id}", response_class=HTMLResponse)
-def report(
+async def report(
     request: Request, store: StoreDep, report_id: Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]
 ) -> Response:
-    caller = _page_caller(request, store)
+    caller = await _page_caller(request, store)
     if caller is None:
         return RedirectResponse("/", status_code=303)
     try:
-        return report_page(request, store, report_id, caller.sees)
+        return await run_in_threadpool(report_page, request, store, report_id, caller.sees)
     except MillcertError as exc:
         resp = problems.from_error(exc)
         return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)

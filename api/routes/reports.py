@@ -6,6 +6,7 @@ from __future__ import annotations
 import asyncio
 import concurrent.futures as cf
 import json
+import time
 from collections.abc import AsyncIterator
 from pathlib import Path
 from typing import Annotated, Any
@@ -280,21 +281,25 @@ def report_html(request: Request, store: StoreDep, caller: Reader, report_id: Re
 async def events(
     request: Request, store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId
 ) -> StreamingResponse:
+    read_at = time.time()
     first = await run_in_threadpool(record, store, report_id, caller.sees)
 
     async def stream() -> AsyncIterator[str]:
-        # the first state from the store, every later one from the notifier: one query for
-        # all followers, whatever their number
+        # the first state as read above, every later one from the notifier: one query for all
+        # followers, whatever their number. Read again only when the notifier polled between
+        # that read and this subscription (a change it published then would be missed).
         async with pool.notifier.follow(report_id) as changes:
-            rec: JobRecord | None = await run_in_threadpool(store.get, report_id) or first
+            rec: JobRecord | None = first
+            if pool.notifier.polled_at >= read_at:
+                rec = await run_in_threadpool(store.get, report_id)
             last = None
             while rec is not None:
                 state = (rec.status, rec.progress, rec.stage)
                 if state != last:
                     last = state
-                    yield f"event: progress\ndata: {json.dumps(job_json(rec))}\n\n"
+                    yield _event("progress", rec)
                 if rec.status not in ("queued", "running"):
-                    yield f"event: {rec.status}\ndata: {json.dumps(job_json(rec))}\n\n"
+                    yield _event(rec.status, rec)
                     return
                 try:
                     rec = await asyncio.wait_for(changes.get(), HEARTBEAT_S)
@@ -305,3 +310,21 @@ async def events(
                     rec = await run_in_threadpool(store.get, report_id)  # deleted meanwhile: None
 
     return StreamingResponse(stream(), media_type="text/event-stream", headers={"Cache-Control": "no-cache"})
+
+
+_ENCODED: dict[tuple[str, float, str], str] = {}
+
+
+def _encoded(rec: JobRecord) -> str:
+    key = (rec.id, rec.updated, rec.status)
+    if key not in _ENCODED:
+        if len(_ENCODED) > 1024:
+            _ENCODED.clear()
+        _ENCODED[key] = json.dumps(job_json(rec))
+    return _ENCODED[key]
+
+
+def _event(kind: str, rec: JobRecord) -> str:
+    """One server-sent event; the JSON of a state is made once for all its followers (they
+    are handed the same record)."""
+    return f"event: {kind}\ndata: {_encoded(rec)}\n\n"

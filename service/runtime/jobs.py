@@ -82,8 +82,15 @@ def _die_with_parent(parent: int) -> None:
     threading.Thread(target=watch, name="millcert-parent-watch", daemon=True).start()
 
 
+WORKER_NICENESS = 5  # computing yields the CPU to the API process: /healthz answers under load
+
+
 def _worker_main(data_dir: str, parent: int, conn: Connection) -> None:
     _die_with_parent(parent)
+    try:
+        os.nice(WORKER_NICENESS)
+    except OSError:
+        pass
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir))
     warm_up()
@@ -295,6 +302,7 @@ class WorkerPool:
     def _notify(self, since: float) -> float:
         if not self.notifier.followed():
             return time.time()
+        self.notifier.polled_at = time.time()
         changed = self.store.changed_since(since)
         for rec in changed:
             self.notifier.publish(rec)

@@ -15,6 +15,7 @@ from service.runtime.storage import JobRecord
 class Notifier:
     def __init__(self) -> None:
         self._lock = threading.Lock()
+        self.polled_at = 0.0  # when the dispatcher last read the changes (time.time())
         self._followers: dict[str, set[tuple[asyncio.AbstractEventLoop, asyncio.Queue[JobRecord]]]] = {}
 
     @asynccontextmanager
