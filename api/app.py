@@ -103,10 +103,19 @@ def _openapi(app: FastAPI) -> dict:
     for name, model in COMPONENTS.items():
         comps[name] = model.model_json_schema(ref_template="#/components/schemas/{model}")
     # every validation error is problem+json (FastAPI documents its own JSON shape)
-    for ops_ in schema["paths"].values():
-        for op in ops_.values():
-            if "422" in op.get("responses", {}) or op.get("parameters"):
-                op.setdefault("responses", {})["422"] = {"description": "invalid parameter (problem+json)", **PROBLEM}
+    for path, ops_ in schema["paths"].items():
+        for method, op in ops_.items():
+            responses = op.setdefault("responses", {})
+            if "422" in responses or op.get("parameters"):
+                responses["422"] = {"description": "invalid parameter (problem+json)", **PROBLEM}
+            if path.startswith(("/v1/reports", "/v1/toolpaths")):  # what any call may meet (contract.md)
+                responses.setdefault("401", {"description": "no valid API token", **PROBLEM})
+                responses.setdefault("403", {"description": "the token lacks the scope", **PROBLEM})
+                responses.setdefault("503", {"description": "busy, or the store unavailable", **PROBLEM})
+                if method == "post":
+                    responses.setdefault("413", {"description": "body over its limit", **PROBLEM})
+                    responses.setdefault("429", {"description": "the tenant's share or rate used up", **PROBLEM})
+                    responses.setdefault("507", {"description": "the store is full", **PROBLEM})
     for name in ("HTTPValidationError", "ValidationError"):
         comps.pop(name, None)
     app.openapi_schema = schema

@@ -25,6 +25,9 @@ ENV MILLCERT_DATA_DIR=/data \
     MILLCERT_CACHE_DIR=/home/millcert/.cache/millcert
 VOLUME ["/data"]
 EXPOSE 8000
+# readiness, not liveness: red while the store is full, read-only or failing (and while the
+# workers start); urllib raises on a 503, so the check fails then too
 HEALTHCHECK --interval=30s --timeout=5s --start-period=120s \
   CMD python -c "import urllib.request, sys; sys.exit(0 if urllib.request.urlopen('http://127.0.0.1:8000/readyz', timeout=4).status == 200 else 1)"
+# on 0.0.0.0 the service refuses to start without an API token: see docker/compose.yaml
 CMD ["millcert", "serve"]

@@ -3,6 +3,7 @@ against the running server: no server error, every response within the schema.""
 
 from pathlib import Path
 
+import pytest
 import schemathesis
 from hypothesis import HealthCheck, settings
 from schemathesis.specs.openapi.checks import positive_data_acceptance
@@ -26,3 +27,40 @@ def test_api_conforms_to_its_schema(case, server):
             # every parameter is fuzzed, but over a 10 mm window: the whole part takes ~30 s a call
             case.body["window"] = [60.0, 60.0, 70.0, 70.0]
     case.call_and_validate(base_url=server.url, excluded_checks=excluded, timeout=180)
+
+
+@pytest.fixture(scope="module")
+def tenants(tmp_path_factory):
+    """A server with tokens: tenant a fuzzes it, tenant b owns a report a must never see."""
+    from tests.api.test_access import make_token
+    from tests.api.test_http import flat_zigzag_gcode
+    from tests.server import Server
+
+    data = tmp_path_factory.mktemp("fuzz-tenants")
+    a, b = make_token(data, "fuzz", "a"), make_token(data, "other", "b")
+    s = Server(data, workers=1, max_upload_bytes=2_000_000).start()
+    with s.client() as c:
+        r = c.post(
+            "/v1/reports",
+            params={"tool_radius": 5, "grid_step": 1},
+            content=flat_zigzag_gcode(),
+            headers={"Authorization": f"Bearer {b}"},
+        )
+        assert r.status_code == 201
+    yield s, a, r.json()["id"]
+    s.stop()
+
+
+@SCHEMA.parametrize()
+@settings(max_examples=8, deadline=None, suppress_health_check=list(HealthCheck))
+def test_with_and_without_a_token_no_server_error_and_no_other_tenants_report(case, tenants):
+    s, token, others = tenants
+    for headers in ({"Authorization": f"Bearer {token}"}, {}):
+        if case.operation.path == "/v1/toolpaths" and isinstance(case.body, dict) and case.body.get("window") is None:
+            case.body["window"] = [60.0, 60.0, 70.0, 70.0]
+        r = case.call(base_url=s.url, headers=headers, timeout=180)
+        assert r.status_code < 500 or r.status_code in (503, 507), (r.status_code, r.content[:300])
+        assert others.encode() not in r.content  # another tenant's report id never shows (bodies may be binary)
+        if not headers and case.operation.path.startswith(("/v1/reports", "/v1/toolpaths")):
+            # (the test part and its downloads are public: no tenant's data)
+            assert r.status_code in (401, 404, 405, 413, 422), (case.operation.path, r.status_code)
