@@ -1,7 +1,7 @@
 """uvicorn's HTTP/1.1 protocol with the guards it lacks: a deadline for a request's headers
 (from their first byte: a client trickling bytes does not extend it), an idle limit while a
 body is read, and problem+json (not plain text) for a request h11 cannot parse (a broken
-Content-Length, a malformed request line)."""
+Content-Length, a malformed request line) and for a request past the connection cap."""
 
 from __future__ import annotations
 
@@ -9,7 +9,34 @@ import asyncio
 import json
 
 import h11
+from uvicorn.protocols.http import h11_impl
+from uvicorn.protocols.http.flow_control import CLOSE_HEADER
 from uvicorn.protocols.http.h11_impl import H11Protocol
+
+_CAP_BODY = json.dumps(
+    {
+        "type": "urn:millcert:problem:busy",
+        "title": "Busy",
+        "status": 503,
+        "detail": "the server holds as many connections as it takes (MILLCERT_MAX_CONNECTIONS): try again shortly",
+        "scope": "connections",
+    }
+).encode()
+
+
+async def _over_the_cap(scope, receive, send) -> None:  # type: ignore[no-untyped-def]
+    """What uvicorn answers past its connection cap, as problem+json with Retry-After."""
+    headers = [
+        (b"content-type", b"application/problem+json"),
+        (b"content-length", str(len(_CAP_BODY)).encode()),
+        (b"retry-after", b"5"),
+        CLOSE_HEADER,
+    ]
+    await send({"type": "http.response.start", "status": 503, "headers": headers})
+    await send({"type": "http.response.body", "body": _CAP_BODY, "more_body": False})
+
+
+h11_impl.service_unavailable = _over_the_cap  # the name handle_events uses past the cap
 
 
 class GuardedH11Protocol(H11Protocol):

@@ -176,3 +176,24 @@ def test_the_web_form_takes_a_region(client):
     )
     assert r.status_code == 200 and 'class="certified">certified<' in r.text
     assert "the region x 2" in r.text and "0 left uncut" not in r.text
+
+
+def test_past_the_connection_cap_a_request_is_a_503_problem(tmp_path):
+    s = Server(tmp_path / "d", workers=1, max_connections=16).start()
+    held = []
+    try:
+        for _ in range(20):  # idle connections, as slow or stuck clients hold them
+            held.append(socket.create_connection(("127.0.0.1", s.port), timeout=10))
+        time.sleep(0.5)
+        r = httpx.get(s.url + "/healthz", timeout=10)
+        assert r.status_code == 503 and r.headers["retry-after"] == "5"
+        assert r.json()["scope"] == "connections"
+        for c in held:
+            c.close()
+        held.clear()
+        time.sleep(0.5)
+        assert httpx.get(s.url + "/healthz", timeout=10).status_code == 200
+    finally:
+        for c in held:
+            c.close()
+        s.stop()
