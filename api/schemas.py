@@ -65,6 +65,8 @@ class JobLinks(Strict):
     cancel: str | None = None
     points: str | None = None
     map: str | None = None
+    render: str | None = None
+    render_features: str | None = None
     html: str | None = None
 
 

@@ -35,6 +35,8 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
             {
                 "points": f"/v1/reports/{rec.id}/points.csv",
                 "map": f"/v1/reports/{rec.id}/map.png",
+                "render": f"/v1/reports/{rec.id}/render.png",
+                "render_features": f"/v1/reports/{rec.id}/render-features.png",
                 "html": f"/v1/reports/{rec.id}/report.html",
             }
         )

@@ -263,6 +263,27 @@ async def map_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: Rep
 
 
 @router.get(
+    "/{report_id}/render.png",
+    summary="The simulated surface, shaded as a photograph of the milled part would show it",
+    response_class=FileResponse,
+    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
+)
+async def render_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
+    return FileResponse(await _result_file(store, pool, caller, report_id, "render.png"), media_type="image/png")
+
+
+@router.get(
+    "/{report_id}/render-features.png",
+    summary="The simulated surface of every feature, zoomed and shaded",
+    response_class=FileResponse,
+    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
+)
+async def render_features_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
+    path = await _result_file(store, pool, caller, report_id, "render-features.png")
+    return FileResponse(path, media_type="image/png")
+
+
+@router.get(
     "/{report_id}/report.html",
     summary="The report as a page",
     response_class=HTMLResponse,

@@ -15,6 +15,7 @@ from typing import Any, BinaryIO, TextIO
 import numpy as np
 
 from service import __version__
+from service.check.render import write_feature_renders, write_render
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE, CheckResult
 
 EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
@@ -273,7 +274,7 @@ def load_result(file: str | os.PathLike) -> StoredResult:
     )
 
 
-DERIVED_FILES = ("points.csv", "map.png")  # made from result.npz and report.json
+DERIVED_FILES = ("points.csv", "map.png", "render.png", "render-features.png")  # from result.npz, report.json
 
 
 def make_file(folder: Path, name: str, out: Path) -> None:
@@ -284,6 +285,10 @@ def make_file(folder: Path, name: str, out: Path) -> None:
     elif name == "map.png":
         verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
         write_maps(res, out, f"verdict: {verdict}")
+    elif name == "render.png":
+        write_render(res, out)
+    elif name == "render-features.png":
+        write_feature_renders(res, out)
     else:
         raise KeyError(name)
 

@@ -149,8 +149,9 @@ def test_small_job_answers_201_with_the_report(client):
     assert {"x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status"} <= set(rows[0])
     assert {row["status"] for row in rows} <= {"in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable"}
     assert sum(row["status"] == "in_band" for row in rows) == rep["summary"]["in_band"]
-    r = client.get(f"/v1/reports/{rep['id']}/map.png")
-    assert r.status_code == 200 and r.content[:8] == b"\x89PNG\r\n\x1a\n"
+    for name in ("map", "render", "render_features"):
+        r = client.get(rep["links"][name])
+        assert r.status_code == 200 and r.content[:8] == b"\x89PNG\r\n\x1a\n", name
     r = client.get(f"/v1/reports/{rep['id']}/report.html")
     assert r.status_code == 200 and "certified" in r.text
     listed = client.get("/v1/reports").json()

@@ -360,3 +360,22 @@ def test_nominal_heights(part):
     ux0, uy0, ux1, uy1 = layout(R)["undercut"]
     zn, fn, nn = part.nominal(np.array([ux1 - 0.5]), np.array([(uy0 + uy1) / 2]))
     assert zn[0, 0] == pytest.approx(3 * R) and part.face_ids[fn[0, 0]] == "undercut:top"
+
+
+def test_the_shade_of_a_plane_is_its_closed_form():
+    """n · l of a tilted plane z = a x + b y against the light at the render's azimuth and
+    elevation; a flat floor is lit by sin(elevation)."""
+    import math
+
+    from service.check.render import AZIMUTH_DEG, ELEVATION_DEG, shade
+
+    y, x = np.mgrid[0:20, 0:30] * 0.5
+    az, el = math.radians(AZIMUTH_DEG), math.radians(ELEVATION_DEG)
+    light = np.array([math.cos(el) * math.sin(az), math.cos(el) * math.cos(az), math.sin(el)])
+    for a, b in [(0.0, 0.0), (0.3, -0.2), (-0.5, 0.4)]:
+        n = np.array([-a, -b, 1.0]) / math.sqrt(a * a + b * b + 1)
+        got = shade(a * x + b * y, 0.5)
+        assert np.allclose(got, max(0.0, float(n @ light)), atol=1e-12)
+    assert np.allclose(shade(np.zeros((5, 5)), 1.0), math.sin(el))
+    # a slope rising away from the north-west light faces it: lit; the opposite slope is dark
+    assert shade(0.5 * x - 0.5 * y, 0.5).mean() > 0.8 and shade(-0.5 * x + 0.5 * y, 0.5).max() == 0.0
