@@ -9,6 +9,7 @@ from pathlib import Path
 
 from api.params import add_options, from_options
 from service.check.params import CheckRequest
+from service.cmm.params import PlanParams
 from service.toolpath.generate import ToolpathRequest
 
 
@@ -80,6 +81,34 @@ def _toolpath(args: argparse.Namespace) -> int:
         f"{out}: technique {req.technique}, {n:,} CL points ({req.reference}), R {req.tool_radius:g} mm, "
         f"Mt {req.chordal:g} mm, hc {req.scallop:g} mm"
     )
+    return 0
+
+
+def _probe_plan(args: argparse.Namespace) -> int:
+    import json
+
+    from service.check.certify import prepare
+    from service.cmm.dmis import write_program
+    from service.cmm.plan import plan_csv, plan_json, probe_plan
+    from service.errors import MillcertError
+    from service.geometry.nominal import nominal_part
+
+    try:
+        req = from_options(args, CheckRequest)
+        params = from_options(args, PlanParams)
+        path, check = prepare(Path(args.toolpath).read_bytes(), req)
+        plan = probe_plan(nominal_part(check.part), path, check.tool_radius, params)
+    except (MillcertError, OSError) as exc:
+        print(f"millcert probe-plan: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "program.dmi").write_text(write_program(plan, Path(args.toolpath).name))
+    (out / "points.csv").write_text(plan_csv(plan))
+    (out / "plan.json").write_text(json.dumps(plan_json(plan), indent=2))
+    print(f"{out}: {len(plan.points)} points planned, {len(plan.left_out)} left out (their reasons in plan.json)")
+    for name in ("program.dmi", "points.csv", "plan.json"):
+        print(out / name)
     return 0
 
 
@@ -199,6 +228,14 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")
     s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")
     s.set_defaults(func=_serve)
+    pp = sub.add_parser("probe-plan", help="a CMM probe plan (DMIS and CSV) from a toolpath's CL points")
+    pp.add_argument("toolpath", help="the toolpath the part was machined with")
+    pp.add_argument("--out", default="probe-plan", help="output folder (default ./probe-plan)")
+    add_options(
+        pp, CheckRequest, skip=("grid_step", "chordal", "scallop", "lower", "upper", "iso_t", "region", "features")
+    )
+    add_options(pp, PlanParams)
+    pp.set_defaults(func=_probe_plan)
     k = sub.add_parser("token", help="API tokens: create, list, revoke (in MILLCERT_DATA_DIR's database)")
     ks = k.add_subparsers(dest="token_command", required=True)
     kc = ks.add_parser("create", help="a new token, printed once")

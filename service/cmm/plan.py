@@ -1,0 +1,304 @@
+"""A CMM probe plan from the CL data (paper §4.2): measuring points chosen among the CL points
+of the toolpath, each with its nominal point on the exact faces (the contact point of the
+ball) and the measuring direction (the outward normal there); then every move of a vertical
+stylus to it — straight down from the clearance height to the approach point, along −n to
+the contact, back along n by the retract distance, up again — checked clear of the exact
+solid. A point that cannot be reached that way is left out with its reason, never dropped.
+
+Clearance is proved, not sampled: the distance to the solid is 1-Lipschitz, so a move is
+walked by sphere tracing (each step as long as the distance left over the margin), and the
+shaft is checked at points spaced h apart against margin + h.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cad.kinds import FACE
+from service.cmm.params import PlanParams
+from service.geometry.nominal import NominalPart
+from service.toolpath.model import Toolpath
+
+
+@dataclass
+class PlanPoint:
+    label: str
+    feature: str
+    face: str
+    P: tuple[float, float, float]  # nominal contact point on the exact face
+    n: tuple[float, float, float]  # outward normal: the measuring direction is -n
+    cl_index: int  # the CL point it was chosen from
+    toolpath_line: int
+
+
+@dataclass
+class Plan:
+    params: PlanParams
+    points: list[PlanPoint]
+    left_out: list[dict]  # {cl_index, toolpath_line, feature, face, P, n, reason}
+    z_clear: float
+    candidates: int
+    info: dict = field(default_factory=dict)
+
+
+EXACT_WITHIN = 3.0  # mm: nearer than this to a face's box, the distance is the exact projection's
+
+
+def distance(part: NominalPart, pts: np.ndarray) -> np.ndarray:
+    """A lower bound of the distance of each point to the solid's boundary, exact (the
+    projection onto the exact faces) within EXACT_WITHIN of a face's bounding box, the distance
+    to the nearest box beyond. Unsigned: the moves it serves start outside and are walked or
+    sampled finely enough to meet the boundary before they could pass it."""
+    pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
+    if len(pts) == 0:
+        return np.zeros(0)
+    box = part.projector.fs.box
+    lo, hi = box[:, :3], box[:, 3:]
+    bound = np.empty(len(pts))
+    for k in range(0, len(pts), 4096):
+        q = pts[k : k + 4096, None, :]
+        gap = np.maximum(np.maximum(lo[None] - q, q - hi[None]), 0.0)
+        bound[k : k + 4096] = np.sqrt((gap * gap).sum(axis=2)).min(axis=1)
+    near = np.nonzero(bound < EXACT_WITHIN)[0]
+    if len(near):
+        bound[near] = np.abs(part.projector.project(pts[near]).e)
+    return bound
+
+
+def clear_paths(part: NominalPart, a: np.ndarray, b: np.ndarray, radius: float, margin: float) -> np.ndarray:
+    """Whether a ball of `radius` moved from a[k] to b[k] stays farther than `margin` from the
+    solid, for every k at once. Sphere tracing: at s, the distance d allows a step of
+    d − radius − margin without contact; a slack below 1 µm counts as a contact, and a move
+    not proved clear within the steps allowed is not clear."""
+    k = len(a)
+    ab = b - a
+    length = np.linalg.norm(ab, axis=1)
+    u = np.divide(ab, length[:, None], out=np.zeros_like(ab), where=length[:, None] > 0)
+    s = np.zeros(k)
+    clear = np.zeros(k, bool)
+    active = np.ones(k, bool)
+    need = radius + margin
+    for _ in range(TRACE_STEPS):
+        idx = np.nonzero(active)[0]
+        if not len(idx):
+            break
+        slack = distance(part, a[idx] + s[idx, None] * u[idx]) - need
+        hit = slack < 1e-3
+        done = ~hit & (s[idx] >= length[idx])
+        clear[idx[done]] = True
+        active[idx[hit | done]] = False
+        go = ~hit & ~done
+        s[idx[go]] = np.minimum(length[idx[go]], s[idx[go]] + slack[go])
+    return clear
+
+
+TRACE_STEPS = 2000
+
+
+def _shaft_distances(part: NominalPart, a: np.ndarray, b: np.ndarray, p: PlanParams, h: float) -> np.ndarray:
+    """Distances (k, m) to the solid of the shaft's axis sampled every h along the move a→b and
+    along its length."""
+    steps = max(1, math.ceil(float(np.max(np.linalg.norm(b - a, axis=1), initial=0.0)) / h))
+    ups = np.arange(p.tip_diameter / 2, p.stylus_length + h, h)
+    t = np.linspace(0.0, 1.0, steps + 1)
+    centres = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]
+    axis = centres[:, :, None, :] + ups[None, None, :, None] * np.array([0.0, 0.0, 1.0])
+    return distance(part, axis.reshape(-1, 3)).reshape(len(a), -1)
+
+
+def clear_shafts(part: NominalPart, a: np.ndarray, b: np.ndarray, p: PlanParams) -> np.ndarray:
+    """Whether the shaft (a vertical segment from the top of the tip to the head) stays clear
+    while the tip centre moves from a[k] to b[k]: every sample of its axis, h apart, farther
+    than shaft radius + margin + h (the distance being 1-Lipschitz, so is every point between).
+    Moves that miss that bound at h = 1 mm, but not the margin itself, are sampled again at
+    h = 1/8 mm."""
+    need = p.shaft_diameter / 2 + p.margin
+    if not len(a):
+        return np.zeros(0, bool)
+    d = _shaft_distances(part, a, b, p, 1.0)
+    ok: np.ndarray = ~np.asarray((d <= need + 1.0).any(axis=1))
+    unsure = np.nonzero(~ok & ~(d <= need).any(axis=1))[0]
+    if len(unsure):
+        fine = _shaft_distances(part, a[unsure], b[unsure], p, 0.125)
+        ok[unsure] = ~(fine <= need + 0.125).any(axis=1)
+    return ok
+
+
+def routes(P: np.ndarray, n: np.ndarray, z_clear: float, p: PlanParams) -> dict[str, np.ndarray]:
+    """The tip centre's stations for each point (k, 3): above the approach, approach, contact,
+    retract, above the retract."""
+    r = p.tip_diameter / 2
+    approach = P + (r + p.approach) * n
+    retract = P + (r + p.retract) * n
+    up = np.column_stack
+    return {
+        "above_approach": up([approach[:, 0], approach[:, 1], np.full(len(P), z_clear)]),
+        "approach": approach,
+        "contact": P + r * n,
+        "retract": retract,
+        "above_retract": up([retract[:, 0], retract[:, 1], np.full(len(P), z_clear)]),
+    }
+
+
+def route(point: np.ndarray, normal: np.ndarray, z_clear: float, p: PlanParams) -> dict[str, np.ndarray]:
+    return {k: v[0] for k, v in routes(point[None, :], normal[None, :], z_clear, p).items()}
+
+
+REASONS = {
+    "down": "faces down: a vertical stylus cannot touch it from above",
+    "descent": "the descent to the approach point meets the part (under an overhang, or a pocket tighter than the tip)",
+    "approach": "the approach along the normal meets the part before the point (a groove narrower than the tip)",
+    "touch": "the tip would touch another face first (a concave place tighter than the tip)",
+    "retract": "the retract along the normal meets the part",
+    "shaft": "the stylus shaft would touch the part (a wall near the point)",
+    "rise": "the rise from the retract point meets the part",
+}
+
+
+def reachability(part: NominalPart, P: np.ndarray, n: np.ndarray, z_clear: float, p: PlanParams) -> list[str]:
+    """Per point, '' when the stylus reaches it on the planned route, else the reason; each
+    check only for the points that passed the ones before."""
+    r = p.tip_diameter / 2
+    reason = np.array([""] * len(P), dtype=object)
+    st = routes(P, n, z_clear, p)
+
+    def check(key: str, passed: np.ndarray) -> None:
+        live = np.nonzero(reason == "")[0]
+        fail = live[~passed[live]] if passed.shape == reason.shape else live[~passed]
+        reason[fail] = REASONS[key]
+
+    check("down", n[:, 2] >= -1e-6)
+    for key, a, b, radius, margin in (
+        ("descent", "above_approach", "approach", r, p.margin),
+        ("approach", "approach", None, r, p.margin / 2),
+    ):
+        live = np.nonzero(reason == "")[0]
+        end = st[b][live] if b else st["contact"][live] + p.margin * n[live]
+        check(key, clear_paths(part, st[a][live], end, radius, margin))
+    live = np.nonzero(reason == "")[0]
+    touch = part.projector.project(st["contact"][live]) if len(live) else None
+    if touch is not None:
+        check("touch", (np.abs(touch.e - r) <= 1e-6) & (np.linalg.norm(touch.P - P[live], axis=1) <= 1e-4))
+    if p.retract > p.approach:
+        live = np.nonzero(reason == "")[0]
+        check("retract", clear_paths(part, st["approach"][live], st["retract"][live], r, p.margin))
+    for a, b in (("approach", "contact"), ("contact", "retract")):
+        live = np.nonzero(reason == "")[0]
+        check("shaft", clear_shafts(part, st[a][live], st[b][live], p))
+    live = np.nonzero(reason == "")[0]
+    check("rise", clear_paths(part, st["retract"][live], st["above_retract"][live], r, p.margin))
+    return [str(x) for x in reason]
+
+
+def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams):
+    """(cl_index, P, n, face) of the CL points whose ball is in contact with the part."""
+    feed = np.nonzero(~path.rapid)[0]
+    centres = path.centers(tool_radius)[feed]
+    proj = part.projector.project(centres)
+    # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction
+    contact = (np.abs(proj.e - tool_radius) <= p.contact_tolerance) & (proj.support == FACE)
+    return feed[contact], proj.P[contact], proj.n[contact], proj.face[contact]
+
+
+def _spread(idx: np.ndarray, pts: np.ndarray, spacing: float) -> np.ndarray:
+    """One point per spacing × spacing × spacing cell, the first met along the toolpath."""
+    if not len(idx):
+        return idx
+    cells = np.floor(pts / spacing).astype(np.int64)
+    _, first = np.unique(cells, axis=0, return_index=True)
+    return idx[np.sort(first)]
+
+
+def select(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams) -> tuple[np.ndarray, ...]:
+    """Chosen rows of the candidates: spread by `spacing`, with the minimums per feature and
+    per large face, at most `max_points`."""
+    cl, P, n, face = candidates(part, path, tool_radius, p)
+    order = np.arange(len(cl))
+    chosen = set(_spread(order, P, p.spacing).tolist())
+    feats = part.face_features[face] if len(face) else np.array([], str)
+    for f in dict.fromkeys(feats.tolist()):
+        have = [k for k in chosen if feats[k] == f]
+        if len(have) < p.min_per_feature:
+            pool = np.nonzero(feats == f)[0]
+            extra = pool[np.linspace(0, len(pool) - 1, min(len(pool), p.min_per_feature)).astype(int)]
+            chosen.update(extra.tolist())
+    areas = face_areas(part)
+    for fi in np.unique(face):
+        if areas[fi] >= p.min_face_area and not any(face[k] == fi for k in chosen):
+            chosen.add(int(np.nonzero(face == fi)[0][0]))
+    rows = np.array(sorted(chosen), dtype=np.int64)
+    if len(rows) > p.max_points:
+        rows = rows[np.linspace(0, len(rows) - 1, p.max_points).astype(int)]
+    return cl[rows], P[rows], n[rows], face[rows], np.array([len(cl)])
+
+
+def face_areas(part: NominalPart) -> np.ndarray:
+    from OCP.BRepGProp import BRepGProp
+    from OCP.GProp import GProp_GProps
+
+    if not hasattr(part, "_face_areas"):
+        out = []
+        for f in part.part.faces:
+            g = GProp_GProps()
+            BRepGProp.SurfaceProperties_s(f, g)
+            out.append(g.Mass())
+        part._face_areas = np.array(out)  # type: ignore[attr-defined]
+    return part._face_areas  # type: ignore[attr-defined]
+
+
+def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams | None = None) -> Plan:
+    """The plan: chosen points that the stylus reaches, and those left out with their reason."""
+    p = p or PlanParams()
+    cl, P, n, face, total = select(part, path, tool_radius, p)
+    z_clear = part.box[5] + p.clearance
+    reasons = reachability(part, P, n, z_clear, p)
+    points: list[PlanPoint] = []
+    left_out: list[dict] = []
+    for k in range(len(cl)):
+        fid, feat = str(part.face_ids[face[k]]), str(part.face_features[face[k]])
+        line = int(path.line[cl[k]])
+        if reasons[k]:
+            where = {"P": P[k].tolist(), "n": n[k].tolist()}
+            left_out.append(
+                {
+                    "cl_index": int(cl[k]),
+                    "toolpath_line": line,
+                    "feature": feat,
+                    "face": fid,
+                    **where,
+                    "reason": reasons[k],
+                }
+            )
+            continue
+        label = f"P{len(points) + 1:04d}"
+        points.append(PlanPoint(label, feat, fid, tuple(P[k].tolist()), tuple(n[k].tolist()), int(cl[k]), line))
+    return Plan(p, points, left_out, z_clear, int(total[0]))
+
+
+def plan_csv(plan: Plan) -> str:
+    """label,feature,face,x,y,z,i,j,k: one row per planned point (the nominal point and its
+    outward normal)."""
+    rows = ["label,feature,face,x,y,z,i,j,k"]
+    for q in plan.points:
+        rows.append(",".join([q.label, q.feature, q.face, *(f"{v:.6f}" for v in (*q.P, *q.n))]))
+    return "\n".join(rows) + "\n"
+
+
+def plan_json(plan: Plan) -> dict:
+    """The plan as data: its parameters, the points, those left out with their reasons."""
+    return {
+        "parameters": dataclasses.asdict(plan.params),
+        "clearance_z": plan.z_clear,
+        "candidates": plan.candidates,
+        "points": [dataclasses.asdict(q) for q in plan.points],
+        "left_out": plan.left_out,
+        "counts": {
+            "points": len(plan.points),
+            "left_out": len(plan.left_out),
+            "features": sorted({q.feature for q in plan.points}),
+        },
+    }
