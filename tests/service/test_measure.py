@@ -1,0 +1,137 @@
+"""The machining-process link, end to end on the real part: e_s along the normal against its
+brute-force twin, the virtual CMM round trip (plan → measured with a known machine error and
+σ = 2 µm → DMIS results out and in → the recovered machine error matches the field), e_m
+against OpenCascade's signed distance, and strict reading of measured files."""
+
+import numpy as np
+import pytest
+
+from service.check.run import segments_of
+from service.cmm.dmis import read_program, write_program
+from service.cmm.measure import (
+    FIELDS,
+    machine_error,
+    read_measurements,
+    three_way,
+    virtual_cmm,
+    write_results,
+)
+from service.cmm.params import PlanParams
+from service.cmm.plan import plan_json, probe_plan
+from service.cmm.simulated import simulated_deviation, simulated_deviation_reference
+from service.errors import ParseError
+from service.geometry.projection import project_reference
+from service.toolpath.generate import GenerateParams, generate
+
+SIGMA = 0.002
+WINDOW = (15.0, 50.0, 125.0, 100.0)
+
+
+@pytest.fixture(scope="module")
+def setup(part):
+    path = generate(part, GenerateParams(technique="a", window=WINDOW, scallop=0.05))
+    plan = plan_json(probe_plan(part, path, 5.0, PlanParams(spacing=4.0)))
+    P = np.array([q["P"] for q in plan["points"]])
+    n = np.array([q["n"] for q in plan["points"]])
+    a, b, _, _ = segments_of(path, 5.0)
+    return path, plan, P, n, simulated_deviation(P, n, a, b, 5.0), (a, b)
+
+
+def test_the_simulated_deviation_along_the_normal_matches_its_brute_force_twin(setup):
+    path, plan, P, n, e_s, (a, b) = setup
+    pick = np.arange(0, len(P), max(1, len(P) // 25))
+    # only a capsule within R + reach of P can meet the line within reach of P
+    ab = b - a
+    t = np.clip(np.einsum("kmj,mj->km", P[pick, None, :] - a[None], ab) / np.maximum((ab * ab).sum(1), 1e-300), 0, 1)
+    gap = np.linalg.norm(a[None] + t[..., None] * ab[None] - P[pick, None, :], axis=2)
+    near = (gap <= 5.0 + 5.0 + 1e-9).any(axis=0)
+    slow = simulated_deviation_reference(P[pick], n[pick], a[near], b[near], 5.0)
+    fast = simulated_deviation(P[pick], n[pick], a[near], b[near], 5.0)
+    assert np.array_equal(np.isfinite(fast), np.isfinite(slow))
+    ok = np.isfinite(fast)
+    assert ok.sum() > 10 and np.abs(fast[ok] - slow[ok]).max() < 1e-9
+    assert np.allclose(fast, e_s[pick])  # the same with every segment
+    # technique a at hc = 0.05 leaves at most the scallop (and the band's chordal) as excess
+    assert np.nanmax(e_s[np.isfinite(e_s)]) < 0.2 and np.nanmin(e_s) > -0.01
+
+
+@pytest.mark.parametrize("field", [f for f in FIELDS if f != "none"] + ["none"])
+def test_the_virtual_cmm_round_trip_recovers_the_machine_error(part, setup, field):
+    path, plan, P, n, e_s, _ = setup
+    ok = np.isfinite(e_s)
+    truth = machine_error(field, 0.02, P, n)
+    M = virtual_cmm(P, n, np.where(ok, e_s, 0.0), truth, SIGMA, seed=7)
+    labels = [q["label"] for q in plan["points"]]
+    text = write_results([lab for lab, k in zip(labels, ok, strict=True) if k], M[ok], n[ok], "virtual")
+    measured = read_measurements(text, set(labels))
+    assert sorted(measured.points) == sorted(lab for lab, k in zip(labels, ok, strict=True) if k)
+    rep = three_way(part, plan, measured.points, path, 5.0, (-0.01, 0.06), machine_tolerance=0.01)
+    got = {r["label"]: r["machine_error"] for r in rep["points"]}
+    for feature in {q["feature"] for q in plan["points"]}:
+        idx = [k for k, q in enumerate(plan["points"]) if q["feature"] == feature and q["label"] in got]
+        if len(idx) < 3:
+            continue
+        resid = np.array([got[plan["points"][k]["label"]] for k in idx]) - truth[idx]
+        assert np.sqrt(np.mean(resid**2)) <= 1.5 * SIGMA, (field, feature)
+    assert rep["missing"] == [lab for lab, k in zip(labels, ok, strict=True) if not k]
+    if field == "none":
+        assert rep["summary"]["verdicts"]["process"] == "certified"
+    if field == "offset":
+        assert rep["summary"]["verdicts"]["process"] == "not_certified"
+
+
+def test_the_measured_deviation_is_opencascades_signed_distance(part, setup):
+    path, plan, P, n, e_s, _ = setup
+    M = P[:20] + np.linspace(-0.05, 0.05, 20)[:, None] * n[:20]
+    fast = part.projector.project(M).e
+    slow = project_reference(part.part.faces, part.part.shape, M).e
+    assert np.abs(fast - slow).max() < 1e-9
+
+
+def test_labels_and_counts_survive_dmis_out_and_in(setup, part):
+    path, plan, P, n, e_s, _ = setup
+    labels = [q["label"] for q in plan["points"]]
+    text = write_results(labels, P, n, "plain")
+    assert max(len(line) for line in text.splitlines()) <= 80
+    got = read_measurements(text, set(labels))
+    assert list(got.points) == labels and np.allclose([got.points[k] for k in labels], P, atol=1e-6)
+
+
+@pytest.mark.parametrize(
+    "text, units, code",
+    [
+        ("DMISMN/'x',05.2\nFA(P0001)=FEAT/POINT,CART,1,2,3\nENDFIL\n", None, "units-missing"),
+        ("DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(Q9)=FEAT/POINT,CART,1,2,3\nENDFIL\n", None, "unknown-label"),
+        (
+            "DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(P0001)=FEAT/POINT,CART,1,2,3\nFA(P0001)=FEAT/POINT,CART,1,2,3\n",
+            None,
+            "duplicate-label",
+        ),
+        ("DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(P0001)=FEAT/POINT,CART,1,2\nENDFIL\n", None, "dmis-result"),
+        ("DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(P0001)=FEAT/POINT,CART,1e400,2,3\n", None, "bad-number"),
+        ("DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(P0001)=FEAT/POINT,CART,$\n", None, "dmis-continuation"),
+        ("label,x,y,z\nP0001,1,2,3\n", None, "units-missing"),
+        ("label,x,y,z\nP0001,1,2\n", "mm", "csv-columns"),
+        ("label,x,y,z\nP0001,1,2,nan\n", "mm", "bad-number"),
+        ("x,y,z\n1,2,3\n", "mm", "csv-header"),
+        ("DMISMN/'x',05.2\nUNITS/INCH,ANGDEC\nFA(P0001)=FEAT/POINT,CART,1,2,3\n", "mm", "units-conflict"),
+    ],
+)
+def test_bad_measured_files_are_refused_with_their_line(text, units, code):
+    with pytest.raises(ParseError) as err:
+        read_measurements(text, {"P0001", "P0002"}, units)
+    assert code in {i.code for i in err.value.issues}
+
+
+def test_inch_results_are_converted(setup):
+    text = "DMISMN/'x',05.2\nUNITS/INCH,ANGDEC\nFA(P0001)=FEAT/POINT,CART,1,2,0.5\nENDFIL\n"
+    got = read_measurements(text, {"P0001"})
+    assert np.allclose(got.points["P0001"], [25.4, 50.8, 12.7]) and got.units == "inch"
+
+
+def test_a_plan_program_is_no_results_file(part, setup):
+    path, plan, *_ = setup
+    program = write_program(probe_plan(part, path, 5.0, PlanParams(spacing=30.0)), "p")
+    assert read_program(program)
+    with pytest.raises(ParseError):
+        read_measurements(program, {q["label"] for q in plan["points"]})
