@@ -7,6 +7,7 @@ import logging
 import sys
 from pathlib import Path
 
+from api import cmm_cli
 from api.params import add_options, from_options
 from service.check.params import CheckRequest
 from service.cmm.params import PlanParams
@@ -236,6 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     add_options(pp, PlanParams)
     pp.set_defaults(func=_probe_plan)
+    cmm_cli.add_commands(sub)
     k = sub.add_parser("token", help="API tokens: create, list, revoke (in MILLCERT_DATA_DIR's database)")
     ks = k.add_subparsers(dest="token_command", required=True)
     kc = ks.add_parser("create", help="a new token, printed once")

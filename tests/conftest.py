@@ -25,7 +25,10 @@ def part() -> NominalPart:
 @pytest.fixture(scope="session")
 def server(tmp_path_factory):
     """`millcert serve` in a subprocess, on a free port, with its own data folder."""
-    s = Server(tmp_path_factory.mktemp("data"), max_upload_bytes=2_000_000, sync_timeout_s=120).start()
+    # a fuzzed download (a fine STL of another R) may be slow: the pool stops it at the job timeout
+    s = Server(
+        tmp_path_factory.mktemp("data"), max_upload_bytes=2_000_000, sync_timeout_s=120, job_timeout_s=150
+    ).start()
     yield s
     s.stop()
 

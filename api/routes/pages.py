@@ -20,10 +20,10 @@ from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options
 from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
 from api.pages import problem_page, render, report_page
 from api.routes.reports import submit, validated_query
+from api.routes.testpart import part_file
 from api.routes.toolpaths import ToolpathFailed, generate_file, toolpath_response
 from api.schemas import ToolpathBody
 from api.uploads import read_fields, read_form
-from cad import catalog
 from service import __version__
 from service.errors import MillcertError
 from service.runtime import tokens
@@ -46,7 +46,7 @@ async def index(request: Request, store: StoreDep) -> HTMLResponse:
     if caller is None:
         return render(request, "signin.html", {"failed": bool(request.cookies.get(TOKEN_COOKIE))})
     recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
-    fm = await run_in_threadpool(catalog.feature_map, 5.0)
+    fm = json.loads(await part_file(request, "feature_map", 5.0))
     return render(
         request, "index.html", {"reports": recs, "total": total, "features": fm["features"], "version": __version__}
     )

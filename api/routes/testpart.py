@@ -1,21 +1,26 @@
-"""The test part: its feature map and its downloads (STEP, surface-model STEP, STL, picture)."""
+"""The test part: its feature map and its downloads (STEP, surface-model STEP, STL, picture),
+each made once by a worker of the pool and kept in the data folder."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from typing import Annotated, Any, TypeVar
+import asyncio
+import hashlib
+import json
+from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
+from api.routes.toolpaths import ToolpathFailed
 from api.schemas import PROBLEM
-from cad import catalog
+from api.settings import Settings
 from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
-from service.errors import ParameterError
+from service import __version__
+from service.errors import BusyError, MillcertError
+from service.runtime.jobs import Task, WorkerPool
 
 router = APIRouter(prefix="/v1/testpart", tags=["test part"])
-T = TypeVar("T")
 
 ToolRadius = Annotated[
     float,
@@ -28,11 +33,33 @@ ToolRadius = Annotated[
 ]
 
 
-def _part_call(fn: Callable[..., T], *args: Any) -> T:
+async def part_file(
+    request: Request, what: str, tool_radius: float, tolerance: float = 0.01, angle: float = 5.0
+) -> bytes:
+    """A download of the test part: kept in the data folder, made once by a worker of the pool
+    (the B-rep build and the mesh are heavy: the API process does neither)."""
+    pool: WorkerPool = request.app.state.pool
+    settings: Settings = request.app.state.settings
+    args = {"what": what, "tool_radius": float(tool_radius), "tolerance": float(tolerance), "angle": float(angle)}
+    key = hashlib.sha256(json.dumps({"v": __version__, **args}, sort_keys=True).encode()).hexdigest()[:24]
+    kept = settings.data_dir / "parts" / key
     try:
-        return fn(*args)
-    except catalog.CadError as exc:
-        raise ParameterError("tool_radius", str(exc)) from None
+        return await run_in_threadpool(kept.read_bytes)
+    except FileNotFoundError:
+        pass
+    fut = pool.active(key)
+    if fut is None:
+        slot = pool.reserve("")
+        fut = pool.submit(Task("part", key, "", args), slot)
+    try:
+        error = await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(fut)), settings.job_timeout_s + 30)
+    except TimeoutError:
+        raise BusyError("queue", "the part is still being made: ask again shortly", retry_after=30) from None
+    if error is not None:
+        if isinstance(error.get("error"), MillcertError):
+            raise error["error"]
+        raise ToolpathFailed(error)
+    return await run_in_threadpool(kept.read_bytes)
 
 
 def _download(data: bytes, media: str, name: str) -> Response:
@@ -40,8 +67,8 @@ def _download(data: bytes, media: str, name: str) -> Response:
 
 
 @router.get("", summary="Parameters, bounding box, features and faces of the test part", responses={422: PROBLEM})
-async def testpart(tool_radius: ToolRadius = 5.0) -> dict:
-    fm = await run_in_threadpool(_part_call, catalog.feature_map, float(tool_radius))
+async def testpart(request: Request, tool_radius: ToolRadius = 5.0) -> dict:
+    fm = json.loads(await part_file(request, "feature_map", tool_radius))
     return {
         **fm,
         "downloads": {
@@ -59,8 +86,8 @@ async def testpart(tool_radius: ToolRadius = 5.0) -> dict:
     response_class=Response,
     responses={200: {"content": {"model/step": {}}}, 422: PROBLEM},
 )
-async def model_step(tool_radius: ToolRadius = 5.0) -> Response:
-    data = await run_in_threadpool(_part_call, catalog.step, float(tool_radius))
+async def model_step(request: Request, tool_radius: ToolRadius = 5.0) -> Response:
+    data = await part_file(request, "step", tool_radius)
     return _download(data, "model/step", f"millcert-testpart-R{tool_radius:g}.step")
 
 
@@ -70,8 +97,8 @@ async def model_step(tool_radius: ToolRadius = 5.0) -> Response:
     response_class=Response,
     responses={200: {"content": {"model/step": {}}}, 422: PROBLEM},
 )
-async def surfaces_step(tool_radius: ToolRadius = 5.0) -> Response:
-    data = await run_in_threadpool(_part_call, catalog.surfaces_step, float(tool_radius))
+async def surfaces_step(request: Request, tool_radius: ToolRadius = 5.0) -> Response:
+    data = await part_file(request, "surfaces_step", tool_radius)
     return _download(data, "model/step", f"millcert-testpart-surfaces-R{tool_radius:g}.step")
 
 
@@ -82,11 +109,12 @@ async def surfaces_step(tool_radius: ToolRadius = 5.0) -> Response:
     responses={200: {"content": {"model/stl": {}}}, 422: PROBLEM},
 )
 async def model_stl(
+    request: Request,
     tool_radius: ToolRadius = 5.0,
     tolerance: Annotated[float, Query(ge=0.001, le=5, description="chordal tolerance, mm")] = 0.01,
     angle: Annotated[float, Query(ge=1, le=90, description="angular tolerance, degrees")] = 5.0,
 ) -> Response:
-    data = await run_in_threadpool(_part_call, catalog.stl, float(tool_radius), float(tolerance), float(angle))
+    data = await part_file(request, "stl", tool_radius, tolerance, angle)
     return _download(data, "model/stl", f"millcert-testpart-R{tool_radius:g}.stl")
 
 
@@ -96,6 +124,6 @@ async def model_stl(
     response_class=Response,
     responses={200: {"content": {"image/png": {}}}, 422: PROBLEM},
 )
-async def picture(tool_radius: ToolRadius = 5.0) -> Response:
-    data = await run_in_threadpool(_part_call, catalog.picture, float(tool_radius))
+async def picture(request: Request, tool_radius: ToolRadius = 5.0) -> Response:
+    data = await part_file(request, "picture", tool_radius)
     return Response(data, media_type="image/png")

@@ -1,10 +1,12 @@
 """What a worker process does with a task: compute a stored check and save its results, make
-a report's derived files, or make a reference toolpath file. Each task's end is written by the
+a report's derived files, a reference toolpath file, or a download of the test part (its
+B-rep builds and meshes are heavy: never in the API process). Each task's end is written by the
 worker itself; a fault of the store while writing it propagates, for the dispatcher to record
 (service.runtime.jobs)."""
 
 from __future__ import annotations
 
+import json
 import logging
 import sqlite3
 from collections.abc import Callable
@@ -12,14 +14,15 @@ from typing import Any
 
 import numpy as np
 
+from cad import catalog
 from cad.testpart import TestPartParams
 from service.check.certify import report_bytes
 from service.check.params import Band, CheckParams
 from service.check.report import DERIVED_FILES, make_file, summarize
 from service.check.run import run_check
-from service.errors import MillcertError, StorageError, new_error_id
+from service.errors import MillcertError, ParameterError, StorageError, new_error_id
 from service.geometry.nominal import nominal_part
-from service.runtime.storage import Store, fault, load_toolpath
+from service.runtime.storage import Store, fault, load_toolpath, write_atomic
 from service.toolpath.generate import GenerateLimits, GenerateParams, toolpath_file
 from service.toolpath.model import Toolpath
 
@@ -73,7 +76,34 @@ def run_task(store: Store, task: Any) -> dict | None:
         except MillcertError as exc:
             return {"title": "Invalid request", "status": 422, "detail": str(exc), "error": exc}
         return None
+    if task.kind == "part":
+        try:
+            data = part_file(**task.payload)
+        except catalog.CadError as exc:
+            return {"title": "Invalid parameter", "status": 422, "error": ParameterError("tool_radius", str(exc))}
+        folder = store.root / "parts"
+        folder.mkdir(exist_ok=True)
+        write_atomic(folder / task.id, data)
+        return None
     raise ValueError(f"unknown task kind {task.kind!r}")
+
+
+PART_FILES = ("feature_map", "step", "surfaces_step", "stl", "picture")
+
+
+def part_file(what: str, tool_radius: float, tolerance: float = 0.01, angle: float = 5.0) -> bytes:
+    """A download of the test part (its B-rep built, and kept, in this worker)."""
+    if what == "feature_map":
+        return json.dumps(catalog.feature_map(tool_radius)).encode()
+    if what == "step":
+        return catalog.step(tool_radius)
+    if what == "surfaces_step":
+        return catalog.surfaces_step(tool_radius)
+    if what == "stl":
+        return catalog.stl(tool_radius, tolerance, angle)
+    if what == "picture":
+        return catalog.picture(tool_radius)
+    raise ValueError(f"unknown part file {what!r}")
 
 
 def _window(w: list | tuple | None) -> tuple | None:

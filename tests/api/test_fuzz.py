@@ -38,7 +38,7 @@ def tenants(tmp_path_factory):
 
     data = tmp_path_factory.mktemp("fuzz-tenants")
     a, b = make_token(data, "fuzz", "a"), make_token(data, "other", "b")
-    s = Server(data, workers=1, max_upload_bytes=2_000_000).start()
+    s = Server(data, workers=1, max_upload_bytes=2_000_000, job_timeout_s=120).start()
     with s.client() as c:
         r = c.post(
             "/v1/reports",

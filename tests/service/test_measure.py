@@ -135,3 +135,30 @@ def test_a_plan_program_is_no_results_file(part, setup):
     assert read_program(program)
     with pytest.raises(ParseError):
         read_measurements(program, {q["label"] for q in plan["points"]})
+
+
+def test_the_command_line_round_trip(part, tmp_path):
+    import json
+    import subprocess
+    import sys
+
+    from service.toolpath.formats.gcode import write_gcode
+
+    path = generate(part, GenerateParams(technique="a", window=(18.0, 53.0, 62.0, 97.0), scallop=0.05))
+    nc = tmp_path / "dome.nc"
+    nc.write_text(write_gcode(path))
+
+    def run(*args):
+        out = subprocess.run([sys.executable, "-m", "api.cli", *args], capture_output=True, text=True, timeout=600)
+        assert out.returncode == 0, out.stderr
+        return out.stdout
+
+    run("probe-plan", str(nc), "--tool-radius", "5", "--spacing", "6", "--out", str(tmp_path / "plan"))
+    results = tmp_path / "r.dmi"
+    run("cmm", "simulate", str(tmp_path / "plan"), str(nc), "--tool-radius", "5", "--field", "offset",
+        "--amount", "0.03", "--out", str(results))  # fmt: skip
+    said = run("measure", str(tmp_path / "plan"), str(nc), str(results), "--tool-radius", "5", "--out",
+               str(tmp_path / "m"))  # fmt: skip
+    assert "process not_certified" in said
+    rep = json.loads((tmp_path / "m" / "measurement.json").read_text())
+    assert abs(rep["summary"]["machine"]["mean"] - 0.03) < 0.002
