@@ -7,7 +7,7 @@ solid. A point that cannot be reached that way is left out with its reason, neve
 
 Clearance is proved, not sampled: the distance to the solid is 1-Lipschitz, so a move is
 walked by sphere tracing (each step as long as the distance left over the margin), and the
-shaft is checked at points spaced h apart against margin + h.
+shaft is traced up its axis at positions h apart along a move, against margin + h/2.
 """
 
 from __future__ import annotations
@@ -99,33 +99,25 @@ def clear_paths(part: NominalPart, a: np.ndarray, b: np.ndarray, radius: float, 
 TRACE_STEPS = 2000
 
 
-def _shaft_distances(part: NominalPart, a: np.ndarray, b: np.ndarray, p: PlanParams, h: float) -> np.ndarray:
-    """Distances (k, m) to the solid of the shaft's axis sampled every h along the move a→b and
-    along its length."""
-    steps = max(1, math.ceil(float(np.max(np.linalg.norm(b - a, axis=1), initial=0.0)) / h))
-    ups = np.arange(p.tip_diameter / 2, p.stylus_length + h, h)
-    t = np.linspace(0.0, 1.0, steps + 1)
-    centres = a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]
-    axis = centres[:, :, None, :] + ups[None, None, :, None] * np.array([0.0, 0.0, 1.0])
-    return distance(part, axis.reshape(-1, 3)).reshape(len(a), -1)
-
-
 def clear_shafts(part: NominalPart, a: np.ndarray, b: np.ndarray, p: PlanParams) -> np.ndarray:
     """Whether the shaft (a vertical segment from the top of the tip to the head) stays clear
-    while the tip centre moves from a[k] to b[k]: every sample of its axis, h apart, farther
-    than shaft radius + margin + h (the distance being 1-Lipschitz, so is every point between).
-    Moves that miss that bound at h = 1 mm, but not the margin itself, are sampled again at
-    h = 1/8 mm."""
-    need = p.shaft_diameter / 2 + p.margin
+    while the tip centre moves from a[k] to b[k]. The shaft is taken at positions h apart
+    along the move; at each, a ball of the shaft's radius is traced up its axis (clear_paths)
+    with margin + h/2: the distance being 1-Lipschitz, every position between is then clear."""
     if not len(a):
         return np.zeros(0, bool)
-    d = _shaft_distances(part, a, b, p, 1.0)
-    ok: np.ndarray = ~np.asarray((d <= need + 1.0).any(axis=1))
-    unsure = np.nonzero(~ok & ~(d <= need).any(axis=1))[0]
-    if len(unsure):
-        fine = _shaft_distances(part, a[unsure], b[unsure], p, 0.125)
-        ok[unsure] = ~(fine <= need + 0.125).any(axis=1)
-    return ok
+    h = SHAFT_STEP
+    steps = max(1, math.ceil(float(np.max(np.linalg.norm(b - a, axis=1))) / h))
+    t = np.linspace(0.0, 1.0, steps + 1)
+    centres = (a[:, None, :] + t[None, :, None] * (b - a)[:, None, :]).reshape(-1, 3)
+    up = np.array([0.0, 0.0, 1.0])
+    bottom = centres + (p.tip_diameter / 2) * up
+    top = centres + p.stylus_length * up
+    ok = clear_paths(part, bottom, top, p.shaft_diameter / 2, p.margin + h / 2)
+    return ok.reshape(len(a), -1).all(axis=1)
+
+
+SHAFT_STEP = 0.5  # mm between the shaft's positions checked along a move
 
 
 def routes(P: np.ndarray, n: np.ndarray, z_clear: float, p: PlanParams) -> dict[str, np.ndarray]:
@@ -198,6 +190,11 @@ def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanPar
     """(cl_index, P, n, face) of the CL points whose ball is in contact with the part."""
     feed = np.nonzero(~path.rapid)[0]
     centres = path.centers(tool_radius)[feed]
+    # thinned first: one CL point per cell of a quarter of the spacing (the plan's points are
+    # spread by the spacing afterwards; the rest would be projected for nothing)
+    _, keep = np.unique(np.floor(centres / (p.spacing / 4)).astype(np.int64), axis=0, return_index=True)
+    keep = np.sort(keep)
+    feed, centres = feed[keep], centres[keep]
     proj = part.projector.project(centres)
     # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction
     contact = (np.abs(proj.e - tool_radius) <= p.contact_tolerance) & (proj.support == FACE)
