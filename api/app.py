@@ -17,7 +17,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
 from api.middleware import BodyLimit, SecurityHeaders
-from api.routes import ops, pages, reports, testpart, toolpaths
+from api.routes import ops, pages, plans, reports, testpart, toolpaths
 from api.routes.toolpaths import ToolpathFailed
 from api.schemas import COMPONENTS, PROBLEM
 from api.settings import get_settings
@@ -84,7 +84,7 @@ def create_app() -> FastAPI:
     app.add_exception_handler(StarletteHTTPException, problems.http_handler)
     app.add_exception_handler(ToolpathFailed, problems.task_failed_handler)
     app.add_exception_handler(Exception, problems.unhandled_handler)
-    for module in (ops, testpart, toolpaths, reports, pages):
+    for module in (ops, testpart, toolpaths, reports, plans, pages):
         app.include_router(module.router)
     app.mount("/static", StaticFiles(directory=Path(__file__).parent / "static"), name="static")
     app.add_middleware(BodyLimit, upload_bytes=settings.max_upload_bytes, body_bytes=settings.max_body_bytes)
@@ -108,7 +108,9 @@ def _openapi(app: FastAPI) -> dict:
             responses = op.setdefault("responses", {})
             if "422" in responses or op.get("parameters"):
                 responses["422"] = {"description": "invalid parameter (problem+json)", **PROBLEM}
-            if path.startswith(("/v1/reports", "/v1/toolpaths")):  # what any call may meet (contract.md)
+            if path.startswith(
+                ("/v1/reports", "/v1/toolpaths", "/v1/probe-plans")
+            ):  # what any call may meet (contract.md)
                 responses.setdefault("401", {"description": "no valid API token", **PROBLEM})
                 responses.setdefault("403", {"description": "the token lacks the scope", **PROBLEM})
                 responses.setdefault("503", {"description": "busy, or the store unavailable", **PROBLEM})

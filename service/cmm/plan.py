@@ -114,7 +114,7 @@ def clear_shafts(part: NominalPart, a: np.ndarray, b: np.ndarray, p: PlanParams)
     bottom = centres + (p.tip_diameter / 2) * up
     top = centres + p.stylus_length * up
     ok = clear_paths(part, bottom, top, p.shaft_diameter / 2, p.margin + h / 2)
-    return ok.reshape(len(a), -1).all(axis=1)
+    return np.asarray(ok.reshape(len(a), -1).all(axis=1))
 
 
 SHAFT_STEP = 0.5  # mm between the shaft's positions checked along a move

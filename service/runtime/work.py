@@ -22,6 +22,7 @@ from service.check.report import DERIVED_FILES, make_file, summarize
 from service.check.run import run_check
 from service.errors import MillcertError, ParameterError, StorageError, new_error_id
 from service.geometry.nominal import nominal_part
+from service.runtime.cmm_work import run_measurement, run_plan
 from service.runtime.storage import Store, fault, load_toolpath, write_atomic
 from service.toolpath.generate import GenerateLimits, GenerateParams, toolpath_file
 from service.toolpath.model import Toolpath
@@ -76,6 +77,10 @@ def run_task(store: Store, task: Any) -> dict | None:
         except MillcertError as exc:
             return {"title": "Invalid request", "status": 422, "detail": str(exc), "error": exc}
         return None
+    if task.kind == "plan":
+        return run_plan(store, task.id)
+    if task.kind == "measure":
+        return run_measurement(store, task.payload["plan_id"], task.id)
     if task.kind == "part":
         try:
             data = part_file(**task.payload)

@@ -19,6 +19,10 @@ def test_api_conforms_to_its_schema(case, server):
         # the body is a toolpath file (G-code, APT, ...): a grammar no OpenAPI schema holds,
         # so a schema-valid body is not a valid toolpath and its 422 is right
         excluded.append(positive_data_acceptance)
+    if case.operation.method.upper() == "POST" and "probe-plans" in case.operation.path:
+        # a plan's bounds hang together (the shaft not above the tip, the margin below the
+        # approach), and measured results are DMIS or CSV: their 422 is right
+        excluded.append(positive_data_acceptance)
     if case.operation.path == "/v1/toolpaths":
         # limits that hang on several fields at once (the passes a step-over needs over the
         # window, a tool larger than the part's R) are beyond a schema: their 422 is right
@@ -26,7 +30,15 @@ def test_api_conforms_to_its_schema(case, server):
         if isinstance(case.body, dict) and case.body.get("window") is None:
             # every parameter is fuzzed, but over a 10 mm window: the whole part takes ~30 s a call
             case.body["window"] = [60.0, 60.0, 70.0, 70.0]
+    fixed_part(case)
     case.call_and_validate(base_url=server.url, excluded_checks=excluded, timeout=180)
+
+
+def fixed_part(case) -> None:
+    """The test part's downloads fuzzed at R = 5: every other R is a new B-rep (15 s in a
+    worker); the range of R is covered by tests/cad and tests/api/test_http."""
+    if case.operation.path.startswith("/v1/testpart") and isinstance(case.query, dict):
+        case.query["tool_radius"] = 5
 
 
 @pytest.fixture(scope="module")
@@ -58,6 +70,7 @@ def test_with_and_without_a_token_no_server_error_and_no_other_tenants_report(ca
     for headers in ({"Authorization": f"Bearer {token}"}, {}):
         if case.operation.path == "/v1/toolpaths" and isinstance(case.body, dict) and case.body.get("window") is None:
             case.body["window"] = [60.0, 60.0, 70.0, 70.0]
+        fixed_part(case)
         r = case.call(base_url=s.url, headers=headers, timeout=180)
         assert r.status_code < 500 or r.status_code in (503, 507), (r.status_code, r.content[:300])
         assert others.encode() not in r.content  # another tenant's report id never shows (bodies may be binary)

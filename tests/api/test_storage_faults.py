@@ -56,6 +56,9 @@ def test_a_full_disk_fails_the_job_in_flight_with_its_reason_and_then_passes():
                     assert r.headers.get("retry-after")
                     assert c.get("/healthz").status_code == 200  # alive all along
                     assert status_of(c, rid) == "running"  # its end cannot be written yet
+                    # the disk stays full until the job has met the fault (its worker logs it)
+                    log = data.parent / f"server-{s.port}.log"
+                    wait_for(lambda: f"task check {rid}: its end could not be recorded" in log.read_text(), 300)
                 wait_for(lambda: ready(c), timeout=30)
                 # the job in flight failed with the reason once that could be written
                 wait_for(lambda: status_of(c, rid) == "failed", timeout=120)

@@ -1,0 +1,77 @@
+"""The machining-process link over HTTP on the suite's real server: a report of a technique-a
+path, its probe plan (DMIS valid by the strict reader), the virtual CMM's results posted
+against it, the measurement report with the machine error recovered; bad results 422 with
+their line, nothing stored for them; another tenant sees none of it (test_access covers the
+tokens)."""
+
+import numpy as np
+
+from service.cmm.dmis import read_program
+from service.cmm.measure import machine_error, virtual_cmm, write_results
+from tests.api.test_http import assert_problem
+
+
+def _report_of_the_dome(client):
+    r = client.post(
+        "/v1/toolpaths", json={"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
+    )
+    assert r.status_code == 200
+    rep = client.post(
+        "/v1/reports", params={"tool_radius": 5, "grid_step": 0.5, "region": "18,53,62,97"}, content=r.content
+    )
+    assert rep.status_code == 201, rep.text
+    return rep.json()["id"]
+
+
+def test_plan_measure_and_split_over_http(client, part):
+    rid = _report_of_the_dome(client)
+    r = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 6.0})
+    assert r.status_code == 201, r.text
+    plan = r.json()
+    assert plan["status"] == "done" and plan["summary"]["points"] > 20
+    prog = client.get(plan["links"]["program"])
+    assert prog.status_code == 200 and read_program(prog.text)
+    body = client.get(plan["links"]["plan"]).json()
+    P = np.array([q["P"] for q in body["points"]])
+    n = np.array([q["n"] for q in body["points"]])
+    # the part as milled: the simulated surface plus a thermal drift, measured with 2 µm noise
+    from service.check.run import segments_of
+    from service.cmm.simulated import simulated_deviation
+    from service.toolpath.formats import read_toolpath
+
+    tp = read_toolpath(client.post(
+        "/v1/toolpaths", json={"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
+    ).content)  # fmt: skip
+    a, b, _, _ = segments_of(tp, 5.0)
+    e_s = simulated_deviation(P, n, a, b, 5.0)
+    ok = np.isfinite(e_s)
+    truth = machine_error("thermal", 0.02, P, n)
+    M = virtual_cmm(P, n, np.where(ok, e_s, 0), truth, 0.002, seed=3)
+    labels = [q["label"] for q in body["points"]]
+    results = write_results([lab for lab, k in zip(labels, ok, strict=True) if k], M[ok], n[ok], "virtual")
+    m = client.post(plan["links"]["measurements"], content=results.encode(), params={"machine_tolerance": 0.005})
+    assert m.status_code == 201, m.text
+    rep = m.json()["report"]
+    got = np.array([p["machine_error"] for p in rep["points"]])
+    want = truth[ok]
+    assert np.sqrt(np.mean((got - want) ** 2)) < 1.5 * 0.002
+    assert rep["summary"]["verdicts"]["process"] == "not_certified"  # a 0.02 mm/100 mm drift over x 18–62
+    csv = client.get(m.json()["links"]["points"])
+    assert csv.status_code == 200 and csv.text.startswith("label,feature,face")
+    again = client.get(m.json()["links"]["self"]).json()
+    assert again["summary"] == m.json()["summary"]
+
+
+def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, server):
+    rid = _report_of_the_dome(client)
+    plan = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 10.0}).json()
+    before = set((server.data_dir / "plans" / plan["id"]).glob("measurements/*"))
+    bad = "DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(NOPE)=FEAT/POINT,CART,1,2,3\nENDFIL\n"
+    body = assert_problem(client.post(plan["links"]["measurements"], content=bad.encode()), 422)
+    assert body["errors"][0]["line"] == 3 and body["errors"][0]["code"] == "unknown-label"
+    body = assert_problem(client.post(plan["links"]["measurements"], content=b"label,x,y,z\nP0001,1,2,3\n"), 422)
+    assert body["errors"][0]["code"] == "units-missing"
+    assert set((server.data_dir / "plans" / plan["id"]).glob("measurements/*")) == before
+    assert_problem(client.get("/v1/probe-plans/" + "0" * 32), 404)
+    assert_problem(client.post(f"/v1/reports/{'0' * 32}/probe-plans", json={}), 404)
+    assert_problem(client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": -1}), 422)
