@@ -18,9 +18,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api import problems
 from api.middleware import BodyLimit, SecurityHeaders
 from api.routes import ops, pages, plans, reports, testpart, toolpaths
-from api.routes.toolpaths import ToolpathFailed
 from api.schemas import COMPONENTS, PROBLEM
 from api.settings import get_settings
+from api.tasks import TaskFailed
 from service import __version__
 from service.errors import MillcertError
 from service.runtime import tokens
@@ -82,7 +82,7 @@ def create_app() -> FastAPI:
     app.add_exception_handler(MillcertError, problems.millcert_handler)
     app.add_exception_handler(RequestValidationError, problems.validation_handler)
     app.add_exception_handler(StarletteHTTPException, problems.http_handler)
-    app.add_exception_handler(ToolpathFailed, problems.task_failed_handler)
+    app.add_exception_handler(TaskFailed, problems.task_failed_handler)
     app.add_exception_handler(Exception, problems.unhandled_handler)
     for module in (ops, testpart, toolpaths, reports, plans, pages):
         app.include_router(module.router)

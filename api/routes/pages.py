@@ -21,8 +21,9 @@ from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
 from api.pages import problem_page, render, report_page
 from api.routes.reports import submit, validated_query
 from api.routes.testpart import part_file
-from api.routes.toolpaths import ToolpathFailed, generate_file, toolpath_response
+from api.routes.toolpaths import generate_file, toolpath_response
 from api.schemas import ToolpathBody
+from api.tasks import TaskFailed
 from api.uploads import read_fields, read_form
 from service import __version__
 from service.errors import MillcertError
@@ -59,7 +60,7 @@ async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
         resp = await problems.http_handler(request, exc)
     elif isinstance(exc, MillcertError):
         resp = problems.from_error(exc)
-    elif isinstance(exc, ToolpathFailed):
+    elif isinstance(exc, TaskFailed):
         resp = problems.task_failed(exc.problem)
     else:
         resp = await problems.validation_handler(request, exc)
@@ -128,7 +129,7 @@ async def toolpath_form(
         fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
         data, n = await generate_file(req, settings, limits, pool, caller)
-    except (ValidationError, MillcertError, StarletteHTTPException, ToolpathFailed) as exc:
+    except (ValidationError, MillcertError, StarletteHTTPException, TaskFailed) as exc:
         return await _error_page(request, exc)
     return toolpath_response(req, data, n)
 

@@ -3,7 +3,6 @@ each made once by a worker of the pool and kept in the data folder."""
 
 from __future__ import annotations
 
-import asyncio
 import hashlib
 import json
 from typing import Annotated
@@ -12,12 +11,11 @@ from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
-from api.routes.toolpaths import ToolpathFailed
 from api.schemas import PROBLEM
 from api.settings import Settings
+from api.tasks import made_by_worker
 from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service import __version__
-from service.errors import BusyError, MillcertError
 from service.runtime.jobs import Task, WorkerPool
 
 router = APIRouter(prefix="/v1/testpart", tags=["test part"])
@@ -47,18 +45,7 @@ async def part_file(
         return await run_in_threadpool(kept.read_bytes)
     except FileNotFoundError:
         pass
-    fut = pool.active(key)
-    if fut is None:
-        slot = pool.reserve("")
-        fut = pool.submit(Task("part", key, "", args), slot)
-    try:
-        error = await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(fut)), settings.job_timeout_s + 30)
-    except TimeoutError:
-        raise BusyError("queue", "the part is still being made: ask again shortly", retry_after=30) from None
-    if error is not None:
-        if isinstance(error.get("error"), MillcertError):
-            raise error["error"]
-        raise ToolpathFailed(error)
+    await made_by_worker(pool, settings, Task("part", key, "", args), "part")
     return await run_in_threadpool(kept.read_bytes)
 
 

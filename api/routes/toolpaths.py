@@ -4,7 +4,6 @@ waits without holding a thread, and takes a slot of the queue."""
 
 from __future__ import annotations
 
-import asyncio
 import dataclasses
 
 from fastapi import APIRouter
@@ -15,20 +14,13 @@ from api.auth import Caller, Submission
 from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep
 from api.schemas import PROBLEM, ToolpathBody
 from api.settings import Settings
-from service.errors import BusyError, MillcertError
+from api.tasks import made_by_worker
+from service.errors import BusyError
 from service.runtime.jobs import Task, WorkerPool
 from service.toolpath.formats import registry
 from service.toolpath.generate import ToolpathRequest, cache_key, cached_file
 
 router = APIRouter(prefix="/v1/toolpaths", tags=["toolpaths"])
-
-
-class ToolpathFailed(Exception):
-    """The worker could not make the file: `problem` says why (status, detail)."""
-
-    def __init__(self, problem: dict):
-        self.problem = problem
-        super().__init__(problem.get("detail", ""))
 
 
 async def generate_file(
@@ -41,26 +33,13 @@ async def generate_file(
     hit = await run_in_threadpool(cached_file, cache, key, req.format)
     if hit:
         return hit
-    fut = pool.active(key)
-    if fut is None:
-        if pool.storage_error is not None:
-            raise pool.storage_error
-        slot = pool.reserve(caller.tenant)
-        payload = {
-            "params": dataclasses.asdict(params),
-            "format": req.format,
-            "part_tool_radius": req.part_tool_radius,
-            "limits": dataclasses.asdict(limits.generate),
-        }
-        fut = pool.submit(Task("toolpath", key, caller.tenant, payload), slot)
-    try:
-        error = await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(fut)), settings.job_timeout_s + 30)
-    except TimeoutError:
-        raise BusyError("queue", "the toolpath is still being made: ask again shortly", retry_after=30) from None
-    if error is not None:
-        if isinstance(error.get("error"), MillcertError):
-            raise error["error"]
-        raise ToolpathFailed(error)
+    payload = {
+        "params": dataclasses.asdict(params),
+        "format": req.format,
+        "part_tool_radius": req.part_tool_radius,
+        "limits": dataclasses.asdict(limits.generate),
+    }
+    await made_by_worker(pool, settings, Task("toolpath", key, caller.tenant, payload), "toolpath")
     hit = await run_in_threadpool(cached_file, cache, key, req.format)
     if hit is None:  # made, then pushed out of the kept files already
         raise BusyError("queue", "the toolpath was made but not kept: ask again", retry_after=1)

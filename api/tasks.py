@@ -1,0 +1,36 @@
+"""Waiting for work that a worker of the pool makes and keeps (a reference toolpath, a
+download of the test part): one task per key, joined by whoever asks for the same key while
+it runs, awaited without holding a thread, its error raised as the request's."""
+
+from __future__ import annotations
+
+import asyncio
+
+from api.settings import Settings
+from service.errors import BusyError, MillcertError
+from service.runtime.jobs import Task, WorkerPool
+
+
+class TaskFailed(Exception):
+    """The worker could not make it: `problem` says why (status, detail)."""
+
+    def __init__(self, problem: dict):
+        self.problem = problem
+        super().__init__(problem.get("detail", ""))
+
+
+async def made_by_worker(pool: WorkerPool, settings: Settings, task: Task, what: str) -> None:
+    """Queue `task` in a reserved slot (or join the same key's), and wait for its end."""
+    fut = pool.active(task.id)
+    if fut is None:
+        if pool.storage_error is not None:
+            raise pool.storage_error
+        fut = pool.submit(task, pool.reserve(task.tenant))
+    try:
+        error = await asyncio.wait_for(asyncio.shield(asyncio.wrap_future(fut)), settings.job_timeout_s + 30)
+    except TimeoutError:
+        raise BusyError("queue", f"the {what} is still being made: ask again shortly", retry_after=30) from None
+    if error is not None:
+        if isinstance(error.get("error"), MillcertError):
+            raise error["error"]
+        raise TaskFailed(error)
