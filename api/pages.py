@@ -12,6 +12,7 @@ from fastapi.templating import Jinja2Templates
 
 from api.auth import CSRF_COOKIE, TOKEN_COOKIE, cookie_options, csrf_token
 from api.views import full_report, job_json, record
+from service.runtime.plans import Plans
 from service.runtime.storage import Store
 
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
@@ -29,7 +30,8 @@ def render(request: Request, name: str, context: dict[str, Any], status: int = 2
 def report_page(request: Request, store: Store, report_id: str, tenant: str | None = None) -> HTMLResponse:
     rec = record(store, report_id, tenant)
     rep = full_report(store, rec) if rec.status == "done" else None
-    return render(request, "report.html", {"rec": rec, "rep": rep, "job": job_json(rec)})
+    plans = Plans(store).listing(report_id, tenant) if rep else []
+    return render(request, "report.html", {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans})
 
 
 def problem_page(request: Request, body: dict, status: int) -> HTMLResponse:

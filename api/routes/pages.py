@@ -19,6 +19,7 @@ from api import problems
 from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
 from api.pages import problem_page, render, report_page
+from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import submit, validated_query
 from api.routes.testpart import part_file
 from api.routes.toolpaths import generate_file, toolpath_response
@@ -26,8 +27,10 @@ from api.schemas import ToolpathBody
 from api.tasks import TaskFailed
 from api.uploads import read_fields, read_form
 from service import __version__
-from service.errors import MillcertError
+from service.cmm.params import PlanParams
+from service.errors import MillcertError, ParameterError
 from service.runtime import tokens
+from service.runtime.plans import Plans
 from service.runtime.storage import Store
 from service.toolpath.generate import ToolpathRequest
 
@@ -134,10 +137,11 @@ async def toolpath_form(
     return toolpath_response(req, data, n)
 
 
+ReportPath = Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]
+
+
 @router.get("/reports/{report_id}", response_class=HTMLResponse)
-async def report(
-    request: Request, store: StoreDep, report_id: Annotated[str, PathParam(pattern="^[0-9a-f]{32}$")]
-) -> Response:
+async def report(request: Request, store: StoreDep, report_id: ReportPath) -> Response:
     caller = await _page_caller(request, store)
     if caller is None:
         return RedirectResponse("/", status_code=303)
@@ -146,3 +150,69 @@ async def report(
     except MillcertError as exc:
         resp = problems.from_error(exc)
         return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
+
+
+@router.post("/reports/{report_id}/probe-plan")
+async def plan_form(request: Request, report_id: ReportPath, settings: SettingsDep, store: StoreDep) -> Response:
+    try:
+        fields = await read_fields(request, settings.max_body_bytes)
+        check_csrf(request, fields)
+        caller = await rate_limited(request, await _needs_submit(request, store), settings)
+        default = PlanParams()
+        spacing = float(fields.get("spacing") or default.spacing)
+        tip = float(fields.get("tip_diameter") or default.tip_diameter)
+        params = PlanParams(spacing=spacing, tip_diameter=tip, shaft_diameter=min(default.shaft_diameter, 0.7 * tip))
+        doc = await new_plan(request, report_id, params, settings, caller)
+    except ValueError as exc:
+        if isinstance(exc, MillcertError):
+            return await _error_page(request, exc)
+        return await _error_page(request, ParameterError("form", "spacing and tip diameter must be numbers"))
+    except (MillcertError, StarletteHTTPException) as exc:
+        return await _error_page(request, exc)
+    return RedirectResponse(f"/probe-plans/{doc['id']}", status_code=303)
+
+
+@router.get("/probe-plans/{plan_id}", response_class=HTMLResponse)
+async def plan_page(request: Request, plan_id: ReportPath, store: StoreDep, pool: PoolDep) -> Response:
+    caller = await _page_caller(request, store)
+    if caller is None:
+        return RedirectResponse("/", status_code=303)
+    try:
+        plans = Plans(store)
+        doc = await run_in_threadpool(plan_item, plans, pool, caller, plan_id)
+        left_out = []
+        if doc["status"] == "done":
+            left_out = json.loads((plans.folder(plan_id) / "plan.json").read_bytes())["left_out"][:200]
+        listing = await run_in_threadpool(list_measurements, request, plan_id, pool, caller)
+    except (MillcertError, StarletteHTTPException) as exc:
+        return await _error_page(request, exc)
+    return render(request, "plan.html", {"plan": doc, "left_out": left_out, "measurements": listing["items"]})
+
+
+@router.post("/probe-plans/{plan_id}/measure")
+async def measure_form(request: Request, plan_id: ReportPath, settings: SettingsDep, store: StoreDep) -> Response:
+    try:
+        data, _, fields = await read_form(request, settings.max_upload_bytes)
+        check_csrf(request, fields)
+        caller = await rate_limited(request, await _needs_submit(request, store), settings)
+        q = MeasureQuery.model_validate({k: v for k, v in fields.items() if k != "csrf" and v.strip()})
+        mid = await new_measurement(request, plan_id, data, q, caller)
+    except ValidationError as exc:
+        return await _error_page(request, exc)
+    except (MillcertError, StarletteHTTPException) as exc:
+        return await _error_page(request, exc)
+    return RedirectResponse(f"/probe-plans/{plan_id}/measurements/{mid}", status_code=303)
+
+
+@router.get("/probe-plans/{plan_id}/measurements/{measurement_id}", response_class=HTMLResponse)
+async def measurement_page(
+    request: Request, plan_id: ReportPath, measurement_id: ReportPath, store: StoreDep, pool: PoolDep
+) -> Response:
+    caller = await _page_caller(request, store)
+    if caller is None:
+        return RedirectResponse("/", status_code=303)
+    try:
+        doc = await run_in_threadpool(measurement_json, Plans(store), pool, caller, plan_id, measurement_id)
+    except (MillcertError, StarletteHTTPException) as exc:
+        return await _error_page(request, exc)
+    return render(request, "measurement.html", {"m": doc})

@@ -15,10 +15,11 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.auth import Caller, Reader, Submission
-from api.deps import PoolDep, SettingsDep, StoreDep
+from api.deps import PoolDep, SettingsDep
 from api.params import model_of
 from api.routes.reports import ReportId, finished
 from api.schemas import PROBLEM
+from api.settings import Settings
 from api.uploads import read_body
 from api.views import record
 from service.cmm.measure import read_measurements
@@ -26,6 +27,7 @@ from service.cmm.params import PlanParams
 from service.errors import ParseError, ParseIssue, StorageError
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.plans import ACTIVE, Plans
+from service.runtime.storage import Store
 
 router = APIRouter(tags=["probe plans"])
 PlanBody = model_of(PlanParams, "PlanBody", "The parameters of a probe plan (every one optional).")
@@ -37,7 +39,7 @@ def _plans(request: Request) -> Plans:
     return Plans(request.app.state.store)
 
 
-def _item(plans: Plans, pool: WorkerPool, caller: Caller, plan_id: str, measurement_id: str | None = None) -> dict:
+def plan_item(plans: Plans, pool: WorkerPool, caller: Caller, plan_id: str, measurement_id: str | None = None) -> dict:
     """The stored plan or measurement the caller may see (404 otherwise); one left queued or
     running by a service that stopped is failed now, with the reason."""
     doc = plans.get(plan_id, measurement_id, caller.sees)
@@ -72,13 +74,20 @@ def _plan_json(doc: dict) -> dict[str, Any]:
 async def create_plan(
     request: Request,
     report_id: ReportId,
-    store: StoreDep,
-    pool: PoolDep,
     settings: SettingsDep,
     caller: Submission,
     body: PlanBody | None = None,  # type: ignore[valid-type]
 ) -> JSONResponse:
     params = PlanParams(**(body.model_dump(exclude_none=True) if body else {}))  # type: ignore[attr-defined]
+    doc = await new_plan(request, report_id, params, settings, caller)
+    code = 201 if doc["status"] not in ACTIVE else 202
+    return JSONResponse(_plan_json(doc), status_code=code, headers={"Location": f"/v1/probe-plans/{doc['id']}"})
+
+
+async def new_plan(request: Request, report_id: str, params: PlanParams, settings: Settings, caller: Caller) -> dict:
+    """A plan of a done report, made by a worker (waited for up to the sync timeout)."""
+    store: Store = request.app.state.store
+    pool: WorkerPool = request.app.state.pool
     rec = await run_in_threadpool(record, store, report_id, caller.sees)
     if rec.status != "done":
         raise StarletteHTTPException(409, f"report {report_id} is {rec.status}: a plan needs a done report")
@@ -99,20 +108,19 @@ async def create_plan(
         pool.release(slot)
         raise
     await finished(pool.submit(Task("plan", pid, caller.tenant), slot), settings.sync_timeout_s)
-    doc = await run_in_threadpool(_item, plans, pool, caller, pid)
-    code = 201 if doc["status"] not in ACTIVE else 202
-    return JSONResponse(_plan_json(doc), status_code=code, headers={"Location": f"/v1/probe-plans/{pid}"})
+    doc: dict = await run_in_threadpool(plan_item, plans, pool, caller, pid)
+    return doc
 
 
 @router.get("/v1/probe-plans/{plan_id}", summary="A probe plan", responses={404: PROBLEM})
 def get_plan(request: Request, plan_id: Id, pool: PoolDep, caller: Reader) -> dict[str, Any]:
-    return _plan_json(_item(_plans(request), pool, caller, plan_id))
+    return _plan_json(plan_item(_plans(request), pool, caller, plan_id))
 
 
 def _plan_file(name: str):  # type: ignore[no-untyped-def]
     def read(request: Request, plan_id: Id, pool: PoolDep, caller: Reader) -> Response:
         plans = _plans(request)
-        doc = _item(plans, pool, caller, plan_id)
+        doc = plan_item(plans, pool, caller, plan_id)
         if doc["status"] != "done":
             raise StarletteHTTPException(404, f"probe plan {plan_id} is {doc['status']}: it has no {name}")
         return Response((plans.folder(plan_id) / name).read_bytes(), media_type=FILES[name])
@@ -138,10 +146,10 @@ for _name, _what in (
 @router.get("/v1/probe-plans/{plan_id}/measurements", summary="The measurements of a plan", responses={404: PROBLEM})
 def list_measurements(request: Request, plan_id: Id, pool: PoolDep, caller: Reader) -> dict[str, Any]:
     plans = _plans(request)
-    _item(plans, pool, caller, plan_id)
+    plan_item(plans, pool, caller, plan_id)
     folder = plans.folder(plan_id) / "measurements"
     ids = sorted(p.name for p in folder.iterdir() if len(p.name) == 32) if folder.is_dir() else []
-    items = [_measurement_json(plans, pool, caller, plan_id, mid, full=False) for mid in ids]
+    items = [measurement_json(plans, pool, caller, plan_id, mid, full=False) for mid in ids]
     return {"total": len(items), "items": sorted(items, key=lambda m: m["created"])}
 
 
@@ -168,11 +176,24 @@ async def create_measurement(
     settings: SettingsDep,
     caller: Submission,
 ) -> JSONResponse:
+    data = await read_body(request, settings.max_upload_bytes)
+    mid = await new_measurement(request, plan_id, data, q, caller)
+    return JSONResponse(
+        await run_in_threadpool(measurement_json, _plans(request), pool, caller, plan_id, mid),
+        status_code=201,
+        headers={"Location": f"/v1/probe-plans/{plan_id}/measurements/{mid}"},
+    )
+
+
+async def new_measurement(request: Request, plan_id: str, data: bytes, q: MeasureQuery, caller: Caller) -> str:
+    """Measured results against a plan: read strictly now (422 with the line, nothing stored),
+    then split by a worker (waited for up to the sync timeout); the measurement's id."""
+    pool: WorkerPool = request.app.state.pool
+    settings: Settings = request.app.state.settings
     plans = _plans(request)
-    doc = await run_in_threadpool(_item, plans, pool, caller, plan_id)
+    doc = await run_in_threadpool(plan_item, plans, pool, caller, plan_id)
     if doc["status"] != "done":
         raise StarletteHTTPException(409, f"probe plan {plan_id} is {doc['status']}")
-    data = await read_body(request, settings.max_upload_bytes)
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError:
@@ -189,17 +210,13 @@ async def create_measurement(
     await finished(
         pool.submit(Task("measure", mid, caller.tenant, {"plan_id": plan_id}), slot), settings.sync_timeout_s
     )
-    return JSONResponse(
-        await run_in_threadpool(_measurement_json, plans, pool, caller, plan_id, mid),
-        status_code=201,
-        headers={"Location": f"/v1/probe-plans/{plan_id}/measurements/{mid}"},
-    )
+    return mid
 
 
-def _measurement_json(
+def measurement_json(
     plans: Plans, pool: WorkerPool, caller: Caller, plan_id: str, mid: str, full: bool = True
 ) -> dict[str, Any]:
-    doc = _item(plans, pool, caller, plan_id, mid)
+    doc = plan_item(plans, pool, caller, plan_id, mid)
     out: dict[str, Any] = {k: doc.get(k) for k in ("id", "plan_id", "status", "created", "updated", "error")}
     out["summary"] = doc.get("summary")
     base = f"/v1/probe-plans/{plan_id}/measurements/{mid}"
@@ -221,7 +238,7 @@ def _measurement_json(
     responses={404: PROBLEM},
 )
 def get_measurement(request: Request, plan_id: Id, measurement_id: Id, pool: PoolDep, caller: Reader) -> dict:
-    return _measurement_json(_plans(request), pool, caller, plan_id, measurement_id)
+    return measurement_json(_plans(request), pool, caller, plan_id, measurement_id)
 
 
 @router.get(
@@ -232,7 +249,7 @@ def get_measurement(request: Request, plan_id: Id, measurement_id: Id, pool: Poo
 )
 def measurement_csv(request: Request, plan_id: Id, measurement_id: Id, pool: PoolDep, caller: Reader) -> Response:
     plans = _plans(request)
-    doc = _item(plans, pool, caller, plan_id, measurement_id)
+    doc = plan_item(plans, pool, caller, plan_id, measurement_id)
     if doc["status"] != "done":
         raise StarletteHTTPException(404, f"measurement {measurement_id} is {doc['status']}")
     return Response((plans.folder(plan_id, measurement_id) / "points.csv").read_bytes(), media_type="text/csv")

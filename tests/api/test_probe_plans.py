@@ -75,3 +75,32 @@ def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, serve
     assert_problem(client.get("/v1/probe-plans/" + "0" * 32), 404)
     assert_problem(client.post(f"/v1/reports/{'0' * 32}/probe-plans", json={}), 404)
     assert_problem(client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": -1}), 422)
+
+
+def test_the_pages_make_a_plan_and_take_measured_results(client, part):
+    from tests.server import csrf_of
+
+    rid = _report_of_the_dome(client)
+    csrf = csrf_of(client)
+    page = client.get(f"/reports/{rid}")
+    assert 'id="plan-form"' in page.text
+    r = client.post(
+        f"/reports/{rid}/probe-plan", data={"spacing": "8", "tip_diameter": "2", "csrf": csrf}, follow_redirects=True
+    )
+    assert r.status_code == 200 and "Probe plan" in r.text and "DMIS program" in r.text
+    pid = str(r.url).rsplit("/", 1)[1]
+    body = client.get(f"/v1/probe-plans/{pid}/plan.json").json()
+    P = np.array([q["P"] for q in body["points"]])
+    n = np.array([q["n"] for q in body["points"]])
+    results = write_results([q["label"] for q in body["points"]], P, n, "nominal")  # the part exactly nominal
+    r = client.post(
+        f"/probe-plans/{pid}/measure",
+        files={"file": ("r.dmi", results.encode())},
+        data={"machine_tolerance": "0.05", "csrf": csrf},
+        follow_redirects=True,
+    )
+    assert r.status_code == 200 and 'id="verdict-part"' in r.text, r.text[:500]
+    assert 'id="verdict-part" class="certified"' in r.text  # nominal points: e_m = 0, in the band
+    assert f"/probe-plans/{pid}" in client.get(f"/reports/{rid}").text  # the report lists its plan
+    r = client.post(f"/reports/{rid}/probe-plan", data={"spacing": "8"})  # no CSRF token
+    assert r.status_code == 403
