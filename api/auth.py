@@ -44,17 +44,21 @@ class Caller:
 OPEN = Caller("", frozenset(tokens.SCOPES))
 
 
-_CLOSED = {"since": 0.0, "checked": -1e9}  # once closed, closed for good (tokens are never deleted)
+_CLOSED: dict[str, float] = {}  # data folder → when its first token was seen (closed for good)
+_CHECKED: dict[str, float] = {}  # data folder → when the store was last asked
 CLOSED_RECHECK_S = 1.0  # an open service sees its first token within this
 
 
 def _closed(store: StoreDep) -> bool:
+    key = str(store.root)
+    if key in _CLOSED:
+        return True
     now = time.monotonic()
-    if not _CLOSED["since"] and now - _CLOSED["checked"] > CLOSED_RECHECK_S:
-        _CLOSED["checked"] = now
+    if now - _CHECKED.get(key, -1e9) > CLOSED_RECHECK_S:
+        _CHECKED[key] = now
         if tokens.closed(store):
-            _CLOSED["since"] = now
-    return bool(_CLOSED["since"])
+            _CLOSED[key] = now
+    return key in _CLOSED
 
 
 async def caller_of(request: Request, store: StoreDep) -> Caller:
