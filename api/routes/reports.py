@@ -238,49 +238,34 @@ async def _result_file(store: Store, pool: WorkerPool, caller: Caller, report_id
     return await run_in_threadpool(store.verified, rec, name)
 
 
-@router.get(
-    "/{report_id}/points.csv",
-    summary="Every grid point of the report",
-    response_class=FileResponse,
-    responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM, 410: PROBLEM},
-)
-async def points_csv(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
-    return FileResponse(
-        await _result_file(store, pool, caller, report_id, "points.csv"),
-        media_type="text/csv",
-        filename=f"millcert-{report_id}-points.csv",
+# the files a worker derives from a report (service.check.report.DERIVED_FILES): one route each
+DERIVED = {
+    "points.csv": ("text/csv", "Every grid point of the report"),
+    "map.png": ("image/png", "Status and deviation maps"),
+    "render.png": ("image/png", "The simulated surface, shaded as a photograph of the milled part would show it"),
+    "render-features.png": ("image/png", "The simulated surface of every feature, zoomed and shaded"),
+}
+
+
+def _derived_route(name: str, media: str):  # type: ignore[no-untyped-def]
+    async def derived(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
+        path = await _result_file(store, pool, caller, report_id, name)
+        download = f"millcert-{report_id}-{name}" if name.endswith(".csv") else None
+        return FileResponse(path, media_type=media, filename=download)
+
+    derived.__name__ = name.replace(".", "_").replace("-", "_")  # the operation's id, as before
+    return derived
+
+
+for _name, (_media, _summary) in DERIVED.items():
+    router.add_api_route(
+        f"/{{report_id}}/{_name}",
+        _derived_route(_name, _media),
+        methods=["GET"],
+        summary=_summary,
+        response_class=FileResponse,
+        responses={200: {"content": {_media: {}}}, 404: PROBLEM, 410: PROBLEM},
     )
-
-
-@router.get(
-    "/{report_id}/map.png",
-    summary="Status and deviation maps",
-    response_class=FileResponse,
-    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
-)
-async def map_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
-    return FileResponse(await _result_file(store, pool, caller, report_id, "map.png"), media_type="image/png")
-
-
-@router.get(
-    "/{report_id}/render.png",
-    summary="The simulated surface, shaded as a photograph of the milled part would show it",
-    response_class=FileResponse,
-    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
-)
-async def render_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
-    return FileResponse(await _result_file(store, pool, caller, report_id, "render.png"), media_type="image/png")
-
-
-@router.get(
-    "/{report_id}/render-features.png",
-    summary="The simulated surface of every feature, zoomed and shaded",
-    response_class=FileResponse,
-    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM, 410: PROBLEM},
-)
-async def render_features_png(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
-    path = await _result_file(store, pool, caller, report_id, "render-features.png")
-    return FileResponse(path, media_type="image/png")
 
 
 @router.get(
