@@ -12,10 +12,18 @@ $(STAMP): pyproject.toml
 	$(PY) -m pip install -q -e '.[test]'
 	touch $(STAMP)
 
-serve: $(STAMP)
+# the report page's 3D viewer: three.js bundled by esbuild (web/package-lock.json pins both;
+# no install script runs); the app serves the bundle itself
+VIEWER := api/static/build/viewer.js
+$(VIEWER): web/package.json web/package-lock.json web/src/viewer.js
+	@command -v npm >/dev/null || { echo "npm (Node.js 18 or newer) builds the 3D viewer: apt-get install nodejs npm" >&2; exit 1; }
+	npm ci --prefix web --ignore-scripts --no-audit --no-fund --loglevel=error
+	npm run --prefix web --silent build
+
+serve: $(STAMP) $(VIEWER)
 	$(VENV)/bin/millcert serve
 
-test: $(STAMP)
+test: $(STAMP) $(VIEWER)
 	$(PY) -m pytest -q
 
 # the habits written down: ruff (lint and format) and mypy, as CI runs them
@@ -35,4 +43,4 @@ bench: $(VENV)/.bench
 	$(PY) bench/load.py
 
 clean:
-	rm -rf $(VENV) out
+	rm -rf $(VENV) out web/node_modules api/static/build

@@ -16,6 +16,7 @@ from service.runtime.plans import Plans
 from service.runtime.storage import Store
 
 TEMPLATES = Jinja2Templates(directory=str(Path(__file__).parent / "templates"))
+VIEWER = Path(__file__).parent / "static" / "build" / "viewer.js"  # built from web/ by npm (make)
 
 
 def render(request: Request, name: str, context: dict[str, Any], status: int = 200) -> HTMLResponse:
@@ -31,7 +32,8 @@ def report_page(request: Request, store: Store, report_id: str, tenant: str | No
     rec = record(store, report_id, tenant)
     rep = full_report(store, rec) if rec.status == "done" else None
     plans = Plans(store).listing(report_id, tenant) if rep else []
-    return render(request, "report.html", {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans})
+    context = {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans, "viewer": VIEWER.exists()}
+    return render(request, "report.html", context)
 
 
 def problem_page(request: Request, body: dict, status: int) -> HTMLResponse:

@@ -1,5 +1,13 @@
 # millcert: the web service (uvicorn, api.main:app) with its worker processes.
 # Build from the repository root:  docker build -f docker/Dockerfile -t millcert .
+# the report page's 3D viewer: three.js bundled by esbuild, pinned by web/package-lock.json
+FROM node:20-bookworm-slim AS web
+WORKDIR /web
+COPY web/package.json web/package-lock.json ./
+RUN npm ci --ignore-scripts --no-audit --no-fund --loglevel=error
+COPY web/src ./src
+RUN mkdir -p /api/static && npm run --silent build
+
 FROM python:3.11-slim-bookworm
 
 # OpenCascade (OCP) needs libGL and libXrender at import time, even headless
@@ -14,6 +22,7 @@ COPY pyproject.toml README.md ./
 COPY cad ./cad
 COPY service ./service
 COPY api ./api
+COPY --from=web /api/static/build ./api/static/build
 RUN pip install --no-cache-dir . \
  && mkdir -p /data /home/millcert/.cache \
  && chown -R millcert:millcert /data /home/millcert/.cache

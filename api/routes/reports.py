@@ -244,6 +244,10 @@ DERIVED = {
     "map.png": ("image/png", "Status and deviation maps"),
     "render.png": ("image/png", "The simulated surface, shaded as a photograph of the milled part would show it"),
     "render-features.png": ("image/png", "The simulated surface of every feature, zoomed and shaded"),
+    "view.json": (
+        "application/json",
+        "What the 3D viewer draws: the part's top as a lattice of grid points with e, status, face, line",
+    ),
 }
 
 

@@ -17,6 +17,7 @@ import numpy as np
 from service import __version__
 from service.check.render import write_feature_renders, write_render
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE, CheckResult
+from service.check.view import view_data
 
 EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
 WORST_POINTS = 25
@@ -274,11 +275,17 @@ def load_result(file: str | os.PathLike) -> StoredResult:
     )
 
 
-DERIVED_FILES = ("points.csv", "map.png", "render.png", "render-features.png")  # from result.npz, report.json
+DERIVED_FILES = (
+    "points.csv",
+    "map.png",
+    "render.png",
+    "render-features.png",
+    "view.json",
+)  # from result.npz, report.json
 
 
 def make_file(folder: Path, name: str, out: Path) -> None:
-    """Write points.csv or map.png of the report stored in `folder` to `out`."""
+    """Write one of DERIVED_FILES of the report stored in `folder` to `out`."""
     res = load_result(folder / "result.npz")
     if name == "points.csv":
         write_points_csv(res, out)
@@ -289,6 +296,9 @@ def make_file(folder: Path, name: str, out: Path) -> None:
         write_render(res, out)
     elif name == "render-features.png":
         write_feature_renders(res, out)
+    elif name == "view.json":
+        verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
+        out.write_text(json.dumps(view_data(res, verdict), separators=(",", ":")))
     else:
         raise KeyError(name)
 

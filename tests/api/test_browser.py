@@ -125,3 +125,56 @@ def test_sign_in_with_a_token_then_check_and_sign_out(browser, tmp_path):
         page.wait_for_selector("#signin-form")
     finally:
         s.stop()
+
+
+def test_the_3d_view_orbits_and_a_click_shows_the_points_deviation(server, client, browser, tmp_path):
+    """The report page's WebGL view (three.js, served by the app) draws the part coloured by e;
+    a click on the part shows the e, face and toolpath line of the grid point under it, which
+    are the report's own (points.csv); a drag orbits the camera."""
+    import csv
+    import io
+
+    r = client.post(
+        "/v1/reports",
+        params={"tool_radius": 5, "grid_step": 0.25, "region": "2,2,12,6"},
+        content=flat_zigzag_gcode(z=-0.004),  # in band on the block top
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert r.status_code == 201, r.text
+    rid = r.json()["id"]
+    rows = list(csv.DictReader(io.StringIO(client.get(f"/v1/reports/{rid}/points.csv").text)))
+    page = browser.new_page(viewport={"width": 1300, "height": 1000})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("response", lambda r: errors.append(f"{r.status} {r.url}") if r.status >= 400 else None)
+    page.goto(f"{server.url}/reports/{rid}")
+    page.wait_for_selector("#viewer[data-state=ready]", timeout=60_000)
+    canvas = page.locator("#viewer canvas")
+    canvas.scroll_into_view_if_needed()
+    box = canvas.bounding_box()
+    assert box and box["width"] > 500 and box["height"] > 300
+    before = canvas.screenshot()
+    # a click on the middle of the view lands on the part
+    page.mouse.click(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.wait_for_selector("#viewer .viewer-info dl")
+    got = {k: page.inner_text(f'#viewer dd[data-key="{k}"]') for k in ("x,", "e", "status", "face", "toolpath")}
+    x, y, _ = (float(t) for t in got["x,"].split(","))
+    near = min(rows, key=lambda p: (float(p["x"]) - x) ** 2 + (float(p["y"]) - y) ** 2)
+    assert (float(near["x"]), float(near["y"])) == pytest.approx((x, y), abs=1e-3)
+    assert float(got["e"]) == pytest.approx(float(near["deviation"]), abs=1e-5)
+    assert got["status"] == near["status"] == "in_band"
+    assert got["face"] == near["face"] and got["toolpath"] == near["toolpath_line"]
+    # drag: the camera orbits, the picture changes; the status colouring changes it again
+    page.mouse.move(box["x"] + box["width"] / 2, box["y"] + box["height"] / 2)
+    page.mouse.down()
+    page.mouse.move(box["x"] + box["width"] / 2 + 150, box["y"] + box["height"] / 2 + 60, steps=8)
+    page.mouse.up()
+    orbited = canvas.screenshot()
+    page.click('#viewer button[data-mode="status"]')
+    by_status = canvas.screenshot()
+    assert len({before, orbited, by_status}) == 3
+    assert "in band" in page.inner_text("#viewer .viewer-legend")
+    assert not errors, errors
+    # the library is the app's own file, not a CDN's
+    assert client.get("/static/build/viewer.js").status_code == 200
