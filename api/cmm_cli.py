@@ -55,7 +55,9 @@ def _simulate(args: argparse.Namespace) -> int:
 def _measure(args: argparse.Namespace) -> int:
     import numpy as np
 
+    from cad.layout import layout
     from service.check.params import Band
+    from service.cmm.maps import points_csv, write_split_maps
     from service.cmm.measure import read_measurements, surface_points, three_way
     from service.errors import MillcertError
 
@@ -75,16 +77,8 @@ def _measure(args: argparse.Namespace) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "measurement.json").write_text(json.dumps(rep, indent=2))
-    rows = ["label,feature,face,landed_on,e_measured,e_simulated,machine_error"]
-    for r in rep["points"]:
-        rows.append(
-            ",".join(
-                str(v if v is not None else "")
-                for v in (r["label"], r["feature"], r["face"], r["landed_on"])
-                + (r["e_measured"], r["e_simulated"], r["machine_error"])
-            )
-        )
-    (out / "points.csv").write_text("\n".join(rows) + "\n")
+    (out / "points.csv").write_text(points_csv(rep))
+    write_split_maps(rep, out / "maps.png", layout(part.part.params.tool_radius), Path(args.results).name)
     v = rep["summary"]["verdicts"]
     m = rep["summary"]["machine"]
     print(f"part {v['part']}, CAM {v['cam']}, process {v['process']} (machine error rms {m['rms']:.4f} mm)")

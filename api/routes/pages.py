@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api import problems
 from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
-from api.pages import problem_page, render, report_page
+from api.pages import VIEWER, problem_page, render, report_page
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import submit, validated_query
 from api.routes.testpart import part_file
@@ -213,6 +213,8 @@ async def measurement_page(
         return RedirectResponse("/", status_code=303)
     try:
         doc = await run_in_threadpool(measurement_json, Plans(store), pool, caller, plan_id, measurement_id)
+        plan = await run_in_threadpool(Plans(store).get, plan_id, None, caller.sees)
     except (MillcertError, StarletteHTTPException) as exc:
         return await _error_page(request, exc)
-    return render(request, "measurement.html", {"m": doc})
+    context = {"m": doc, "report_id": (plan or {}).get("report_id"), "viewer": VIEWER.exists()}
+    return render(request, "measurement.html", context)

@@ -112,6 +112,15 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
     return doc
 
 
+@router.get("/v1/reports/{report_id}/probe-plans", summary="The probe plans of a report", responses={404: PROBLEM})
+def list_plans(request: Request, report_id: ReportId, pool: PoolDep, caller: Reader) -> dict[str, Any]:
+    record(request.app.state.store, report_id, caller.sees)  # 404 for a report the caller cannot see
+    plans = _plans(request)
+    docs = [plan_item(plans, pool, caller, d["id"]) for d in plans.listing(report_id, caller.sees)]
+    items = [_plan_json(d) for d in docs]
+    return {"total": len(items), "items": items}
+
+
 @router.get("/v1/probe-plans/{plan_id}", summary="A probe plan", responses={404: PROBLEM})
 def get_plan(request: Request, plan_id: Id, pool: PoolDep, caller: Reader) -> dict[str, Any]:
     return _plan_json(plan_item(_plans(request), pool, caller, plan_id))
@@ -227,7 +236,7 @@ def measurement_json(
         except (OSError, ValueError) as exc:
             raise StorageError("damaged", "stored measurement damaged") from exc
     if doc["status"] == "done":
-        links["points"] = base + "/points.csv"
+        links.update({name.split(".")[0]: f"{base}/{name}" for name in MEASUREMENT_FILES})
     out["links"] = links
     return out
 
@@ -241,15 +250,34 @@ def get_measurement(request: Request, plan_id: Id, measurement_id: Id, pool: Poo
     return measurement_json(_plans(request), pool, caller, plan_id, measurement_id)
 
 
-@router.get(
-    "/v1/probe-plans/{plan_id}/measurements/{measurement_id}/points.csv",
-    summary="Every measured point: e_measured, e_simulated, machine_error",
-    response_class=Response,
-    responses={200: {"content": {"text/csv": {}}}, 404: PROBLEM},
-)
-def measurement_csv(request: Request, plan_id: Id, measurement_id: Id, pool: PoolDep, caller: Reader) -> Response:
-    plans = _plans(request)
-    doc = plan_item(plans, pool, caller, plan_id, measurement_id)
-    if doc["status"] != "done":
-        raise StarletteHTTPException(404, f"measurement {measurement_id} is {doc['status']}")
-    return Response((plans.folder(plan_id, measurement_id) / "points.csv").read_bytes(), media_type="text/csv")
+MEASUREMENT_FILES = {
+    "points.csv": ("text/csv", "Every measured point: its nominal point, e_measured, e_simulated, machine_error"),
+    "maps.png": ("image/png", "e_m, e_s and m side by side on the part's top view"),
+}
+
+
+def _measurement_file(name: str, media: str):  # type: ignore[no-untyped-def]
+    def read(request: Request, plan_id: Id, measurement_id: Id, pool: PoolDep, caller: Reader) -> Response:
+        plans = _plans(request)
+        doc = plan_item(plans, pool, caller, plan_id, measurement_id)
+        if doc["status"] != "done":
+            raise StarletteHTTPException(404, f"measurement {measurement_id} is {doc['status']}: it has no {name}")
+        try:
+            body = (plans.folder(plan_id, measurement_id) / name).read_bytes()
+        except FileNotFoundError:  # a measurement made before the file existed
+            raise StarletteHTTPException(404, f"measurement {measurement_id} has no {name}") from None
+        return Response(body, media_type=media)
+
+    read.__name__ = "measurement_" + name.replace(".", "_")
+    return read
+
+
+for _name, (_media, _what) in MEASUREMENT_FILES.items():
+    router.add_api_route(
+        f"/v1/probe-plans/{{plan_id}}/measurements/{{measurement_id}}/{_name}",
+        _measurement_file(_name, _media),
+        methods=["GET"],
+        summary=_what,
+        response_class=Response,
+        responses={200: {"content": {_media: {}}}, 404: PROBLEM},
+    )

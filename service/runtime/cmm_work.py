@@ -4,13 +4,16 @@ file against its plan. Faults of the store propagate, as in service.runtime.work
 
 from __future__ import annotations
 
+import io
 import json
 import logging
 import sqlite3
 
+from cad.layout import layout
 from cad.testpart import TestPartParams
 from service.check.params import Band
 from service.cmm.dmis import write_program
+from service.cmm.maps import points_csv, write_split_maps
 from service.cmm.measure import read_measurements, surface_points, three_way
 from service.cmm.params import PlanParams
 from service.cmm.plan import plan_csv, plan_json, probe_plan
@@ -83,11 +86,10 @@ def run_measurement(store: Store, plan_id: str, measurement_id: str) -> dict | N
             part, plan, surface, path, plan_doc["tool_radius"], (band.lower, band.upper), doc["machine_tolerance"]
         )
         plans.write(plan_id, measurement_id, "measurement.json", json.dumps(rep).encode())
-        rows = ["label,feature,face,landed_on,e_measured,e_simulated,machine_error"]
-        for r in rep["points"]:
-            vals = [r["label"], r["feature"], r["face"], r["landed_on"], r["e_measured"], r["e_simulated"]]
-            rows.append(",".join("" if v is None else str(v) for v in [*vals, r["machine_error"]]))
-        plans.write(plan_id, measurement_id, "points.csv", ("\n".join(rows) + "\n").encode())
+        plans.write(plan_id, measurement_id, "points.csv", points_csv(rep).encode())
+        png = io.BytesIO()
+        write_split_maps(rep, png, layout(plan_doc["part_tool_radius"]), f"measurement {measurement_id[:8]}")
+        plans.write(plan_id, measurement_id, "maps.png", png.getvalue())
         return {**rep["summary"], "missing": len(rep["missing"]), "off_face": len(rep["off_face"])}
 
     return _guarded(plans, plan_id, measurement_id, work)

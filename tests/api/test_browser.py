@@ -178,3 +178,29 @@ def test_the_3d_view_orbits_and_a_click_shows_the_points_deviation(server, clien
     assert not errors, errors
     # the library is the app's own file, not a CDN's
     assert client.get("/static/build/viewer.js").status_code == 200
+
+
+def test_the_measurement_page_shows_the_three_deviations_side_by_side_and_in_3d(server, client, browser):
+    """The measurement page: the maps of e_m, e_s and m, and the 3D view with every measured
+    point on the part, recoloured by each of the three."""
+    from tests.api.test_probe_plans import measured_dome
+
+    _, plan, _, m, _ = measured_dome(client, field="servo")
+    page = browser.new_page(viewport={"width": 1300, "height": 1000})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.on("console", lambda msg: errors.append(msg.text) if msg.type == "error" else None)
+    page.goto(f"{server.url}/probe-plans/{plan['id']}/measurements/{m['id']}")
+    page.wait_for_selector("#viewer[data-state=ready]", timeout=60_000)
+    assert f"{len(m['report']['points'])} measured points" in page.inner_text("#viewer .viewer-info")
+    page.wait_for_load_state("load")
+    assert page.locator("#maps").bounding_box()["width"] > 800  # the maps PNG loaded
+    canvas = page.locator("#viewer canvas")
+    canvas.scroll_into_view_if_needed()
+    shots = []
+    for key in ("machine_error", "e_measured", "e_simulated"):
+        page.click(f'#viewer button[data-points="{key}"]')
+        shots.append(canvas.screenshot())
+    assert len(set(shots)) == 3
+    assert "m = e_m" in page.inner_text("#viewer .viewer-legend") or "e_s" in page.inner_text("#viewer .viewer-legend")
+    assert not errors, errors

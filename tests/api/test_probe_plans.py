@@ -23,18 +23,17 @@ def _report_of_the_dome(client):
     return rep.json()["id"]
 
 
-def test_plan_measure_and_split_over_http(client, part):
+def measured_dome(client, field="thermal", tolerance=0.005):
+    """A report of the dome, its plan, and the virtual CMM's results of the part as milled (the
+    simulated surface plus a machine error field, 2 µm noise) posted against it: (report id,
+    plan, plan body, the measurement's answer, the field where measured)."""
     rid = _report_of_the_dome(client)
     r = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 6.0})
     assert r.status_code == 201, r.text
     plan = r.json()
-    assert plan["status"] == "done" and plan["summary"]["points"] > 20
-    prog = client.get(plan["links"]["program"])
-    assert prog.status_code == 200 and read_program(prog.text)
     body = client.get(plan["links"]["plan"]).json()
     P = np.array([q["P"] for q in body["points"]])
     n = np.array([q["n"] for q in body["points"]])
-    # the part as milled: the simulated surface plus a thermal drift, measured with 2 µm noise
     from service.check.run import segments_of
     from service.cmm.simulated import simulated_deviation
     from service.toolpath.formats import read_toolpath
@@ -45,21 +44,38 @@ def test_plan_measure_and_split_over_http(client, part):
     a, b, _, _ = segments_of(tp, 5.0)
     e_s = simulated_deviation(P, n, a, b, 5.0)
     ok = np.isfinite(e_s)
-    truth = machine_error("thermal", 0.02, P, n)
+    truth = machine_error(field, 0.02, P, n)
     M = virtual_cmm(P, n, np.where(ok, e_s, 0), truth, 0.002, seed=3)
     labels = [q["label"] for q in body["points"]]
     results = write_results([lab for lab, k in zip(labels, ok, strict=True) if k], M[ok], n[ok], "virtual")
-    m = client.post(plan["links"]["measurements"], content=results.encode(), params={"machine_tolerance": 0.005})
+    m = client.post(plan["links"]["measurements"], content=results.encode(), params={"machine_tolerance": tolerance})
     assert m.status_code == 201, m.text
-    rep = m.json()["report"]
+    return rid, plan, body, m.json(), truth[ok]
+
+
+def test_plan_measure_and_split_over_http(client, part):
+    rid, plan, body, m, truth = measured_dome(client)
+    assert plan["status"] == "done" and plan["summary"]["points"] > 20
+    prog = client.get(plan["links"]["program"])
+    assert prog.status_code == 200 and read_program(prog.text)
+    rep = m["report"]
     got = np.array([p["machine_error"] for p in rep["points"]])
-    want = truth[ok]
-    assert np.sqrt(np.mean((got - want) ** 2)) < 1.5 * 0.002
+    assert np.sqrt(np.mean((got - truth) ** 2)) < 1.5 * 0.002
     assert rep["summary"]["verdicts"]["process"] == "not_certified"  # a 0.02 mm/100 mm drift over x 18–62
-    csv = client.get(m.json()["links"]["points"])
-    assert csv.status_code == 200 and csv.text.startswith("label,feature,face")
-    again = client.get(m.json()["links"]["self"]).json()
-    assert again["summary"] == m.json()["summary"]
+    csv = client.get(m["links"]["points"])
+    assert csv.status_code == 200 and csv.text.startswith("label,feature,face,landed_on,x,y,z,e_measured")
+    P = {q["label"]: q["P"] for q in body["points"]}
+    for row in csv.text.splitlines()[1:]:
+        cells = row.split(",")
+        assert [float(c) for c in cells[4:7]] == P[cells[0]]  # the nominal point, as planned
+    maps = client.get(m["links"]["maps"])
+    assert maps.status_code == 200 and maps.content.startswith(b"\x89PNG") and len(maps.content) > 50_000
+    again = client.get(m["links"]["self"]).json()
+    assert again["summary"] == m["summary"]
+    listed = client.get(f"/v1/reports/{rid}/probe-plans").json()
+    assert [p["id"] for p in listed["items"]] == [plan["id"]] and listed["total"] == 1
+    assert listed["items"][0]["links"]["program"] == plan["links"]["program"]
+    assert_problem(client.get(f"/v1/reports/{'0' * 32}/probe-plans"), 404)
 
 
 def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, server):

@@ -84,10 +84,12 @@ function paint(g, v, mode) {
   const col = g.getAttribute("color");
   const byStatus = v.statuses.map((s) => new THREE.Color(STATUS_COLOURS[s] || "#777777"));
   const grey = new THREE.Color("#bdbdbd");
+  const plain = new THREE.Color("#d9dde2");
   for (let k = 0; k < v.nx * v.ny; k++) {
     const s = v.status[k];
     let c = grey;
-    if (s !== OFF_PART) {
+    if (s !== OFF_PART && mode === "plain") c = plain;
+    else if (s !== OFF_PART) {
       if (mode === "status" || !Number.isFinite(v.e[k])) c = byStatus[s];
       else c = rdbu(normed(v.e[k], v.band));
     }
@@ -98,6 +100,7 @@ function paint(g, v, mode) {
 
 function legend(el, v, mode) {
   el.replaceChildren();
+  if (mode === "plain") return;
   if (mode === "status") {
     for (const s of v.statuses) {
       const item = document.createElement("span");
@@ -135,6 +138,72 @@ function describe(v, k) {
     dl.append(dt, dd);
   }
   return dl;
+}
+
+// the measured points of a measurement report (its JSON), as spheres at their nominal points
+// coloured by e_m, e_s or m; a click on one shows its three deviations
+const POINT_KEYS = {
+  e_measured: "e_m, the part as measured",
+  e_simulated: "e_s, the simulated surface",
+  machine_error: "m = e_m − e_s, the machining process",
+};
+
+async function measuredPoints(url, v, size) {
+  const r = await fetch(url, { credentials: "same-origin" });
+  if (!r.ok) throw new Error(`${r.status} ${r.statusText}`);
+  const rep = (await r.json()).report;
+  const pts = rep.points;
+  const mesh = new THREE.InstancedMesh(
+    new THREE.SphereGeometry(size, 12, 8),
+    new THREE.MeshLambertMaterial({ color: 0xffffff }),
+    pts.length,
+  );
+  const m = new THREE.Matrix4();
+  pts.forEach((p, k) => mesh.setMatrixAt(k, m.makeTranslation(p.x, p.y, p.z)));
+  const tol = rep.machine_tolerance;
+  const reach = Math.max(tol, ...pts.map((p) => Math.abs(p.machine_error ?? 0)));
+  const paintPoints = (key) => {
+    const grey = new THREE.Color("#777777");
+    pts.forEach((p, k) => {
+      const val = p[key];
+      let c = grey;
+      if (val !== null && val !== undefined)
+        c = key === "machine_error" ? rdbu(0.5 + (0.5 * val) / reach) : rdbu(normed(val, rep.band));
+      mesh.setColorAt(k, c);
+    });
+    mesh.instanceColor.needsUpdate = true;
+  };
+  const legendOf = (el, key) => {
+    el.replaceChildren();
+    const bar = document.createElement("span");
+    bar.className = "bar";
+    bar.style.background = `linear-gradient(to right, ${RDBU.join(", ")})`;
+    const [lo, hi] = key === "machine_error" ? [-reach, reach] : [rep.band.lower, rep.band.upper];
+    el.append(`${POINT_KEYS[key]}: ${lo.toFixed(4)} mm `, bar, ` ${hi.toFixed(4)} mm`);
+  };
+  const describePoint = (k) => {
+    const p = pts[k];
+    const f = (x) => (x === null || x === undefined ? "not cut" : x.toFixed(5));
+    const rows = [
+      ["label", p.label],
+      ["x, y, z (mm)", `${p.x.toFixed(3)}, ${p.y.toFixed(3)}, ${p.z.toFixed(4)}`],
+      ["e_m (mm)", f(p.e_measured)],
+      ["e_s (mm)", f(p.e_simulated)],
+      ["m (mm)", f(p.machine_error)],
+      ["face", p.off_face ? `${p.face} (landed on ${p.landed_on})` : p.face],
+    ];
+    const dl = document.createElement("dl");
+    for (const [key, val] of rows) {
+      const dt = document.createElement("dt");
+      dt.textContent = key;
+      const dd = document.createElement("dd");
+      dd.textContent = val;
+      dd.dataset.key = key.split(" ")[0];
+      dl.append(dt, dd);
+    }
+    return dl;
+  };
+  return { mesh, paintPoints, legendOf, describePoint, count: pts.length };
 }
 
 async function start(root) {
@@ -182,6 +251,16 @@ async function start(root) {
   const centre = box.getCenter(new THREE.Vector3());
   const size = box.getSize(new THREE.Vector3()).length();
   marker.scale.setScalar(size / 300);
+  let points = null;
+  let pointKey = "machine_error";
+  if (root.dataset.points) {
+    points = await measuredPoints(root.dataset.points, v, size / 130);
+    scene.add(points.mesh);
+    mode = "plain";
+    paint(g, v, mode);
+    points.paintPoints(pointKey);
+    points.legendOf(legendEl, pointKey);
+  }
   const camera = new THREE.PerspectiveCamera(35, width() / height(), size / 100, size * 10);
   camera.up.set(0, 0, 1);
   const controls = new OrbitControls(camera, renderer.domElement);
@@ -210,6 +289,14 @@ async function start(root) {
       -((ev.clientY - rect.top) / rect.height) * 2 + 1,
     );
     ray.setFromCamera(ndc, camera);
+    const onPoint = points && ray.intersectObject(points.mesh)[0];
+    if (onPoint) {
+      marker.visible = false;
+      info.replaceChildren(points.describePoint(onPoint.instanceId));
+      info.dataset.point = String(onPoint.instanceId);
+      draw();
+      return;
+    }
     const hit = ray.intersectObject(mesh)[0];
     if (!hit) return;
     const p = g.getAttribute("position");
@@ -229,7 +316,16 @@ async function start(root) {
     b.addEventListener("click", () => {
       mode = b.dataset.mode;
       paint(g, v, mode);
-      legend(legendEl, v, mode);
+      if (points && mode === "plain") points.legendOf(legendEl, pointKey);
+      else legend(legendEl, v, mode);
+      draw();
+    });
+  }
+  for (const b of root.querySelectorAll("button[data-points]")) {
+    b.addEventListener("click", () => {
+      pointKey = b.dataset.points;
+      points.paintPoints(pointKey);
+      points.legendOf(legendEl, pointKey);
       draw();
     });
   }
@@ -249,7 +345,9 @@ async function start(root) {
   const note = root.querySelector(".viewer-note");
   if (note && v.stride > 1)
     note.textContent = `Each vertex is the worst of ${v.stride} × ${v.stride} grid points (${v.nx} × ${v.ny} shown).`;
-  info.textContent = "Click the part: the point's deviation, status, face and toolpath line show here.";
+  info.textContent = points
+    ? `${points.count} measured points. Click one: its e_m, e_s and m show here; click the part for its simulated e.`
+    : "Click the part: the point's deviation, status, face and toolpath line show here.";
   root.dataset.state = "ready";
 }
 
