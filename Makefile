@@ -40,6 +40,7 @@ bench: $(VENV)/.bench
 	$(PY) bench/formats.py
 	$(PY) bench/dropcutter.py
 	$(PY) bench/checking.py
+	$(PY) bench/cmm.py
 	$(PY) bench/load.py
 
 clean:

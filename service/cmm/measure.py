@@ -218,11 +218,19 @@ def three_way(part, plan: dict, surface: dict[str, np.ndarray], path, tool_radiu
     e_m = proj.e
     a, b, _, _ = segments_of(path, tool_radius)
     e_s = simulated_deviation(P, n, a, b, tool_radius)
-    m = e_m - e_s
+    landed_ids = part.face_ids[proj.face]
+    off = landed_ids != np.array([q["face"] for q in pts])
+    # m compares two deviations of the same point: e_s lies along the planned normal, and so
+    # does e_m while the measured point lands on its planned face. One that lands on another
+    # face (a gouge deeper than the way to a neighbouring face) has its projection measured
+    # from that face: there m takes the measured deviation along the planned normal, the line
+    # the stylus probed and e_s was computed on.
+    along = ((M - P) * n).sum(axis=1)
+    m = np.where(off, along, e_m) - e_s
     lower, upper = band
     rows = []
     for k, q in enumerate(pts):
-        landed = str(part.face_ids[proj.face[k]])
+        landed = str(landed_ids[k])
         rows.append(
             {
                 "label": q["label"],
@@ -232,7 +240,8 @@ def three_way(part, plan: dict, surface: dict[str, np.ndarray], path, tool_radiu
                 "y": float(P[k, 1]),
                 "z": float(P[k, 2]),
                 "landed_on": landed,
-                "off_face": landed != q["face"],
+                "off_face": bool(off[k]),
+                "e_along_normal": float(along[k]),
                 "e_measured": float(e_m[k]),
                 "e_simulated": float(e_s[k]) if np.isfinite(e_s[k]) else None,
                 "machine_error": float(m[k]) if np.isfinite(m[k]) else None,

@@ -14,12 +14,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from cad.kinds import FACE
 from service.cmm.params import PlanParams
+from service.geometry.kernels.cells import box_distance
 from service.geometry.nominal import NominalPart
 from service.toolpath.model import Toolpath
 
@@ -45,6 +47,7 @@ class Plan:
     info: dict = field(default_factory=dict)
 
 
+THIN = 2  # candidates per spacing, along each axis: up to THIN³ in a cell of the spread
 EXACT_WITHIN = 3.0  # mm: nearer than this to a face's box, the distance is the exact projection's
 
 
@@ -56,13 +59,7 @@ def distance(part: NominalPart, pts: np.ndarray) -> np.ndarray:
     pts = np.asarray(pts, dtype=np.float64).reshape(-1, 3)
     if len(pts) == 0:
         return np.zeros(0)
-    box = part.projector.fs.box
-    lo, hi = box[:, :3], box[:, 3:]
-    bound = np.empty(len(pts))
-    for k in range(0, len(pts), 4096):
-        q = pts[k : k + 4096, None, :]
-        gap = np.maximum(np.maximum(lo[None] - q, q - hi[None]), 0.0)
-        bound[k : k + 4096] = np.sqrt((gap * gap).sum(axis=2)).min(axis=1)
+    bound = box_distance(np.ascontiguousarray(pts), part.projector.fs.box)
     near = np.nonzero(bound < EXACT_WITHIN)[0]
     if len(near):
         bound[near] = np.abs(part.projector.project(pts[near]).e)
@@ -190,15 +187,17 @@ def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanPar
     """(cl_index, P, n, face) of the CL points whose ball is in contact with the part."""
     feed = np.nonzero(~path.rapid)[0]
     centres = path.centers(tool_radius)[feed]
-    # thinned first: one CL point per cell of a quarter of the spacing (the plan's points are
+    # thinned first: one CL point per cell of a THIN-th of the spacing (the plan's points are
     # spread by the spacing afterwards; the rest would be projected for nothing)
-    _, keep = np.unique(np.floor(centres / (p.spacing / 4)).astype(np.int64), axis=0, return_index=True)
+    _, keep = np.unique(np.floor(centres / (p.spacing / THIN)).astype(np.int64), axis=0, return_index=True)
     keep = np.sort(keep)
     feed, centres = feed[keep], centres[keep]
-    proj = part.projector.project(centres)
-    # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction
-    contact = (np.abs(proj.e - tool_radius) <= p.contact_tolerance) & (proj.support == FACE)
-    return feed[contact], proj.P[contact], proj.n[contact], proj.face[contact]
+    e, P, n, face, support, flag = part.projector.project_kernel(centres)
+    # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction; nor
+    # is a point the kernel flags (its nearest point near a trimming boundary, so near an edge:
+    # OpenCascade would settle it, at 5 ms a point, for a point a CMM should not take anyway)
+    contact = (np.abs(e - tool_radius) <= p.contact_tolerance) & (support == FACE) & (flag == 0)
+    return feed[contact], P[contact], n[contact], face[contact]
 
 
 def _spread(idx: np.ndarray, pts: np.ndarray, spacing: float) -> np.ndarray:
@@ -250,9 +249,12 @@ def face_areas(part: NominalPart) -> np.ndarray:
 def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams | None = None) -> Plan:
     """The plan: chosen points that the stylus reaches, and those left out with their reason."""
     p = p or PlanParams()
+    t0 = time.perf_counter()
     cl, P, n, face, total = select(part, path, tool_radius, p)
+    t1 = time.perf_counter()
     z_clear = part.box[5] + p.clearance
     reasons = reachability(part, P, n, z_clear, p)
+    timings = {"select": t1 - t0, "reachability": time.perf_counter() - t1}
     points: list[PlanPoint] = []
     left_out: list[dict] = []
     for k in range(len(cl)):
@@ -273,7 +275,7 @@ def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanPar
             continue
         label = f"P{len(points) + 1:04d}"
         points.append(PlanPoint(label, feat, fid, tuple(P[k].tolist()), tuple(n[k].tolist()), int(cl[k]), line))
-    return Plan(p, points, left_out, z_clear, int(total[0]))
+    return Plan(p, points, left_out, z_clear, int(total[0]), {"timings": timings})
 
 
 def plan_csv(plan: Plan) -> str:

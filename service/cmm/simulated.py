@@ -22,9 +22,10 @@ REACH = 5.0  # mm: how far along the line the machined surface is looked for
 
 
 def _ball(o: np.ndarray, u: np.ndarray, c: np.ndarray, r: float) -> tuple[np.ndarray, np.ndarray]:
-    """t interval (lo, hi; lo > hi when empty) of o + t u inside the balls of centres c (m, 3)."""
+    """t interval (lo, hi; lo > hi when empty) of o + t u inside the balls of centres c (m, 3);
+    o and u one line (3,) or one per ball (m, 3)."""
     w = o - c
-    b = w @ u
+    b = (w * u).sum(axis=1)
     disc = b * b - ((w * w).sum(axis=1) - r * r)
     s = np.sqrt(np.maximum(disc, 0.0))
     lo, hi = -b - s, -b + s
@@ -40,7 +41,7 @@ def _cylinder(o: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, r: flo
     L2 = (ab * ab).sum(axis=1)
     L2s = np.where(L2 > 0, L2, 1.0)
     w = o - a
-    wd, ud = (w * ab).sum(axis=1), ab @ u
+    wd, ud = (w * ab).sum(axis=1), (ab * u).sum(axis=1)
     wu = w - (wd / L2s)[:, None] * ab  # w and u across the axis
     uu = u - (ud / L2s)[:, None] * ab
     A = (uu * uu).sum(axis=1)
@@ -68,15 +69,6 @@ def _cylinder(o: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, r: flo
     return lo, hi
 
 
-def _intervals(o: np.ndarray, u: np.ndarray, a: np.ndarray, b: np.ndarray, r: float) -> np.ndarray:
-    """(k, 2) intervals of t where o + t u is inside the capsules a→b (those not empty)."""
-    parts = [_ball(o, u, a, r), _ball(o, u, b, r), _cylinder(o, u, a, b, r)]
-    lo = np.concatenate([p[0] for p in parts])
-    hi = np.concatenate([p[1] for p in parts])
-    keep = lo <= hi
-    return np.column_stack([lo[keep], hi[keep]])
-
-
 def _surface(iv: np.ndarray, reach: float) -> float:
     """e_s from the intervals along one line (module docstring)."""
     if not len(iv):
@@ -86,33 +78,117 @@ def _surface(iv: np.ndarray, reach: float) -> float:
     if not inside.any():
         after = iv[iv[:, 0] > 0.0, 0]
         return float(after.min()) if len(after) and after.min() <= reach else np.inf
-    # P is cut: go down (−t) through the union of the intervals that reach below 0
+    # P is cut: go down (−t) through the union of the intervals that reach below 0 — the
+    # connected run, in the order of their starts, from one holding 0 to the first gap
     down = -iv[:, ::-1]  # intervals of s = −t
-    down = down[np.argsort(down[:, 0])]
-    s_end = 0.0
-    for lo, hi in down:
-        if lo <= s_end + 1e-15:
-            s_end = max(s_end, hi)
-        elif lo > s_end:
-            break
+    down = down[down[:, 1] >= 0.0]
+    down = down[np.argsort(down[:, 0], kind="stable")]
+    reach_so_far = np.maximum.accumulate(down[:, 1])
+    gap = np.nonzero(down[1:, 0] > reach_so_far[:-1] + 1e-15)[0]
+    s_end = float(reach_so_far[gap[0]] if len(gap) else reach_so_far[-1])
     return -s_end if s_end <= reach else -np.inf
+
+
+class SegmentBins:
+    """The segments' boxes (each grown by the radius) binned on a square XY grid of cells: the
+    segments that may meet a box are those of the cells it overlaps (CSR: `start`, `ids`)."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, radius: float, cell: float = 4.0):
+        self.lo = np.minimum(a, b) - radius
+        self.hi = np.maximum(a, b) + radius
+        self.cell = cell
+        if not len(a):
+            self.origin = np.zeros(2)
+            self.nx = self.ny = 1
+            self.start = np.zeros(2, np.int64)
+            self.ids = np.zeros(0, np.int64)
+            self.c0 = np.zeros((0, 2), np.int64)
+            return
+        self.origin = self.lo[:, :2].min(axis=0)
+        c0 = np.floor((self.lo[:, :2] - self.origin) / cell).astype(np.int64)
+        c1 = np.floor((self.hi[:, :2] - self.origin) / cell).astype(np.int64)
+        self.nx, self.ny = int(c1[:, 0].max()) + 1, int(c1[:, 1].max()) + 1
+        self.c0 = c0
+        wx = c1[:, 0] - c0[:, 0] + 1
+        count = wx * (c1[:, 1] - c0[:, 1] + 1)
+        seg = np.repeat(np.arange(len(a)), count)
+        j = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        key = (c0[seg, 1] + j // wx[seg]) * self.nx + c0[seg, 0] + j % wx[seg]
+        order = np.argsort(key, kind="stable")
+        self.ids = seg[order]
+        self.start = np.searchsorted(key[order], np.arange(self.nx * self.ny + 1))
+
+    def pairs(self, box_lo: np.ndarray, box_hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For boxes (q, 3) each: (query, segment) pairs, by query, of the segments whose grown
+        box overlaps the query's box."""
+        box_lo, box_hi = np.atleast_2d(box_lo), np.atleast_2d(box_hi)
+        c0 = np.maximum(np.floor((box_lo[:, :2] - self.origin) / self.cell).astype(np.int64), 0)
+        c1 = np.floor((box_hi[:, :2] - self.origin) / self.cell).astype(np.int64)
+        c1 = np.minimum(c1, np.array([self.nx - 1, self.ny - 1]))
+        wx = np.maximum(c1[:, 0] - c0[:, 0] + 1, 0)
+        count = wx * np.maximum(c1[:, 1] - c0[:, 1] + 1, 0)
+        q = np.repeat(np.arange(len(box_lo)), count)
+        j = np.arange(int(count.sum())) - np.repeat(np.cumsum(count) - count, count)
+        wq = np.maximum(wx[q], 1)
+        cell = (c0[q, 1] + j // wq) * self.nx + c0[q, 0] + j % wq
+        first, length = self.start[cell], self.start[cell + 1] - self.start[cell]
+        qq = np.repeat(q, length)
+        at = np.arange(int(length.sum())) - np.repeat(np.cumsum(length) - length, length) + np.repeat(first, length)
+        seg, cell = self.ids[at], np.repeat(cell, length)
+        # a pair met in several cells is kept in one: the first cell both ranges share
+        first_x = np.maximum(c0[qq, 0], self.c0[seg, 0])
+        first_y = np.maximum(c0[qq, 1], self.c0[seg, 1])
+        ok = cell == first_y * self.nx + first_x
+        ok &= np.all(self.hi[seg] >= box_lo[qq], axis=1) & np.all(self.lo[seg] <= box_hi[qq], axis=1)
+        return qq[ok], seg[ok]
+
+    def near(self, box_lo: np.ndarray, box_hi: np.ndarray) -> np.ndarray:
+        """Indices of the segments whose grown box overlaps the box [box_lo, box_hi]."""
+        return np.sort(self.pairs(box_lo, box_hi)[1])
+
+
+def _along(P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, reach: float,
+           bins: SegmentBins) -> np.ndarray:  # fmt: skip
+    """e_s of every line within `reach`: the intervals of all (line, capsule) pairs near each
+    other at once, then each line's own merged (_surface)."""
+    ends = np.stack([P - reach * n, P + reach * n])
+    q, seg = bins.pairs(ends.min(axis=0), ends.max(axis=0))
+    o, u = P[q], n[q]
+    parts = [_ball(o, u, a[seg], radius), _ball(o, u, b[seg], radius), _cylinder(o, u, a[seg], b[seg], radius)]
+    lo = np.concatenate([x[0] for x in parts])
+    hi = np.concatenate([x[1] for x in parts])
+    line = np.concatenate([q, q, q])
+    keep = lo <= hi
+    line, iv = line[keep], np.column_stack([lo[keep], hi[keep]])
+    order = np.argsort(line, kind="stable")
+    line, iv = line[order], iv[order]
+    bounds = np.searchsorted(line, np.arange(len(P) + 1))
+    return np.array([_surface(iv[bounds[k] : bounds[k + 1]], reach) for k in range(len(P))])
 
 
 def simulated_deviation(
     P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, reach: float = REACH
 ) -> np.ndarray:
     """e_s (k,) for nominal points P (k, 3) with unit normals n, the toolpath's ball centres
-    a → b (m, 3) per segment and the ball radius."""
+    a → b (m, 3) per segment and the ball radius. Only the segments binned near each line's
+    box are intersected (SegmentBins): the same ones the plain box test over all would keep."""
+    P, n = np.asarray(P, np.float64).reshape(-1, 3), np.asarray(n, np.float64).reshape(-1, 3)
     out = np.full(len(P), np.inf)
-    lo = np.minimum(a, b) - radius
-    hi = np.maximum(a, b) + radius
-    for k in range(len(P)):
-        box_lo = np.minimum(P[k] - reach * n[k], P[k] + reach * n[k])
-        box_hi = np.maximum(P[k] - reach * n[k], P[k] + reach * n[k])
-        near = np.nonzero(np.all(hi >= box_lo, axis=1) & np.all(lo <= box_hi, axis=1))[0]
-        if len(near):
-            out[k] = _surface(_intervals(P[k], n[k], a[near], b[near], radius), reach)
+    bins = SegmentBins(a, b, radius)
+    todo = np.arange(len(P))
+    # first within a short reach (a tenth of the segments): exact when |e_s| is below it,
+    # since every capsule that meets the line that near has its box over the short box
+    for r in (min(reach, SHORT_REACH), reach):
+        if not len(todo):
+            break
+        e = _along(P[todo], n[todo], a, b, radius, r, bins)
+        final = (np.abs(e) < r) | (r == reach)
+        out[todo[final]] = e[final]
+        todo = todo[~final]
     return out
+
+
+SHORT_REACH = 0.5  # mm
 
 
 def simulated_deviation_reference(

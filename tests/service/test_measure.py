@@ -18,7 +18,7 @@ from service.cmm.measure import (
 )
 from service.cmm.params import PlanParams
 from service.cmm.plan import plan_json, probe_plan
-from service.cmm.simulated import simulated_deviation, simulated_deviation_reference
+from service.cmm.simulated import SegmentBins, simulated_deviation, simulated_deviation_reference
 from service.errors import ParseError
 from service.geometry.projection import project_reference
 from service.toolpath.generate import GenerateParams, generate
@@ -53,6 +53,43 @@ def test_the_simulated_deviation_along_the_normal_matches_its_brute_force_twin(s
     assert np.allclose(fast, e_s[pick])  # the same with every segment
     # technique a at hc = 0.05 leaves at most the scallop (and the band's chordal) as excess
     assert np.nanmax(e_s[np.isfinite(e_s)]) < 0.2 and np.nanmin(e_s) > -0.01
+
+
+def test_e_s_through_tangled_capsules_matches_the_twin():
+    """Random short capsules around each point, so that the line leaves and re-enters them:
+    the union's first gap below a cut point, the first entry above an uncut one, both against
+    the bisection twin."""
+    rng = np.random.default_rng(11)
+    for trial in range(6):
+        P = rng.uniform(-1, 1, (6, 3))
+        n = rng.normal(size=(6, 3))
+        n /= np.linalg.norm(n, axis=1)[:, None]
+        a = rng.uniform(-4, 4, (40, 3))
+        b = a + rng.normal(0, 1.5, (40, 3))
+        r = rng.uniform(0.3, 1.2)
+        fast = simulated_deviation(P, n, a, b, r)
+        slow = simulated_deviation_reference(P, n, a, b, r, samples=10001)
+        assert np.array_equal(np.isinf(fast), np.isinf(slow)), trial
+        ok = np.isfinite(fast)
+        assert np.abs(fast[ok] - slow[ok]).max(initial=0) < 1e-9, trial
+        assert (fast[ok] < 0).any() or trial > 0  # cut points are met
+
+
+def test_the_segment_bins_keep_what_the_box_test_over_all_keeps():
+    """SegmentBins.near against the plain box test over every segment: short and long
+    segments (a 150 mm pass across many cells), boxes inside, across and outside the bins."""
+    rng = np.random.default_rng(5)
+    a = rng.uniform(0, 100, (3000, 3))
+    b = a + rng.normal(0, 1.0, (3000, 3))
+    b[:20] = a[:20] + rng.uniform(-150, 150, (20, 3))
+    bins = SegmentBins(a, b, 5.0)
+    lo, hi = np.minimum(a, b) - 5.0, np.maximum(a, b) + 5.0
+    for _ in range(300):
+        c = rng.uniform(-60, 160, 3)
+        h = rng.uniform(0, 8, 3)
+        want = np.nonzero(np.all(hi >= c - h, axis=1) & np.all(lo <= c + h, axis=1))[0]
+        assert np.array_equal(bins.near(c - h, c + h), want)
+    assert len(SegmentBins(a[:0], b[:0], 5.0).near(np.zeros(3), np.ones(3))) == 0
 
 
 @pytest.mark.parametrize("field", [f for f in FIELDS if f != "none"] + ["none"])

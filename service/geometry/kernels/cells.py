@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 
 @njit(cache=True)
@@ -41,3 +41,31 @@ def cell_lists(box, grow, x0, y0, cell, nx, ny):
                 members[fill[j * nx + i]] = k
                 fill[j * nx + i] += 1
     return start, members
+
+
+@njit(parallel=True, cache=True)
+def box_distance(points, box):
+    """Per point, the distance to the nearest of the boxes (rows x0, y0, z0, x1, y1, z1); 0
+    inside one. A lower bound of the distance to whatever each box holds."""
+    out = np.empty(points.shape[0])
+    for i in prange(points.shape[0]):
+        best = np.inf
+        for k in range(box.shape[0]):
+            d2 = 0.0
+            for c in range(3):
+                q = points[i, c]
+                if q < box[k, c]:
+                    d2 += (box[k, c] - q) ** 2
+                elif q > box[k, 3 + c]:
+                    d2 += (q - box[k, 3 + c]) ** 2
+            if d2 < best:
+                best = d2
+        out[i] = math.sqrt(best)
+    return out
+
+
+def box_distance_reference(points, box):
+    """box_distance's slow twin, in numpy."""
+    q = np.asarray(points, np.float64)[:, None, :]
+    gap = np.maximum(np.maximum(box[None, :, :3] - q, q - box[None, :, 3:]), 0.0)
+    return np.sqrt((gap * gap).sum(axis=2)).min(axis=1)
