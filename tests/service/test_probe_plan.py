@@ -139,3 +139,13 @@ def test_the_command_line_writes_the_plan(part, path, tmp_path):
     assert out.returncode == 0, out.stderr
     assert "points planned" in out.stdout
     assert read_program((tmp_path / "plan" / "program.dmi").read_text())
+
+
+def test_the_compiled_box_distance_equals_its_numpy_twin(part):
+    from service.geometry.kernels.cells import box_distance, box_distance_reference
+
+    rng = np.random.default_rng(2)
+    pts = np.concatenate([rng.uniform(-30, 230, (4000, 3)), rng.uniform(0, 200, (1000, 3)) * [1, 1, 0]])
+    box = part.projector.fs.box
+    assert np.allclose(box_distance(pts, box), box_distance_reference(pts, box), rtol=0, atol=1e-12)
+    assert (box_distance(pts, box) >= 0).all()
