@@ -1,0 +1,313 @@
+"""Z-buffer of any of the cutters of service.toolpath.tools (ball, flat, bull-nose, tapered
+ball), numba kernels: the lowest point, over each grid line, of the tool swept along each
+segment of tip positions A → B (its axis vertical).
+
+Over the vertical line through q, the swept tool is lowest at min over t in [0, 1] of
+
+    f(t) = A_z + t (B_z − A_z) + h(ρ(t)),   ρ(t) = |q − A_xy − t (B − A)_xy|
+
+with h the tool's profile (convex, nondecreasing) where ρ(t) ≤ ρ_max. Each tool is the union
+of primitives whose minimum is found exactly:
+
+- flat disc of radius r0 at the tip (flat: r0 = R; bull: r0 = R − r): f is linear on the
+  interval where ρ ≤ r0 (a quadratic's roots), so its minimum is at an end — closed form;
+- ball (ball: radius R; tapered: the tip ball, radius rt): the capsule of zbuffer.py —
+  closed form. On a tapered tool the ball is taken whole: past ρ_t it lies above the cone
+  tangent to it, so it never undercuts the true tool and the minimum is unchanged;
+- cone (tapered: from ρ_t to ρ_max, slope k = 1/tan α): f = linear + k ρ(t) is convex, and
+  its stationary point solves a quadratic — closed form, clipped to the band's intervals;
+- torus (bull: the corner, tube r around the circle of radius r0, r above the tip): on each
+  interval of t where r0 ≤ ρ ≤ R (at most two), f is convex — g(ρ) = r − √(r² − (ρ − r0)²)
+  is convex and nondecreasing there and ρ(t) is convex — so f' is nondecreasing and its
+  sign change is found by bisection: 64 halvings leave an interval of 2⁻⁶⁴ of the segment,
+  whatever the tool or the segment (convergence is guaranteed, not hoped for). It is skipped
+  when its lower bound (the linear part alone) cannot beat the point's current height.
+
+`tool_low_reference` is the slow twin: a golden-section search on the whole profile h(ρ)
+(convex over the one interval where ρ ≤ ρ_max), written from the tool model, not from the
+primitives.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row
+
+BALL, FLAT, BULL, TAPERED = 0, 1, 2, 3
+
+
+@njit(cache=True)
+def _interval(wx, wy, dx, dy, rad):
+    """[t0, t1] within [0, 1] where |w − t d| ≤ rad in XY; t0 > t1 when empty."""
+    D = dx * dx + dy * dy
+    W = wx * wx + wy * wy
+    r2 = rad * rad
+    if D <= 1e-300:
+        return (0.0, 1.0) if W <= r2 else (1.0, 0.0)
+    p = wx * dx + wy * dy
+    disc = p * p - D * (W - r2)
+    if disc < 0.0:
+        return 1.0, 0.0
+    s = math.sqrt(disc)
+    return max(0.0, (p - s) / D), min(1.0, (p + s) / D)
+
+
+@njit(cache=True)
+def _pieces(wx, wy, dx, dy, r_in, r_out):
+    """The (at most two) intervals of t in [0, 1] where r_in ≤ ρ(t) ≤ r_out."""
+    o0, o1 = _interval(wx, wy, dx, dy, r_out)
+    if o0 > o1:
+        return 1.0, 0.0, 1.0, 0.0
+    i0, i1 = _interval(wx, wy, dx, dy, r_in)
+    if i0 > i1:
+        return o0, o1, 1.0, 0.0
+    return o0, min(o1, i0), max(o0, i1), o1
+
+
+@njit(cache=True)
+def disc_low(wx, wy, dx, dy, az, dz, r0):
+    t0, t1 = _interval(wx, wy, dx, dy, r0)
+    if t0 > t1:
+        return np.inf
+    return az + dz * (t0 if dz >= 0.0 else t1)
+
+
+@njit(cache=True)
+def _torus_f(t, wx, wy, dx, dy, az, dz, r0, r):
+    rho = math.sqrt((wx - t * dx) ** 2 + (wy - t * dy) ** 2)
+    u = rho - r0
+    return az + t * dz + r - math.sqrt(max(0.0, r * r - u * u))
+
+
+@njit(cache=True)
+def _torus_df(t, wx, wy, dx, dy, dz, r0, r):
+    ex, ey = wx - t * dx, wy - t * dy
+    rho = math.sqrt(ex * ex + ey * ey)
+    drho_num = -(ex * dx + ey * dy)  # rho' = drho_num / rho
+    u = rho - r0
+    v = r * r - u * u
+    if rho <= 1e-300:
+        return dz
+    if v <= 0.0:  # on the outer rim the profile is vertical
+        return np.inf if drho_num > 0 else (-np.inf if drho_num < 0 else dz)
+    return dz + (u / math.sqrt(v)) * (drho_num / rho)
+
+
+@njit(cache=True)
+def _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r):
+    """Minimum of the torus's f on [lo, hi] (convex there): by the sign of f'."""
+    if _torus_df(lo, wx, wy, dx, dy, dz, r0, r) >= 0.0:
+        t = lo
+    elif _torus_df(hi, wx, wy, dx, dy, dz, r0, r) <= 0.0:
+        t = hi
+    else:
+        a, b = lo, hi
+        for _ in range(64):
+            m = 0.5 * (a + b)
+            if _torus_df(m, wx, wy, dx, dy, dz, r0, r) < 0.0:
+                a = m
+            else:
+                b = m
+        t = 0.5 * (a + b)
+    f = _torus_f(t, wx, wy, dx, dy, az, dz, r0, r)
+    return min(f, _torus_f(lo, wx, wy, dx, dy, az, dz, r0, r), _torus_f(hi, wx, wy, dx, dy, az, dz, r0, r))
+
+
+@njit(cache=True)
+def torus_low(wx, wy, dx, dy, az, dz, r0, r, best):
+    """The corner torus's lowest point, or inf; `best`: skip what cannot beat it."""
+    out = np.inf
+    a0, a1, b0, b1 = _pieces(wx, wy, dx, dy, r0, r0 + r)
+    for lo, hi in ((a0, a1), (b0, b1)):
+        if lo > hi:
+            continue
+        if az + dz * (lo if dz >= 0.0 else hi) >= min(best, out):
+            continue  # h >= 0: the linear part alone is a lower bound
+        out = min(out, _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r))
+    return out
+
+
+@njit(cache=True)
+def cone_low(wx, wy, dx, dy, az, dz, rho_t, h_t, k, rho_max):
+    """The cone band's lowest point (h = h_t + k (ρ − ρ_t) for ρ_t ≤ ρ ≤ ρ_max), or inf."""
+    a0, a1, b0, b1 = _pieces(wx, wy, dx, dy, rho_t, rho_max)
+    if a0 > a1 and b0 > b1:
+        return np.inf
+    D = dx * dx + dy * dy
+    p = wx * dx + wy * dy
+    c = max(0.0, D * (wx * wx + wy * wy) - p * p)
+    # the stationary point of the unbounded cone's f (convex): (D t − p) k = −dz ρ(t)
+    t_star = -1.0
+    if D > 1e-300 and k * k * D > dz * dz:
+        s = -math.copysign(1.0, dz) * abs(dz) * math.sqrt(c / (k * k * D - dz * dz)) if dz != 0.0 else 0.0
+        t_star = (p + s) / D
+    out = np.inf
+    for lo, hi in ((a0, a1), (b0, b1)):
+        if lo > hi:
+            continue
+        for t in (lo, hi, min(hi, max(lo, t_star))):  # (no stationary point: t_star = -1, lo)
+            rho = math.sqrt((wx - t * dx) ** 2 + (wy - t * dy) ** 2)
+            out = min(out, az + t * dz + h_t + k * (max(rho, rho_t) - rho_t))
+    return out
+
+
+@njit(cache=True)
+def tool_low(x, y, ax, ay, az, bx, by, bz, tool):
+    """Lowest z of the tool (a row of tools.Tool.row()) swept from tip A to tip B on the
+    vertical line (x, y); +inf when the line misses it."""
+    shape = int(tool[0])
+    wx, wy, dx, dy, dz = x - ax, y - ay, bx - ax, by - ay, bz - az
+    if shape == BALL:
+        R = tool[1]
+        return capsule_low(x, y, ax, ay, az + R, bx, by, bz + R, R)
+    if shape == FLAT:
+        return disc_low(wx, wy, dx, dy, az, dz, tool[2])
+    if shape == BULL:
+        z = disc_low(wx, wy, dx, dy, az, dz, tool[2])
+        return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], z))
+    rt = tool[3]
+    z = capsule_low(x, y, ax, ay, az + rt, bx, by, bz + rt, rt)
+    return min(z, cone_low(wx, wy, dx, dy, az, dz, tool[4], tool[5], tool[6], tool[7]))
+
+
+@njit(cache=True)
+def _bin(a, b, reach, y0, g, ny, band_rows):
+    m = a.shape[0]
+    nb = (ny + band_rows - 1) // band_rows
+    cnt = np.zeros(nb + 1, np.int64)
+    lo = np.empty(m, np.int64)
+    hi = np.empty(m, np.int64)
+    for k in range(m):
+        ymin = min(a[k, 1], b[k, 1]) - reach[k]
+        ymax = max(a[k, 1], b[k, 1]) + reach[k]
+        j0 = max(0, int(math.ceil((ymin - y0) / g - 1e-9)))
+        j1 = min(ny - 1, int(math.floor((ymax - y0) / g + 1e-9)))
+        lo[k], hi[k] = j0, j1
+        if j1 < j0:
+            continue
+        for bi in range(j0 // band_rows, j1 // band_rows + 1):
+            cnt[bi + 1] += 1
+    for bi in range(nb):
+        cnt[bi + 1] += cnt[bi]
+    members = np.empty(cnt[nb], np.int64)
+    fill = cnt[:nb].copy()
+    for k in range(m):
+        if hi[k] < lo[k]:
+            continue
+        for bi in range(lo[k] // band_rows, hi[k] // band_rows + 1):
+            members[fill[bi]] = k
+            fill[bi] += 1
+    return cnt, members, lo, hi
+
+
+@njit(parallel=True, cache=True)
+def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8):
+    """zbuffer (zbuffer.py) for segments of tip positions a → b, each cut by its tool
+    (tool_of (m,) indexes the rows of tools (n, ROW)): z_feed, z_rapid, seg_feed, seg_rapid,
+    pairs."""
+    z_feed = np.full((ny, nx), np.inf)
+    z_rapid = np.full((ny, nx), np.inf)
+    s_feed = np.full((ny, nx), -1, np.int64)
+    s_rapid = np.full((ny, nx), -1, np.int64)
+    reach = np.empty(a.shape[0])
+    for k in range(a.shape[0]):
+        reach[k] = tools[tool_of[k], 7]
+    cnt, members, lo, hi = _bin(a, b, reach, y0, g, ny, band_rows)
+    nb = len(cnt) - 1
+    pairs = np.zeros(nb, np.int64)
+    for bi in prange(nb):
+        r0 = bi * band_rows
+        r1 = min(ny, r0 + band_rows)
+        npairs = 0
+        for m in range(cnt[bi], cnt[bi + 1]):
+            k = members[m]
+            tool = tools[tool_of[k]]
+            R = reach[k]
+            ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
+            bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
+            i0 = max(0, int(math.ceil((min(ax, bx) - R - x0) / g - 1e-9)))
+            i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)))
+            zz = z_rapid if rapid[k] else z_feed
+            ss = s_rapid if rapid[k] else s_feed
+            for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
+                y = y0 + j * g
+                xl, xh = shadow_on_row(y, ax, ay, bx, by, R)
+                if not (xl <= xh):
+                    continue
+                ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)))
+                ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)))
+                for i in range(ia, ib + 1):
+                    z = tool_low(x0 + i * g, y, ax, ay, az, bx, by, bz, tool)
+                    if z < zz[j, i]:
+                        zz[j, i] = z
+                        ss[j, i] = k
+                npairs += max(0, ib - ia + 1)
+        pairs[bi] = npairs
+    return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
+
+
+def tool_low_reference(x: float, y: float, A, B, tool) -> float:
+    """The slow twin of `tool_low` for a service.toolpath.tools.Tool: f(t) = A_z + t dz +
+    h(ρ(t)) on the one interval where ρ(t) ≤ ρ_max (found by bisection on the convex ρ²),
+    minimised by a golden-section search (f is convex there: h convex and nondecreasing, ρ
+    convex)."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    R = tool.rho_max
+
+    def rho(s):
+        c = A + s * (B - A)
+        return math.hypot(c[0] - x, c[1] - y)
+
+    def f(s):
+        return A[2] + s * (B[2] - A[2]) + tool.height(min(rho(s), R))
+
+    lo, hi = 0.0, 1.0
+    for _ in range(100):
+        m1, m2 = lo + (hi - lo) / 3, hi - (hi - lo) / 3
+        if rho(m1) <= rho(m2):
+            hi = m2
+        else:
+            lo = m1
+    s_near = (lo + hi) / 2
+    if rho(s_near) > R:
+        return math.inf
+
+    def edge(inside, outside):
+        for _ in range(64):
+            mid = (inside + outside) / 2
+            if rho(mid) <= R:
+                inside = mid
+            else:
+                outside = mid
+        return inside
+
+    s0 = 0.0 if rho(0.0) <= R else edge(s_near, 0.0)
+    s1 = 1.0 if rho(1.0) <= R else edge(s_near, 1.0)
+    phi = (math.sqrt(5) - 1) / 2
+    lo, hi = s0, s1
+    c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    for _ in range(100):
+        if f(c) <= f(d):
+            hi = d
+        else:
+            lo = c
+        c, d = hi - phi * (hi - lo), lo + phi * (hi - lo)
+    return min(f(s0), f(s1), f((lo + hi) / 2))
+
+
+def tool_low_sampled(x: float, y: float, A, B, tool, steps: int = 4001) -> float:
+    """A brute force: the tool at `steps` positions along the segment, its height over the
+    line at each from the profile, the lowest — exact to the sampling only, a check that the
+    exact kernels and the twin model the same solid."""
+    A, B = np.asarray(A, float), np.asarray(B, float)
+    t = np.linspace(0.0, 1.0, steps)
+    c = A[None, :] + t[:, None] * (B - A)[None, :]
+    rho = np.hypot(c[:, 0] - x, c[:, 1] - y)
+    ok = rho <= tool.rho_max
+    if not ok.any():
+        return math.inf
+    return float(min(c[k, 2] + tool.height(rho[k]) for k in np.nonzero(ok)[0]))

@@ -1,0 +1,249 @@
+"""The cutters a 3-axis finishing program uses, as the check sees them: a vertical tool whose
+cutting end is a solid of revolution, given by its profile — the height h(ρ) of its lowest
+surface above the tip at the distance ρ from its axis, for ρ up to the cutting radius.
+
+    ball       (D)                   h = R − √(R² − ρ²)                          ρ ≤ R = D/2
+    flat       (D)                   h = 0                                        ρ ≤ R
+    bull       (D, corner radius r)  h = 0 for ρ ≤ R − r, r − √(r² − (ρ − R + r)²) up to R
+    tapered    (tip radius rt, taper half-angle α, flute length L): a ball of radius rt,
+               then the cone tangent to it, h = h_t + (ρ − ρ_t) / tan α, ρ_t = rt cos α,
+               up to the flute length
+
+Every profile is convex and nondecreasing in ρ: the property the Z-buffer's kernels and
+their slow twin rely on (a tool swept along a straight segment is lowest, over a vertical
+line, at the minimum of a convex function of the segment's parameter).
+
+A tool also has its shank (diameter, from the top of the flutes) and a holder, a stack of
+cylinders and cones; they are what a collision check looks at, not the Z-buffer.
+
+`reference`: a CL point is the tool's tip, or its "centre" — the centre of the ball (ball,
+tapered), of the corner's circle (bull: r above the tip), the tip itself (flat).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from service.errors import ParameterError
+
+SHAPES = ("ball", "flat", "bull", "tapered")
+BALL, FLAT, BULL, TAPERED = range(4)
+ROW = 8  # the kernels' row of a tool: shape, R, r0 (flat radius), r (corner / tip radius), rho_t, h_t, k, rho_max
+
+
+@dataclass(frozen=True)
+class HolderPart:
+    """One piece of the holder stack, from its bottom: a cylinder (d_bottom == d_top) or a
+    cone, `length` mm tall."""
+
+    d_bottom: float
+    d_top: float
+    length: float
+
+
+@dataclass(frozen=True)
+class Tool:
+    shape: str = "ball"
+    diameter: float = 10.0  # mm: the cutting diameter (tapered: at the end of the flutes)
+    corner_radius: float = 0.0  # bull: r; ball: D/2; flat: 0
+    tip_radius: float = 0.0  # tapered: the ball at the tip
+    taper_angle: float = 0.0  # tapered: half-angle of the cone, degrees
+    flute_length: float = 0.0  # mm; 0: as long as it needs (the Z-buffer looks at the end only)
+    shank_diameter: float = 0.0  # mm; 0: the cutting diameter
+    holder: tuple[HolderPart, ...] = field(default=())
+    number: int | None = None  # T number, where the file gives one
+    name: str = ""
+
+    def __post_init__(self) -> None:
+        def bad(name: str, why: str) -> None:
+            raise ParameterError(f"tool.{name}", why)
+
+        if self.shape not in SHAPES:
+            bad("shape", f"one of {', '.join(SHAPES)}")
+        for name in ("diameter", "corner_radius", "tip_radius", "taper_angle", "flute_length", "shank_diameter"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
+                bad(name, f"a finite number >= 0, got {v!r}")
+        if self.shape != "tapered" and not self.diameter > 0:
+            bad("diameter", "must be > 0")
+        R = self.diameter / 2
+        if self.shape == "ball" and self.corner_radius and abs(self.corner_radius - R) > 1e-9 * max(1.0, R):
+            bad("corner_radius", f"a ball-end tool's corner radius is D/2 = {R:g} mm")
+        if self.shape == "flat" and self.corner_radius:
+            bad("corner_radius", "a flat end mill has none (a bull-nose tool has one)")
+        if self.shape == "bull" and not 0 < self.corner_radius < R:
+            bad("corner_radius", f"a bull-nose tool's corner radius is in (0, D/2 = {R:g}) mm")
+        if self.shape == "tapered":
+            if not self.tip_radius > 0:
+                bad("tip_radius", "a tapered ball mill's tip radius must be > 0")
+            if not 0 < self.taper_angle < 45:
+                bad("taper_angle", "the taper half-angle is in (0, 45) degrees")
+            if not self.flute_length > self.tip_radius:
+                bad("flute_length", "a tapered tool's flute length must be above its tip radius")
+            if self.diameter and abs(self.diameter - 2 * self.rho_max) > 1e-6 * max(1.0, self.diameter):
+                bad("diameter", f"the tip, taper and flute length give D = {2 * self.rho_max:.6g} mm")
+        for k, part in enumerate(self.holder):
+            if min(part.d_bottom, part.d_top, part.length) <= 0:
+                bad(f"holder[{k}]", "diameters and length must be > 0")
+
+    # the profile -------------------------------------------------------------------------
+    @property
+    def R(self) -> float:
+        return self.rho_max
+
+    @property
+    def rho_max(self) -> float:
+        """The cutting radius: the farthest the profile reaches from the axis."""
+        if self.shape == "tapered":
+            a = math.radians(self.taper_angle)
+            rho_t, h_t = self.tip_radius * math.cos(a), self.tip_radius * (1 - math.sin(a))
+            return rho_t + (self.flute_length - h_t) * math.tan(a)
+        return self.diameter / 2
+
+    @property
+    def centre_height(self) -> float:
+        """How far above the tip a 'centre' CL point is."""
+        return {"ball": self.diameter / 2, "flat": 0.0, "bull": self.corner_radius, "tapered": self.tip_radius}[
+            self.shape
+        ]
+
+    def height(self, rho: float) -> float:
+        """h(ρ): the tool's lowest surface above its tip at ρ from the axis; inf past the cut."""
+        R = self.rho_max
+        if rho > R * (1 + 1e-15) + 1e-15:
+            return math.inf
+        rho = min(rho, R)
+        if self.shape == "ball":
+            return R - math.sqrt(max(0.0, R * R - rho * rho))
+        if self.shape == "flat":
+            return 0.0
+        if self.shape == "bull":
+            r, r0 = self.corner_radius, R - self.corner_radius
+            if rho <= r0:
+                return 0.0
+            return r - math.sqrt(max(0.0, r * r - (rho - r0) ** 2))
+        rt, a = self.tip_radius, math.radians(self.taper_angle)
+        rho_t = rt * math.cos(a)
+        if rho <= rho_t:
+            return rt - math.sqrt(max(0.0, rt * rt - rho * rho))
+        return rt * (1 - math.sin(a)) + (rho - rho_t) / math.tan(a)
+
+    def row(self) -> np.ndarray:
+        """The kernels' description (ROW floats): shape, R, flat radius r0, corner or tip
+        radius r, the cone's start ρ_t and height h_t there, its slope k = 1/tan α, ρ_max."""
+        R = self.rho_max
+        out = np.zeros(ROW)
+        out[0], out[1], out[7] = SHAPES.index(self.shape), R, R
+        if self.shape == "flat":
+            out[2] = R
+        elif self.shape == "bull":
+            out[2], out[3] = R - self.corner_radius, self.corner_radius
+        elif self.shape == "ball":
+            out[3] = R
+        else:
+            a = math.radians(self.taper_angle)
+            out[3] = self.tip_radius
+            out[4], out[5], out[6] = self.tip_radius * math.cos(a), self.tip_radius * (1 - math.sin(a)), 1 / math.tan(a)
+        return out
+
+    def describe(self) -> str:
+        if self.shape == "bull":
+            return f"bull-nose D{self.diameter:g} r{self.corner_radius:g}"
+        if self.shape == "tapered":
+            return f"tapered ball r{self.tip_radius:g} {self.taper_angle:g}° L{self.flute_length:g}"
+        return f"{self.shape} D{self.diameter:g}"
+
+    def as_json(self) -> dict:
+        out = {"shape": self.shape, "diameter": self.diameter}
+        if self.shape == "bull":
+            out["corner_radius"] = self.corner_radius
+        if self.shape == "tapered":
+            out.update(tip_radius=self.tip_radius, taper_angle=self.taper_angle, flute_length=self.flute_length)
+        for k in ("flute_length", "shank_diameter"):
+            if getattr(self, k) and k not in out:
+                out[k] = getattr(self, k)
+        if self.holder:
+            out["holder"] = [{"d_bottom": h.d_bottom, "d_top": h.d_top, "length": h.length} for h in self.holder]
+        if self.number is not None:
+            out["number"] = self.number
+        if self.name:
+            out["name"] = self.name
+        out["description"] = self.describe()
+        return out
+
+
+def ball(radius: float, number: int | None = None) -> Tool:
+    return Tool("ball", 2 * radius, corner_radius=radius, number=number)
+
+
+def tool_from_json(doc: object, where: str = "tool") -> Tool:
+    """A tool from its JSON: {"shape": "bull", "diameter": 10, "corner_radius": 2, ...}."""
+    if not isinstance(doc, dict):
+        raise ParameterError(where, "a JSON object: {shape, diameter, corner_radius, ...}")
+    known = {"shape", "diameter", "corner_radius", "tip_radius", "taper_angle", "flute_length", "shank_diameter",
+             "holder", "number", "name", "description"}  # fmt: skip
+    unknown = set(doc) - known
+    if unknown:
+        raise ParameterError(where, f"unknown field(s) {', '.join(sorted(unknown))}")
+    kw = {k: v for k, v in doc.items() if k not in ("holder", "description")}
+    for k, v in kw.items():
+        if k in ("shape", "name"):
+            if not isinstance(v, str):
+                raise ParameterError(f"{where}.{k}", "a string")
+        elif k == "number":
+            if not isinstance(v, int) or isinstance(v, bool) or v < 0:
+                raise ParameterError(f"{where}.{k}", "an integer >= 0")
+        elif not isinstance(v, (int, float)) or isinstance(v, bool):
+            raise ParameterError(f"{where}.{k}", "a number")
+    holder = doc.get("holder", [])
+    if not isinstance(holder, list):
+        raise ParameterError(f"{where}.holder", "a list of {d_bottom, d_top, length}")
+    parts = []
+    for k, h in enumerate(holder):
+        if not isinstance(h, dict) or set(h) - {"d_bottom", "d_top", "length", "diameter"}:
+            raise ParameterError(f"{where}.holder[{k}]", "{d_bottom, d_top, length} or {diameter, length}")
+        try:
+            d0 = float(h.get("d_bottom", h.get("diameter")))
+            d1 = float(h.get("d_top", h.get("diameter")))
+            parts.append(HolderPart(d0, d1, float(h["length"])))
+        except (TypeError, KeyError, ValueError):
+            raise ParameterError(f"{where}.holder[{k}]", "{d_bottom, d_top, length} or {diameter, length}") from None
+    if kw.get("shape", "ball") == "ball" and "corner_radius" not in kw and "diameter" in kw:
+        kw["corner_radius"] = float(kw["diameter"]) / 2
+    if kw.get("shape") == "tapered" and "diameter" not in kw:
+        kw["diameter"] = 0.0  # from the tip, the taper and the flutes
+    tool = Tool(**kw, holder=tuple(parts))
+    if tool.shape == "tapered" and not tool.diameter:
+        tool = Tool(**{**kw, "diameter": 2 * tool.rho_max}, holder=tuple(parts))
+    return tool
+
+
+def tool_from_apt(values: list[float]) -> Tool:
+    """APT CUTTER/d[,r[,e,f,a,b,h]] (mm): the seven-parameter cutter, the cases a finishing
+    program uses — d, r = d/2: ball; r = 0: flat; 0 < r < d/2: bull-nose (e = d/2 − r, f = r,
+    a = 0); a tapered ball (r, a > 0). Others are refused with what they are."""
+    d = values[0]
+    r = values[1] if len(values) > 1 else 0.0
+    e = values[2] if len(values) > 2 else None
+    f = values[3] if len(values) > 3 else None
+    a = values[4] if len(values) > 4 else 0.0
+    h = values[6] if len(values) > 6 else 0.0
+    if d <= 0:
+        raise ParameterError("CUTTER", f"diameter must be > 0, got {d:g}")
+    R = d / 2
+    if a:  # a taper: a ball tip of radius r with the cone of half-angle a
+        if not r > 0:
+            raise ParameterError("CUTTER", "a tapered cutter needs its corner (tip) radius r > 0")
+        return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h or 4 * d})
+    if e is not None and f is not None and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
+        raise ParameterError("CUTTER", f"e = {e:g}, f = {f:g}: a corner not centred at (d/2 − r, r) is not supported")
+    if abs(r - R) <= 1e-6 * max(1.0, d):
+        return ball(R)
+    if r == 0:
+        return Tool("flat", d, flute_length=h)
+    if 0 < r < R:
+        return Tool("bull", d, corner_radius=r, flute_length=h)
+    raise ParameterError("CUTTER", f"corner radius {r:g} is above half the diameter {d:g}")

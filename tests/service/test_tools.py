@@ -1,0 +1,212 @@
+"""The cutters: the tool model's validation, and the Z-buffer of every shape against its slow
+twin (golden section on the whole profile) to 1e-9 mm, against a dense sampling of the tool,
+against the ball kernel for a ball, and against the closed-form scallops of a flat end on an
+inclined plane and of a bull-nose on a flat floor."""
+
+import math
+
+import numpy as np
+import pytest
+
+from service.errors import ParameterError
+from service.geometry.kernels.tools import tool_low, tool_low_reference, tool_low_sampled, zbuffer_tools
+from service.geometry.kernels.zbuffer import capsule_low, zbuffer
+from service.toolpath.tools import Tool, ball, tool_from_apt, tool_from_json
+
+TOOLS = {
+    "ball": ball(5.0),
+    "flat": Tool("flat", 10.0),
+    "bull": Tool("bull", 10.0, corner_radius=2.0),
+    "bull-thin": Tool("bull", 12.0, corner_radius=0.5),
+    "tapered": tool_from_json({"shape": "tapered", "tip_radius": 1.0, "taper_angle": 5.0, "flute_length": 30.0}),
+}
+
+
+def segments(rng, n):
+    """Tip segments of every kind: level passes, ramps, plunges, steep climbs, points."""
+    A = rng.uniform(-6, 6, (n, 3))
+    kind = rng.integers(0, 5, n)
+    d = rng.normal(0, 4, (n, 3))
+    d[kind == 0, 2] = 0.0  # level
+    d[kind == 1, :2] = 0.0  # vertical plunge
+    d[kind == 2, 2] *= 0.05  # a gentle ramp
+    d[kind == 3, 2] *= 4  # steep
+    d[kind == 4] = 0.0  # the tool at rest
+    return A, A + d
+
+
+@pytest.mark.parametrize("name", list(TOOLS))
+def test_every_shape_against_its_slow_twin(name):
+    tool = TOOLS[name]
+    row = tool.row()
+    rng = np.random.default_rng(sum(map(ord, name)))
+    A, B = segments(rng, 300)
+    q = (A[:, :2] + B[:, :2]) / 2 + rng.uniform(-1.2, 1.2, (300, 2)) * tool.rho_max
+    met = 0
+    for k in range(len(A)):
+        fast = tool_low(q[k, 0], q[k, 1], *A[k], *B[k], row)
+        slow = tool_low_reference(q[k, 0], q[k, 1], A[k], B[k], tool)
+        assert math.isinf(fast) == math.isinf(slow), (k, fast, slow)
+        if math.isfinite(fast):
+            met += 1
+            assert fast == pytest.approx(slow, abs=1e-9), (k, A[k], B[k], q[k])
+    assert met > 150
+
+
+@pytest.mark.parametrize("name", list(TOOLS))
+def test_every_shape_against_a_dense_sampling_of_the_tool(name):
+    """The twin and the kernels model the same solid: a brute force over 4001 positions of
+    the tool along the segment is never below them and within the sampling's reach above."""
+    tool = TOOLS[name]
+    rng = np.random.default_rng(7)
+    A, B = segments(rng, 60)
+    for k in range(len(A)):
+        x, y = rng.uniform(-7, 7, 2)
+        fast = tool_low(x, y, *A[k], *B[k], tool.row())
+        brute = tool_low_sampled(x, y, A[k], B[k], tool)
+        if math.isfinite(brute):
+            assert brute >= fast - 1e-9
+            # a step of |AB|/4000 along a profile whose slope is at most that of the segment
+            # plus the tool's steepest (capped: near the rim of a ball h' is unbounded)
+            assert brute - fast <= 2e-2, (k, brute, fast)
+
+
+def test_the_ball_shape_is_the_capsule():
+    rng = np.random.default_rng(3)
+    A, B = segments(rng, 200)
+    row = ball(5.0).row()
+    for k in range(len(A)):
+        x, y = rng.uniform(-9, 9, 2)
+        got = tool_low(x, y, *A[k], *B[k], row)
+        want = capsule_low(x, y, A[k, 0], A[k, 1], A[k, 2] + 5, B[k, 0], B[k, 1], B[k, 2] + 5, 5.0)
+        assert got == want or (math.isinf(got) and math.isinf(want))
+
+
+def zigzag_tips(y0, y1, s, z_of_y, x0=-10.0, x1=30.0):
+    a, b = [], []
+    for y in np.arange(y0, y1 + 1e-9, s):
+        a.append([x0, y, z_of_y(y)])
+        b.append([x1, y, z_of_y(y)])
+    return np.array(a), np.array(b)
+
+
+def test_bull_nose_scallop_on_a_flat_floor_is_the_closed_form():
+    """Level passes s apart on z = 0: between two passes the floor keeps the corner's cusp,
+    r − √(r² − (s/2 − r0)²) with r0 = R − r (nothing where s/2 ≤ r0)."""
+    tool = Tool("bull", 10.0, corner_radius=2.0)
+    for s in (7.0, 8.0, 9.5):
+        a, b = zigzag_tips(0, 40, s, lambda y: 0.0)
+        g = 0.01
+        xs, ys = np.arange(0, 20, 1.0), np.arange(10, 10 + s + 1e-9, g)
+        zf, _, _, _, _ = zbuffer_tools(
+            a,
+            b,
+            np.zeros(len(a), bool),
+            np.zeros(len(a), np.int64),
+            tool.row()[None],
+            xs[0],
+            ys[0],
+            g,
+            len(xs),
+            len(ys),
+        )
+        r0, r = 3.0, 2.0
+        want = r - math.sqrt(r * r - (s / 2 - r0) ** 2) if s / 2 > r0 else 0.0
+        assert zf.max() == pytest.approx(want, abs=1e-5)  # the grid holds the midpoint to 5e-3 mm
+        assert zf.min() == pytest.approx(0.0, abs=1e-12)
+
+
+def test_flat_end_scallop_on_an_inclined_plane_is_the_closed_form():
+    """A flat end climbing a plane of slope m across passes s apart sits on its uphill rim:
+    it leaves a staircase whose steps stand m·s above the plane at most."""
+    tool = Tool("flat", 10.0)
+    m = 0.2
+    for s in (1.0, 2.5):
+        a, b = zigzag_tips(-20, 60, s, lambda y: m * (y + 5.0))  # the rim at y + R on the plane
+        g = 0.005
+        xs, ys = np.arange(0, 20, 1.0), np.arange(10, 10 + 2 * s, g)
+        zf, _, _, _, _ = zbuffer_tools(
+            a,
+            b,
+            np.zeros(len(a), bool),
+            np.zeros(len(a), np.int64),
+            tool.row()[None],
+            xs[0],
+            ys[0],
+            g,
+            len(xs),
+            len(ys),
+        )
+        excess = zf - m * ys[:, None]
+        assert excess.min() >= -1e-12
+        assert excess.max() == pytest.approx(m * s, abs=m * g + 1e-9)
+
+
+def test_zbuffer_with_tool_changes_against_the_twin_point_by_point():
+    """Three tools on one path (flat, bull, ball), rapids among them: every grid point's
+    height is the lowest twin answer over the segments of its kind."""
+    rng = np.random.default_rng(9)
+    tools = [TOOLS["flat"], TOOLS["bull"], TOOLS["ball"]]
+    A, B = segments(rng, 45)
+    tool_of = np.repeat(np.arange(3), 15)
+    rapid = rng.random(45) < 0.2
+    rows = np.array([t.row() for t in tools])
+    g = 0.9
+    xs, ys = np.arange(-8, 8, g), np.arange(-8, 8, g)
+    zf, zr, sf, sr, _ = zbuffer_tools(A, B, rapid, tool_of, rows, xs[0], ys[0], g, len(xs), len(ys))
+    for j, y in enumerate(ys):
+        for i, x in enumerate(xs):
+            for kind, z, s in ((False, zf, sf), (True, zr, sr)):
+                ks = np.nonzero(rapid == kind)[0]
+                want = min(tool_low_reference(x, y, A[k], B[k], tools[tool_of[k]]) for k in ks)
+                assert z[j, i] == pytest.approx(want, abs=1e-9) or (math.isinf(want) and math.isinf(z[j, i]))
+                if math.isfinite(want):
+                    k = s[j, i]
+                    assert tool_low_reference(x, y, A[k], B[k], tools[tool_of[k]]) == pytest.approx(want, abs=1e-9)
+
+
+def test_the_ball_tool_kernel_equals_the_ball_zbuffer():
+    rng = np.random.default_rng(4)
+    A, B = segments(rng, 80)
+    rapid = rng.random(80) < 0.3
+    g = 0.37
+    xs, ys = np.arange(-9, 9, g), np.arange(-9, 9, g)
+    want = zbuffer(A + [0, 0, 5], B + [0, 0, 5], rapid, 5.0, xs[0], ys[0], g, len(xs), len(ys))
+    got = zbuffer_tools(A, B, rapid, np.zeros(80, np.int64), ball(5.0).row()[None], xs[0], ys[0], g, len(xs), len(ys))
+    for w, h in zip(want[:4], got[:4], strict=True):
+        assert np.array_equal(w, h)
+
+
+@pytest.mark.parametrize(
+    "doc, field",
+    [
+        ({"shape": "bull", "diameter": 10, "corner_radius": 6}, "tool.corner_radius"),
+        ({"shape": "bull", "diameter": 10}, "tool.corner_radius"),
+        ({"shape": "flat", "diameter": -1}, "tool.diameter"),
+        ({"shape": "flat", "diameter": 10, "corner_radius": 1}, "tool.corner_radius"),
+        ({"shape": "ball", "diameter": 10, "corner_radius": 4}, "tool.corner_radius"),
+        ({"shape": "drill", "diameter": 10}, "tool.shape"),
+        ({"shape": "tapered", "tip_radius": 1, "taper_angle": 50, "flute_length": 20}, "tool.taper_angle"),
+        ({"shape": "tapered", "tip_radius": 1, "taper_angle": 5}, "tool.flute_length"),
+        ({"shape": "flat", "diameter": 10, "colour": "red"}, "tool"),
+        ({"shape": "flat", "diameter": "10"}, "tool.diameter"),
+        ({"shape": "flat", "diameter": 10, "holder": [{"diameter": 30, "length": -2}]}, "tool.holder[0]"),
+    ],
+)
+def test_bad_tools_name_their_field(doc, field):
+    with pytest.raises(ParameterError) as exc:
+        tool_from_json(doc)
+    assert exc.value.param == field
+
+
+def test_apt_cutters():
+    assert tool_from_apt([10.0, 5.0]).shape == "ball"
+    assert tool_from_apt([10.0, 0.0]).shape == "flat"
+    bull = tool_from_apt([10.0, 2.0, 3.0, 2.0, 0.0, 0.0, 40.0])
+    assert (bull.shape, bull.corner_radius, bull.flute_length) == ("bull", 2.0, 40.0)
+    taper = tool_from_apt([0.0 + 6.0, 1.0, 0.0, 1.0, 5.0, 0.0, 30.0])
+    assert taper.shape == "tapered" and taper.tip_radius == 1.0
+    with pytest.raises(ParameterError):
+        tool_from_apt([10.0, 2.0, 1.0, 2.0])  # a corner off (d/2 − r, r)
+    with pytest.raises(ParameterError):
+        tool_from_apt([10.0, 6.0])
