@@ -140,6 +140,18 @@ class WorstPoint(Strict):
     feature: str
     status: Literal[STATUSES]  # type: ignore[valid-type]
     toolpath_line: int = Field(description="the line of the toolpath file that made the machined point (0: none)")
+    tool: int | None = Field(None, description="index into the report's tools of the cutter that made it")
+
+
+class ToolOut(BaseModel):
+    """A cutter of the check (service.toolpath.tools): its shape and sizes, mm."""
+
+    model_config = ConfigDict(extra="allow")
+    index: int
+    shape: Literal["ball", "flat", "bull", "tapered"]
+    diameter: float
+    description: str
+    reachability: bool = Field(description="whether excess under it can be judged unreachable (ball tools)")
 
 
 class RapidCut(Strict):
@@ -186,6 +198,7 @@ class ReportOut(JobOut):
     software: dict[str, str]
     grid: Grid
     toolpath: dict[str, int] = Field(description="points and segments")
+    tools: list[ToolOut] = Field(default_factory=list, description="the cutters the toolpath uses")
     coverage: Coverage
     summary: Summary
     failing: Failing

@@ -134,8 +134,12 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
             "feature": part.face_features[face[k]],
             "status": STATUSES[status[k]],
             "toolpath_line": int(res.line[k]),
+            "tool": int(res.tool[k]) if res.tool is not None and res.tool[k] >= 0 else None,
         }
         for k in worst
+    ]
+    tools = [
+        {"index": i, **t.as_json(), "reachability": t.shape == "ball"} for i, t in enumerate(getattr(res, "tools", []))
     ]
     return {
         "id": report_id,
@@ -164,6 +168,7 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
             "points_on_part": int(len(e)),
         },
         "toolpath": {"points": res.toolpath_points, "segments": res.toolpath_segments},
+        "tools": tools,
         "coverage": {
             "region": list(res.params.window) if res.params.window else None,
             "features": list(res.params.features) if res.params.features else None,

@@ -10,16 +10,18 @@ not used.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
+from service.geometry.kernels.tools import zbuffer_tools
 from service.geometry.kernels.zbuffer import zbuffer
 from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.model import Toolpath
+from service.toolpath.tools import Tool, ball
 
 STATUSES = ("in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable")
 IN_BAND, EXCESS, GOUGE, UNREACHABLE, UNCUT, NOT_CHECKABLE = range(6)
@@ -46,6 +48,8 @@ class CheckResult:
     counters: dict[str, float]
     toolpath_points: int
     toolpath_segments: int
+    tools: list = field(default_factory=list)  # service.toolpath.tools.Tool each
+    tool: np.ndarray | None = None  # (k,) index into tools of the segment that made the point, -1
 
 
 def peak_rss(reset: bool = False) -> int:
@@ -73,6 +77,30 @@ def segments_of(path: Toolpath, tool_radius: float):
     ia = np.concatenate([idx_a, lone])
     ib = np.concatenate([idx_b, lone])
     return np.ascontiguousarray(c[ia]), np.ascontiguousarray(c[ib]), path.rapid[ib].copy(), ib
+
+
+def tools_of(path: Toolpath, tool_radius: float) -> tuple[list[Tool], np.ndarray]:
+    """The path's cutters and the index of each point's: the file's, else one ball of the
+    check's radius."""
+    if path.tools and path.tool is not None:
+        return list(path.tools), path.tool
+    return [ball(tool_radius)], np.zeros(len(path), np.int64)
+
+
+def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
+    """segments_of, in tool tips: a 'centre' CL point is its own tool's centre height above
+    the tip."""
+    pts = path.points
+    if path.reference == "center":
+        lift = np.array([t.centre_height for t in tools])[tool_of_point]
+        pts = pts - np.column_stack([np.zeros(len(pts)), np.zeros(len(pts)), lift])
+    idx_a, idx_b = path.segments()
+    starts = np.nonzero(path.breaks)[0]
+    ends = np.append(starts[1:], len(path)) - 1
+    lone = starts[starts == ends]
+    ia = np.concatenate([idx_a, lone])
+    ib = np.concatenate([idx_b, lone])
+    return np.ascontiguousarray(pts[ia]), np.ascontiguousarray(pts[ib]), path.rapid[ib].copy(), ib
 
 
 def run_check(
@@ -111,12 +139,21 @@ def run_check(
             f"the grid has {len(xs) * len(ys):,} points, over the limit of "
             f"{limits.max_grid_points:,}: use a larger grid_step",
         )
-    a, b, rapid, seg_end = segments_of(path, R)
+    tools, tool_of_point = tools_of(path, R)
+    one_ball = len(tools) == 1 and tools[0].shape == "ball" and abs(tools[0].rho_max - R) <= 1e-12
+    a, b, rapid, seg_end = segments_of(path, R) if one_ball else tip_segments(path, tools, tool_of_point)
     if len(a) > limits.max_segments:
         raise LimitError("max_segments", f"the toolpath has {len(a):,} segments, over {limits.max_segments:,}")
     report(0.05, "z-buffer")
     g = params.grid_step
-    z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer(a, b, rapid, R, xs[0], ys[0], g, len(xs), len(ys))
+    tool_of_seg = tool_of_point[seg_end]
+    if one_ball:  # the ball kernel, on ball centres
+        z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer(a, b, rapid, R, xs[0], ys[0], g, len(xs), len(ys))
+    else:
+        rows = np.array([t.row() for t in tools])
+        z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer_tools(
+            a, b, rapid, tool_of_seg, rows, xs[0], ys[0], g, len(xs), len(ys)
+        )
     counters["zbuffer_pairs"] = float(pairs)
     t = stage("z-buffer", t)
     z_stock = part.box[5] + params.stock_allowance
@@ -180,16 +217,30 @@ def run_check(
         # when it is free there and free above; in the solid, or under an overhang, it stops
         # higher (its first contact from above is at or over C). P is asked only where N
         # is reachable.
-        dropper = part.dropper(R)
-        reach = ~dropper.blocked(N + R * nn[jj[kk], ii[kk]], tol.reach_slack)
-        if reach.any():
-            reach[reach] = ~dropper.blocked(proj.P[exc[reach]] + R * proj.n[exc[reach]], tol.reach_slack)
+        # the tool of the segment that machined each point: a ball's reach is known (the
+        # drop-cutter on the exact faces); another shape's is not yet, and its excess stays
+        # the toolpath's (a verdict is never better than the evidence)
+        seg_exc = seg[jj[kk], ii[kk]]
+        t_exc = np.where(seg_exc >= 0, tool_of_seg[np.maximum(seg_exc, 0)], -1)
+        reach = np.ones(len(exc), bool)
+        for t_index, tool in enumerate(tools):
+            mine = np.nonzero(t_exc == t_index)[0]
+            if tool.shape != "ball" or not len(mine):
+                continue
+            Rt = tool.rho_max
+            dropper = part.dropper(Rt)
+            ok = ~dropper.blocked(N[mine] + Rt * nn[jj[kk[mine]], ii[kk[mine]]], tol.reach_slack)
+            if ok.any():
+                sel = exc[mine[ok]]
+                ok[ok] = ~dropper.blocked(proj.P[sel] + Rt * proj.n[sel], tol.reach_slack)
+            reach[mine] = ok
         st[exc[~reach]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))
     t = stage("reachability", t)
     status[ev] = st
     seg_k = seg[jj, ii]
     line = np.where(seg_k >= 0, path.line[seg_end[np.maximum(seg_k, 0)]], 0)
+    tool_k = np.where(seg_k >= 0, tool_of_seg[np.maximum(seg_k, 0)], -1)
     ij = np.column_stack([jj, ii])
     report(1.0, "done")
     return CheckResult(
@@ -209,4 +260,6 @@ def run_check(
         counters,
         len(path),
         len(a),
+        tools,
+        tool_k,
     )

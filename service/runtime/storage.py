@@ -469,12 +469,16 @@ def write_atomic(path: Path, data: bytes, fsync_dir: bool = True) -> None:
 
 def toolpath_bytes(path: Toolpath) -> bytes:
     buf = io.BytesIO()
-    meta = {
+    meta: dict[str, Any] = {
         "reference": path.reference,
         "tool_radius": path.tool_radius,
         "source_format": path.source_format,
         "source_units": path.source_units,
     }
+    extra: dict[str, Any] = {}
+    if path.tools is not None and path.tool is not None:
+        meta["tools"] = [t.as_json() for t in path.tools]
+        extra["tool"] = path.tool
     np.savez(
         buf,
         points=path.points,
@@ -483,6 +487,7 @@ def toolpath_bytes(path: Toolpath) -> bytes:
         line=path.line,
         breaks=path.breaks,
         meta=np.array(json.dumps(meta)),
+        **extra,
     )
     return buf.getvalue()
 
@@ -490,4 +495,9 @@ def toolpath_bytes(path: Toolpath) -> bytes:
 def load_toolpath(file: Path) -> Toolpath:
     d = np.load(file)
     meta = json.loads(str(d["meta"]))
+    if "tools" in meta:
+        from service.toolpath.tools import tool_from_json
+
+        meta["tools"] = [tool_from_json(t) for t in meta["tools"]]
+        meta["tool"] = d["tool"]
     return Toolpath(d["points"], d["rapid"], d["feed"], d["line"], d["breaks"], **meta)

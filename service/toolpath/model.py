@@ -51,6 +51,11 @@ class Toolpath:
     warnings: list[str] = field(default_factory=list)
     program: str | None = None  # the program number or name the file gives (O1001, :1234)
     dialect: str | None = None  # the G-code dialect the file was read as
+    # the cutters, where the file names them (APT CUTTER, a G-code program's tool changes) and
+    # they are not one ball: service.toolpath.tools.Tool each; tool[i] the one that makes the
+    # move ending at point i
+    tools: list[Any] | None = None
+    tool: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)
@@ -61,6 +66,8 @@ class Toolpath:
         self.breaks = np.asarray(self.breaks, dtype=bool).reshape(n)
         if n:
             self.breaks[0] = True
+        if self.tool is not None:
+            self.tool = np.asarray(self.tool, dtype=np.int64).reshape(n)
         if self.reference not in REFERENCES:
             raise ValueError(f"reference must be one of {REFERENCES}, got {self.reference!r}")
 
@@ -77,6 +84,14 @@ class Toolpath:
         """Indices (a, b) of the segments a -> b: consecutive points not across a break."""
         idx = np.nonzero(~self.breaks[1:])[0]
         return idx, idx + 1
+
+
+def tool_indices(changes: list[tuple[int, int]], n: int) -> np.ndarray:
+    """(n,) the tool index of each point from (first point, tool index) changes, in order."""
+    out = np.zeros(n, np.int64)
+    for start, index in changes:
+        out[start:] = index
+    return out
 
 
 class PathBuilder:

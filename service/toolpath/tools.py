@@ -206,8 +206,8 @@ def tool_from_json(doc: object, where: str = "tool") -> Tool:
         if not isinstance(h, dict) or set(h) - {"d_bottom", "d_top", "length", "diameter"}:
             raise ParameterError(f"{where}.holder[{k}]", "{d_bottom, d_top, length} or {diameter, length}")
         try:
-            d0 = float(h.get("d_bottom", h.get("diameter")))
-            d1 = float(h.get("d_top", h.get("diameter")))
+            d0 = float(h.get("d_bottom", h.get("diameter")))  # type: ignore[arg-type]
+            d1 = float(h.get("d_top", h.get("diameter")))  # type: ignore[arg-type]
             parts.append(HolderPart(d0, d1, float(h["length"])))
         except (TypeError, KeyError, ValueError):
             raise ParameterError(f"{where}.holder[{k}]", "{d_bottom, d_top, length} or {diameter, length}") from None
@@ -238,7 +238,8 @@ def tool_from_apt(values: list[float]) -> Tool:
         if not r > 0:
             raise ParameterError("CUTTER", "a tapered cutter needs its corner (tip) radius r > 0")
         return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h or 4 * d})
-    if e is not None and f is not None and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
+    centred = e is None or f is None or (e == 0 and f == 0)  # posts write 0, 0 for "the usual"
+    if not centred and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
         raise ParameterError("CUTTER", f"e = {e:g}, f = {f:g}: a corner not centred at (d/2 − r, r) is not supported")
     if abs(r - R) <= 1e-6 * max(1.0, d):
         return ball(R)
@@ -247,3 +248,14 @@ def tool_from_apt(values: list[float]) -> Tool:
     if 0 < r < R:
         return Tool("bull", d, corner_radius=r, flute_length=h)
     raise ParameterError("CUTTER", f"corner radius {r:g} is above half the diameter {d:g}")
+
+
+def tool_from_tldata(values: list[float]) -> Tool:
+    """NX's TLDATA/MILL,d,r,length,taper,tip (mm, degrees): a taper makes a tapered ball of
+    tip radius r; else the shape follows r as for CUTTER."""
+    d, r = values[0], values[1] if len(values) > 1 else 0.0
+    length = values[2] if len(values) > 2 else 0.0
+    taper = values[3] if len(values) > 3 else 0.0
+    if taper:
+        return tool_from_apt([d, r, 0.0, r, taper, 0.0, length])
+    return tool_from_apt([d, r, 0.0, 0.0, 0.0, 0.0, length])

@@ -238,7 +238,7 @@ APT_REJECTS = [
     (A + "GOTO/1,x,3\n", "apt-number", 4),
     (A + "BOGUS/1\n", "apt-unknown-record", 4),
     ("UNITS/FEET\n", "apt-units", 1),
-    ("UNITS/MM\nCUTTER/10,2\n", "apt-tool", 2),
+    ("UNITS/MM\nCUTTER/10,6\n", "apt-tool", 2),  # a corner radius above D/2
     ("UNITS/MM\nTLDATA/DRILL,10\n", "apt-tool", 2),
     (A + "CIRCLE/0,0,0,0,0,1,5\nGOTO/0,0,10\n", "arc-radius-mismatch", 4),
 ]

@@ -210,3 +210,63 @@ def test_apt_cutters():
         tool_from_apt([10.0, 2.0, 1.0, 2.0])  # a corner off (d/2 − r, r)
     with pytest.raises(ParameterError):
         tool_from_apt([10.0, 6.0])
+
+
+def _apt_zone(lines, cutter, x0, x1, y0, y1, s, z=0.0):
+    lines.append(cutter)
+    lines.append("RAPID")
+    lines.append(f"GOTO/{x0:.4f},{y0:.4f},10.0000")
+    for k, y in enumerate(np.arange(y0, y1 + 1e-9, s)):
+        xa, xb = (x0, x1) if k % 2 == 0 else (x1, x0)
+        lines.append(f"GOTO/{xa:.4f},{y:.4f},{z:.4f}")
+        lines.append(f"GOTO/{xb:.4f},{y:.4f},{z:.4f}")
+    lines.append("RAPID")
+    lines.append(f"GOTO/{xb:.4f},{y:.4f},10.0000")
+
+
+def three_tool_apt() -> bytes:
+    """Flat, bull-nose and ball passes side by side on the block top, one CUTTER each."""
+    lines = ["PARTNO/THREE TOOLS", "UNITS/MM", "FEDRAT/1000"]
+    _apt_zone(lines, "CUTTER/10.0,0.0", 2, 14, 30, 62, 4.0)
+    _apt_zone(lines, "CUTTER/10.0,2.0", 20, 28, 30, 62, 8.0)
+    _apt_zone(lines, "CUTTER/10.0,5.0", 36, 44, 30, 62, 1.0)
+    lines.append("FINI")
+    return ("\n".join(lines) + "\n").encode()
+
+
+def test_three_tools_check_end_to_end(part):
+    """The APT program's three cutters, each segment with its own: the flat end leaves the
+    floor exact, the bull-nose its corner's cusp, the ball its scallop; the report names the
+    tools and the tool of each worst point; the ball's excess alone is judged for reach."""
+    from service.check.params import CheckParams
+    from service.check.report import summarize
+    from service.check.run import EXCESS, IN_BAND, run_check
+    from service.toolpath.formats import read_toolpath
+
+    path = read_toolpath(three_tool_apt())
+    assert [t.shape for t in path.tools] == ["flat", "bull", "ball"]
+    res = run_check(path, CheckParams(5.0, grid_step=0.1, window=(2, 40, 48, 50)), part)
+    x = res.xs[res.ij[:, 1]]
+    zones = {"flat": (3, 13), "bull": (21, 27), "ball": (37, 43)}
+    for index, (name, (x0, x1)) in enumerate(zones.items()):
+        m = (x >= x0) & (x <= x1)
+        assert (res.tool[m] == index).all(), name
+        if name == "flat":
+            assert np.abs(res.e[m]).max() < 1e-12
+        if name == "bull":
+            want = 2.0 - math.sqrt(4.0 - (4.0 - 3.0) ** 2)
+            assert res.e[m].max() == pytest.approx(want, abs=1e-9)  # y = 34, 42, 50 are grid lines
+            assert (res.status[m & (res.e > 0.02)] == EXCESS).all()
+        if name == "ball":
+            assert res.e[m].max() == pytest.approx(5 - math.sqrt(25 - 0.25), abs=1e-4)
+            assert (res.status[m] == EXCESS).sum() + (res.status[m] == IN_BAND).sum() == m.sum()
+    rep = summarize(res)
+    assert [t["shape"] for t in rep["tools"]] == ["flat", "bull", "ball"]
+    assert [t["reachability"] for t in rep["tools"]] == [False, False, True]
+    # each worst point names the cutter of the segment that made it (the worst: x = 31.1,
+    # where neither the bull-nose's passes nor their links reach and the ball's rim does)
+    where = {(round(float(x[k]), 6), round(float(res.ys[res.ij[k, 0]]), 6)): k for k in range(len(x))}
+    for wp in rep["worst_points"]:
+        k = where[(round(wp["x"], 6), round(wp["y"], 6))]
+        assert wp["tool"] == res.tool[k] and wp["toolpath_line"] == res.line[k]
+    assert {wp["tool"] for wp in rep["worst_points"]} <= {0, 1, 2}

@@ -10,11 +10,12 @@ from __future__ import annotations
 import math
 import re
 
-from service.errors import LimitError, ParseError, ParseIssue
+from service.errors import LimitError, ParameterError, ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_chords
 from service.toolpath.formats.splines import clamped_knots, spline_chords
 from service.toolpath.formats.text import split_lines
-from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
+from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath, tool_indices
+from service.toolpath.tools import Tool, tool_from_apt, tool_from_tldata
 
 IGNORED = frozenset(
     {
@@ -125,6 +126,9 @@ def read_apt(
     scale = None if units is None else (INCH if units == "inch" else 1.0)
     file_units = None
     radius = None
+    tools: list[Tool] = []  # every cutter the file defines, in order
+    current = 0
+    changes: list[tuple[int, int]] = []  # (first point, tool index)
     pos: list[float] | None = None
     rapid_next = False
     feed = math.nan
@@ -293,19 +297,19 @@ def read_apt(
             if d <= 0:
                 err(rec, "apt-tool", f"{major}: diameter must be > 0, got {d:g}", off)
                 continue
-            if len(vals) > 1 and abs(vals[1] - d / 2) > 1e-6 * max(1.0, d):
-                err(
-                    rec,
-                    "apt-tool",
-                    f"{major}: corner radius {vals[1]:g} is not half the diameter {d:g}: not a ball-end tool",
-                    off + 1,
-                )
-                continue
             if scale is None:
                 err(rec, "apt-units-missing", f"{major} before UNITS: its size has no unit")
                 continue
-            r = d / 2 * scale
-            if tool_radius is not None and abs(r - tool_radius) > 1e-6:
+            try:  # lengths scaled, the taper's angle (the fifth) not
+                if major == "TLDATA":
+                    tool = tool_from_tldata([v * scale if k != 3 else v for k, v in enumerate(vals)])
+                else:
+                    tool = tool_from_apt([v * scale if k != 4 else v for k, v in enumerate(vals)])
+            except ParameterError as exc:
+                err(rec, "apt-tool", f"{major}: {exc.message}", off)
+                continue
+            r = tool.rho_max
+            if tool_radius is not None and tool.shape == "ball" and abs(r - tool_radius) > 1e-6:
                 err(
                     rec,
                     "tool-radius-conflict",
@@ -313,6 +317,11 @@ def read_apt(
                     off,
                 )
                 continue
+            if not tools or tool != tools[current]:
+                if tool not in tools:
+                    tools.append(tool)
+                current = tools.index(tool)
+                changes.append((len(path), current))
             radius = r
         elif major == "RAPID":
             rapid_next = True
@@ -414,9 +423,14 @@ def read_apt(
     if skipped:
         named = ", ".join(f"{k} (line {v})" for k, v in sorted(skipped.items(), key=lambda kv: kv[1]))
         warnings.append(f"records without geometry, skipped: {named}")
+    named_tools = None
+    if len(tools) > 1 or (tools and tools[0].shape != "ball"):
+        named_tools = tools
     return path.build(
         reference=reference,
-        tool_radius=radius if radius is not None else tool_radius,
+        tool_radius=tools[0].rho_max if tools else tool_radius,
+        tools=named_tools,
+        tool=tool_indices(changes, len(path)) if named_tools else None,
         source_format="apt",
         source_units=file_units or units or "mm",
         warnings=warnings,
