@@ -227,8 +227,8 @@ def tool_from_apt(values: list[float]) -> Tool:
     a = 0); a tapered ball (r, a > 0). Others are refused with what they are."""
     d = values[0]
     r = values[1] if len(values) > 1 else 0.0
-    e = values[2] if len(values) > 2 else None
-    f = values[3] if len(values) > 3 else None
+    e = values[2] if len(values) > 2 else 0.0
+    f = values[3] if len(values) > 3 else 0.0
     a = values[4] if len(values) > 4 else 0.0
     h = values[6] if len(values) > 6 else 0.0
     if d <= 0:
@@ -238,7 +238,7 @@ def tool_from_apt(values: list[float]) -> Tool:
         if not r > 0:
             raise ParameterError("CUTTER", "a tapered cutter needs its corner (tip) radius r > 0")
         return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h or 4 * d})
-    centred = e is None or f is None or (e == 0 and f == 0)  # posts write 0, 0 for "the usual"
+    centred = e == 0 and f == 0  # posts write 0, 0 (or nothing) for "the usual"
     if not centred and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
         raise ParameterError("CUTTER", f"e = {e:g}, f = {f:g}: a corner not centred at (d/2 − r, r) is not supported")
     if abs(r - R) <= 1e-6 * max(1.0, d):
