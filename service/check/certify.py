@@ -17,10 +17,11 @@ from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest
 from service.check.report import DERIVED_FILES, ensure_file, save_result, summarize
 from service.check.run import CheckResult, run_check
-from service.errors import ParameterError
+from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part
 from service.toolpath.formats import read_toolpath
-from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
+from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indices
+from service.toolpath.tools import parse_tool, parse_tool_table, tools_from_comments
 
 
 def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
@@ -37,7 +38,13 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
         limits=limits,
         dialect=req.dialect,
     )
-    radius = req.tool_radius if req.tool_radius is not None else path.tool_radius
+    resolve_tools(path, req, data)
+    if path.tools:
+        first = path.tools[0]
+        if req.tool_radius is not None and first.shape == "ball" and abs(first.rho_max - req.tool_radius) > 1e-6:
+            raise ParameterError("tool_radius", f"the tool is a ball of radius {first.rho_max:g} mm")
+        path.tool_radius = first.rho_max
+    radius = req.tool_radius if req.tool_radius is not None and not path.tools else path.tool_radius
     if radius is None:
         raise ParameterError("tool_radius", "required: the file does not give its tool (no CUTTER/TLDATA record)")
     if req.tool_radius is None:  # the file's value is held to the bounds of the parameter
@@ -60,6 +67,67 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
         features=features_of(req.features),
     )
     return path, params
+
+
+def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
+    """The cutter of every point: the file's own (APT CUTTER), a G-code program's T numbers
+    through the request's tool table or else the post's tool comments, or the request's one
+    tool; sets path.tools and path.tool (none of them: one ball of tool_radius, as before).
+    A T number nothing defines is a 422 with its line."""
+    tool = parse_tool(req.tool) if req.tool else None
+    table = parse_tool_table(req.tools) if req.tools else None
+    if path.tools:
+        if tool is not None or table is not None:
+            raise ParameterError("tool" if tool else "tools", "the file defines its cutters (CUTTER/TLDATA): give none")
+        return
+    calls = path.tool_calls or []
+    if not calls:
+        if table is not None:
+            raise ParameterError("tools", "the program changes no tool (no T… M6): give one tool with tool=")
+        if tool is not None:
+            path.tools, path.tool = [tool], np.zeros(len(path), np.int64)
+        return
+    scale = 25.4 if path.source_units == "inch" else 1.0
+    comments = tools_from_comments(data.decode("utf-8", "replace"), scale) if table is None else {}
+    numbers = {n for _, n, _ in calls}
+    tools: list = []
+    changes: list[tuple[int, int]] = []
+    issues = []
+    for first, number, line in calls:
+        found = table.get(number) if table is not None else comments.get(number)
+        if found is None and tool is not None and len(numbers) == 1:
+            found = tool  # one tool change: the request's tool is that tool
+        if isinstance(found, str) or found is None:
+            why = found or (
+                f"T{number} has no definition: give it in the tools table"
+                + ("" if table is not None else " (no tool comment of the post names it)")
+            )
+            issues.append(ParseIssue(line, 1, "tool-undefined" if found is None else "tool-unsupported", why))
+            continue
+        if found not in tools:
+            tools.append(found)
+        changes.append((first, tools.index(found)))
+    if issues:
+        raise ParseError(issues, path.source_format or "gcode")
+    if changes[0][0] > 0:  # moves before the first change: the tool already in the spindle
+        before = np.nonzero(~path.rapid[: changes[0][0]])[0]
+        if len(before):
+            line = int(path.line[before[0]])
+            if tool is None:
+                raise ParseError(
+                    [
+                        ParseIssue(
+                            line,
+                            1,
+                            "tool-unknown",
+                            "a feed move before the first tool change (T… M6): give the tool in the spindle with tool=",
+                        )
+                    ],  # fmt: skip
+                    path.source_format or "gcode",
+                )
+            tools.insert(0, tool)
+            changes = [(0, 0)] + [(f, i + 1) for f, i in changes]
+    path.tools, path.tool = tools, tool_indices(changes, len(path))
 
 
 def region_of(text: str | None) -> tuple[float, float, float, float] | None:

@@ -138,6 +138,12 @@ class CheckRequest:
     )
     region: str | None = param(None, "x0,y0,x1,y1: certify only this XY window of the part, mm")
     features: str | None = param(None, "comma-separated feature ids: certify only these features")
+    tool: str | None = param(
+        None, "the cutter of a one-tool file: shape,D[,r] (ball,10 flat,10 bull,10,2 tapered,1,5,30) or JSON"
+    )
+    tools: str | None = param(
+        None, 'JSON tool table for the T numbers of a G-code program: {"1": "flat,10", "2": {...}}'
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)

@@ -56,6 +56,9 @@ class Toolpath:
     # move ending at point i
     tools: list[Any] | None = None
     tool: np.ndarray | None = None
+    # a G-code program's tool changes as the file gives them, before their tools are known:
+    # (first point, T number, line); service.check.certify resolves them into tools and tool
+    tool_calls: list[tuple[int, int, int]] | None = None
 
     def __post_init__(self) -> None:
         self.points = np.asarray(self.points, dtype=np.float64).reshape(-1, 3)

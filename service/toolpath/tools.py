@@ -23,6 +23,7 @@ tapered), of the corner's circle (bull: r above the tip), the tip itself (flat).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -236,7 +237,11 @@ def tool_from_apt(values: list[float]) -> Tool:
     R = d / 2
     if a:  # a taper: a ball tip of radius r with the cone of half-angle a
         if not r > 0:
-            raise ParameterError("CUTTER", "a tapered cutter needs its corner (tip) radius r > 0")
+            raise ParameterError(
+                "CUTTER",
+                f"a pointed tool (r = 0, a = {a:g}°: a drill, a spot drill, an engraver) is not a "
+                "milling cutter the check simulates",
+            )
         return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h or 4 * d})
     centred = e == 0 and f == 0  # posts write 0, 0 (or nothing) for "the usual"
     if not centred and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
@@ -259,3 +264,112 @@ def tool_from_tldata(values: list[float]) -> Tool:
     if taper:
         return tool_from_apt([d, r, 0.0, r, taper, 0.0, length])
     return tool_from_apt([d, r, 0.0, 0.0, 0.0, 0.0, length])
+
+
+def parse_tool(spec: str, where: str = "tool") -> Tool:
+    """A tool as the request gives it: JSON ({"shape": "bull", "diameter": 10, ...}) or the
+    short form shape,D[,r] — ball,10 · flat,10 · bull,10,2 · tapered,rt,angle,flute length."""
+    import json
+
+    spec = spec.strip()
+    if spec.startswith("{"):
+        try:
+            doc = json.loads(spec)
+        except ValueError as exc:
+            raise ParameterError(where, f"not JSON: {exc}") from None
+        return tool_from_json(doc, where)
+    parts = [p.strip() for p in spec.split(",")]
+    try:
+        nums = [float(p) for p in parts[1:]]
+    except ValueError:
+        raise ParameterError(where, f"{spec!r}: shape,D[,r] (ball,10 · flat,10 · bull,10,2 · tapered,1,5,30)") from None
+    shape = parts[0].lower()
+    forms = {"ball": 1, "flat": 1, "bull": 2, "tapered": 3}
+    if shape not in forms or len(nums) != forms[shape]:
+        raise ParameterError(where, f"{spec!r}: shape,D[,r] (ball,10 · flat,10 · bull,10,2 · tapered,1,5,30)")
+    if shape == "tapered":
+        return tool_from_json(
+            {"shape": shape, "tip_radius": nums[0], "taper_angle": nums[1], "flute_length": nums[2]}, where
+        )
+    doc = {"shape": shape, "diameter": nums[0]}
+    if shape == "bull":
+        doc["corner_radius"] = nums[1]
+    return tool_from_json(doc, where)
+
+
+def parse_tool_table(spec: str, where: str = "tools") -> dict[int, Tool]:
+    """{"1": tool, "2": tool, ...}: T number → tool (each as tool_from_json takes it, or in
+    the short form as a string)."""
+    import json
+
+    try:
+        doc = json.loads(spec)
+    except ValueError as exc:
+        raise ParameterError(where, f"not JSON: {exc}") from None
+    if not isinstance(doc, dict) or not doc:
+        raise ParameterError(where, 'a JSON object of T numbers: {"1": {"shape": "flat", "diameter": 10}, ...}')
+    table = {}
+    for key, val in doc.items():
+        if not str(key).isdigit():
+            raise ParameterError(where, f"{key!r} is not a tool number")
+        at = f"{where}.{key}"
+        table[int(key)] = parse_tool(val, at) if isinstance(val, str) else tool_from_json(val, at)
+    return table
+
+
+# the tool list a post writes at the top of a program
+_FUSION = re.compile(
+    r"\(\s*T(\d+)\s+D=([0-9.]+)\s+CR=([0-9.]+)(?:\s+TAPER=([0-9.]+)DEG)?[^)]*?-\s*([A-Z][A-Z0-9 ]*?)\s*\)", re.I
+)
+_MASTERCAM = re.compile(r"\(\s*T(\d+)\s*\|\s*([^|)]*?)\s*\|[^)]*?TOOL DIA\.\s*-\s*([0-9.]+)\s*\)", re.I)
+
+
+def _shape_of(name: str, d: float, cr: float) -> str | None:
+    n = name.upper()
+    if any(w in n for w in ("DRILL", "TAP", "REAMER", "BORING", "CHAMFER", "THREAD", "ENGRAV", "SPOT")):
+        return None
+    if "BALL" in n or (cr > 0 and abs(cr - d / 2) <= 1e-6 * max(1.0, d)):
+        return "ball"
+    if "BULL" in n or "CORNER" in n or "TORUS" in n or 0 < cr < d / 2:
+        return "bull"
+    if "FLAT" in n or "END MILL" in n or "FACE" in n or cr == 0:
+        return "flat"
+    return None
+
+
+def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
+    """The tools a program's comments describe, by T number — Fusion/HSM's (T1 D=10. CR=2. -
+    ZMIN=-5. - BULL NOSE END MILL) and Mastercam's ( T1 | FLAT END MILL - 6 | ... | TOOL DIA. -
+    6. ); sizes in the file's units (`scale` to mm). A tool that is no milling cutter (a drill,
+    a tap) or whose shape the comment does not tell is kept as the reason it cannot be used."""
+    out: dict[int, Tool | str] = {}
+    for m in _FUSION.finditer(text):
+        t, d, cr, taper, name = int(m.group(1)), float(m.group(2)), float(m.group(3)), m.group(4), m.group(5)
+        shape = _shape_of(name, d, cr)
+        if shape is None:
+            out.setdefault(t, f"T{t} is a {name.strip().lower()}: not a milling cutter the check simulates")
+            continue
+        if taper and float(taper) > 0:
+            out.setdefault(
+                t, f"T{t} ({name.strip()}, taper {taper}°): a tapered tool needs its flute length: give a tool table"
+            )
+            continue
+        try:
+            tool = Tool(
+                shape, d * scale, corner_radius=cr * scale if shape != "flat" else 0.0, number=t, name=name.strip()
+            )
+        except ParameterError as exc:
+            out.setdefault(t, f"T{t}: {exc.message}")
+            continue
+        out.setdefault(t, tool)
+    for m in _MASTERCAM.finditer(text):
+        t, name, d = int(m.group(1)), m.group(2), float(m.group(3))
+        shape = _shape_of(name, d, -1.0)
+        if shape is None or shape == "bull":
+            out.setdefault(
+                t, f"T{t} ({name.strip()}): its shape or corner radius is not in the comment: give a tool table"
+            )
+            continue
+        out.setdefault(t, Tool(shape, d * scale, corner_radius=d * scale / 2 if shape == "ball" else 0.0, number=t,
+                               name=name.strip()))  # fmt: skip
+    return out

@@ -270,3 +270,81 @@ def test_three_tools_check_end_to_end(part):
         k = where[(round(wp["x"], 6), round(wp["y"], 6))]
         assert wp["tool"] == res.tool[k] and wp["toolpath_line"] == res.line[k]
     assert {wp["tool"] for wp in rep["worst_points"]} <= {0, 1, 2}
+
+
+def three_tool_gcode(comments: bool = True) -> bytes:
+    """The same three zones as three_tool_apt, as a Fusion-style Fanuc post writes them: the
+    tool list in comments, T… M6 and G43 H… per tool."""
+    out = ["%", "O1234 (THREE TOOLS)"]
+    if comments:
+        out += [
+            "(T1 D=10. CR=0. - ZMIN=0. - FLAT END MILL)",
+            "(T2 D=10. CR=2. - ZMIN=0. - BULL NOSE END MILL)",
+            "(T3 D=10. CR=5. - ZMIN=0. - BALL END MILL)",
+        ]
+    out.append("G21 G90 G17 G40 G49 G54")
+    zones = [(1, 2, 14, 4.0), (2, 20, 28, 8.0), (3, 36, 44, 1.0)]
+    for t, x0, x1, s in zones:
+        out += [f"T{t} M6", "S10000 M3", f"G0 X{x0:.3f} Y30. ", f"G43 Z10. H{t}"]
+        for k, y in enumerate(np.arange(30, 62 + 1e-9, s)):
+            xa, xb = (x0, x1) if k % 2 == 0 else (x1, x0)
+            out += [f"G1 X{xa:.3f} Y{y:.3f} Z0. F1000.", f"X{xb:.3f}"]
+        out += ["G0 Z10.", "G49 G28 G91 Z0.", "G90"]
+    out += ["M30", "%"]
+    return ("\n".join(out) + "\n").encode()
+
+
+def test_gcode_tool_changes_resolve_through_the_posts_comments_or_a_table(part):
+    """T… M6 with Fusion's tool comments: the same deviations as the APT program's CUTTERs;
+    with a table instead, the table's tools; a T number nothing defines: 422 with its line."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import run_check
+    from service.errors import ParseError
+    from service.toolpath.formats import read_toolpath
+
+    req = CheckRequest(grid_step=0.1, region="2,40,48,50")
+    path, params = prepare(three_tool_gcode(), req)
+    assert [t.shape for t in path.tools] == ["flat", "bull", "ball"] and params.tool_radius == 5.0
+    got = run_check(path, params, part)
+    apt = read_toolpath(three_tool_apt())
+    want = run_check(apt, params, part)
+    assert np.array_equal(got.status, want.status) and np.allclose(got.e, want.e, atol=1e-12, equal_nan=True)
+    table = '{"1": "flat,10", "2": {"shape": "bull", "diameter": 10, "corner_radius": 2}, "3": "ball,10"}'
+    path2, _ = prepare(three_tool_gcode(comments=False), CheckRequest(grid_step=0.1, tools=table))
+    assert [t.describe() for t in path2.tools] == [t.describe() for t in path.tools]
+    with pytest.raises(ParseError) as exc:
+        prepare(three_tool_gcode(comments=False), CheckRequest(grid_step=0.1, tools='{"1": "flat,10", "2": "ball,10"}'))
+    issue = exc.value.issues[0]
+    assert issue.code == "tool-undefined" and "T3" in issue.message
+    assert three_tool_gcode(comments=False).decode().splitlines()[issue.line - 1].startswith("T3 M6")
+    with pytest.raises(ParseError) as exc:  # no comments, no table
+        prepare(three_tool_gcode(comments=False), CheckRequest(grid_step=0.1))
+    assert [i.code for i in exc.value.issues] == ["tool-undefined"] * 3
+
+
+def test_a_drill_in_the_posts_list_is_refused_with_its_line():
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.errors import ParseError
+
+    text = three_tool_gcode().decode().replace("(T2 D=10. CR=2. - ZMIN=0. - BULL NOSE END MILL)",
+                                               "(T2 D=6.8 CR=0. TAPER=118DEG - ZMIN=-20. - DRILL)")  # fmt: skip
+    with pytest.raises(ParseError) as exc:
+        prepare(text.encode(), CheckRequest(grid_step=0.1))
+    assert exc.value.issues[0].code == "tool-unsupported" and "drill" in exc.value.issues[0].message
+
+
+def test_tool_specs():
+    from service.toolpath.tools import parse_tool, tools_from_comments
+
+    assert parse_tool("bull,10,2") == Tool("bull", 10.0, corner_radius=2.0)
+    assert parse_tool("ball,6").corner_radius == 3.0
+    assert parse_tool('{"shape": "flat", "diameter": 8}').shape == "flat"
+    for bad in ("bull,10", "cone,10", "flat,ten", "{", '{"shape": "flat"'):
+        with pytest.raises(ParameterError):
+            parse_tool(bad)
+    inch = tools_from_comments("(T7 D=0.75 CR=0. - ZMIN=-3.005 - FLAT END MILL)\n", 25.4)
+    assert inch[7].shape == "flat" and inch[7].diameter == pytest.approx(19.05)
+    mc = tools_from_comments("( T1 | FLAT END MILL - 6 | H1 | D1 | CONTROL COMP | TOOL DIA. - 6. )", 1.0)
+    assert mc[1].shape == "flat" and mc[1].diameter == 6.0

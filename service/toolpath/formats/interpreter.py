@@ -66,6 +66,10 @@ class _Reader:
         self.settings_seen: dict[str, int] = {}  # codes without geometry -> first line
         self.frame = [0.0, 0.0, 0.0]  # Sinumerik TRANS/ATRANS: added to absolute coordinates, mm
         self.framed = False  # a frame is on: the fast path (which knows none) stands aside
+        self.t_selected: int | None = None  # T: the tool made ready
+        self.t_active: int | None = None  # the tool M6 put in the spindle
+        self.tool_calls: list[tuple[int, int, int]] = []  # (first point, T number, line)
+        self.t_words: list[tuple[int, int, int]] = []  # every T, for a program with no M6
 
     # -------------------------------------------------------------------- blocks
 
@@ -202,6 +206,21 @@ class _Reader:
                 "define; only the first (E1, like G54) is accepted",
             )
         tool_block = "tool_change" in mgroups or "T" in words  # registers named with the tool: no geometry
+        if "T" in words:
+            t = words["T"]
+            if t != int(t) or t < 0:
+                issues.add(ln, b.col("T"), "bad-tool-number", f"T{t:g}: a tool number is a whole number >= 0")
+            else:
+                self.t_selected = int(t)
+                if not self.t_words or self.t_words[-1][1] != int(t):
+                    self.t_words.append((len(self.path), int(t), ln))
+        if "tool_change" in mgroups:
+            if self.t_selected is None:
+                col = next((_tok_col(b.body, t) for c, t in b.mcodes if c == 60), 1)
+                issues.add(ln, col, "tool-change-without-t", "M6 changes to no tool: no T was given before it")
+            elif self.t_selected != self.t_active:
+                self.t_active = self.t_selected
+                self.tool_calls.append((len(self.path), self.t_active, ln))
         for code in groups.values():
             if code in SETTINGS_ONLY:
                 self.settings_seen.setdefault(f"G{_fmt_code(code)}", ln)
@@ -599,4 +618,6 @@ class _Reader:
             warnings=self.warnings,
             program=self.program,
             dialect=self.dialect.name,
+            # a program with no M6 at all (manual changes: Mach3, grbl) changes with its T words
+            tool_calls=self.tool_calls or self.t_words or None,
         )
