@@ -21,6 +21,7 @@ import numpy as np
 
 from cad.kinds import FACE
 from service.cmm.params import PlanParams
+from service.errors import ParameterError
 from service.geometry.kernels.cells import box_distance
 from service.geometry.nominal import NominalPart
 from service.toolpath.model import Toolpath
@@ -246,8 +247,18 @@ def face_areas(part: NominalPart) -> np.ndarray:
     return part._face_areas  # type: ignore[attr-defined]
 
 
+def require_ball(path: Toolpath) -> None:
+    """The plan's contact points and e_s are a ball's (a capsule per segment): refuse others."""
+    if path.tools and any(t.shape != "ball" for t in path.tools):
+        used = ", ".join(t.describe() for t in path.tools)
+        raise ParameterError(
+            "report", f"a probe plan is made from a ball-end toolpath's CL points; this one uses {used}"
+        )
+
+
 def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams | None = None) -> Plan:
     """The plan: chosen points that the stylus reaches, and those left out with their reason."""
+    require_ball(path)
     p = p or PlanParams()
     t0 = time.perf_counter()
     cl, P, n, face, total = select(part, path, tool_radius, p)

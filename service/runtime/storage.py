@@ -34,7 +34,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
@@ -492,7 +492,7 @@ def toolpath_bytes(path: Toolpath) -> bytes:
     return buf.getvalue()
 
 
-def load_toolpath(file: Path) -> Toolpath:
+def load_toolpath(file: Path | BinaryIO) -> Toolpath:
     d = np.load(file)
     meta = json.loads(str(d["meta"]))
     if "tools" in meta:

@@ -1,0 +1,52 @@
+"""Cutters over HTTP on the suite's real server: a G-code program with three tool changes and
+the post's tool comments, checked by a worker with each segment's tool; the same program with
+a tool table; bad tools and undefined T numbers are 422 problems naming the parameter or the
+line; a probe plan of a non-ball toolpath is refused before anything is stored."""
+
+from tests.api.test_http import assert_problem
+from tests.service.test_tools import three_tool_gcode
+
+
+def test_three_tool_changes_over_http(client, server):
+    r = client.post(
+        "/v1/reports",
+        params={"grid_step": 0.2, "region": "2,40,48,50"},
+        content=three_tool_gcode(),
+        headers={"content-type": "application/octet-stream"},
+    )
+    assert r.status_code == 201, r.text
+    rep = r.json()
+    assert [t["shape"] for t in rep["tools"]] == ["flat", "bull", "ball"]
+    assert [t["number"] for t in rep["tools"]] == [1, 2, 3]
+    assert rep["tools"][1]["corner_radius"] == 2.0 and rep["tools"][1]["reachability"] is False
+    assert rep["parameters"]["tool_radius"] == 5.0
+    assert {p["tool"] for p in rep["worst_points"]} <= {0, 1, 2}
+    bull = [f for f in rep["faces"] if f["face"] == "block:top"][0]
+    assert bull["max"] > 0.26  # the bull-nose's cusp, 0.268 mm, is on the block top
+    table = '{"1": "flat,10", "2": "bull,10,2", "3": "ball,10"}'
+    again = client.post(
+        "/v1/reports",
+        params={"grid_step": 0.2, "region": "2,40,48,50", "tools": table},
+        content=three_tool_gcode(comments=False),
+    )
+    assert again.status_code == 201, again.text
+    assert again.json()["summary"] == rep["summary"]
+    # a probe plan needs a ball's CL points
+    before = set((server.data_dir / "plans").glob("*")) if (server.data_dir / "plans").exists() else set()
+    body = assert_problem(client.post(f"/v1/reports/{rep['id']}/probe-plans", json={}), 422)
+    assert "bull-nose" in body["detail"]
+    after = set((server.data_dir / "plans").glob("*")) if (server.data_dir / "plans").exists() else set()
+    assert after == before
+
+
+def test_bad_tools_are_422(client):
+    body = assert_problem(client.post("/v1/reports", params={"tool": "bull,10,7"}, content=three_tool_gcode()), 422)
+    assert "tool" in body["detail"]
+    body = assert_problem(
+        client.post("/v1/reports", params={"tools": '{"1": "flat,10"}'}, content=three_tool_gcode(comments=False)), 422
+    )
+    lines = three_tool_gcode(comments=False).decode().splitlines()
+    assert [e["code"] for e in body["errors"]] == ["tool-undefined", "tool-undefined"]
+    assert [lines[e["line"] - 1] for e in body["errors"]] == ["T2 M6", "T3 M6"]
+    body = assert_problem(client.post("/v1/reports", params={"tools": "{1: flat}"}, content=three_tool_gcode()), 422)
+    assert "tools" in body["detail"]
