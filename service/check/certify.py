@@ -21,7 +21,7 @@ from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part
 from service.toolpath.formats import read_toolpath
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indices
-from service.toolpath.tools import parse_tool, parse_tool_table, tools_from_comments
+from service.toolpath.tools import ball, parse_tool, parse_tool_table, tools_from_comments
 
 
 def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
@@ -95,13 +95,14 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
     issues = []
     for first, number, line in calls:
         found = table.get(number) if table is not None else comments.get(number)
-        if found is None and tool is not None and len(numbers) == 1:
-            found = tool  # one tool change: the request's tool is that tool
+        if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
+            # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
+            found = tool if tool is not None else ball(float(req.tool_radius))  # type: ignore[arg-type]
         if isinstance(found, str) or found is None:
-            why = found or (
-                f"T{number} has no definition: give it in the tools table"
-                + ("" if table is not None else " (no tool comment of the post names it)")
-            )
+            why = found or f"T{number} has no definition: give it in the tools table"
+            if found is None and table is None:
+                why += " (no tool comment of the post names it"
+                why += "; tool and tool_radius stand for a program's only tool)" if len(numbers) > 1 else ")"
             issues.append(ParseIssue(line, 1, "tool-undefined" if found is None else "tool-unsupported", why))
             continue
         if found not in tools:

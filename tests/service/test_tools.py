@@ -348,3 +348,25 @@ def test_tool_specs():
     assert inch[7].shape == "flat" and inch[7].diameter == pytest.approx(19.05)
     mc = tools_from_comments("( T1 | FLAT END MILL - 6 | H1 | D1 | CONTROL COMP | TOOL DIA. - 6. )", 1.0)
     assert mc[1].shape == "flat" and mc[1].diameter == 6.0
+
+
+def test_heidenhain_tool_calls_take_the_table():
+    """TOOL CALL n changes to T number n: a table gives each its cutter; one TOOL CALL and a
+    tool_radius stand for the program's only ball, as before."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.errors import ParseError
+
+    prog = (
+        "0 BEGIN PGM TWO MM\n1 TOOL CALL 1 Z S8000\n2 L X+5 Y+40 Z+10 R0 FMAX\n3 L Z+0 F1000\n4 L X+15\n"
+        "5 TOOL CALL 2 Z S9000\n6 L X+20 Y+40 Z+10 FMAX\n7 L Z+0 F1000\n8 L X+30\n9 END PGM TWO MM\n"
+    )
+    path, params = prepare(prog.encode(), CheckRequest(tools='{"1": "flat,10", "2": "bull,10,2"}'))
+    assert [t.shape for t in path.tools] == ["flat", "bull"] and params.tool_radius == 5.0
+    assert path.tool[path.line == 4].tolist() == [0] and path.tool[path.line == 8].tolist() == [1]
+    with pytest.raises(ParseError) as exc:
+        prepare(prog.encode(), CheckRequest(tool_radius=5.0))
+    assert {i.line for i in exc.value.issues} == {2, 6}
+    one = prog.split("5 TOOL CALL")[0] + "9 END PGM TWO MM\n"
+    path, params = prepare(one.encode(), CheckRequest(tool_radius=5.0))
+    assert [t.describe() for t in path.tools] == ["ball D10"]

@@ -21,7 +21,8 @@ and column. What a program is taken to mean:
   `PLANE RESET` (no tilt), `CYCL DEF 9` (dwell) and `32` (tolerance): no geometry beyond that;
 - `LBL n … LBL 0`, `CALL LBL n [REP m]`: local subprograms, expanded (their definition after
   the program's end is not run but where called);
-- `TOOL CALL`, `TOOL DEF`, `BLK FORM`, spindle, coolant and other M codes: no geometry.
+- `TOOL CALL n`: a tool change to T number n (its tool from the request's table); `TOOL DEF`,
+  `BLK FORM`, spindle, coolant and other M codes: no geometry.
 Refused with their reason: RL/RR, a rotary axis that moves, a tilt other than 0, M128/TCPM, Q
 arithmetic (FN 1 and up), other cycles, RND/CHF next to an arc and FK free contours (not read
 yet).
@@ -77,6 +78,7 @@ class _Reader:
         self.program: str | None = None
         self.lost_at: int | None = None
         self.warnings: list[str] = []
+        self.tool_calls: list[tuple[int, int, int]] = []  # TOOL CALL n: (first point, n, line)
         self.labels: dict[int, list[tuple[int, str, int]]] = {}
         self.prev: list[float] | None = None  # where the last contour element began
         self.last_arc: tuple[tuple[float, float], bool] | None = None  # its centre and turn, when an arc
@@ -281,6 +283,9 @@ class _Reader:
                 self.add_issue(ln, col0, "tool-axis", "TOOL CALL along X or Y: only a Z tool axis is accepted")
             if re.search(r"\bD[LR]\s*[+-]?0*[1-9]", up):
                 self.warnings.append(f"line {ln}: TOOL CALL with DL/DR offsets: the programmed point is still the tip")
+            called = re.match(r"TOOL\s+CALL\s+(\d+)\b", up)
+            if called and (not self.tool_calls or self.tool_calls[-1][1] != int(called.group(1))):
+                self.tool_calls.append((len(self.path), int(called.group(1)), ln))
             return
         if head == "FN":
             m = QSET.match(text)
@@ -589,4 +594,5 @@ def read_heidenhain(
         source_units=r.file_units or "mm",
         warnings=r.warnings,
         program=r.program,
+        tool_calls=r.tool_calls or None,  # resolved by a tool table (TOOL CALL "name": not yet)
     )
