@@ -330,10 +330,11 @@ class Store:
         shutil.rmtree(gone, ignore_errors=True)
 
     def expired(self, before: float) -> builtins.list[str]:
-        """Ended jobs created before `before` (retention)."""
+        """Jobs that ended before `before` (retention counts from the end: a long job is not
+        deleted the moment it is done)."""
         with self._db() as db:
             rows = db.execute(
-                "SELECT id FROM reports WHERE created < ? AND status NOT IN ('queued', 'running')", (before,)
+                "SELECT id FROM reports WHERE updated < ? AND status NOT IN ('queued', 'running')", (before,)
             ).fetchall()
         return [r[0] for r in rows]
 
