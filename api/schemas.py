@@ -154,6 +154,19 @@ class ToolOut(BaseModel):
     reachability: bool = Field(description="whether excess under it can be judged unreachable (ball tools)")
 
 
+class Collision(Strict):
+    """The shank or the holder inside the part on a move: the deepest grid point of a line."""
+
+    line: int
+    depth: float = Field(description="mm of the part above the piece's lowest point there")
+    x: float
+    y: float
+    z: float = Field(description="the part's height there, mm")
+    part: str = Field(description="shank, or holder[k] (k from the holder's bottom)")
+    tool: int = Field(description="index into the report's tools")
+    rapid: bool
+
+
 class RapidCut(Strict):
     line: int
     grid_points: int
@@ -204,6 +217,9 @@ class ReportOut(JobOut):
     failing: Failing
     worst_points: list[WorstPoint]
     rapid_cuts: list[RapidCut] = Field(description="rapids that remove material: a collision on a real machine")
+    collisions: list[Collision] = Field(
+        default_factory=list, description="the shank or the holder in the part (a failing verdict), deepest first"
+    )
     features: list[FeatureStats]
     faces: list[FaceStats]
     timings: dict[str, float] = Field(description="s per stage")

@@ -115,6 +115,9 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
     verdict = summary.pop("verdict")
     if verdict == "not_checked":  # the toolpath evidenced nothing: not a certificate
         verdict = "not_certified"
+    collisions = list(getattr(res, "collisions", []))
+    if collisions:  # the shank or the holder in the part: no certificate, whatever the surface
+        verdict = "not_certified"
     failing_features = sorted(
         (f for f in features if f["verdict"] == "not_certified"), key=lambda f: -f["worst_exceedance"]
     )
@@ -182,6 +185,7 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         "failing": {"features": [f["feature"] for f in failing_features], "faces": [f["face"] for f in failing_faces]},
         "worst_points": worst_points,
         "rapid_cuts": res.rapid_cuts,
+        "collisions": collisions,
         "features": features,
         "faces": faces,
         "timings": {k: round(v, 4) for k, v in res.timings.items()},

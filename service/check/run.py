@@ -17,7 +17,7 @@ import numpy as np
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
-from service.geometry.kernels.tools import zbuffer_tools
+from service.geometry.kernels.tools import assembly_collisions, block_max, zbuffer_tools
 from service.geometry.kernels.zbuffer import zbuffer
 from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.model import Toolpath
@@ -50,6 +50,7 @@ class CheckResult:
     toolpath_segments: int
     tools: list = field(default_factory=list)  # service.toolpath.tools.Tool each
     tool: np.ndarray | None = None  # (k,) index into tools of the segment that made the point, -1
+    collisions: list = field(default_factory=list)  # the shank or holder in the part, per line
 
 
 def peak_rss(reset: bool = False) -> int:
@@ -101,6 +102,46 @@ def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
     ia = np.concatenate([idx_a, lone])
     ib = np.concatenate([idx_b, lone])
     return np.ascontiguousarray(pts[ia]), np.ascontiguousarray(pts[ib]), path.rapid[ib].copy(), ib
+
+
+COLLISION_BLOCK = 16  # grid cells per side of the blocks whose highest point skips a segment
+
+
+def assembly_check(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray, zn: np.ndarray, xs: np.ndarray,
+                   ys: np.ndarray, g: float, tol: Tolerances) -> list[dict]:  # fmt: skip
+    """The shank and the holder of every move (feed and rapid) against the part's highest
+    point on each grid line of the check: per toolpath line, the deepest intrusion (mm), its
+    place and the piece it hits; deepest first, at most 50."""
+    a, b, _, seg_end = tip_segments(path, tools, tool_of_point)
+    prims, start = [], [0]
+    names: list[str] = []
+    for tl in tools:
+        for name, h, r_in, r_out, slope in tl.assembly():
+            prims.append((h, r_in, r_out, slope))
+            names.append(name)
+        start.append(len(prims))
+    height = np.where(np.isfinite(zn), zn, -np.inf)
+    depth, jj, ii, pp = assembly_collisions(
+        a, b, tool_of_point[seg_end], np.array(prims, float).reshape(-1, 4), np.array(start, np.int64), height,
+        xs[0], ys[0], g, COLLISION_BLOCK, block_max(height, COLLISION_BLOCK),
+    )  # fmt: skip
+    hits = np.nonzero(depth > tol.rapid_cut)[0]
+    by_line: dict[int, dict] = {}
+    for k in hits:
+        line = int(path.line[seg_end[k]])
+        if line in by_line and by_line[line]["depth"] >= depth[k]:
+            continue
+        by_line[line] = {
+            "line": line,
+            "depth": float(depth[k]),
+            "x": float(xs[ii[k]]),
+            "y": float(ys[jj[k]]),
+            "z": float(zn[jj[k], ii[k]]),
+            "part": names[pp[k]],
+            "tool": int(tool_of_point[seg_end[k]]),
+            "rapid": bool(path.rapid[seg_end[k]]),
+        }
+    return sorted(by_line.values(), key=lambda c: -c["depth"])[:50]
 
 
 def run_check(
@@ -173,6 +214,11 @@ def run_check(
     zn, fn, nn = part.nominal(xs, ys)
     nz = nn[..., 2]
     t = stage("nominal heights", t)
+    collisions = []
+    if any(tl.assembly() for tl in tools):
+        report(0.45, "collisions")
+        collisions = assembly_check(path, tools, tool_of_point, zn, xs, ys, g, tol)
+        t = stage("collisions", t)
     hit = np.isfinite(zn)
     if params.features is not None:  # a part of the part, certified on purpose
         wanted = np.isin(part.face_features, params.features)
@@ -262,4 +308,5 @@ def run_check(
         len(a),
         tools,
         tool_k,
+        collisions,
     )

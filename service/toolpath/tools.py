@@ -55,6 +55,7 @@ class Tool:
     flute_length: float = 0.0  # mm; 0: as long as it needs (the Z-buffer looks at the end only)
     shank_diameter: float = 0.0  # mm; 0: the cutting diameter
     holder: tuple[HolderPart, ...] = field(default=())
+    stickout: float = 0.0  # mm from the tip to the holder's face (needed with a holder)
     number: int | None = None  # T number, where the file gives one
     name: str = ""
 
@@ -89,6 +90,12 @@ class Tool:
         for k, part in enumerate(self.holder):
             if min(part.d_bottom, part.d_top, part.length) <= 0:
                 bad(f"holder[{k}]", "diameters and length must be > 0")
+        if not math.isfinite(self.stickout) or self.stickout < 0:
+            bad("stickout", "a finite number >= 0")
+        if self.holder and not self.stickout > max(self.flute_length, self.centre_height):
+            bad("stickout", "with a holder, the tool's length out of it (above its flutes) is needed")
+        if self.shank_diameter and not self.flute_length:
+            bad("flute_length", "a shank starts where the flutes end: give the flute length")
 
     # the profile -------------------------------------------------------------------------
     @property
@@ -150,6 +157,26 @@ class Tool:
             out[4], out[5], out[6] = self.tip_radius * math.cos(a), self.tip_radius * (1 - math.sin(a)), 1 / math.tan(a)
         return out
 
+    def assembly(self) -> list[tuple[str, float, float, float, float]]:
+        """What stands above the flutes, as the collision check's primitives: (name, height
+        above the tip, r_in, r_out, slope) — a disc of radius r_out at that height (r_in =
+        r_out, slope 0), or a cone band from r_in to r_out rising `slope` mm per mm. The
+        shank from the flutes up (its diameter, or the cut's), then the holder's stack from
+        the stickout: a cylinder is a disc at its bottom; a cone widening upwards is a disc
+        at its bottom and the cone band; one narrowing upwards, the disc at its bottom."""
+        out: list[tuple[str, float, float, float, float]] = []
+        if self.flute_length:
+            rs = (self.shank_diameter or 2 * self.rho_max) / 2
+            out.append(("shank", self.flute_length, rs, rs, 0.0))
+        h = self.stickout
+        for k, part in enumerate(self.holder):
+            r0, r1 = part.d_bottom / 2, part.d_top / 2
+            out.append((f"holder[{k}]", h, r0, r0, 0.0))
+            if r1 > r0:
+                out.append((f"holder[{k}]", h, r0, r1, part.length / (r1 - r0)))
+            h += part.length
+        return out
+
     def describe(self) -> str:
         if self.shape == "bull":
             return f"bull-nose D{self.diameter:g} r{self.corner_radius:g}"
@@ -168,6 +195,7 @@ class Tool:
                 out[k] = getattr(self, k)
         if self.holder:
             out["holder"] = [{"d_bottom": h.d_bottom, "d_top": h.d_top, "length": h.length} for h in self.holder]
+            out["stickout"] = self.stickout
         if self.number is not None:
             out["number"] = self.number
         if self.name:
@@ -185,7 +213,7 @@ def tool_from_json(doc: object, where: str = "tool") -> Tool:
     if not isinstance(doc, dict):
         raise ParameterError(where, "a JSON object: {shape, diameter, corner_radius, ...}")
     known = {"shape", "diameter", "corner_radius", "tip_radius", "taper_angle", "flute_length", "shank_diameter",
-             "holder", "number", "name", "description"}  # fmt: skip
+             "holder", "stickout", "number", "name", "description"}  # fmt: skip
     unknown = set(doc) - known
     if unknown:
         raise ParameterError(where, f"unknown field(s) {', '.join(sorted(unknown))}")

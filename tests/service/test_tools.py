@@ -370,3 +370,76 @@ def test_heidenhain_tool_calls_take_the_table():
     one = prog.split("5 TOOL CALL")[0] + "9 END PGM TWO MM\n"
     path, params = prepare(one.encode(), CheckRequest(tool_radius=5.0))
     assert [t.describe() for t in path.tools] == ["ball D10"]
+
+
+HOLDER = [{"d_bottom": 30.0, "d_top": 30.0, "length": 20.0}, {"d_bottom": 30.0, "d_top": 50.0, "length": 10.0}]
+
+
+def test_assembly_collisions_against_the_twin():
+    """The shank, a cylinder and a widening cone of a holder swept along random moves over a
+    random terrain: every segment's deepest intrusion equals the twin's (sampling + golden
+    section over the model's profile), and the block maxima skip nothing that collides."""
+    from service.geometry.kernels.tools import assembly_collisions, assembly_collisions_reference, block_max
+
+    tools = [
+        tool_from_json(
+            {"shape": "bull", "diameter": 10, "corner_radius": 1, "flute_length": 6, "shank_diameter": 8,
+             "stickout": 12, "holder": HOLDER}
+        ),
+        tool_from_json({"shape": "ball", "diameter": 6, "flute_length": 4, "stickout": 9, "holder": HOLDER[:1]}),
+    ]  # fmt: skip
+    rng = np.random.default_rng(12)
+    g = 2.5
+    xs, ys = np.arange(-30, 30, g), np.arange(-30, 30, g)
+    zn = rng.uniform(-15, 0, (len(ys), len(xs)))
+    zn[rng.random(zn.shape) < 0.1] = -np.inf  # off the part
+    A, B = segments(rng, 16)
+    A[:, 2] -= 10  # low enough that the pieces above the flutes meet the terrain
+    B[:, 2] -= 10
+    tool_of = rng.integers(0, 2, 16)
+    prims, start = [], [0]
+    for tl in tools:
+        prims += [p[1:] for p in tl.assembly()]
+        start.append(len(prims))
+    got = assembly_collisions(
+        A, B, tool_of, np.array(prims), np.array(start), zn, xs[0], ys[0], g, 8, block_max(zn, 8)
+    )[0]
+    want = assembly_collisions_reference(A, B, tools, tool_of, zn, xs, ys)
+    assert (want > 0).sum() > 5
+    assert np.allclose(got, want, atol=1e-6)  # the twin's golden section: to 1e-6 on these slopes
+
+
+def test_a_holder_that_dips_into_the_tangent_groove_is_a_collision_on_its_line(part):
+    """A ball sent along the bottom of the tangent slot (7.5 mm deep) with the holder's face
+    6 mm above its tip: the holder (30 mm) sits 1.5 mm below the block top beside the slot;
+    the report fails on that line. The same pass with a long stickout is clean."""
+    from cad.layout import layout
+    from service.check.params import CheckParams
+    from service.check.report import summarize
+    from service.check.run import run_check
+    from service.toolpath.model import Toolpath
+
+    gx0, gy0, gx1, gy1 = layout(5.0)["groove.tangent"]
+    xc = (gx0 + gx1) / 2
+    pts = np.array([[xc, gy0 - 8, 5.0], [xc, gy0 + 10, -7.5], [xc, gy1 - 10, -7.5], [xc, gy1 + 8, 5.0]])
+    lines = np.array([10, 20, 30, 40])
+    for stickout, hits in ((6.0, True), (40.0, False)):
+        tool = tool_from_json({"shape": "ball", "diameter": 10, "flute_length": 5.5, "shank_diameter": 9,
+                               "stickout": stickout, "holder": HOLDER})  # fmt: skip
+        path = Toolpath(pts, np.zeros(4, bool), np.full(4, 500.0), lines, np.zeros(4, bool), reference="tip",
+                        tools=[tool], tool=np.zeros(4, np.int64))  # fmt: skip
+        window = (gx0 - 20, gy0 - 5, gx1 + 20, gy1 + 5)
+        res = run_check(path, CheckParams(5.0, grid_step=0.25, window=window), part)
+        rep = summarize(res)
+        if hits:
+            # the plunge's end, the pass along the slot, the ramp's start: all at the bottom
+            assert sorted(c["line"] for c in rep["collisions"]) == [20, 30, 40]
+            assert all(c["depth"] == pytest.approx(1.5, abs=1e-9) for c in rep["collisions"])
+            deepest = rep["collisions"][0]
+            assert deepest["part"] == "holder[0]" and deepest["depth"] == pytest.approx(1.5, abs=1e-9)
+            for c in rep["collisions"]:  # on the block top, beside the slot or past its ends
+                assert c["z"] == pytest.approx(0.0, abs=1e-9)
+                assert abs(c["x"] - xc) >= 5.0 or not gy0 <= c["y"] <= gy1
+            assert rep["verdict"] == "not_certified"
+        else:
+            assert rep["collisions"] == []
