@@ -90,6 +90,13 @@ def zigzag_tips(y0, y1, s, z_of_y, x0=-10.0, x1=30.0):
     return np.array(a), np.array(b)
 
 
+def zbuffer_of(tool, a, b, xs, ys, g):
+    """The feed heights of one tool over the grid xs × ys (step g)."""
+    n = len(a)
+    rows = tool.row()[None]
+    return zbuffer_tools(a, b, np.zeros(n, bool), np.zeros(n, np.int64), rows, xs[0], ys[0], g, len(xs), len(ys))[0]
+
+
 def test_bull_nose_scallop_on_a_flat_floor_is_the_closed_form():
     """Level passes s apart on z = 0: between two passes the floor keeps the corner's cusp,
     r − √(r² − (s/2 − r0)²) with r0 = R − r (nothing where s/2 ≤ r0)."""
@@ -98,18 +105,7 @@ def test_bull_nose_scallop_on_a_flat_floor_is_the_closed_form():
         a, b = zigzag_tips(0, 40, s, lambda y: 0.0)
         g = 0.01
         xs, ys = np.arange(0, 20, 1.0), np.arange(10, 10 + s + 1e-9, g)
-        zf, _, _, _, _ = zbuffer_tools(
-            a,
-            b,
-            np.zeros(len(a), bool),
-            np.zeros(len(a), np.int64),
-            tool.row()[None],
-            xs[0],
-            ys[0],
-            g,
-            len(xs),
-            len(ys),
-        )
+        zf = zbuffer_of(tool, a, b, xs, ys, g)
         r0, r = 3.0, 2.0
         want = r - math.sqrt(r * r - (s / 2 - r0) ** 2) if s / 2 > r0 else 0.0
         assert zf.max() == pytest.approx(want, abs=1e-5)  # the grid holds the midpoint to 5e-3 mm
@@ -125,18 +121,7 @@ def test_flat_end_scallop_on_an_inclined_plane_is_the_closed_form():
         a, b = zigzag_tips(-20, 60, s, lambda y: m * (y + 5.0))  # the rim at y + R on the plane
         g = 0.005
         xs, ys = np.arange(0, 20, 1.0), np.arange(10, 10 + 2 * s, g)
-        zf, _, _, _, _ = zbuffer_tools(
-            a,
-            b,
-            np.zeros(len(a), bool),
-            np.zeros(len(a), np.int64),
-            tool.row()[None],
-            xs[0],
-            ys[0],
-            g,
-            len(xs),
-            len(ys),
-        )
+        zf = zbuffer_of(tool, a, b, xs, ys, g)
         excess = zf - m * ys[:, None]
         assert excess.min() >= -1e-12
         assert excess.max() == pytest.approx(m * s, abs=m * g + 1e-9)

@@ -117,6 +117,20 @@ function legend(el, v, mode) {
   el.append(`gouge ${v.band.lower} mm `, bar, ` ${v.band.upper} mm excess (saturated at the band)`);
 }
 
+// a <dl> of (key, value) rows; each value's data-key is its key's first word (for tests)
+function definitionList(rows) {
+  const dl = document.createElement("dl");
+  for (const [key, val] of rows) {
+    const dt = document.createElement("dt");
+    dt.textContent = key;
+    const dd = document.createElement("dd");
+    dd.textContent = val;
+    dd.dataset.key = key.split(" ")[0];
+    dl.append(dt, dd);
+  }
+  return dl;
+}
+
 function describe(v, k) {
   const s = v.statuses[v.status[k]];
   const e = v.e[k];
@@ -128,16 +142,7 @@ function describe(v, k) {
     ["face", face],
     ["toolpath line", v.line[k] > 0 ? String(v.line[k]) : "none"],
   ];
-  const dl = document.createElement("dl");
-  for (const [key, val] of rows) {
-    const dt = document.createElement("dt");
-    dt.textContent = key;
-    const dd = document.createElement("dd");
-    dd.textContent = val;
-    dd.dataset.key = key.split(" ")[0];
-    dl.append(dt, dd);
-  }
-  return dl;
+  return definitionList(rows);
 }
 
 // the measured points of a measurement report (its JSON), as spheres at their nominal points
@@ -192,16 +197,7 @@ async function measuredPoints(url, v, size) {
       ["m (mm)", f(p.machine_error)],
       ["face", p.off_face ? `${p.face} (landed on ${p.landed_on})` : p.face],
     ];
-    const dl = document.createElement("dl");
-    for (const [key, val] of rows) {
-      const dt = document.createElement("dt");
-      dt.textContent = key;
-      const dd = document.createElement("dd");
-      dd.textContent = val;
-      dd.dataset.key = key.split(" ")[0];
-      dl.append(dt, dd);
-    }
-    return dl;
+    return definitionList(rows);
   };
   return { mesh, paintPoints, legendOf, describePoint, count: pts.length };
 }
