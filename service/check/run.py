@@ -71,13 +71,17 @@ def segments_of(path: Toolpath, tool_radius: float):
     """(a, b, rapid, end index) of the segments in ball centres; a single-point pass is a
     zero-length segment (the ball at rest)."""
     c = path.centers(tool_radius)
+    ia, ib = segment_ends(path)
+    return np.ascontiguousarray(c[ia]), np.ascontiguousarray(c[ib]), path.rapid[ib].copy(), ib
+
+
+def segment_ends(path: Toolpath) -> tuple[np.ndarray, np.ndarray]:
+    """(start, end) point indices of every segment; a single-point pass is a zero-length one."""
     idx_a, idx_b = path.segments()
     starts = np.nonzero(path.breaks)[0]
     ends = np.append(starts[1:], len(path)) - 1
     lone = starts[starts == ends]
-    ia = np.concatenate([idx_a, lone])
-    ib = np.concatenate([idx_b, lone])
-    return np.ascontiguousarray(c[ia]), np.ascontiguousarray(c[ib]), path.rapid[ib].copy(), ib
+    return np.concatenate([idx_a, lone]), np.concatenate([idx_b, lone])
 
 
 def tools_of(path: Toolpath, tool_radius: float) -> tuple[list[Tool], np.ndarray]:
@@ -95,12 +99,7 @@ def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
     if path.reference == "center":
         lift = np.array([t.centre_height for t in tools])[tool_of_point]
         pts = pts - np.column_stack([np.zeros(len(pts)), np.zeros(len(pts)), lift])
-    idx_a, idx_b = path.segments()
-    starts = np.nonzero(path.breaks)[0]
-    ends = np.append(starts[1:], len(path)) - 1
-    lone = starts[starts == ends]
-    ia = np.concatenate([idx_a, lone])
-    ib = np.concatenate([idx_b, lone])
+    ia, ib = segment_ends(path)
     return np.ascontiguousarray(pts[ia]), np.ascontiguousarray(pts[ib]), path.rapid[ib].copy(), ib
 
 

@@ -35,7 +35,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row
+from service.geometry.kernels.zbuffer import bin_segments, capsule_low, shadow_on_row
 
 BALL, FLAT, BULL, TAPERED = 0, 1, 2, 3
 
@@ -174,36 +174,6 @@ def tool_low(x, y, ax, ay, az, bx, by, bz, tool):
     return min(z, cone_low(wx, wy, dx, dy, az, dz, tool[4], tool[5], tool[6], tool[7]))
 
 
-@njit(cache=True)
-def _bin(a, b, reach, y0, g, ny, band_rows):
-    m = a.shape[0]
-    nb = (ny + band_rows - 1) // band_rows
-    cnt = np.zeros(nb + 1, np.int64)
-    lo = np.empty(m, np.int64)
-    hi = np.empty(m, np.int64)
-    for k in range(m):
-        ymin = min(a[k, 1], b[k, 1]) - reach[k]
-        ymax = max(a[k, 1], b[k, 1]) + reach[k]
-        j0 = max(0, int(math.ceil((ymin - y0) / g - 1e-9)))
-        j1 = min(ny - 1, int(math.floor((ymax - y0) / g + 1e-9)))
-        lo[k], hi[k] = j0, j1
-        if j1 < j0:
-            continue
-        for bi in range(j0 // band_rows, j1 // band_rows + 1):
-            cnt[bi + 1] += 1
-    for bi in range(nb):
-        cnt[bi + 1] += cnt[bi]
-    members = np.empty(cnt[nb], np.int64)
-    fill = cnt[:nb].copy()
-    for k in range(m):
-        if hi[k] < lo[k]:
-            continue
-        for bi in range(lo[k] // band_rows, hi[k] // band_rows + 1):
-            members[fill[bi]] = k
-            fill[bi] += 1
-    return cnt, members, lo, hi
-
-
 @njit(parallel=True, cache=True)
 def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8):
     """zbuffer (zbuffer.py) for segments of tip positions a → b, each cut by its tool
@@ -216,7 +186,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8):
     reach = np.empty(a.shape[0])
     for k in range(a.shape[0]):
         reach[k] = tools[tool_of[k], 7]
-    cnt, members, lo, hi = _bin(a, b, reach, y0, g, ny, band_rows)
+    cnt, members, lo, hi = bin_segments(a, b, reach, y0, g, ny, band_rows)
     nb = len(cnt) - 1
     pairs = np.zeros(nb, np.int64)
     for bi in prange(nb):

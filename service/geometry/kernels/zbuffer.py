@@ -88,16 +88,17 @@ def shadow_on_row(y, ax, ay, bx, by, R):
 
 
 @njit(cache=True)
-def _bin_segments(a, b, R, y0, g, ny, band_rows):
-    """Segments per band of rows (CSR): a segment goes to every band its shadow touches."""
+def bin_segments(a, b, reach, y0, g, ny, band_rows):
+    """Segments per band of rows (CSR): a segment goes to every band its shadow (its XY
+    segment grown by reach[k]) touches."""
     m = a.shape[0]
     nb = (ny + band_rows - 1) // band_rows
     cnt = np.zeros(nb + 1, np.int64)
     lo = np.empty(m, np.int64)
     hi = np.empty(m, np.int64)
     for k in range(m):
-        ymin = min(a[k, 1], b[k, 1]) - R
-        ymax = max(a[k, 1], b[k, 1]) + R
+        ymin = min(a[k, 1], b[k, 1]) - reach[k]
+        ymax = max(a[k, 1], b[k, 1]) + reach[k]
         j0 = max(0, int(math.ceil((ymin - y0) / g - 1e-9)))
         j1 = min(ny - 1, int(math.floor((ymax - y0) / g + 1e-9)))
         lo[k], hi[k] = j0, j1
@@ -131,7 +132,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8):
     z_rapid = np.full((ny, nx), np.inf)
     s_feed = np.full((ny, nx), -1, np.int64)
     s_rapid = np.full((ny, nx), -1, np.int64)
-    cnt, members, lo, hi = _bin_segments(a, b, R, y0, g, ny, band_rows)
+    cnt, members, lo, hi = bin_segments(a, b, np.full(a.shape[0], R), y0, g, ny, band_rows)
     nb = len(cnt) - 1
     pairs = np.zeros(nb, np.int64)
     for bi in prange(nb):
