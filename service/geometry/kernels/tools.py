@@ -19,9 +19,10 @@ of primitives whose minimum is found exactly:
 - torus (bull: the corner, tube r around the circle of radius r0, r above the tip): on each
   interval of t where r0 ≤ ρ ≤ R (at most two), f is convex — g(ρ) = r − √(r² − (ρ − r0)²)
   is convex and nondecreasing there and ρ(t) is convex — so f' is nondecreasing and its
-  sign change is found by bisection: 64 halvings leave an interval of 2⁻⁶⁴ of the segment,
-  whatever the tool or the segment (convergence is guaranteed, not hoped for). It is skipped
-  when its lower bound (the linear part alone) cannot beat the point's current height.
+  sign change is found by Newton steps inside a bracket that bisection shrinks whenever a
+  step leaves it or stalls (rtsafe): the root is never lost and the bracket always shrinks,
+  so convergence is guaranteed, not hoped for (to 2⁻⁵² of the segment). A primitive is
+  skipped when its lower bound cannot beat the point's current height.
 
 `tool_low_reference` is the slow twin: a golden-section search on the whole profile h(ρ)
 (convex over the one interval where ρ ≤ ρ_max), written from the tool model, not from the
@@ -98,21 +99,52 @@ def _torus_df(t, wx, wy, dx, dy, dz, r0, r):
 
 
 @njit(cache=True)
+def _torus_d2f(t, wx, wy, dx, dy, r0, r):
+    """f'' of the torus's f: g''(ρ) ρ'² + g'(ρ) ρ'' with ρ'' = c / ρ³ (c = |d|² |w|² − (w·d)²)."""
+    ex, ey = wx - t * dx, wy - t * dy
+    rho = math.sqrt(ex * ex + ey * ey)
+    u = rho - r0
+    v = r * r - u * u
+    if rho <= 1e-300 or v <= 0.0:
+        return np.inf
+    drho = -(ex * dx + ey * dy) / rho
+    c = max(0.0, (dx * dx + dy * dy) * (wx * wx + wy * wy) - (wx * dx + wy * dy) ** 2)
+    sv = math.sqrt(v)
+    return (r * r / (v * sv)) * drho * drho + (u / sv) * c / (rho * rho * rho)
+
+
+@njit(cache=True)
 def _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r):
-    """Minimum of the torus's f on [lo, hi] (convex there): by the sign of f'."""
+    """Minimum of the torus's f on [lo, hi] (convex there, so f' is nondecreasing): at an end
+    where f' does not change sign, else at the root of f', found by Newton steps kept inside
+    a bracket that bisection shrinks whenever a step leaves it or stalls (rtsafe): it never
+    loses the root, and ends within 2⁻⁵² of the segment, or after 100 steps."""
     if _torus_df(lo, wx, wy, dx, dy, dz, r0, r) >= 0.0:
         t = lo
     elif _torus_df(hi, wx, wy, dx, dy, dz, r0, r) <= 0.0:
         t = hi
     else:
-        a, b = lo, hi
-        for _ in range(64):
-            m = 0.5 * (a + b)
-            if _torus_df(m, wx, wy, dx, dy, dz, r0, r) < 0.0:
-                a = m
-            else:
-                b = m
+        a, b = lo, hi  # f'(a) < 0 < f'(b)
         t = 0.5 * (a + b)
+        step_old = b - a
+        for _ in range(100):
+            d1 = _torus_df(t, wx, wy, dx, dy, dz, r0, r)
+            if d1 == 0.0:
+                break
+            if d1 < 0.0:
+                a = t
+            else:
+                b = t
+            d2 = _torus_d2f(t, wx, wy, dx, dy, r0, r)
+            newton = t - d1 / d2 if 0.0 < d2 < np.inf else np.nan
+            if not (a < newton < b) or abs(newton - t) > 0.5 * step_old:
+                step_old = 0.5 * (b - a)
+                t = 0.5 * (a + b)  # bisection
+            else:
+                step_old = abs(newton - t)
+                t = newton
+            if b - a <= 2.220446049250313e-16 * (1.0 + abs(t)) or step_old <= 1e-17:
+                break
     f = _torus_f(t, wx, wy, dx, dy, az, dz, r0, r)
     return min(f, _torus_f(lo, wx, wy, dx, dy, az, dz, r0, r), _torus_f(hi, wx, wy, dx, dy, az, dz, r0, r))
 
@@ -125,8 +157,15 @@ def torus_low(wx, wy, dx, dy, az, dz, r0, r, best):
     for lo, hi in ((a0, a1), (b0, b1)):
         if lo > hi:
             continue
-        if az + dz * (lo if dz >= 0.0 else hi) >= min(best, out):
-            continue  # h >= 0: the linear part alone is a lower bound
+        # a lower bound: the linear part's least, plus g at the interval's least ρ (ρ is
+        # convex: least at the foot of q on the line, clipped)
+        D = dx * dx + dy * dy
+        tn = min(hi, max(lo, (wx * dx + wy * dy) / D)) if D > 1e-300 else lo
+        rho_n = math.sqrt((wx - tn * dx) ** 2 + (wy - tn * dy) ** 2)
+        u = min(max(rho_n - r0, 0.0), r)
+        bound = az + dz * (lo if dz >= 0.0 else hi) + r - math.sqrt(max(0.0, r * r - u * u))
+        if bound >= min(best, out):
+            continue
         out = min(out, _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r))
     return out
 
@@ -156,9 +195,10 @@ def cone_low(wx, wy, dx, dy, az, dz, rho_t, h_t, k, rho_max):
 
 
 @njit(cache=True)
-def tool_low(x, y, ax, ay, az, bx, by, bz, tool):
+def tool_low(x, y, ax, ay, az, bx, by, bz, tool, best=np.inf):
     """Lowest z of the tool (a row of tools.Tool.row()) swept from tip A to tip B on the
-    vertical line (x, y); +inf when the line misses it."""
+    vertical line (x, y); +inf when the line misses it. `best`: a height already reached
+    there — a primitive that cannot go below it may be skipped (the answer is then >= best)."""
     shape = int(tool[0])
     wx, wy, dx, dy, dz = x - ax, y - ay, bx - ax, by - ay, bz - az
     if shape == BALL:
@@ -168,9 +208,11 @@ def tool_low(x, y, ax, ay, az, bx, by, bz, tool):
         return disc_low(wx, wy, dx, dy, az, dz, tool[2])
     if shape == BULL:
         z = disc_low(wx, wy, dx, dy, az, dz, tool[2])
-        return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], z))
+        return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], min(z, best)))
     rt = tool[3]
     z = capsule_low(x, y, ax, ay, az + rt, bx, by, bz + rt, rt)
+    if min(az, bz) + tool[5] >= min(z, best):
+        return z  # the cone stands h_t above the tip at least
     return min(z, cone_low(wx, wy, dx, dy, az, dz, tool[4], tool[5], tool[6], tool[7]))
 
 
@@ -211,7 +253,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8):
                 ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)))
                 ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)))
                 for i in range(ia, ib + 1):
-                    z = tool_low(x0 + i * g, y, ax, ay, az, bx, by, bz, tool)
+                    z = tool_low(x0 + i * g, y, ax, ay, az, bx, by, bz, tool, zz[j, i])
                     if z < zz[j, i]:
                         zz[j, i] = z
                         ss[j, i] = k
