@@ -41,6 +41,7 @@ bench: $(VENV)/.bench
 	$(PY) bench/dropcutter.py
 	$(PY) bench/checking.py
 	$(PY) bench/cmm.py
+	$(PY) bench/tools.py
 	$(PY) bench/load.py
 
 clean:
