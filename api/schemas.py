@@ -148,7 +148,7 @@ class ToolOut(BaseModel):
 
     model_config = ConfigDict(extra="allow")
     index: int
-    shape: Literal["ball", "flat", "bull", "tapered"]
+    shape: Literal["ball", "flat", "bull", "tapered", "drill"]
     diameter: float
     description: str
     reachability: bool = Field(description="whether excess under it can be judged unreachable (ball tools)")

@@ -8,6 +8,8 @@ surface above the tip at the distance ρ from its axis, for ρ up to the cutting
     tapered    (tip radius rt, taper half-angle α, flute length L): a ball of radius rt,
                then the cone tangent to it, h = h_t + (ρ − ρ_t) / tan α, ρ_t = rt cos α,
                up to the flute length
+    drill      (D, point angle θ): the point's cone, h = ρ / tan(θ/2), ρ ≤ D/2 (a spot
+               drill alike; the chisel edge taken as a point)
 
 Every profile is convex and nondecreasing in ρ: the property the Z-buffer's kernels and
 their slow twin rely on (a tool swept along a straight segment is lowest, over a vertical
@@ -30,8 +32,8 @@ import numpy as np
 
 from service.errors import ParameterError
 
-SHAPES = ("ball", "flat", "bull", "tapered")
-BALL, FLAT, BULL, TAPERED = range(4)
+SHAPES = ("ball", "flat", "bull", "tapered", "drill")
+BALL, FLAT, BULL, TAPERED, DRILL = range(5)
 ROW = 8  # the kernels' row of a tool: shape, R, r0 (flat radius), r (corner / tip radius), rho_t, h_t, k, rho_max
 
 
@@ -52,6 +54,7 @@ class Tool:
     corner_radius: float = 0.0  # bull: r; ball: D/2; flat: 0
     tip_radius: float = 0.0  # tapered: the ball at the tip
     taper_angle: float = 0.0  # tapered: half-angle of the cone, degrees
+    point_angle: float = 0.0  # drill, spot drill: the point's included angle, degrees (118, 90)
     flute_length: float = 0.0  # mm; 0: as long as it needs (the Z-buffer looks at the end only)
     shank_diameter: float = 0.0  # mm; 0: the cutting diameter
     holder: tuple[HolderPart, ...] = field(default=())
@@ -65,7 +68,8 @@ class Tool:
 
         if self.shape not in SHAPES:
             bad("shape", f"one of {', '.join(SHAPES)}")
-        for name in ("diameter", "corner_radius", "tip_radius", "taper_angle", "flute_length", "shank_diameter"):
+        for name in ("diameter", "corner_radius", "tip_radius", "taper_angle", "point_angle", "flute_length",
+                     "shank_diameter"):  # fmt: skip
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
                 bad(name, f"a finite number >= 0, got {v!r}")
@@ -78,6 +82,8 @@ class Tool:
             bad("corner_radius", "a flat end mill has none (a bull-nose tool has one)")
         if self.shape == "bull" and not 0 < self.corner_radius < R:
             bad("corner_radius", f"a bull-nose tool's corner radius is in (0, D/2 = {R:g}) mm")
+        if self.shape == "drill" and not 0 < self.point_angle < 180:
+            bad("point_angle", "a drill's point angle is in (0, 180) degrees (118 for a twist drill)")
         if self.shape == "tapered":
             if not self.tip_radius > 0:
                 bad("tip_radius", "a tapered ball mill's tip radius must be > 0")
@@ -114,9 +120,8 @@ class Tool:
     @property
     def centre_height(self) -> float:
         """How far above the tip a 'centre' CL point is."""
-        return {"ball": self.diameter / 2, "flat": 0.0, "bull": self.corner_radius, "tapered": self.tip_radius}[
-            self.shape
-        ]
+        heights = {"ball": self.diameter / 2, "flat": 0.0, "bull": self.corner_radius, "tapered": self.tip_radius}
+        return heights.get(self.shape, 0.0)
 
     def height(self, rho: float) -> float:
         """h(ρ): the tool's lowest surface above its tip at ρ from the axis; inf past the cut."""
@@ -133,6 +138,8 @@ class Tool:
             if rho <= r0:
                 return 0.0
             return r - math.sqrt(max(0.0, r * r - (rho - r0) ** 2))
+        if self.shape == "drill":
+            return rho / math.tan(math.radians(self.point_angle / 2))
         rt, a = self.tip_radius, math.radians(self.taper_angle)
         rho_t = rt * math.cos(a)
         if rho <= rho_t:
@@ -151,6 +158,8 @@ class Tool:
             out[2], out[3] = R - self.corner_radius, self.corner_radius
         elif self.shape == "ball":
             out[3] = R
+        elif self.shape == "drill":  # the tapered tool's cone from the axis, with no tip ball
+            out[6] = 1 / math.tan(math.radians(self.point_angle / 2))
         else:
             a = math.radians(self.taper_angle)
             out[3] = self.tip_radius
@@ -182,6 +191,8 @@ class Tool:
             return f"bull-nose D{self.diameter:g} r{self.corner_radius:g}"
         if self.shape == "tapered":
             return f"tapered ball r{self.tip_radius:g} {self.taper_angle:g}° L{self.flute_length:g}"
+        if self.shape == "drill":
+            return f"drill D{self.diameter:g} {self.point_angle:g}°"
         return f"{self.shape} D{self.diameter:g}"
 
     def as_json(self) -> dict:
@@ -190,6 +201,8 @@ class Tool:
             out["corner_radius"] = self.corner_radius
         if self.shape == "tapered":
             out.update(tip_radius=self.tip_radius, taper_angle=self.taper_angle, flute_length=self.flute_length)
+        if self.shape == "drill":
+            out["point_angle"] = self.point_angle
         for k in ("flute_length", "shank_diameter"):
             if getattr(self, k) and k not in out:
                 out[k] = getattr(self, k)
@@ -212,8 +225,8 @@ def tool_from_json(doc: object, where: str = "tool") -> Tool:
     """A tool from its JSON: {"shape": "bull", "diameter": 10, "corner_radius": 2, ...}."""
     if not isinstance(doc, dict):
         raise ParameterError(where, "a JSON object: {shape, diameter, corner_radius, ...}")
-    known = {"shape", "diameter", "corner_radius", "tip_radius", "taper_angle", "flute_length", "shank_diameter",
-             "holder", "stickout", "number", "name", "description"}  # fmt: skip
+    known = {"shape", "diameter", "corner_radius", "tip_radius", "taper_angle", "point_angle", "flute_length",
+             "shank_diameter", "holder", "stickout", "number", "name", "description"}  # fmt: skip
     unknown = set(doc) - known
     if unknown:
         raise ParameterError(where, f"unknown field(s) {', '.join(sorted(unknown))}")
@@ -264,13 +277,11 @@ def tool_from_apt(values: list[float]) -> Tool:
         raise ParameterError("CUTTER", f"diameter must be > 0, got {d:g}")
     R = d / 2
     if a:  # a taper: a ball tip of radius r with the cone of half-angle a
-        if not r > 0:
-            raise ParameterError(
-                "CUTTER",
-                f"a pointed tool (r = 0, a = {a:g}°: a drill, a spot drill, an engraver) is not a "
-                "milling cutter the check simulates",
-            )
-        return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h or 4 * d})
+        if not r > 0:  # a pointed end: its side makes a with the horizontal, its point 180 − 2a
+            return Tool("drill", d, point_angle=180.0 - 2 * a, flute_length=h)
+        if not h:
+            raise ParameterError("CUTTER", "a tapered cutter needs its flute length h, the seventh number")
+        return tool_from_json({"shape": "tapered", "tip_radius": r, "taper_angle": a, "flute_length": h})
     centred = e == 0 and f == 0  # posts write 0, 0 (or nothing) for "the usual"
     if not centred and (abs(e - (R - r)) > 1e-6 * max(1, d) or abs(f - r) > 1e-6 * max(1, d)):
         raise ParameterError("CUTTER", f"e = {e:g}, f = {f:g}: a corner not centred at (d/2 − r, r) is not supported")
@@ -312,7 +323,7 @@ def parse_tool(spec: str, where: str = "tool") -> Tool:
     except ValueError:
         raise ParameterError(where, f"{spec!r}: shape,D[,r] (ball,10 · flat,10 · bull,10,2 · tapered,1,5,30)") from None
     shape = parts[0].lower()
-    forms = {"ball": 1, "flat": 1, "bull": 2, "tapered": 3}
+    forms = {"ball": 1, "flat": 1, "bull": 2, "tapered": 3, "drill": 2}
     if shape not in forms or len(nums) != forms[shape]:
         raise ParameterError(where, f"{spec!r}: shape,D[,r] (ball,10 · flat,10 · bull,10,2 · tapered,1,5,30)")
     if shape == "tapered":
@@ -322,6 +333,8 @@ def parse_tool(spec: str, where: str = "tool") -> Tool:
     doc = {"shape": shape, "diameter": nums[0]}
     if shape == "bull":
         doc["corner_radius"] = nums[1]
+    if shape == "drill":
+        doc["point_angle"] = nums[1]
     return tool_from_json(doc, where)
 
 
@@ -374,6 +387,9 @@ def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
     for m in _FUSION.finditer(text):
         t, d, cr, taper, name = int(m.group(1)), float(m.group(2)), float(m.group(3)), m.group(4), m.group(5)
         shape = _shape_of(name, d, cr)
+        if shape is None and taper and "DRILL" in name.upper() and 0 < float(taper) < 180:
+            out.setdefault(t, Tool("drill", d * scale, point_angle=float(taper), number=t, name=name.strip()))
+            continue
         if shape is None:
             out.setdefault(t, f"T{t} is a {name.strip().lower()}: not a milling cutter the check simulates")
             continue

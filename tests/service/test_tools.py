@@ -19,6 +19,7 @@ TOOLS = {
     "bull": Tool("bull", 10.0, corner_radius=2.0),
     "bull-thin": Tool("bull", 12.0, corner_radius=0.5),
     "tapered": tool_from_json({"shape": "tapered", "tip_radius": 1.0, "taper_angle": 5.0, "flute_length": 30.0}),
+    "drill": Tool("drill", 6.8, point_angle=118.0),
 }
 
 
@@ -170,7 +171,8 @@ def test_the_ball_tool_kernel_equals_the_ball_zbuffer():
         ({"shape": "flat", "diameter": -1}, "tool.diameter"),
         ({"shape": "flat", "diameter": 10, "corner_radius": 1}, "tool.corner_radius"),
         ({"shape": "ball", "diameter": 10, "corner_radius": 4}, "tool.corner_radius"),
-        ({"shape": "drill", "diameter": 10}, "tool.shape"),
+        ({"shape": "reamer", "diameter": 10}, "tool.shape"),
+        ({"shape": "drill", "diameter": 10}, "tool.point_angle"),
         ({"shape": "tapered", "tip_radius": 1, "taper_angle": 50, "flute_length": 20}, "tool.taper_angle"),
         ({"shape": "tapered", "tip_radius": 1, "taper_angle": 5}, "tool.flute_length"),
         ({"shape": "flat", "diameter": 10, "colour": "red"}, "tool"),
@@ -195,6 +197,10 @@ def test_apt_cutters():
         tool_from_apt([10.0, 2.0, 1.0, 2.0])  # a corner off (d/2 − r, r)
     with pytest.raises(ParameterError):
         tool_from_apt([10.0, 6.0])
+    drill = tool_from_apt([6.5, 0.0, 3.25, 1.952797, 31.0, 0.0, 105.0])  # SolidWorks CAM's jobber drill
+    assert drill.shape == "drill" and drill.point_angle == pytest.approx(118.0)
+    with pytest.raises(ParameterError):
+        tool_from_apt([6.0, 1.0, 0.0, 1.0, 5.0])  # a taper without its flute length
 
 
 def _apt_zone(lines, cutter, x0, x1, y0, y1, s, z=0.0):
@@ -308,16 +314,23 @@ def test_gcode_tool_changes_resolve_through_the_posts_comments_or_a_table(part):
     assert [i.code for i in exc.value.issues] == ["tool-undefined"] * 3
 
 
-def test_a_drill_in_the_posts_list_is_refused_with_its_line():
+def test_a_drill_in_the_posts_list_is_its_point_and_a_tap_is_refused_with_its_line():
     from service.check.certify import prepare
     from service.check.params import CheckRequest
     from service.errors import ParseError
 
     text = three_tool_gcode().decode().replace("(T2 D=10. CR=2. - ZMIN=0. - BULL NOSE END MILL)",
                                                "(T2 D=6.8 CR=0. TAPER=118DEG - ZMIN=-20. - DRILL)")  # fmt: skip
+    path, _ = prepare(text.encode(), CheckRequest(grid_step=0.1))
+    assert path.tools[1].describe() == "drill D6.8 118°"
+    tapped = text.replace(
+        "(T2 D=6.8 CR=0. TAPER=118DEG - ZMIN=-20. - DRILL)", "(T2 D=8. CR=0. - ZMIN=-15. - RIGHT HAND TAP)"
+    )
     with pytest.raises(ParseError) as exc:
-        prepare(text.encode(), CheckRequest(grid_step=0.1))
-    assert exc.value.issues[0].code == "tool-unsupported" and "drill" in exc.value.issues[0].message
+        prepare(tapped.encode(), CheckRequest(grid_step=0.1))
+    issue = exc.value.issues[0]
+    assert issue.code == "tool-unsupported" and "tap" in issue.message
+    assert tapped.splitlines()[issue.line - 1].startswith("T2 M6")
 
 
 def test_tool_specs():
