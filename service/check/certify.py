@@ -41,8 +41,10 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
     resolve_tools(path, req, data)
     if path.tools:
         first = path.tools[0]
-        if req.tool_radius is not None and first.shape == "ball" and abs(first.rho_max - req.tool_radius) > 1e-6:
-            raise ParameterError("tool_radius", f"the tool is a ball of radius {first.rho_max:g} mm")
+        if req.tool_radius is not None and abs(first.rho_max - req.tool_radius) > 1e-6:
+            raise ParameterError(
+                "tool_radius", f"the tool is {first.describe()} (radius {first.rho_max:g} mm): give no other"
+            )
         path.tool_radius = first.rho_max
     radius = req.tool_radius if req.tool_radius is not None and not path.tools else path.tool_radius
     if radius is None:
