@@ -34,6 +34,7 @@ from service.errors import ParameterError
 
 SHAPES = ("ball", "flat", "bull", "tapered", "drill")
 BALL, FLAT, BULL, TAPERED, DRILL = range(5)
+MAX_SIZE = 1000.0  # mm: no length of a milling tool or holder is above it
 ROW = 8  # the kernels' row of a tool: shape, R, r0 (flat radius), r (corner / tip radius), rho_t, h_t, k, rho_max
 
 
@@ -73,6 +74,8 @@ class Tool:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v)) or v < 0:
                 bad(name, f"a finite number >= 0, got {v!r}")
+            if v > MAX_SIZE and not name.endswith("angle"):
+                bad(name, f"at most {MAX_SIZE:g} mm (a milling cutter), got {v:g}")
         if self.shape != "tapered" and not self.diameter > 0:
             bad("diameter", "must be > 0")
         R = self.diameter / 2
@@ -94,10 +97,13 @@ class Tool:
             if self.diameter and abs(self.diameter - 2 * self.rho_max) > 1e-6 * max(1.0, self.diameter):
                 bad("diameter", f"the tip, taper and flute length give D = {2 * self.rho_max:.6g} mm")
         for k, part in enumerate(self.holder):
-            if min(part.d_bottom, part.d_top, part.length) <= 0:
-                bad(f"holder[{k}]", "diameters and length must be > 0")
-        if not math.isfinite(self.stickout) or self.stickout < 0:
-            bad("stickout", "a finite number >= 0")
+            sizes = (part.d_bottom, part.d_top, part.length)
+            if not all(math.isfinite(v) and 0 < v <= MAX_SIZE for v in sizes):
+                bad(f"holder[{k}]", f"diameters and length must be in (0, {MAX_SIZE:g}] mm")
+        if not math.isfinite(self.stickout) or not 0 <= self.stickout <= MAX_SIZE:
+            bad("stickout", f"a finite number in [0, {MAX_SIZE:g}] mm")
+        if self.shape == "tapered" and self.rho_max > MAX_SIZE / 2:
+            bad("flute_length", f"the taper reaches a diameter of {2 * self.rho_max:g} mm at the flutes' end")
         if self.holder and not self.stickout > max(self.flute_length, self.centre_height):
             bad("stickout", "with a holder, the tool's length out of it (above its flutes) is needed")
         if self.shank_diameter and not self.flute_length:
