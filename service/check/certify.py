@@ -100,11 +100,18 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
         if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
             # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
             found = tool if tool is not None else ball(float(req.tool_radius))  # type: ignore[arg-type]
+        if found is None and len(numbers) == 1 and table is None:
+            # the program's only tool, undescribed: as for a file without any tool
+            raise ParameterError(
+                "tool_radius",
+                f"required: the program's only tool, T{number} (line {line}), has no definition and no tool "
+                "comment of the post names it: give tool_radius for a ball, or tool= for another cutter",
+            )
         if isinstance(found, str) or found is None:
             why = found or f"T{number} has no definition: give it in the tools table"
             if found is None and table is None:
                 why += " (no tool comment of the post names it"
-                why += "; tool and tool_radius stand for a program's only tool)" if len(numbers) > 1 else ")"
+                why += "; tool and tool_radius stand for a program's only tool)"
             issues.append(ParseIssue(line, 1, "tool-undefined" if found is None else "tool-unsupported", why))
             continue
         if found not in tools:

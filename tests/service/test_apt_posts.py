@@ -103,7 +103,8 @@ def test_camworks_unit_circle_and_records_without_geometry():
     [
         ("INSERT/G28 G91 Z0", "insert"),
         ("CSYS/0,1.,0,0,1.,0,0,0,0,0,1.,0", "transform"),
-        ("CUTTER/6.5,0,3.25,1.95,31.,0,105.", "apt-tool"),  # a drill: not a ball-end tool
+        ("CUTTER/10,2,1,2,0,0,50", "apt-tool"),  # a corner off (d/2 - r, r): not a cutter the check models
+        ("CUTTER/6,1,0,1,5", "apt-tool"),  # a taper without its flute length
     ],
 )
 def test_what_apt_still_refuses(record, code):
