@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import io
 import json
+from collections.abc import Iterable
 from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
@@ -56,13 +57,18 @@ def plan_item(plans: Plans, pool: WorkerPool, caller: Caller, plan_id: str, meas
     return doc
 
 
+def file_links(base: str, names: Iterable[str]) -> dict[str, str]:
+    """A resource's file links: program.dmi → {"program": base/program.dmi}."""
+    return {name.split(".")[0]: f"{base}/{name}" for name in names}
+
+
 def _plan_json(doc: dict) -> dict[str, Any]:
     out: dict[str, Any] = {k: doc.get(k) for k in ("id", "report_id", "status", "created", "updated", "error")}
     out.update(parameters=doc.get("parameters"), summary=doc.get("summary"))
     base = f"/v1/probe-plans/{doc['id']}"
     links = {"self": base, "measurements": base + "/measurements"}
     if doc["status"] == "done":
-        links.update({name.split(".")[0]: f"{base}/{name}" for name in FILES})
+        links.update(file_links(base, FILES))
     out["links"] = links
     return out
 
@@ -239,7 +245,7 @@ def measurement_json(
         except (OSError, ValueError) as exc:
             raise StorageError("damaged", "stored measurement damaged") from exc
     if doc["status"] == "done":
-        links.update({name.split(".")[0]: f"{base}/{name}" for name in MEASUREMENT_FILES})
+        links.update(file_links(base, MEASUREMENT_FILES))
     out["links"] = links
     return out
 
