@@ -12,6 +12,7 @@ from service.errors import GeometryError
 from service.geometry.dropcutter import DropCutter
 from service.geometry.kernels.heights import nominal_heights
 from service.geometry.projection import Projector
+from service.geometry.tool_drop import ToolDropper
 
 ROOT_STEP = 0.1  # mm: sampling step of nominal_reference's root bracketing on curved faces
 
@@ -43,6 +44,14 @@ class NominalPart:
                 self._droppers.pop(next(iter(self._droppers)))
             self._droppers[key] = DropCutter(self.projector, key)
         return self._droppers[key]
+
+    def tool_dropper(self, tool) -> ToolDropper:
+        """The drop-cutter of a ball, flat or bull-nose tool (service.toolpath.tools.Tool),
+        on the ball drop-cutter of its corner radius."""
+        r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}.get(tool.shape)
+        if r is None:
+            raise ValueError(f"no drop-cutter for a {tool.shape} tool yet")
+        return ToolDropper(self.projector, tool, self.dropper(r))
 
     def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
         """Drop-cutter heights of the ball centre at (xs, ys), NaN off the part (see

@@ -1,0 +1,335 @@
+"""Drop-cutter of any end mill on the exact faces: the ball's (`DropCutter`) as it is, a flat
+or a bull-nose end mill as the union of the balls of its corner radius over its flat disc
+(`kernels.tool_drop` says why the maximum over the disc is found exactly).
+
+`ToolDropper` is the fast path; `tool_clearance` and `tool_drop_reference` its slow,
+obviously correct twin: the exact signed distance (the projection) of a dense sampling of
+the tool's lower surface, its smallest values refined by Nelder-Mead, and a bisection on
+the tool's height where that clearance changes sign.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from scipy.optimize import minimize
+
+from cad.kinds import CONE, CYLINDER, E_CIRCLE, E_LINE, E_NURBS, NURBS, SPHERE, TORUS
+from service.geometry.dropcutter import Drop, DropCutter
+from service.geometry.grid import xy_index
+from service.geometry.kernels.drop import _edge_xyz
+from service.geometry.kernels.nurbs import surface_derivs
+from service.geometry.kernels.tool_drop import MK_ARC, MK_POINT, MK_ROW, MK_SEG, tool_blocked_many, tool_drop_many
+from service.geometry.projection import Projector
+
+FLAT_Z = 1e-9  # mm: an edge whose height varies less than this is horizontal
+VERTICAL_N = 1e-9  # |n_xy| below this: a vertical normal
+CURVE_SAMPLES = 400
+NURBS_GRID = 64
+HORIZONTAL_CURVE_STEP = 0.05  # mm between the marks of a horizontal NURBS edge
+MARK_CELL = 1.0  # mm
+MAX_MARK_CELLS = 400_000
+
+
+def _unit(v):
+    return v / np.linalg.norm(v)
+
+
+def _golden_max(f, a: float, b: float, tol: float = 1e-13) -> float:
+    g = (math.sqrt(5) - 1) / 2
+    c, d = b - g * (b - a), a + g * (b - a)
+    fc, fd = f(c), f(d)
+    while b - a > tol:
+        if fc >= fd:
+            b, d, fd = d, c, fc
+            c = b - g * (b - a)
+            fc = f(c)
+        else:
+            a, c, fc = c, d, fd
+            d = a + g * (b - a)
+            fd = f(d)
+    return (a + b) / 2
+
+
+def marks_of(projector: Projector) -> np.ndarray:
+    """The marks of a projector's solid, computed once and kept with it."""
+    marks = getattr(projector, "_tool_marks", None)
+    if marks is None:
+        marks = np.ascontiguousarray(_marks(projector))
+        projector._tool_marks = marks  # type: ignore[attr-defined]
+    return marks
+
+
+def _marks(projector: Projector) -> np.ndarray:
+    """(m, MK_ROW): the solid's places where a ball can rest with a vertical contact normal
+    (see kernels.tool_drop): vertices, horizontal edges, edges' highest points, faces'
+    points and lines of vertical normal."""
+    fs = projector.fs
+    rows: list[list[float]] = []
+    nan = math.nan
+
+    def point(x, y, z=nan):
+        rows.append([MK_POINT, x, y, z])
+
+    def seg(a, b, z=nan):
+        rows.append([MK_SEG, a[0], a[1], b[0], b[1], z])
+
+    def arc(c, r, t0, t1, X, Y, z=nan):
+        rows.append([MK_ARC, c[0], c[1], r, t0, t1, X[0], X[1], Y[0], Y[1], z])
+
+    for p in fs.vert_xyz:
+        point(*p)
+    edges, nurbs = projector.edges, projector.nurbs
+    for e, kind in enumerate(fs.edge_kind):
+        g = fs.edge_geo[e]
+        if kind == E_LINE:
+            a, b = g[:3], g[3:6]
+            if abs(b[2] - a[2]) <= FLAT_Z and np.hypot(*(b[:2] - a[:2])) > 0:
+                seg(a, b, (a[2] + b[2]) / 2)
+        elif kind == E_CIRCLE:
+            c, X, Y, Z, r, t0, t1 = g[:3], g[3:6], g[6:9], g[9:12], g[12], g[13], g[14]
+            if abs(Z[2]) >= 1 - 1e-12:
+                arc(c, r, t0, t1, X, Y, c[2])
+            else:
+                t = math.atan2(Y[2], X[2])
+                while t < t0:
+                    t += 2 * math.pi
+                if t <= t1:
+                    p = c + r * (math.cos(t) * X + math.sin(t) * Y)
+                    point(p[0], p[1], p[2])
+        elif kind == E_NURBS:
+            t0, t1 = g[1], g[2]
+            ts = np.linspace(t0, t1, CURVE_SAMPLES)
+            pts = np.array([_edge_xyz(e, t, edges, nurbs) for t in ts])
+            if np.ptp(pts[:, 2]) <= FLAT_Z:
+                length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+                k = max(2, int(math.ceil(length / HORIZONTAL_CURVE_STEP)) + 1)
+                for t in np.linspace(t0, t1, k):
+                    x, y, z = _edge_xyz(e, t, edges, nurbs)
+                    point(x, y, z)
+                continue
+            z = pts[:, 2]
+            for i in range(1, len(ts) - 1):
+                if z[i] >= z[i - 1] and z[i] >= z[i + 1]:
+                    t = _golden_max(lambda s, e=e: _edge_xyz(e, s, edges, nurbs)[2], ts[i - 1], ts[i + 1])
+                    point(*_edge_xyz(e, t, edges, nurbs))
+    up = np.array([0.0, 0.0, 1.0])
+    for f in range(fs.n_faces):
+        k = fs.kind[f]
+        Og, X, Y, Z = fs.frame[f]
+        u0, u1, v0, v1 = fs.uv[f]
+        if k == SPHERE:
+            point(Og[0], Og[1])  # the top and the bottom are over the centre
+        elif k == CYLINDER and abs(Z[2]) <= 1e-9:
+            side = _unit(up - Z[2] * Z) * fs.prm[f, 0]
+            for s in (1.0, -1.0):
+                seg(Og + s * side + v0 * Z, Og + s * side + v1 * Z)
+        elif k == CONE:
+            R0, beta = fs.prm[f]
+
+            def nxy(u, X=X, Y=Y, Z=Z, beta=beta):
+                radial = math.cos(u) * X + math.sin(u) * Y
+                n = math.cos(beta) * radial - math.sin(beta) * Z
+                return float(n[0] ** 2 + n[1] ** 2)
+
+            us = np.linspace(0, 2 * math.pi, 721)
+            vals = np.array([nxy(u) for u in us])
+            for i in range(1, len(us) - 1):
+                if vals[i] <= vals[i - 1] and vals[i] <= vals[i + 1]:
+                    u = _golden_max(lambda s: -nxy(s), us[i - 1], us[i + 1])
+                    if math.sqrt(nxy(u)) <= VERTICAL_N * 1e3:
+                        radial = math.cos(u) * X + math.sin(u) * Y
+
+                        ends = [Og + (R0 + v * math.sin(beta)) * radial + v * math.cos(beta) * Z for v in (v0, v1)]
+                        seg(*ends)
+        elif k == TORUS:
+            Rm = fs.prm[f, 0]
+            if abs(Z[2]) >= 1 - 1e-12:
+                arc(Og, Rm, 0.0, 2 * math.pi, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]))
+            else:
+                w = _unit(up - Z[2] * Z) * Rm
+                for s in (1.0, -1.0):
+                    point(*(Og + s * w)[:2])
+        elif k == NURBS:
+            sid = int(projector.nurbs.surf_id[f])
+            us, vs = np.linspace(u0, u1, NURBS_GRID), np.linspace(v0, v1, NURBS_GRID)
+            n = projector.nurbs
+            z = np.array([[surface_derivs(sid, u, v, n.s_int, n.s_knots, n.s_poles)[0, 0, 2] for v in vs] for u in us])
+            for i in range(1, NURBS_GRID - 1):
+                for j in range(1, NURBS_GRID - 1):
+                    w = z[i - 1 : i + 2, j - 1 : j + 2]
+                    if z[i, j] < w.max():
+                        continue
+                    uv = _summit(sid, us[i], vs[j], n, (u0, u1, v0, v1))
+                    S = surface_derivs(sid, uv[0], uv[1], n.s_int, n.s_knots, n.s_poles)[0, 0]
+                    point(S[0], S[1])
+    out = np.full((len(rows), MK_ROW), math.nan)
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out
+
+
+def _summit(sid, u, v, n, bounds):
+    """Newton on z_u = z_v = 0 from a grid maximum (kept where it does not converge)."""
+    u0, u1, v0, v1 = bounds
+    for _ in range(30):
+        D = surface_derivs(sid, u, v, n.s_int, n.s_knots, n.s_poles)
+        g = np.array([D[1, 0, 2], D[0, 1, 2]])
+        H = np.array([[D[2, 0, 2], D[1, 1, 2]], [D[1, 1, 2], D[0, 2, 2]]])
+        try:
+            step = np.linalg.solve(H, g)
+        except np.linalg.LinAlgError:
+            break
+        u, v = min(max(u - step[0], u0), u1), min(max(v - step[1], v0), v1)
+        if np.hypot(*step) < 1e-14:
+            break
+    return u, v
+
+
+def _mark_boxes(marks: np.ndarray) -> np.ndarray:
+    box = np.zeros((len(marks), 6))
+    for i, m in enumerate(marks):
+        k = int(m[0])
+        if k == MK_POINT:
+            xs, ys = [m[1]], [m[2]]
+        elif k == MK_SEG:
+            xs, ys = [m[1], m[3]], [m[2], m[4]]
+        else:
+            xs, ys = [m[1] - m[3], m[1] + m[3]], [m[2] - m[3], m[2] + m[3]]
+        box[i] = [min(xs), min(ys), 0.0, max(xs), max(ys), 0.0]
+    return box
+
+
+class ToolDropper:
+    """The drop-cutter of one tool (service.toolpath.tools.Tool) over a projector's solid.
+    Heights are of the corner-ball centre — the tool's 'centre' CL point: the ball's
+    centre, the bull-nose's corner circle (r above the tip), the flat end's tip."""
+
+    def __init__(self, projector: Projector, tool, balls: DropCutter | None = None):
+        if tool.shape not in ("ball", "flat", "bull"):
+            raise ValueError(f"no drop-cutter for a {tool.shape} tool yet")
+        self.tool = tool
+        self.r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
+        self.rho = tool.R - self.r if tool.shape != "ball" else 0.0
+        self.balls = balls if balls is not None else DropCutter(projector, self.r)
+        self.projector = projector
+        if self.rho > 0:
+            self.marks = marks_of(projector)
+            box = _mark_boxes(self.marks)
+            self.mindex = xy_index(box, self.rho, self.rho + 1.0, MARK_CELL, MAX_MARK_CELLS)
+        else:  # a ball: its own drop-cutter, no disc
+            self.marks = np.zeros((1, MK_ROW))
+            self.mindex = xy_index(np.zeros((1, 6)), 0.0, 1.0, MARK_CELL, 16)
+
+    def drop(self, xs, ys) -> Drop:
+        """As DropCutter.drop, for the tool's centre: z (n,) the centre height (NaN where
+        the tool meets nothing), what the holding ball touches and where, its normal."""
+        if self.rho <= 0:
+            return self.balls.drop(xs, ys)
+        z, P, N, _ = self.contacts(xs, ys)
+        n = len(z)
+        return Drop(z, np.full(n, -1), np.full(n, -1), P, N)
+
+    def contacts(self, xs, ys):
+        """(z, P, n, C): the centre heights, the contact points, the normals there, and the
+        XY (n, 2) of the corner ball that touches (its centre at (C, z))."""
+        xs = np.ascontiguousarray(np.asarray(xs, float).ravel())
+        ys = np.ascontiguousarray(np.asarray(ys, float).ravel())
+        if self.rho <= 0:
+            d = self.balls.drop(xs, ys)
+            return d.z, d.P, d.n, np.column_stack([xs, ys])
+        return tool_drop_many(xs, ys, self.r, self.rho, *self.balls._args, self.marks, self.mindex)
+
+    def tips(self, xs, ys) -> np.ndarray:
+        return self.drop(xs, ys).z - self.r
+
+    def blocked(self, tips, slack: float) -> np.ndarray:
+        """(n,) bool: the tool dropped over each tip position stops more than slack above."""
+        t = np.ascontiguousarray(np.asarray(tips, float).reshape(-1, 3))
+        if self.rho <= 0:
+            return self.balls.blocked(t + np.array([0.0, 0.0, self.r]), slack)
+        return tool_blocked_many(t, self.r, self.rho, float(slack), *self.balls._args, self.marks, self.mindex)
+
+    def touching(self, P: np.ndarray, n: np.ndarray) -> np.ndarray:
+        """(k, 3) tip positions at which the tool touches each point P with its surface's
+        normal -n there (the tool's point whose outward normal is -n): the corner ball's
+        centre at P + r n, on the corner circle in the direction of n's XY."""
+        P, n = np.asarray(P, float).reshape(-1, 3), np.asarray(n, float).reshape(-1, 3)
+        c = P + self.r * n
+        h = np.hypot(n[:, 0], n[:, 1])
+        w = np.where(h > VERTICAL_N, 1.0 / np.maximum(h, 1e-300), 0.0)
+        axis = c[:, :2] - self.rho * n[:, :2] * w[:, None]
+        return np.column_stack([axis, c[:, 2] - self.r])
+
+
+# ----------------------------------------------------------------------------- the slow twin
+
+TWIN_PHI = 720
+TWIN_RADIAL = 24
+
+
+def _lower_surface(tool, r: float, rho: float):
+    """(params -> points) of the tool's lower surface about a tip at the origin, and the
+    dense starting samples: the corner torus (phi, theta) and the flat disc (phi, s)."""
+
+    # the bounded parameters as sin^2 of free ones: a minimum on the boundary (the disc's
+    # rim, the torus's bottom circle or its equator) is then an interior one of a smooth
+    # function, which Nelder-Mead finds
+    def torus(p):
+        phi, b = p
+        th = math.pi / 2 * math.sin(b) ** 2
+        w = rho + r * math.sin(th)
+        return np.array([w * math.cos(phi), w * math.sin(phi), r - r * math.cos(th)])
+
+    def disc(p):
+        phi, a = p
+        s = math.sin(a) ** 2
+        return np.array([rho * s * math.cos(phi), rho * s * math.sin(phi), 0.0])
+
+    phis = np.linspace(0, 2 * math.pi, TWIN_PHI, endpoint=False)
+    seeds = []
+    if r > 0:
+        for th in np.linspace(0, math.pi / 2, TWIN_RADIAL):
+            seeds += [(torus, (p, math.asin(math.sqrt(th / (math.pi / 2))))) for p in phis]
+    if rho > 0:
+        for s in np.linspace(0, 1, TWIN_RADIAL):
+            seeds += [(disc, (p, math.asin(math.sqrt(s)))) for p in phis]
+    return seeds
+
+
+def tool_clearance(projector: Projector, tool, x: float, y: float, tip_z: float, refine: int = 6) -> float:
+    """The smallest signed distance (mm, negative inside) from the tool's lower surface,
+    its tip at (x, y, tip_z), to the solid: a dense sampling, its smallest values refined."""
+    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
+    rho = tool.R - r if tool.shape != "ball" else 0.0
+    seeds = _lower_surface(tool, r, rho)
+    base = np.array([x, y, tip_z])
+    pts = np.array([fn(p) for fn, p in seeds]) + base
+    e = projector.project(pts).e
+    best = float(e.min())
+    for i in np.argsort(e)[:refine]:
+        fn, p0 = seeds[i]
+
+        def d(p, fn=fn):
+            return float(projector.project((fn(p) + base)[None]).e[0])
+
+        res = minimize(d, np.array(p0), method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-15, "maxiter": 400})
+        best = min(best, float(res.fun))
+    return best
+
+
+def tool_drop_reference(projector: Projector, tool, x: float, y: float, lo: float, hi: float) -> float:
+    """The tip height at which the tool comes to rest over (x, y): bisection between a
+    blocked height lo and a free one hi on the sign of `tool_clearance`."""
+    if tool_clearance(projector, tool, x, y, hi) < 0 or tool_clearance(projector, tool, x, y, lo) >= 0:
+        raise ValueError("lo must be blocked and hi free")
+    for _ in range(60):
+        mid = (lo + hi) / 2
+        if tool_clearance(projector, tool, x, y, mid) >= 0:
+            hi = mid
+        else:
+            lo = mid
+        if hi - lo < 1e-11:
+            break
+    return hi

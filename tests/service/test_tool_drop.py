@@ -1,0 +1,189 @@
+"""The drop-cutter of flat and bull-nose end mills on the exact faces: against the slow twin
+(the exact distance of a dense, refined sampling of the tool's lower surface), against
+closed forms on a cylinder and a sphere, its reachability against its own heights, and
+against OpenCAMLib's CylCutter and BullCutter on the part's STL."""
+
+import json
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from cad.layout import layout
+from service.geometry.tool_drop import tool_clearance, tool_drop_reference
+from service.toolpath.tools import Tool
+
+FLAT = Tool(shape="flat", diameter=10.0)
+BULL = Tool(shape="bull", diameter=10.0, corner_radius=2.0)
+SMALL_BULL = Tool(shape="bull", diameter=6.0, corner_radius=1.0)
+DELTA = 1e-8
+
+
+def _tricky_points(part):
+    """Seeded points over the part, and the places that test a disc: wall tops (the
+    cuboids), the exact-fit slot, the tetrahedron's apex, the butterfly, the grooves."""
+    rng = np.random.default_rng(11)
+    x0, y0, _, x1, y1, _ = part.box
+    pts = list(zip(rng.uniform(x0 - 3, x1 + 3, 10), rng.uniform(y0 - 3, y1 + 3, 10), strict=True))
+    pts += [(131.0, 165.0), (28.68, 28.0), (86.2, 75.0), (72.0, 176.0), (90.0, 170.0), (113.0, 176.0)]
+    pts += [(40.0, 82.0), (40.0, 126.2), (150.0, 126.0), (100.0, 126.0)]
+    return np.array(pts)
+
+
+@pytest.mark.parametrize("tool", [FLAT, BULL, SMALL_BULL], ids=["flat", "bull", "bull-small"])
+def test_heights_agree_with_the_exact_twin(part, tool):
+    """At each point the tool 1e-8 mm above our height is free, by the twin's exact
+    clearance, and at our height it touches the solid: the contact point it reports lies on
+    the solid (exact distance 0) and on the tool's surface (on its corner ball of centre C,
+    itself within the flat disc) — so any lower and the tool enters. Our height is then the
+    twin's to 1e-8 mm."""
+    d = part.tool_dropper(tool)
+    pts = _tricky_points(part)
+    z, P, _, C = d.contacts(pts[:, 0], pts[:, 1])
+    tips = z - d.r
+    assert np.all(np.isfinite(tips))
+    assert np.max(np.abs(part.projector.project(P).e)) < 1e-9
+    ball = np.column_stack([C, z])
+    assert np.max(np.abs(np.linalg.norm(P - ball, axis=1) - d.r)) < 1e-9
+    assert np.all(P[:, 2] <= z + 1e-12)  # the lower half of the ball: the tool's underside
+    assert np.all(np.hypot(*(C - pts).T) <= d.rho * (1 + 1e-12))
+    for (x, y), t in zip(pts, tips, strict=True):
+        above = tool_clearance(part.projector, tool, x, y, t + DELTA)
+        assert above >= -1e-11, (x, y, t, above)
+
+
+def test_bisection_twin_finds_the_same_height(part):
+    """The twin's own bisection, from a bracket a millimetre either side, on two points."""
+    d = part.tool_dropper(BULL)
+    for x, y in [(40.0, 82.0), (100.0, 126.0)]:
+        t = float(d.tips([x], [y])[0])
+        assert abs(tool_drop_reference(part.projector, BULL, x, y, t - 1.0, t + 1.0) - t) < 1e-8
+
+
+def test_closed_forms_on_a_cylinder_and_a_sphere(part):
+    """The convex cylinder (axis X at y = 126.21, z = -45, radius 60, top z = 15) and the
+    normal-blend cap (a sphere of radius 20 about (40, 75, -10)): a disc of radius rho of
+    corner balls r stands, off the top line by w, at the offset surface's height at w - rho."""
+    fs = part.projector.fs
+    cyl = int(np.nonzero(part.face_ids == "smooth:convex")[0][0])
+    oy, oz, rc = fs.frame[cyl, 0, 1], fs.frame[cyl, 0, 2], fs.prm[cyl, 0]
+    sph = int(np.nonzero(part.face_ids == "normal.blend:cap")[0][0])
+    c, rs = fs.frame[sph, 0], fs.prm[sph, 0]
+    w = np.linspace(-9.0, 9.0, 37)
+    for tool in (FLAT, BULL, SMALL_BULL):
+        d = part.tool_dropper(tool)
+        r = tool.corner_radius
+        rho = tool.R - r
+        got = d.tips(np.full(len(w), 40.0), oy + w)
+        want = oz + np.sqrt((rc + r) ** 2 - np.maximum(0.0, np.abs(w) - rho) ** 2) - r
+        assert np.max(np.abs(got - want)) < 1e-9
+        got = d.tips(c[0] + w, np.full(len(w), c[1]))
+        want = c[2] + np.sqrt((rs + r) ** 2 - np.maximum(0.0, np.abs(w) - rho) ** 2) - r
+        assert np.max(np.abs(got - want)) < 1e-9
+
+
+def test_bull_on_the_block_top_and_a_flat_at_a_wall_top(part):
+    """Closed forms at the block's outer edge (top z = 0, the side vertical), the axis d
+    past it: a flat end stays at 0 while its disc holds any of the top; a bull-nose's
+    corner rolls over the edge once d > rho, its tip r - sqrt(r^2 - (d - rho)^2) below."""
+    x0 = part.box[0]
+    y = 100.0
+    d_out = np.linspace(0.0, 4.9, 50)  # axis outside the block by d
+    flat = part.tool_dropper(FLAT).tips(x0 - d_out, np.full(len(d_out), y))
+    assert np.max(np.abs(flat - 0.0)) < 1e-12
+    bull = part.tool_dropper(BULL).tips(x0 - d_out, np.full(len(d_out), y))
+    r, rho = BULL.corner_radius, BULL.R - BULL.corner_radius
+    want = np.where(d_out <= rho, 0.0, np.sqrt(np.maximum(0.0, r * r - (d_out - rho) ** 2)) - r)
+    assert np.max(np.abs(bull - want)) < 1e-9
+
+
+def test_reachability_of_the_tool_agrees_with_its_heights(part):
+    """The tool placed touching nominal points with its matching normal: blocked exactly
+    where the tool dropped there stops above the placement (the same kernel's two entry
+    points), and the undercut's floor is blocked."""
+    rng = np.random.default_rng(5)
+    x0, y0, _, x1, y1, _ = part.box
+    xs, ys = rng.uniform(x0, x1, 600), rng.uniform(y0, y1, 600)
+    nom = part.dropper(0.0).drop(xs, ys)
+    hit = np.isfinite(nom.z)
+    # the block top under the undercut's overhang (its slope rises from x0 + 6R to x1)
+    ux0, uy0, ux1, uy1 = layout(5.0)["undercut"]
+    floor = np.column_stack([np.linspace(ux0 + 30.2, ux1 - 0.2, 20), np.full(20, (uy0 + uy1) / 2), np.zeros(20)])
+    P = np.vstack([nom.P[hit], floor])
+    n = np.vstack([nom.n[hit], np.tile([0.0, 0.0, 1.0], (20, 1))])
+    for tool in (FLAT, BULL):
+        d = part.tool_dropper(tool)
+        tips = d.touching(P, n)
+        blocked = d.blocked(tips, 1e-6)
+        stops = d.tips(tips[:, 0], tips[:, 1])
+        assert np.array_equal(blocked, stops > tips[:, 2] + 1e-6)
+        assert blocked[-20:].all()  # under the overhang
+        assert (~blocked).sum() > 100
+
+
+OCL_SCRIPT = textwrap.dedent(
+    """
+    import json, sys
+    import numpy as np, opencamlib as ocl
+    tri = np.load(sys.argv[1]); xs = np.load(sys.argv[2]); ys = np.load(sys.argv[3])
+    shape, d, r, z_min = sys.argv[4], float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7])
+    s = ocl.STLSurf()
+    for t in tri:
+        s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
+    cut = ocl.CylCutter(d, 30.0) if shape == "flat" else ocl.BullCutter(d, r, 30.0)
+    b = ocl.BatchDropCutter(); b.setSTL(s); b.setCutter(cut); b.setThreads(1)
+    for x, y in zip(xs, ys):
+        b.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
+    b.run()
+    print(json.dumps([p.z for p in b.getCLPoints()]))
+    """
+)
+
+
+@pytest.mark.parametrize("tool", [FLAT, BULL], ids=["CylCutter", "BullCutter"])
+def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
+    """OpenCAMLib's BatchDropCutter (in a subprocess: its BullCutter is known to crash on
+    some meshes) on the part's STL at 0.002 mm, over the normal-blend, butterfly and smooth
+    features: the tip heights agree within the mesh's chordal error along the contact
+    normal, but where OpenCAMLib's tool stops on a wall it only grazes (a tool side exactly
+    R from a wall: the test part puts walls at multiples of R); there the exact twin says
+    the tool is free halfway between the two answers, so OpenCAMLib's is the wrong one."""
+    from cad.export import mesh
+
+    ocl = pytest.importorskip("opencamlib")
+    del ocl
+    m = mesh(part.part, 0.002, 2.0)
+    tri = m.vertices[m.triangles]
+    xs, ys = np.meshgrid(np.arange(20.0, 190.0, 2.5), np.arange(60.0, 150.0, 2.5))
+    xs, ys = xs.ravel(), ys.ravel()
+    files = []
+    for name, arr in (("tri", tri), ("xs", xs), ("ys", ys)):
+        files.append(tmp_path / f"{name}.npy")
+        np.save(files[-1], arr)
+    z_min = part.box[2] - 1.0
+    run = subprocess.run(
+        [sys.executable, "-c", OCL_SCRIPT, *map(str, files), tool.shape, str(tool.diameter),
+         str(tool.corner_radius), str(z_min)],
+        capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    if run.returncode < 0:
+        pytest.skip(f"OpenCAMLib's BatchDropCutter died (signal {-run.returncode}) on this mesh")
+    assert run.returncode == 0, run.stderr
+    theirs = np.array(json.loads(run.stdout))
+    d = part.tool_dropper(tool)
+    drop = d.drop(xs, ys)
+    ours = drop.z - d.r
+    on = theirs > z_min + 1e-6
+    assert np.array_equal(on, np.isfinite(ours))
+    nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
+    gap = np.where(on, np.abs(theirs - ours) * nz, 0.0)  # the height difference along the contact normal
+    differ = np.nonzero(gap > 0.002 * 1.5)[0]
+    assert len(differ) < 0.05 * on.sum()
+    for i in differ[np.argsort(-gap[differ])][:8]:
+        mid = (theirs[i] + ours[i]) / 2
+        clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
+        assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
+    print(f"{tool.shape}: {on.sum()} points, {len(differ)} apart (OpenCAMLib on a graze), "
+          f"elsewhere max {np.max(np.delete(gap, differ)):.1e} mm along the normal")  # fmt: skip
