@@ -42,6 +42,7 @@ bench: $(VENV)/.bench
 	$(PY) bench/checking.py
 	$(PY) bench/cmm.py
 	$(PY) bench/tools.py
+	$(PY) bench/tool_drop.py
 	$(PY) bench/load.py
 
 clean:

@@ -16,7 +16,7 @@ import numpy as np
 
 from service import __version__
 from service.check.render import write_feature_renders, write_render
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE, CheckResult
+from service.check.run import EXCESS, GOUGE, IN_BAND, REACH_SHAPES, STATUSES, UNCUT, UNREACHABLE, CheckResult
 from service.check.view import view_data
 
 EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
@@ -142,7 +142,8 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         for k in worst
     ]
     tools = [
-        {"index": i, **t.as_json(), "reachability": t.shape == "ball"} for i, t in enumerate(getattr(res, "tools", []))
+        {"index": i, **t.as_json(), "reachability": t.shape in REACH_SHAPES}
+        for i, t in enumerate(getattr(res, "tools", []))
     ]
     return {
         "id": report_id,

@@ -23,6 +23,7 @@ from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.model import Toolpath
 from service.toolpath.tools import Tool, ball
 
+REACH_SHAPES = ("ball", "flat", "bull")  # the tools whose reach the drop-cutter knows
 STATUSES = ("in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable")
 IN_BAND, EXCESS, GOUGE, UNREACHABLE, UNCUT, NOT_CHECKABLE = range(6)
 
@@ -262,22 +263,24 @@ def run_check(
         # when it is free there and free above; in the solid, or under an overhang, it stops
         # higher (its first contact from above is at or over C). P is asked only where N
         # is reachable.
-        # the tool of the segment that machined each point: a ball's reach is known (the
-        # drop-cutter on the exact faces); another shape's is not yet, and its excess stays
-        # the toolpath's (a verdict is never better than the evidence)
+        # the tool of the segment that machined each point, placed touching the point with
+        # its own surface's normal (a ball: centred at Q + R n; a flat or bull-nose end:
+        # its corner ball there, on the corner circle), then dropped (service.geometry.
+        # tool_drop). A tapered tool's or a drill's reach is not known yet: its excess
+        # stays the toolpath's (a verdict is never better than the evidence)
         seg_exc = seg[jj[kk], ii[kk]]
         t_exc = np.where(seg_exc >= 0, tool_of_seg[np.maximum(seg_exc, 0)], -1)
         reach = np.ones(len(exc), bool)
         for t_index, tool in enumerate(tools):
             mine = np.nonzero(t_exc == t_index)[0]
-            if tool.shape != "ball" or not len(mine):
+            if tool.shape not in REACH_SHAPES or not len(mine):
                 continue
-            Rt = tool.rho_max
-            dropper = part.dropper(Rt)
-            ok = ~dropper.blocked(N[mine] + Rt * nn[jj[kk[mine]], ii[kk[mine]]], tol.reach_slack)
+            dropper = part.tool_dropper(tool)
+            at_n = dropper.touching(N[mine], nn[jj[kk[mine]], ii[kk[mine]]])
+            ok = ~dropper.blocked(at_n, tol.reach_slack)
             if ok.any():
                 sel = exc[mine[ok]]
-                ok[ok] = ~dropper.blocked(proj.P[sel] + Rt * proj.n[sel], tol.reach_slack)
+                ok[ok] = ~dropper.blocked(dropper.touching(proj.P[sel], proj.n[sel]), tol.reach_slack)
             reach[mine] = ok
         st[exc[~reach]] = UNREACHABLE
     counters["reachability_checks"] = float(len(exc))

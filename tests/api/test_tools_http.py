@@ -18,7 +18,7 @@ def test_three_tool_changes_over_http(client, server):
     rep = r.json()
     assert [t["shape"] for t in rep["tools"]] == ["flat", "bull", "ball"]
     assert [t["number"] for t in rep["tools"]] == [1, 2, 3]
-    assert rep["tools"][1]["corner_radius"] == 2.0 and rep["tools"][1]["reachability"] is False
+    assert rep["tools"][1]["corner_radius"] == 2.0 and rep["tools"][1]["reachability"] is True
     assert rep["parameters"]["tool_radius"] == 5.0
     assert {p["tool"] for p in rep["worst_points"]} <= {0, 1, 2}
     bull = [f for f in rep["faces"] if f["face"] == "block:top"][0]

@@ -187,3 +187,41 @@ def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
         assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
     print(f"{tool.shape}: {on.sum()} points, {len(differ)} apart (OpenCAMLib on a graze), "
           f"elsewhere max {np.max(np.delete(gap, differ)):.1e} mm along the normal")  # fmt: skip
+
+
+@pytest.mark.parametrize("tool", [FLAT, BULL], ids=["flat", "bull"])
+def test_technique_a_with_the_tool_checks_clean(part, tool):
+    """Technique a with a flat or bull-nose end, written as a Fusion-style G-code program
+    (its tool in the comments) and checked back: no gouge, the block top within hc (the
+    flat step-over of the tool's own profile), and the inside of the tangent groove (radius
+    R: a ball of R fits it exactly) unreachable for the tool's flat bottom, where the ball's
+    path is in the band."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import GOUGE, IN_BAND, UNREACHABLE, run_check
+    from service.toolpath.formats.gcode import write_gcode
+    from service.toolpath.generate import GenerateParams, generate
+
+    window, region = (78.0, 150.0, 102.0, 200.0), "80,152,100,198"
+    gp = GenerateParams(tool_shape=tool.shape, corner_radius=tool.corner_radius, window=window)
+    data = write_gcode(generate(part, gp)).encode()
+    path, params = prepare(data, CheckRequest(grid_step=0.1, region=region))
+    assert path.tools[0].describe() == tool.describe()
+    res = run_check(path, params, part)
+    face = part.face_ids[np.maximum(res.face, 0)]  # the machined point's nearest face
+    assert not (res.status == GOUGE).any()
+    top = (face == "block:top") & (res.status != UNREACHABLE)
+    assert top.sum() > 10_000 and np.nanmax(res.e[top]) <= gp.scallop + 1e-9
+
+    def in_groove(r):  # the groove's inside, away from its rims and ends
+        x, y = r.xs[r.ij[:, 1]], r.ys[r.ij[:, 0]]
+        return (x > 86) & (x < 94) & (y > 160) & (y < 190)
+
+    inside = in_groove(res)
+    assert inside.sum() > 5_000 and (res.status[inside] == UNREACHABLE).all()
+    ball = generate(part, GenerateParams(window=window))
+    ball_path, ball_params = prepare(
+        write_gcode(ball).encode(), CheckRequest(grid_step=0.1, region=region, tool_radius=5.0)
+    )
+    ball_res = run_check(ball_path, ball_params, part)
+    assert np.mean(ball_res.status[in_groove(ball_res)] == IN_BAND) > 0.95

@@ -228,7 +228,7 @@ def three_tool_apt() -> bytes:
 def test_three_tools_check_end_to_end(part):
     """The APT program's three cutters, each segment with its own: the flat end leaves the
     floor exact, the bull-nose its corner's cusp, the ball its scallop; the report names the
-    tools and the tool of each worst point; the ball's excess alone is judged for reach."""
+    tools and the tool of each worst point; each tool's excess is judged for reach by its own shape."""
     from service.check.params import CheckParams
     from service.check.report import summarize
     from service.check.run import EXCESS, IN_BAND, run_check
@@ -253,7 +253,7 @@ def test_three_tools_check_end_to_end(part):
             assert (res.status[m] == EXCESS).sum() + (res.status[m] == IN_BAND).sum() == m.sum()
     rep = summarize(res)
     assert [t["shape"] for t in rep["tools"]] == ["flat", "bull", "ball"]
-    assert [t["reachability"] for t in rep["tools"]] == [False, False, True]
+    assert [t["reachability"] for t in rep["tools"]] == [True, True, True]
     # each worst point names the cutter of the segment that made it (the worst: x = 31.1,
     # where neither the bull-nose's passes nor their links reach and the ball's rim does)
     where = {(round(float(x[k]), 6), round(float(res.ys[res.ij[k, 0]]), 6)): k for k in range(len(x))}

@@ -458,10 +458,13 @@ def _circle(circle, start, end, tol, err, scale):
 
 
 def write_apt(path: Toolpath, digits: int = 4, partno: str = "MILLCERT") -> str:
-    """APT CLDATA (mm) of a toolpath; the tool from path.tool_radius when known."""
+    """APT CLDATA (mm) of a toolpath; its tool (CUTTER/D,r) when known."""
     fmt = f"{{:.{digits}f}}"
     out = [f"PARTNO/{partno}", "UNITS/MM"]
-    if path.tool_radius:
+    if path.tools and len(path.tools) == 1 and path.tools[0].shape in ("flat", "bull"):
+        t = path.tools[0]
+        out.append(f"CUTTER/{fmt.format(t.diameter)},{fmt.format(t.corner_radius)}")
+    elif path.tool_radius:
         d = 2 * path.tool_radius
         out.append(f"CUTTER/{fmt.format(d)},{fmt.format(path.tool_radius)}")
     out.append("MULTAX/OFF")

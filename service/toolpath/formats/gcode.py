@@ -162,7 +162,14 @@ def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, fee
     """G-code (G21, G90, G17) of a toolpath: G0 for rapids, G1 for feed moves; a pass break
     is a rapid to the new pass start (so it reads back as a rapid move)."""
     fmt = f"{{:.{digits}f}}"
-    out = ["%", "(millcert toolpath, reference " + path.reference + ")", "G21 G90 G17 G40 G49 G54"]
+    out = ["%", "(millcert toolpath, reference " + path.reference + ")"]
+    if path.tools and len(path.tools) == 1:  # the tool as Fusion/HSM's posts name it, read back
+        t = path.tools[0]
+        kind = {"flat": "FLAT END MILL", "bull": "BULL NOSE END MILL", "ball": "BALL END MILL"}[t.shape]
+        out.append(f"(T1 D={t.diameter:g} CR={t.corner_radius if t.shape != 'ball' else t.diameter / 2:g} - {kind})")
+    out.append("G21 G90 G17 G40 G49 G54")
+    if path.tools and len(path.tools) == 1:
+        out.append("T1 M6")
     last_mode = None
     last_feed = None
     for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks, strict=True)):

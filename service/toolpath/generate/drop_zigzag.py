@@ -23,7 +23,14 @@ from service.errors import ParameterError
 from service.geometry.kernels.drop_faces import EXACT_FIT
 from service.geometry.kernels.paths import decimate
 from service.geometry.nominal import NominalPart
-from service.toolpath.generate.params import BASE_SPACING, GenerateLimits, GenerateParams, flat_step_over, to_toolpath
+from service.toolpath.generate.params import (
+    BASE_SPACING,
+    GenerateLimits,
+    GenerateParams,
+    flat_step_over,
+    to_toolpath,
+    tool_of,
+)
 from service.toolpath.model import Reference, Toolpath
 
 MIN_INTERVAL = 1e-3  # mm: a chord still failing at this length spans a jump of the height
@@ -184,8 +191,10 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     """The passes' y: every flat step-over, or fitted pass by pass (curvature-aware), and in
     both cases the passes along walls parallel to them."""
     R, hc = p.tool_radius, p.scallop
-    s_flat = p.step_over or flat_step_over(R, hc)
-    passes = (y1 - y0) / (s_flat * (STEP_RANGE[0] if p.step_over is None and p.curvature_aware else 1.0))
+    # the fitted step-over reads a ball's scallop between passes; another tool takes the flat one
+    fitted = p.step_over is None and p.curvature_aware and p.tool_shape == "ball"
+    s_flat = p.step_over or flat_step_over(R, hc, {"ball": R, "flat": 0.0}.get(p.tool_shape, p.corner_radius))
+    passes = (y1 - y0) / (s_flat * (STEP_RANGE[0] if fitted else 1.0))
     if passes > limits.max_passes:
         raise ParameterError(
             "step_over" if p.step_over else "scallop",
@@ -194,7 +203,6 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
         )
     critical = _wall_offsets(part, R, 1)
     critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
-    fitted = p.step_over is None and p.curvature_aware
     xs = np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / BASE_SPACING)) + 1))
     wx = _wall_offsets(part, R, 0)
     xs = np.unique(
@@ -249,7 +257,8 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
 def drop_cutter_zigzag(part: NominalPart, p: GenerateParams, limits: GenerateLimits = GenerateLimits()) -> Toolpath:
     """Technique a over the window (the part's extent by default)."""
     R = p.tool_radius
-    dropper = part.dropper(R)
+    # a ball's own drop-cutter, or a flat or bull-nose end's (the corner balls over its disc)
+    dropper = part.dropper(R) if p.tool_shape == "ball" else part.tool_dropper(tool_of(p))
     # by default the part's extent grown by 0.7 R: the ball rolls over the outer edges (and,
     # within R of the corners, over the corner vertices) and reaches every point of the top
     m = OVERRUN * R
@@ -279,7 +288,7 @@ def drop_cutter_zigzag(part: NominalPart, p: GenerateParams, limits: GenerateLim
     pts = np.vstack(chunks)
     pts = pts[np.isfinite(pts[:, 2])]
     if len(pts) < 2:
-        raise ParameterError("window", "the ball touches no face of the part in the window")
+        raise ParameterError("window", "the tool touches no face of the part in the window")
     return to_toolpath(pts, np.zeros(len(pts), bool), p, "millcert.technique_a")
 
 

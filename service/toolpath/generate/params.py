@@ -15,8 +15,10 @@ from service.errors import ParameterError
 from service.fields import check_fields, param
 from service.toolpath.formats.registry import FormatName
 from service.toolpath.model import REFERENCES, Reference, Toolpath
+from service.toolpath.tools import Tool
 
 Technique = Literal["a", "b"]
+ToolShape = Literal["ball", "flat", "bull"]
 TECHNIQUES: tuple[str, ...] = get_args(Technique)
 BASE_SPACING = 0.25  # mm: first sampling along a pass (technique a), or along a plane (b)
 MAX_WINDOW = 100_000.0  # mm: a window's coordinates within this (a machine's reach, and then some)
@@ -31,9 +33,13 @@ class GenerateLimits:
     max_cc_samples: int = 20_000_000  # technique b: UV samples over all faces
 
 
-def flat_step_over(tool_radius: float, scallop: float) -> float:
-    """Step-over leaving a scallop of height hc between passes on a plane."""
-    return 2.0 * math.sqrt(2.0 * tool_radius * scallop - scallop * scallop)
+def flat_step_over(tool_radius: float, scallop: float, corner_radius: float | None = None) -> float:
+    """Step-over leaving a scallop of height hc between passes on a plane: a ball's, or a
+    bull-nose's of corner radius r (its flat 2(R - r) and its corners' 2 sqrt(2 r hc - hc^2));
+    a flat end's (r = 0) is its diameter."""
+    r = tool_radius if corner_radius is None else corner_radius
+    h = min(scallop, r)
+    return 2.0 * (tool_radius - r) + 2.0 * math.sqrt(max(0.0, 2.0 * r * h - h * h))
 
 
 @dataclass(frozen=True)
@@ -46,7 +52,9 @@ class GenerateParams:
         "a: drop-cutter zig-zag on the exact faces (inverse offset); "
         "b: offset surfaces CL = CC + R n, parametric normal, no interference check",
     )
-    tool_radius: float = param(5.0, "ball-end tool radius R, mm", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    tool_radius: float = param(5.0, "tool radius R (D/2), mm", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
+    tool_shape: ToolShape = param("ball", "the cutter: ball, flat or bull (bull-nose: give corner_radius)")
+    corner_radius: float = param(0.0, "bull-nose corner radius r, mm (0 < r < R)", ge=0.0, le=MAX_TOOL_RADIUS)
     chordal: float = param(0.01, "Mt: chordal deviation along a pass, mm", ge=0.0001, le=1)
     scallop: float = param(0.01, "hc: scallop height between passes, mm", ge=0.0001, le=1)
     reference: Reference = param("tip", "the CL point written out")
@@ -62,7 +70,20 @@ class GenerateParams:
             raise ParameterError("technique", f"must be one of {', '.join(TECHNIQUES)}, got {self.technique!r}")
         if self.reference not in REFERENCES:
             raise ParameterError("reference", f"must be one of {', '.join(REFERENCES)}, got {self.reference!r}")
+        if self.tool_shape not in get_args(ToolShape):
+            raise ParameterError("tool_shape", f"must be one of ball, flat, bull, got {self.tool_shape!r}")
         check_fields(self)
+        if self.tool_shape == "bull" and not 0 < self.corner_radius < self.tool_radius:
+            raise ParameterError(
+                "corner_radius", f"a bull-nose tool's corner radius is in (0, R = {self.tool_radius:g}) mm"
+            )
+        if self.tool_shape != "bull" and self.corner_radius:
+            raise ParameterError("corner_radius", f"only a bull-nose tool has one (tool_shape is {self.tool_shape})")
+        if self.tool_shape != "ball" and self.technique == "b":
+            raise ParameterError(
+                "tool_shape",
+                "technique b offsets the surfaces by a ball's radius: a flat or bull-nose tool takes technique a",
+            )
         if self.scallop >= self.tool_radius:
             raise ParameterError("scallop", "must be below the tool radius")
         if self.step_over is not None and self.step_over > 2 * self.tool_radius:
@@ -89,10 +110,21 @@ class ToolpathRequest(GenerateParams):
         return GenerateParams(**{f.name: getattr(self, f.name) for f in fields(GenerateParams)})
 
 
+def tool_of(p: GenerateParams) -> Tool:
+    """The generator's cutter as the check's tool model."""
+    D = 2 * p.tool_radius
+    if p.tool_shape == "bull":
+        return Tool("bull", D, corner_radius=p.corner_radius, number=1)
+    return Tool(p.tool_shape, D, number=1)
+
+
 def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
+    """CL points of the tool's centre (the ball's, the bull-nose's corner circle's, the
+    flat end's tip) into a Toolpath with its reference."""
     n = len(pts)
+    tool = tool_of(p)
     if p.reference == "tip":
-        pts = pts - np.array([0.0, 0.0, p.tool_radius])
+        pts = pts - np.array([0.0, 0.0, tool.centre_height])
     feed = np.where(rapid, np.nan, p.feed)
     return Toolpath(
         pts,
@@ -103,4 +135,6 @@ def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
         reference=p.reference,
         tool_radius=p.tool_radius,
         source_format=fmt,
+        tools=None if tool.shape == "ball" else [tool],
+        tool=None if tool.shape == "ball" else np.zeros(n, np.int64),
     )
