@@ -1,10 +1,12 @@
 """Drop-cutter speed of the flat and bull-nose end mills: ours on the exact faces against
 OpenCAMLib's BatchDropCutter (CylCutter, BullCutter) on the part's STL, on the same points
-(a zig-zag over the whole part every `step` mm), in the same run. OpenCAMLib runs in a
-subprocess (its BullCutter is known to crash on some meshes); its time is its run() alone,
-as ours is our kernel's alone (the numba compile or cache load and the STL's loading are
-not measured). Where the heights differ by more than the mesh explains, the exact twin
-(`tool_clearance`) says which side is right.
+(a zig-zag over the whole part every `step` mm), in the same run, on two meshes: the STL
+download's defaults (0.01 mm, 5 deg) and a fine one (0.001 mm, 2 deg) — the one to agree
+with to its chordal error; OpenCAMLib's time grows with the triangles under the cutter, ours
+does not depend on a mesh. OpenCAMLib runs in a subprocess (its BullCutter is known to crash
+on some meshes); its time is its run() alone, as ours is our kernel's alone (the numba
+compile or cache load and the STL's loading are not measured). Where the heights differ by
+more than the mesh explains, the exact twin (`tool_clearance`) says which side is right.
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ from service.geometry.nominal import nominal_part
 from service.geometry.tool_drop import tool_clearance
 from service.toolpath.tools import Tool
 
-STL_TOL, STL_ANGLE = 0.01, 5.0  # the STL download's defaults
+MESHES = (("STL at download defaults", 0.01, 5.0), ("fine STL", 0.001, 2.0))
+if "--fine-flat" in sys.argv:  # a look at one case
+    MESHES = MESHES[1:]
 TOOLS = {"CylCutter": Tool("flat", 10.0), "BullCutter": Tool("bull", 10.0, corner_radius=2.0)}
 TWIN_CHECKS = 6
 
@@ -52,52 +56,62 @@ def main(step: float = 1.0, threads: int = 2) -> None:
     X, Y = np.meshgrid(np.arange(x0 - 3.5, x1 + 3.5, step), np.arange(y0 - 3.5, y1 + 3.5, step))
     X[1::2] = X[1::2, ::-1]
     xs, ys = X.ravel(), Y.ravel()
-    m = mesh(part.part, STL_TOL, STL_ANGLE)
-    print(f"{len(xs):,} CL points every {step} mm over the part; STL {len(m.triangles):,} triangles "
-          f"({STL_TOL} mm / {STL_ANGLE:g} deg); {threads} threads each")  # fmt: skip
     z_min = z0 - 1.0
-    with tempfile.TemporaryDirectory() as tmp:
-        files = []
-        for name, arr in (("tri", m.vertices[m.triangles]), ("xs", xs), ("ys", ys)):
-            files.append(str(Path(tmp) / f"{name}.npy"))
-            np.save(files[-1], arr)
-        for cutter, tool in TOOLS.items():
-            d = part.tool_dropper(tool)
-            d.tips(xs[:500], ys[:500])  # compile or load the numba cache: not measured
-            t = time.perf_counter()
-            drop = d.drop(xs, ys)
-            t_ours = time.perf_counter() - t
-            ours = drop.z - d.r
-            run = subprocess.run(
-                [sys.executable, "-c", OCL, *files, tool.shape, str(tool.diameter), str(tool.corner_radius),
-                 str(z_min), str(threads)],
-                capture_output=True, text=True,
-            )  # fmt: skip
-            print(f"\n{tool.describe()}: millcert on the exact faces {t_ours:6.2f} s "
-                  f"({len(xs) / t_ours:9,.0f} CL points/s)")  # fmt: skip
-            if run.returncode != 0:
-                print(f"  OpenCAMLib {cutter}: died (exit {run.returncode}) on this mesh: {run.stderr[-200:]}")
-                continue
-            out = json.loads(run.stdout)
-            theirs, t_ocl = np.array(out["z"]), out["seconds"]
-            on = np.isfinite(ours) & (theirs > z_min + 1e-6)
-            nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
-            gap = np.where(on, np.abs(theirs - ours) * nz, 0.0)
-            far = np.nonzero(gap > 2 * STL_TOL)[0]
-            print(f"  OpenCAMLib {cutter} on the STL: {t_ocl:6.2f} s ({len(xs) / t_ocl:9,.0f} CL points/s); "
-                  f"ours / theirs speed {t_ocl / t_ours:5.2f}x")  # fmt: skip
-            print(f"  height difference along the contact normal: median {np.median(gap[on]):.1e}, "
-                  f"p99 {np.quantile(gap[on], 0.99):.1e} mm; {len(far)} points past twice the mesh "
-                  f"tolerance")  # fmt: skip
-            right = 0
-            worst = far[np.argsort(-gap[far])][:TWIN_CHECKS]
-            for i in worst:
-                mid = (theirs[i] + ours[i]) / 2
-                clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
-                right += (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0)
-            if len(worst):
-                print(f"  at the {len(worst)} largest, the exact twin sides with millcert at {right}")
+    print(f"{len(xs):,} CL points every {step} mm over the part; {threads} threads each")
+    ours = {}
+    for cutter, tool in TOOLS.items():
+        d = part.tool_dropper(tool)
+        d.tips(xs[:500], ys[:500])  # compile or load the numba cache: not measured
+        t = time.perf_counter()
+        drop = d.drop(xs, ys)
+        ours[cutter] = (drop, time.perf_counter() - t, d.r)
+        print(f"{tool.describe()}: millcert on the exact faces {ours[cutter][1]:6.2f} s "
+              f"({len(xs) / ours[cutter][1]:9,.0f} CL points/s)")  # fmt: skip
+    for label, tol, angle in MESHES:
+        m = mesh(part.part, tol, angle)
+        print(f"\n{label}: {len(m.triangles):,} triangles ({tol} mm / {angle:g} deg)")
+        with tempfile.TemporaryDirectory() as tmp:
+            files = []
+            for name, arr in (("tri", m.vertices[m.triangles]), ("xs", xs), ("ys", ys)):
+                files.append(str(Path(tmp) / f"{name}.npy"))
+                np.save(files[-1], arr)
+            for cutter, tool in TOOLS.items():
+                if "--fine-flat" in sys.argv and tool.shape != "flat":
+                    continue
+                drop, t_ours, r = ours[cutter]
+                tips = drop.z - r
+                run = subprocess.run(
+                    [sys.executable, "-c", OCL, *files, tool.shape, str(tool.diameter), str(tool.corner_radius),
+                     str(z_min), str(threads)],
+                    capture_output=True, text=True,
+                )  # fmt: skip
+                if run.returncode != 0:
+                    print(f"  OpenCAMLib {cutter}: died (exit {run.returncode}) on this mesh: {run.stderr[-200:]}")
+                    continue
+                out = json.loads(run.stdout)
+                theirs, t_ocl = np.array(out["z"]), out["seconds"]
+                on = np.isfinite(tips) & (theirs > z_min + 1e-6)
+                nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
+                gap = np.where(on, np.abs(theirs - tips) * nz, 0.0)
+                far = np.nonzero(gap > 2 * tol)[0]
+                print(f"  OpenCAMLib {cutter}: {t_ocl:6.2f} s ({len(xs) / t_ocl:9,.0f} CL points/s); "
+                      f"ours / theirs speed {t_ocl / t_ours:5.2f}x")  # fmt: skip
+                print(f"    height difference along the contact normal: median {np.median(gap[on]):.1e}, "
+                      f"p99 {np.quantile(gap[on], 0.99):.1e} mm; {len(far)} points past twice the mesh "
+                      f"tolerance")  # fmt: skip
+                right = 0
+                worst = far[np.argsort(-gap[far])][:TWIN_CHECKS]
+                for i in worst:
+                    mid = (theirs[i] + tips[i]) / 2
+                    clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
+                    ok = (clear >= -1e-11) if theirs[i] > tips[i] else (clear < 0)
+                    right += ok
+                    if not ok and "-v" in sys.argv:
+                        print(f"    ({xs[i]:.4f}, {ys[i]:.4f}): theirs {theirs[i]:.6f} ours {tips[i]:.6f} "
+                              f"clearance {clear:.2e}")  # fmt: skip
+                if len(worst):
+                    print(f"    at the {len(worst)} largest, the exact twin sides with millcert at {right}")
 
 
 if __name__ == "__main__":
-    main(*(float(a) for a in sys.argv[1:2]))
+    main(*(float(a) for a in sys.argv[1:2] if not a.startswith("-")))

@@ -18,11 +18,15 @@ sys.path.insert(0, str(ROOT))
 from cad.testpart import FEATURE_BY_ID, FEATURES
 from service.check.report import summarize, write_comparison
 from service.check.run import EXCESS, GOUGE, STATUSES
-from service.check.validation import experiment
+from service.check.validation import BULL_CORNER, experiment
 from service.geometry.nominal import nominal_part
 
 R, MT, HC = 5.0, 0.01, 0.01
-TECHNIQUES = {"a": "technique a (drop-cutter)", "b": "technique b (offset surfaces)"}
+TECHNIQUES = {
+    "a": "technique a (drop-cutter)",
+    "b": "technique b (offset surfaces)",
+    "a-bull": f"technique a, bull-nose D{2 * R:g} r{BULL_CORNER:g}",
+}
 
 
 def _cell(d: dict | None) -> str:
@@ -44,10 +48,10 @@ def _cell(d: dict | None) -> str:
     return ", ".join(parts) + (f" (worst {', '.join(worst)})" if worst else "")
 
 
-def _why(a: dict | None, b: dict | None) -> str:
-    """The reading of the two cells, from what the classes say."""
+def _why(a: dict | None, b: dict | None, bull: dict | None) -> str:
+    """The reading of the three cells, from what the classes say."""
     notes = []
-    for name, d in (("a", a), ("b", b)):
+    for name, d in (("a", a), ("b", b), ("bull", bull)):
         if d is None:
             continue
         if d["toolpath"] and d["worst_gouge"] <= -2 * R + 0.1:
@@ -67,14 +71,14 @@ def _why(a: dict | None, b: dict | None) -> str:
         if d["concave"]:
             notes.append(f"{name}: material at a concave place tighter than R (a wall's foot, a radius below R)")
         if d["unreachable"]:
-            notes.append(f"{name}: out of the ball's reach in 3 axes")
+            notes.append(f"{name}: out of the {'bull-nose' if name == 'bull' else 'ball'}'s reach in 3 axes")
     return "; ".join(notes) or "-"
 
 
 def main(grid_step: float = 0.2) -> None:
     t = time.perf_counter()
     part = nominal_part()
-    runs = experiment(part, R, MT, HC, grid_step=grid_step)
+    runs = experiment(part, R, MT, HC, grid_step=grid_step, runs=tuple(TECHNIQUES))
     seconds = time.perf_counter() - t
     results = {k: runs[k]["explained"].result for k in TECHNIQUES}
     write_comparison(
@@ -90,8 +94,11 @@ def main(grid_step: float = 0.2) -> None:
         "technique b also failed on the butterfly (normal inversion, 0.5 mm), on concave surfaces",
         "machined by the side of the tool (0.09 mm) and on the block sides (-0.12 mm). millcert has",
         "both techniques (`millcert toolpath --technique a|b`, `POST /v1/toolpaths`) and checks them",
-        "here the way it checks any toolpath: the machined surface from the Z-buffer of the ball's",
-        "envelope, each point projected onto the exact faces.",
+        "here the way it checks any toolpath: the machined surface from the Z-buffer of the tool's",
+        "envelope, each point projected onto the exact faces. A third run is technique a with a",
+        f"bull-nose end mill (D {2 * R:g}, corner r {BULL_CORNER:g} mm, the flat step-over of its corner),",
+        "which the paper did not have: what a CAM's semi-finishing tool leaves, and where it cannot",
+        "reach (its flat bottom fits no groove, its corner no foot of a wall tighter than r).",
         "",
         f"Ball R = {R:g} mm, Mt = hc = {MT} mm (band [{-MT}, {MT + HC}] mm), grid step {grid_step} mm,",
         f"whole part. Made by `python docs/make_validation.py {grid_step}` in {seconds:.0f} s.",
@@ -99,7 +106,7 @@ def main(grid_step: float = 0.2) -> None:
         "![Both techniques: status maps on top, deviation maps below](validation.png)",
         "",
         "| | " + " | ".join(TECHNIQUES[k] for k in TECHNIQUES) + " |",
-        "|---|---|---|",
+        "|---|---|---|---|",
     ]
     lines.append("| CL points | " + " | ".join(f"{len(runs[t]['path']):,}" for t in TECHNIQUES) + " |")
     lines.append("| verdict | " + " | ".join(f"`{summarize(results[t])['verdict']}`" for t in TECHNIQUES) + " |")
@@ -132,14 +139,15 @@ def main(grid_step: float = 0.2) -> None:
         "the ball cannot get there in 3 axes. The feature is that of the face each point projects to.",
         "",
         "| feature | type | what it provokes | " + " | ".join(TECHNIQUES[k] for k in TECHNIQUES) + " | why |",
-        "|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|",
     ]
     for f in FEATURES:
         a = runs["a"]["explained"].summary.get(f.id)
         b = runs["b"]["explained"].summary.get(f.id)
+        bull = runs["a-bull"]["explained"].summary.get(f.id)
         lines.append(
             f"| `{f.id}` | {f.defect_type or '-'} | {FEATURE_BY_ID[f.id].description} | {_cell(a)} | "
-            f"{_cell(b)} | {_why(a, b)} |"
+            f"{_cell(b)} | {_cell(bull)} | {_why(a, b, bull)} |"
         )
     lines += [
         "",
@@ -149,6 +157,11 @@ def main(grid_step: float = 0.2) -> None:
         "  out-of-band point is where the ball cannot go (within R of a wall's foot, in the grooves",
         "  tighter than R, under the overhang): `unreachable`, not the toolpath's.",
         "  `tests/service/test_toolpaths.py` asserts it on the whole part.",
+        "- **Bull-nose.** Technique a with the bull-nose end is certified as well: its drop-cutter on",
+        "  the exact faces (the corner balls over the flat disc) leaves no gouge, the flat",
+        "  regions within hc at a step-over ten times the ball's, and what it cannot reach —",
+        "  every groove (its flat bottom), the feet of walls within its corner radius, the",
+        "  cuboids' sides — is `unreachable` by its own shape's reachability, not the toolpath's.",
         "- **Butterfly.** The paper's technique b machined the adjoined plane at the patch's",
         "  altitude: 0.5 mm. Ours follows the patch's parametric normal as the surface gives it;",
         "  on the half where it points into the solid the ball centre is R below the surface: a",

@@ -2,7 +2,7 @@
 test part, checked, and each out-of-band point explained.
 
 An out-of-band point is put in one of three classes:
-- `unreachable`: the checking means already says the ball cannot get there;
+- `unreachable`: the checking means already says the tool cannot get there;
 - `concave`: an excess at a concave place tighter than the ball: within R + s/2 of a
   concave edge of the part (radius 0: a wall's foot, a pocket's corner; s the flat
   step-over — the passes are blocked within R of a wall, so the next one may leave a
@@ -116,12 +116,19 @@ class Explained:
     summary: dict
 
 
-def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: np.ndarray | None = None) -> Explained:
+def explain(
+    part: NominalPart,
+    res: CheckResult,
+    scallop: float = 0.01,
+    edges: np.ndarray | None = None,
+    step_over: float | None = None,
+) -> Explained:
     """Classify every out-of-band point (see the module docstring); per feature, the counts
     of each class, the gouges on concave faces of radius below R (the offset of such a face
-    crosses itself: the ball enters the opposite side), the worst gouge and excess."""
+    crosses itself: the ball enters the opposite side), the worst gouge and excess.
+    step_over: the flat one of the path's tool (default the ball's for the scallop)."""
     R = res.params.tool_radius
-    reach = R + flat_step_over(R, scallop) / 2
+    reach = R + (step_over if step_over is not None else flat_step_over(R, scallop)) / 2
     edges = concave_edge_points(part) if edges is None else edges
     jj, ii = res.ij[:, 0], res.ij[:, 1]
     M = np.column_stack([res.xs[ii], res.ys[jj], res.z_machined[jj, ii]])
@@ -154,22 +161,35 @@ def explain(part: NominalPart, res: CheckResult, scallop: float = 0.01, edges: n
     return Explained(res, cls, feats)
 
 
+BULL_CORNER = 2.0  # mm: the bull-nose of the experiment's third run (D = 2R, r = 2)
+
+
 def experiment(
-    part: NominalPart, tool_radius: float = 5.0, chordal: float = 0.01, scallop: float = 0.01, grid_step: float = 0.2
+    part: NominalPart,
+    tool_radius: float = 5.0,
+    chordal: float = 0.01,
+    scallop: float = 0.01,
+    grid_step: float = 0.2,
+    runs: tuple[str, ...] = ("a", "b"),
 ) -> dict:
-    """Both techniques at the given Mt and hc, checked on the whole part; per technique the
-    toolpath, the check result and the explanation."""
+    """The techniques at the given Mt and hc, checked on the whole part: "a" and "b" with
+    the ball, "a-bull" technique a with a bull-nose end of the same radius (corner
+    BULL_CORNER); per run the toolpath, the check result and the explanation."""
     edges = concave_edge_points(part)
     out = {}
-    for tech in ("a", "b"):
+    for run in runs:
+        tech, _, tool = run.partition("-")
+        tool_kw = {"tool_shape": "bull", "corner_radius": BULL_CORNER} if tool == "bull" else {}
         path = generate(
             part,
             GenerateParams(
-                technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop, reference="center"
+                technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop, reference="center",
+                **tool_kw,
             ),
-        )
+        )  # fmt: skip
         res = run_check(
             path, CheckParams(tool_radius, grid_step=grid_step, band=Band.from_params(chordal, scallop)), part
         )
-        out[tech] = {"path": path, "explained": explain(part, res, scallop, edges)}
+        step = flat_step_over(tool_radius, scallop, BULL_CORNER if tool == "bull" else None)
+        out[run] = {"path": path, "explained": explain(part, res, scallop, edges, step)}
     return out

@@ -15,19 +15,30 @@ import math
 import numpy as np
 from scipy.optimize import minimize
 
-from cad.kinds import CONE, CYLINDER, E_CIRCLE, E_LINE, E_NURBS, NURBS, SPHERE, TORUS
+from cad.kinds import CONE, CYLINDER, E_CIRCLE, E_LINE, NURBS, SPHERE, TORUS
 from service.geometry.dropcutter import Drop, DropCutter
 from service.geometry.grid import xy_index
 from service.geometry.kernels.drop import _edge_xyz
 from service.geometry.kernels.nurbs import surface_derivs
-from service.geometry.kernels.tool_drop import MK_ARC, MK_POINT, MK_ROW, MK_SEG, tool_blocked_many, tool_drop_many
+from service.geometry.kernels.tool_drop import (
+    MK_ARC,
+    MK_CURVE,
+    MK_LINE,
+    MK_POINT,
+    MK_ROW,
+    MK_SEG,
+    tool_blocked_many,
+    tool_drop_many,
+)
 from service.geometry.projection import Projector
 
 FLAT_Z = 1e-9  # mm: an edge whose height varies less than this is horizontal
 VERTICAL_N = 1e-9  # |n_xy| below this: a vertical normal
 CURVE_SAMPLES = 400
 NURBS_GRID = 64
-HORIZONTAL_CURVE_STEP = 0.05  # mm between the marks of a horizontal NURBS edge
+CURVE_PIECE = 0.5  # mm: a curved edge's pieces, each searched for the cap's maximum over the disc
+CURVE_Z_SLACK = 1e-3  # mm over a piece's sampled top: its bound (a 0.5 mm piece bulges less)
+CURVE_BOX_SLACK = 1e-3  # mm around its sampled XY extent
 MARK_CELL = 1.0  # mm
 MAX_MARK_CELLS = 400_000
 
@@ -85,31 +96,36 @@ def _marks(projector: Projector) -> np.ndarray:
         g = fs.edge_geo[e]
         if kind == E_LINE:
             a, b = g[:3], g[3:6]
-            if abs(b[2] - a[2]) <= FLAT_Z and np.hypot(*(b[:2] - a[:2])) > 0:
+            if np.hypot(*(b[:2] - a[:2])) <= 1e-12:
+                continue  # vertical: its upper vertex is a mark
+            if abs(b[2] - a[2]) <= FLAT_Z:
                 seg(a, b, (a[2] + b[2]) / 2)
-        elif kind == E_CIRCLE:
+            else:  # sloped: its cap's maximum over the disc in the kernel (a concave search)
+                rows.append([MK_LINE, *a, *b])
+            continue
+        # a curved edge: its points every CURVE_STEP (the corner ball's cap over each, in the
+        # kernel) and its highest points exactly; a horizontal circle as one arc mark
+        if kind == E_CIRCLE:
             c, X, Y, Z, r, t0, t1 = g[:3], g[3:6], g[6:9], g[9:12], g[12], g[13], g[14]
             if abs(Z[2]) >= 1 - 1e-12:
                 arc(c, r, t0, t1, X, Y, c[2])
-            else:
-                t = math.atan2(Y[2], X[2])
-                while t < t0:
-                    t += 2 * math.pi
-                if t <= t1:
-                    p = c + r * (math.cos(t) * X + math.sin(t) * Y)
-                    point(p[0], p[1], p[2])
-        elif kind == E_NURBS:
-            t0, t1 = g[1], g[2]
-            ts = np.linspace(t0, t1, CURVE_SAMPLES)
-            pts = np.array([_edge_xyz(e, t, edges, nurbs) for t in ts])
-            if np.ptp(pts[:, 2]) <= FLAT_Z:
-                length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
-                k = max(2, int(math.ceil(length / HORIZONTAL_CURVE_STEP)) + 1)
-                for t in np.linspace(t0, t1, k):
-                    x, y, z = _edge_xyz(e, t, edges, nurbs)
-                    point(x, y, z)
                 continue
-            z = pts[:, 2]
+            t = math.atan2(Y[2], X[2])
+            while t < t0:
+                t += 2 * math.pi
+            if t <= t1:
+                point(*(c + r * (math.cos(t) * X + math.sin(t) * Y)))
+        t0, t1 = (g[13], g[14]) if kind == E_CIRCLE else (g[1], g[2])
+        ts = np.linspace(t0, t1, CURVE_SAMPLES)
+        pts = np.array([_edge_xyz(e, t, edges, nurbs) for t in ts])
+        length = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        cuts = np.linspace(t0, t1, max(2, int(math.ceil(length / CURVE_PIECE)) + 1))
+        for a, b in zip(cuts[:-1], cuts[1:], strict=True):  # pieces, each searched in the kernel
+            inner = np.array([_edge_xyz(e, t, edges, nurbs) for t in np.linspace(a, b, 9)])
+            rows.append([MK_CURVE, e, a, b, inner[:, 2].max() + CURVE_Z_SLACK, *inner[:, :2].min(axis=0),
+                         *inner[:, :2].max(axis=0)])  # fmt: skip
+        z = pts[:, 2]
+        if np.ptp(z) > FLAT_Z:
             for i in range(1, len(ts) - 1):
                 if z[i] >= z[i - 1] and z[i] >= z[i + 1]:
                     t = _golden_max(lambda s, e=e: _edge_xyz(e, s, edges, nurbs)[2], ts[i - 1], ts[i + 1])
@@ -195,6 +211,10 @@ def _mark_boxes(marks: np.ndarray) -> np.ndarray:
             xs, ys = [m[1]], [m[2]]
         elif k == MK_SEG:
             xs, ys = [m[1], m[3]], [m[2], m[4]]
+        elif k == MK_LINE:
+            xs, ys = [m[1], m[4]], [m[2], m[5]]
+        elif k == MK_CURVE:
+            xs, ys = [m[5] - CURVE_BOX_SLACK, m[7] + CURVE_BOX_SLACK], [m[6] - CURVE_BOX_SLACK, m[8] + CURVE_BOX_SLACK]
         else:
             xs, ys = [m[1] - m[3], m[1] + m[3]], [m[2] - m[3], m[2] + m[3]]
         box[i] = [min(xs), min(ys), 0.0, max(xs), max(ys), 0.0]
@@ -217,10 +237,14 @@ class ToolDropper:
         if self.rho > 0:
             self.marks = marks_of(projector)
             box = _mark_boxes(self.marks)
-            self.mindex = xy_index(box, self.rho, self.rho + 1.0, MARK_CELL, MAX_MARK_CELLS)
+            self.mindex = xy_index(box, self.rho + self.r, self.rho + self.r + 1.0, MARK_CELL, MAX_MARK_CELLS)
+            # the ball drop-cutter's items within the tool's reach, highest first: their top
+            # bounds what the disc can meet
+            items = self.balls.items
+            self.bindex = xy_index(items.box, self.rho + self.r, self.rho + self.r + 1.0, MARK_CELL, MAX_MARK_CELLS)
         else:  # a ball: its own drop-cutter, no disc
             self.marks = np.zeros((1, MK_ROW))
-            self.mindex = xy_index(np.zeros((1, 6)), 0.0, 1.0, MARK_CELL, 16)
+            self.mindex = self.bindex = xy_index(np.zeros((1, 6)), 0.0, 1.0, MARK_CELL, 16)
 
     def drop(self, xs, ys) -> Drop:
         """As DropCutter.drop, for the tool's centre: z (n,) the centre height (NaN where
@@ -239,7 +263,7 @@ class ToolDropper:
         if self.rho <= 0:
             d = self.balls.drop(xs, ys)
             return d.z, d.P, d.n, np.column_stack([xs, ys])
-        return tool_drop_many(xs, ys, self.r, self.rho, *self.balls._args, self.marks, self.mindex)
+        return tool_drop_many(xs, ys, self.r, self.rho, *self.balls._args, self.marks, self.mindex, self.bindex)
 
     def tips(self, xs, ys) -> np.ndarray:
         return self.drop(xs, ys).z - self.r
@@ -249,7 +273,9 @@ class ToolDropper:
         t = np.ascontiguousarray(np.asarray(tips, float).reshape(-1, 3))
         if self.rho <= 0:
             return self.balls.blocked(t + np.array([0.0, 0.0, self.r]), slack)
-        return tool_blocked_many(t, self.r, self.rho, float(slack), *self.balls._args, self.marks, self.mindex)
+        return tool_blocked_many(
+            t, self.r, self.rho, float(slack), *self.balls._args, self.marks, self.mindex, self.bindex
+        )
 
     def touching(self, P: np.ndarray, n: np.ndarray) -> np.ndarray:
         """(k, 3) tip positions at which the tool touches each point P with its surface's

@@ -20,14 +20,15 @@ crosses the circle or is bounded inside the disc by horizontal edges. These are 
 point nearest q within the disc, and at q, bounds the maximum from below and reaches it
 at an interior maximum.
 
-On the circle the maximum is one-dimensional: f_r is sampled at SAMPLES_PER_MM (at least
-MIN_SAMPLES) points, and the highest local maxima of the samples are refined by Brent's
-method (golden section with parabolic steps, which converges on any continuous unimodal
-bracket and on a jump — a wall's top under a flat end — to its upper side). What sampling
-can miss is a bump of f_r along the circle narrower than the sample step (0.25 mm) that
-stands above every sample: a feature of the solid under 0.25 mm wide met only by the
-tool's rim, which the test part has none of; `tool_drop_reference` is the slow twin that
-would see it.
+On the circle the maximum is one-dimensional: f_r is sampled every SAMPLE_STEP (at least
+MIN_SAMPLES points), and the highest strict local maxima of the samples are refined by
+Brent's method (golden section with parabolic steps, which converges on any continuous
+unimodal bracket and on a jump — a wall's top under a flat end — to its upper side). What
+sampling can miss is a bump of f_r along the circle narrower than the sample step that
+stands above every sample. A horizontal top crossing the circle cannot hide so (its edges
+inside the disc are marks); what is left is a sloped sliver under 0.5 mm wide met only
+by the tool's rim, which the test part has none of; `tool_drop_reference` is the slow
+twin that would see it.
 """
 
 from __future__ import annotations
@@ -37,14 +38,22 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from service.geometry.kernels.drop import NEG, drop_one
+from service.geometry.kernels.drop import NEG, _edge_xyz, drop_one
+from service.geometry.kernels.drop_faces import GRAZE
 
-MK_POINT, MK_SEG, MK_ARC = range(3)
-MK_ROW = 12  # mark row: kind, then point x y z | seg x0 y0 x1 y1 z | arc cx cy r t0 t1 Xx Xy Yx Yy z
-SAMPLE_STEP = 0.25  # mm of the circle between samples
+MK_POINT, MK_SEG, MK_ARC, MK_LINE, MK_CURVE = range(5)
+# mark row: kind, then point x y z | seg x0 y0 x1 y1 z | arc cx cy r t0 t1 Xx Xy Yx Yy z |
+# line (a sloped straight edge) x0 y0 z0 x1 y1 z1 | curve (a piece of a curved edge) edge
+# t0 t1 z_max
+MK_ROW = 12
+STEEP = 1e6  # the continuation of a cap past the tool's reach: falling this fast, continuous
+RIM_GRAZE = 1e-9  # mm: a point this close to a flat end's rim, or outside, does not hold it
+SAMPLE_STEP = 0.5  # mm of the circle between samples
 MIN_SAMPLES = 24
 REFINE = 4  # local maxima of the samples refined
-PHI_TOL = 1e-10  # rad: Brent's bracket at the end (1e-9 mm on a 10 mm circle; a smooth maximum's height is then exact)
+REFINE_BELOW = 0.5  # mm: a sample's maximum this far below the best is not refined (a face's smooth peak
+# rises above its samples by g'' h^2 / 8; the edges' and vertices' sharp ones are marks, exact)
+PHI_TOL = 1e-7  # rad: Brent's bracket at the end: a smooth maximum's height is then exact to g'' (5e-7 mm)^2; the kinks (edges crossing the rim) are marks, exact
 GOLD = 0.3819660112501051
 
 
@@ -83,6 +92,114 @@ def _mark_xy(mk, qx, qy):
         t = t1 if d1 <= d0 else t0
     c, s = math.cos(t), math.sin(t)
     return cx + r * (c * Xx + s * Yx), cy + r * (c * Xy + s * Yy), mk[10]
+
+
+@njit(cache=True)
+def _cap(z, d, r, rho):
+    """The highest corner-ball centre over a point of the solid at height z, d from q in
+    XY: r above it while the point is under the flat disc, then on the corner ball's
+    sphere; NEG out of reach (r = 0: under the disc only). A graze does not hold the tool,
+    as it does not hold the ball (kernels.drop_faces.GRAZE): a corner ball touching the
+    point less than GRAZE above its equator, or a flat end's rim within RIM_GRAZE of it —
+    the tool's side flush with a wall slides down it (the 2R slot)."""
+    w = d - rho
+    if r == 0.0:
+        return z if w <= -RIM_GRAZE else NEG
+    if w <= 0.0:
+        return z + r
+    if w >= r:
+        return NEG
+    rise = math.sqrt(r * r - w * w)
+    return z + rise if rise >= GRAZE else NEG
+
+
+@njit(cache=True)
+def _line_cap(mk, qx, qy, r, rho):
+    """(value, t) the highest corner-ball centre over a sloped straight edge: max over t of
+    z(t) + sqrt(r^2 - (d(t) - rho)+^2), d(t) the XY distance of the edge's point to q —
+    a linear plus a concave function of t (d is convex, (d - rho)+^2 convex, the root of r^2
+    minus it concave and decreasing), so one golden-section search finds it. r = 0: the
+    edge's part within the disc, highest at one of its ends."""
+    ax, ay, az, bx, by, bz = mk[1], mk[2], mk[3], mk[4], mk[5], mk[6]
+    dx, dy = bx - ax, by - ay
+    L2 = dx * dx + dy * dy
+    # the edge's stretch within reach, rho + r of q: a quadratic in t
+    reach = rho + r if r > 0 else rho - RIM_GRAZE
+    fx, fy = ax - qx, ay - qy
+    A, B, C = L2, 2 * (fx * dx + fy * dy), fx * fx + fy * fy - reach * reach
+    if A <= 1e-300:
+        return (_cap(max(az, bz), math.sqrt(fx * fx + fy * fy), r, rho), 0.0)
+    disc = B * B - 4 * A * C
+    if disc < 0:
+        return NEG, 0.0
+    sq = math.sqrt(disc)
+    t0, t1 = max(0.0, (-B - sq) / (2 * A)), min(1.0, (-B + sq) / (2 * A))
+    if t0 > t1:
+        return NEG, 0.0
+    if r == 0.0:  # linear in t: the higher end of the stretch
+        t = t1 if bz >= az else t0
+        return az + t * (bz - az), t
+    lo, hi = t0, t1
+    for _ in range(80):
+        if hi - lo < 1e-13:
+            break
+        m1, m2 = lo + GOLD * (hi - lo), hi - GOLD * (hi - lo)
+        v1 = _cap(az + m1 * (bz - az), math.hypot(fx + m1 * dx, fy + m1 * dy), r, rho)
+        v2 = _cap(az + m2 * (bz - az), math.hypot(fx + m2 * dx, fy + m2 * dy), r, rho)
+        if v1 >= v2:
+            hi = m2
+        else:
+            lo = m1
+    t = (lo + hi) / 2
+    return _cap(az + t * (bz - az), math.hypot(fx + t * dx, fy + t * dy), r, rho), t
+
+
+@njit(cache=True)
+def _cap_ext(z, d, r, rho):
+    """_cap, continued past the reach by a steep fall (a golden-section search then sees
+    one continuous function)."""
+    w = d - rho
+    if w <= 0.0:
+        return z + r
+    if w >= r:
+        return z - STEEP * (w - r)
+    return z + math.sqrt(r * r - w * w)
+
+
+@njit(cache=True)
+def _curve_cap(mk, qx, qy, r, rho, edges, nurbs):
+    """(value, x, y, z) the highest corner-ball centre over a short piece of a curved edge:
+    a golden-section search on its parameter (the piece is short enough to be unimodal:
+    nearly straight, where the cap is linear plus concave as on a line)."""
+    ei, lo, hi = int(mk[1]), mk[2], mk[3]
+    rs = rho if r > 0 else rho - 2 * RIM_GRAZE  # a flat end: searched within its rim's graze
+    # golden section, one evaluation per step
+    m1, m2 = hi - (1 - GOLD) * (hi - lo), lo + (1 - GOLD) * (hi - lo)
+    x, y, z = _edge_xyz(ei, m1, edges, nurbs)
+    f1 = _cap_ext(z, math.hypot(x - qx, y - qy), r, rs)
+    x, y, z = _edge_xyz(ei, m2, edges, nurbs)
+    f2 = _cap_ext(z, math.hypot(x - qx, y - qy), r, rs)
+    tol = 1e-12 * max(1.0, abs(lo) + abs(hi))
+    for _ in range(100):
+        if hi - lo < tol:
+            break
+        if f1 >= f2:
+            hi, m2, f2 = m2, m1, f1
+            m1 = hi - (1 - GOLD) * (hi - lo)
+            x, y, z = _edge_xyz(ei, m1, edges, nurbs)
+            f1 = _cap_ext(z, math.hypot(x - qx, y - qy), r, rs)
+        else:
+            lo, m1, f1 = m1, m2, f2
+            m2 = lo + (1 - GOLD) * (hi - lo)
+            x, y, z = _edge_xyz(ei, m2, edges, nurbs)
+            f2 = _cap_ext(z, math.hypot(x - qx, y - qy), r, rs)
+    best, bx, by, bz = NEG, 0.0, 0.0, 0.0
+    for t in (mk[2], mk[3], 0.5 * (lo + hi)):  # the piece's ends too (a maximum at its end)
+        x, y, z = _edge_xyz(ei, t, edges, nurbs)
+        v = _cap(z, math.hypot(x - qx, y - qy), r, rho)
+        if v > best:
+            best, bx, by, bz = v, x, y, z
+    return best, bx, by, bz
 
 
 @njit(cache=True)
@@ -135,7 +252,7 @@ def _brent_max(qx, qy, rho, r, a, b, x, fx, P, args):
 
 
 @njit(cache=True)
-def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
+def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
     """The highest corner-ball centre over the disc of radius rho about q (the tip is r
     below it), NEG where nothing is under the tool; best_P[:7] the contact of the ball
     that holds it (as drop_one's P), best_P[7:9] that ball's centre XY. With stop < 1e300
@@ -149,6 +266,26 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
         best_P[7], best_P[8] = qx, qy
     if best > stop or rho <= 0.0:
         return best
+    # nothing within the tool's reach stands higher than the centre's contact: done (the
+    # items of the ball's drop-cutter listed per cell, highest box first, within rho + r)
+    bgrid, bstart, bmembers = bindex.grid, bindex.start, bindex.members
+    i = int(math.floor((qx - bgrid[0]) / bgrid[2]))
+    j = int(math.floor((qy - bgrid[1]) / bgrid[2]))
+    if i < 0 or j < 0 or i >= int(bgrid[3]) or j >= int(bgrid[4]):
+        return best
+    c = j * int(bgrid[3]) + i
+    box = args[1].box
+    top = NEG
+    reach2 = (rho + r) ** 2
+    for m in range(bstart[c], bstart[c + 1]):
+        it = bmembers[m]
+        dx = max(box[it, 0] - qx, 0.0, qx - box[it, 3])
+        dy = max(box[it, 1] - qy, 0.0, qy - box[it, 4])
+        if dx * dx + dy * dy <= reach2:
+            top = box[it, 5] + r
+            break
+    if top <= best:
+        return best
     # the marks within the disc
     grid, start, members = mindex.grid, mindex.start, mindex.members
     i = int(math.floor((qx - grid[0]) / grid[2]))
@@ -157,20 +294,49 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
         c = j * int(grid[3]) + i
         for m in range(start[c], start[c + 1]):
             mk = marks[members[m]]
-            x, y, zd = _mark_xy(mk, qx, qy)
-            if (x - qx) ** 2 + (y - qy) ** 2 > rho * rho * (1 + 1e-14) + 1e-24:
-                continue
-            z, it = _ball(x, y, r, max(best, NEG), stop, P, args)
-            if not math.isnan(zd) and zd + r > z:
-                z = zd + r
-                P[0], P[1], P[2], P[4], P[5], P[6] = x, y, zd, 0.0, 0.0, 1.0
+            kind = int(mk[0])
+            if kind == MK_LINE:
+                z, t = _line_cap(mk, qx, qy, r, rho)
+                x, y, zd = mk[1] + t * (mk[4] - mk[1]), mk[2] + t * (mk[5] - mk[2]), mk[3] + t * (mk[6] - mk[3])
+            elif kind == MK_CURVE:
+                if mk[4] + r <= best:
+                    continue  # the piece's top cannot hold the tool higher
+                bx = max(mk[5] - qx, 0.0, qx - mk[7])
+                by = max(mk[6] - qy, 0.0, qy - mk[8])
+                if bx * bx + by * by > (rho + r + 1e-3) ** 2:
+                    continue  # out of reach
+                z, x, y, zd = _curve_cap(mk, qx, qy, r, rho, args[4], args[5])
+            else:
+                x, y, zd = _mark_xy(mk, qx, qy)
+                if math.isnan(zd):  # a face's place of vertical normal: f_r there, if under the disc
+                    if (x - qx) ** 2 + (y - qy) ** 2 > rho * rho * (1 + 1e-14) + 1e-24:
+                        continue
+                    z, it = _ball(x, y, r, max(best, NEG), stop, P, args)
+                    if z > best:
+                        best = z
+                        best_P[:7] = P[:7]
+                        best_P[7], best_P[8] = x, y
+                        if best > stop:
+                            return best
+                    continue
+                z = _cap(zd, math.hypot(x - qx, y - qy), r, rho)  # a point of the solid
             if z > best:
+                # the corner ball's centre: on the disc, towards the point
+                d = math.hypot(x - qx, y - qy)
+                k = min(1.0, rho / d) if d > 0 else 0.0
+                cx, cy = qx + k * (x - qx), qy + k * (y - qy)
                 best = z
-                best_P[:7] = P[:7]
-                best_P[7], best_P[8] = x, y
+                best_P[0], best_P[1], best_P[2], best_P[3] = x, y, zd, 0.0
+                if r > 0:
+                    best_P[4], best_P[5], best_P[6] = (cx - x) / r, (cy - y) / r, (z - zd) / r
+                else:
+                    best_P[4], best_P[5], best_P[6] = 0.0, 0.0, 1.0
+                best_P[7], best_P[8] = cx, cy
                 if best > stop:
                     return best
-    # the circle
+    # the circle: the samples' strict local maxima are refined (on a plane the whole circle
+    # is one plateau, refined nowhere). A sample below the best so far is still computed:
+    # next to a wall's top the peak can stand well above the samples either side of it
     n = max(MIN_SAMPLES, int(math.ceil(2 * math.pi * rho / SAMPLE_STEP)))
     g = np.empty(n)
     h = 2 * math.pi / n
@@ -181,8 +347,8 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
             return g[k]
     cand = np.full(REFINE, -1)
     for k in range(n):
-        gk = g[k]
-        if gk <= NEG or gk < g[k - 1] or gk < g[(k + 1) % n]:
+        gk, ga, gb = g[k], g[k - 1], g[(k + 1) % n]
+        if gk <= NEG or gk < ga or gk < gb or (gk == ga and gk == gb):
             continue
         # keep the REFINE highest local maxima
         lo = 0
@@ -191,9 +357,18 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
                 lo = s
         if cand[lo] < 0 or g[cand[lo]] < gk:
             cand[lo] = k
+    top = -1  # the highest sample holds the answer where nothing refines above it (a plateau)
+    for k in range(n):
+        if g[k] > best and (top < 0 or g[k] > g[top]):
+            top = k
+    if top >= 0:
+        t = top * h
+        best, _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, 1e300, P, args)
+        best_P[:7] = P[:7]
+        best_P[7], best_P[8] = qx + rho * math.cos(t), qy + rho * math.sin(t)
     for s in range(REFINE):
         k = cand[s]
-        if k < 0:
+        if k < 0 or g[k] < best - REFINE_BELOW:
             continue
         t, z = _brent_max(qx, qy, rho, r, (k - 1) * h, (k + 1) * h, k * h, g[k], P, args)
         if z > best:
@@ -205,7 +380,7 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex):
 
 
 @njit(parallel=True, cache=True)
-def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex):
+def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
     """Per line: the corner-ball centre height (NaN: nothing under the tool), the contact
     point, its outward normal and the XY of the ball's centre that holds it."""
     n = len(xs)
@@ -219,7 +394,7 @@ def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks
         B = np.zeros(9)
         args = (index, items, surf, trim, edges, nurbs)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
-            zz = tool_drop_one(xs[q], ys[q], r, rho, 1e300, Pt, B, args, marks, mindex)
+            zz = tool_drop_one(xs[q], ys[q], r, rho, 1e300, Pt, B, args, marks, mindex, bindex)
             z[q] = zz if zz > NEG else np.nan
             P[q, 0], P[q, 1], P[q, 2] = B[0], B[1], B[2]
             N[q, 0], N[q, 1], N[q, 2] = B[4], B[5], B[6]
@@ -228,7 +403,7 @@ def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks
 
 
 @njit(parallel=True, cache=True)
-def tool_blocked_many(tips, r, rho, slack, index, items, surf, trim, edges, nurbs, marks, mindex):
+def tool_blocked_many(tips, r, rho, slack, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
     """Per tip position: True when the tool dropped over it stops more than slack above."""
     n = tips.shape[0]
     out = np.zeros(n, np.bool_)
@@ -239,5 +414,5 @@ def tool_blocked_many(tips, r, rho, slack, index, items, surf, trim, edges, nurb
         args = (index, items, surf, trim, edges, nurbs)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
             lim = tips[q, 2] + r + slack
-            out[q] = tool_drop_one(tips[q, 0], tips[q, 1], r, rho, lim, Pt, B, args, marks, mindex) > lim
+            out[q] = tool_drop_one(tips[q, 0], tips[q, 1], r, rho, lim, Pt, B, args, marks, mindex, bindex) > lim
     return out
