@@ -179,17 +179,17 @@ def experiment(
     out = {}
     for run in runs:
         tech, _, tool = run.partition("-")
-        tool_kw = {"tool_shape": "bull", "corner_radius": BULL_CORNER} if tool == "bull" else {}
+        bull = tool == "bull"
         path = generate(
             part,
             GenerateParams(
-                technique=tech, tool_radius=tool_radius, chordal=chordal, scallop=scallop, reference="center",
-                **tool_kw,
+                technique="a" if tech == "a" else "b", tool_radius=tool_radius, chordal=chordal, scallop=scallop,
+                reference="center", tool_shape="bull" if bull else "ball", corner_radius=BULL_CORNER if bull else 0.0,
             ),
         )  # fmt: skip
         res = run_check(
             path, CheckParams(tool_radius, grid_step=grid_step, band=Band.from_params(chordal, scallop)), part
         )
-        step = flat_step_over(tool_radius, scallop, BULL_CORNER if tool == "bull" else None)
+        step = flat_step_over(tool_radius, scallop, BULL_CORNER if bull else None)
         out[run] = {"path": path, "explained": explain(part, res, scallop, edges, step)}
     return out
