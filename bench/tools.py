@@ -5,7 +5,11 @@ the same cutting radius on the same tips. The paths are the ball's, so the other
 and leave material where the ball would not: what is measured is the kernels' cost, stage by
 stage, as a ratio to the ball's run in the same process.
 
-Goal (issue 15): the whole report with a bull-nose within 1.5x the ball's time.
+Then what a user runs: technique a generated with a bull-nose end (D10 r2, its own
+drop-cutter and flat step-over) checked at 0.1 mm, against the ball's path, each with
+its own tool (the bull-nose's excess judged for reach by its own drop-cutter).
+
+Goal (issue 15): the whole report with a bull-nose path within 1.5x the ball path's time.
 """
 
 from __future__ import annotations
@@ -24,6 +28,7 @@ from bench.checking import R, finishing_path
 from service.check.params import CheckParams
 from service.check.run import run_check
 from service.geometry.nominal import nominal_part
+from service.toolpath.generate import GenerateParams, generate
 from service.toolpath.tools import Tool, tool_from_json
 
 TOOLS = {
@@ -79,7 +84,19 @@ def main() -> None:
         p = dataclasses.replace(tips, tools=[tool], tool=np.zeros(len(tips), np.int64))
         t, res = timed(p)
         row(name, t, res)
-    print("goal: bull-nose report within 1.5x the ball's (the ratio column)")
+    print("(the ball's path with the other tools: the kernels' cost on the same segments)")
+    t = time.perf_counter()
+    bull_path = generate(part, GenerateParams(tool_shape="bull", corner_radius=2.0, tool_radius=R, reference="tip"))
+    t_gen = time.perf_counter() - t
+    t_bull, res_bull = timed(bull_path)
+    print(f"\ntechnique a with a bull-nose D10 r2: {len(bull_path):,} CL points (generated in {t_gen:.1f} s)")
+    row("bull-nose path, its own tool", t_bull, res_bull)
+    print(
+        f"{'':<30} reachability {res_bull.timings['reachability']:.2f} s for "
+        f"{int(res_bull.counters['reachability_checks']):,} excess points (the ball path's: "
+        f"{res_ball.timings['reachability']:.2f} s)"
+    )
+    print("goal: the bull-nose path's report within 1.5x the ball path's (the ratio column)")
 
 
 if __name__ == "__main__":

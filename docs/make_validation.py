@@ -67,9 +67,9 @@ def _why(a: dict | None, b: dict | None, bull: dict | None) -> str:
         if d["toolpath"] and -2 * R + 0.1 < d["worst_gouge"] < -MT and d["tight_gouges"] < d["toolpath"]:
             notes.append(f"{name}: the offset of one face runs the ball into a neighbour (no interference check)")
         elif d["toolpath"] and d["worst_gouge"] >= -MT:
-            notes.append(f"{name}: material the toolpath left where the ball could go")
+            notes.append(f"{name}: material the toolpath left where the tool could go")
         if d["concave"]:
-            notes.append(f"{name}: material at a concave place tighter than R (a wall's foot, a radius below R)")
+            notes.append(f"{name}: material at a concave place tighter than the tool (a wall's foot, a radius below R)")
         if d["unreachable"]:
             notes.append(f"{name}: out of the {'bull-nose' if name == 'bull' else 'ball'}'s reach in 3 axes")
     return "; ".join(notes) or "-"
@@ -103,7 +103,7 @@ def main(grid_step: float = 0.2) -> None:
         f"Ball R = {R:g} mm, Mt = hc = {MT} mm (band [{-MT}, {MT + HC}] mm), grid step {grid_step} mm,",
         f"whole part. Made by `python docs/make_validation.py {grid_step}` in {seconds:.0f} s.",
         "",
-        "![Both techniques: status maps on top, deviation maps below](validation.png)",
+        "![The three runs: status maps on top, deviation maps below](validation.png)",
         "",
         "| | " + " | ".join(TECHNIQUES[k] for k in TECHNIQUES) + " |",
         "|---|---|---|---|",
@@ -157,11 +157,15 @@ def main(grid_step: float = 0.2) -> None:
         "  out-of-band point is where the ball cannot go (within R of a wall's foot, in the grooves",
         "  tighter than R, under the overhang): `unreachable`, not the toolpath's.",
         "  `tests/service/test_toolpaths.py` asserts it on the whole part.",
-        "- **Bull-nose.** Technique a with the bull-nose end is certified as well: its drop-cutter on",
-        "  the exact faces (the corner balls over the flat disc) leaves no gouge, the flat",
-        "  regions within hc at a step-over ten times the ball's, and what it cannot reach —",
-        "  every groove (its flat bottom), the feet of walls within its corner radius, the",
+        "- **Bull-nose.** Technique a with the bull-nose end leaves no gouge anywhere (its",
+        "  drop-cutter on the exact faces: the corner balls over the flat disc), and what it cannot",
+        "  reach — every groove (its flat bottom), the feet of walls within its corner radius, the",
         "  cuboids' sides — is `unreachable` by its own shape's reachability, not the toolpath's.",
+        "  It is not certified, for a reason of its own: its step-over is the flat one of its",
+        "  profile (2(R - r) + 2 sqrt(2 r hc - hc^2), 6.4 mm), and where a pass rides up the dome's",
+        "  concave fillet the block top beside it keeps up to 0.12 mm that the next pass, 6.4 mm",
+        "  away, does not take (the `toolpath` points on `block`, at y = 53.6 to 54 mm). The ball's",
+        "  path fits its step-over to the surface; the bull-nose's does not yet.",
         "- **Butterfly.** The paper's technique b machined the adjoined plane at the patch's",
         "  altitude: 0.5 mm. Ours follows the patch's parametric normal as the surface gives it;",
         "  on the half where it points into the solid the ball centre is R below the surface: a",
