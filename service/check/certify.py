@@ -14,7 +14,7 @@ import numpy as np
 
 from cad.layout import FEATURES
 from cad.testpart import TestPartParams
-from service.check.params import CheckParams, CheckRequest
+from service.check.params import CheckParams, CheckRequest, skip_numbers
 from service.check.report import DERIVED_FILES, ensure_file, save_result, summarize
 from service.check.run import CheckResult, run_check
 from service.errors import ParameterError, ParseError, ParseIssue
@@ -92,10 +92,19 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
     scale = 25.4 if path.source_units == "inch" else 1.0
     comments = tools_from_comments(data.decode("utf-8", "replace"), scale) if table is None else {}
     numbers = {n for _, n, _ in calls}
+    skip = skip_numbers(req.skip_tools)
+    if skip - numbers:
+        listed = ", ".join(f"T{n}" for n in sorted(numbers))
+        raise ParameterError(
+            "skip_tools", f"{', '.join(f'T{n}' for n in sorted(skip - numbers))}: not in the program ({listed})"
+        )
     tools: list = []
     changes: list[tuple[int, int]] = []
     issues = []
     for first, number, line in calls:
+        if number in skip:
+            changes.append((first, SKIPPED))
+            continue
         found = table.get(number) if table is not None else comments.get(number)
         if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
             # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
@@ -112,6 +121,7 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             if found is None and table is None:
                 why += " (no tool comment of the post names it"
                 why += "; tool and tool_radius stand for a program's only tool)"
+            why += f"; or skip_tools={number} leaves its moves out of the check"
             issues.append(ParseIssue(line, 1, "tool-undefined" if found is None else "tool-unsupported", why))
             continue
         if found not in tools:
@@ -136,8 +146,50 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
                     path.source_format or "gcode",
                 )
             tools.insert(0, tool)
-            changes = [(0, 0)] + [(f, i + 1) for f, i in changes]
+            changes = [(0, 0)] + [(f, i + 1 if i != SKIPPED else i) for f, i in changes]
     path.tools, path.tool = tools, tool_indices(changes, len(path))
+    if skip:
+        _leave_out(path, skip, calls)
+
+
+SKIPPED = -1  # the tool index of the moves of a skipped tool
+
+
+def _leave_out(path: Toolpath, skip: set[int], calls: list[tuple[int, int, int]]) -> None:
+    """Remove the moves of the skipped tools (a kept move after them starts a new pass: no
+    segment joins across them), with one warning per tool saying what was left out."""
+    assert path.tool is not None
+    keep = path.tool != SKIPPED
+    if not keep.any():
+        raise ParameterError("skip_tools", "every move of the program is of a skipped tool: nothing left to check")
+    said: list[str] = []
+    for number in sorted(skip):
+        firsts = [f for f, n, _ in calls if n == number]
+        mine = np.zeros(len(path), bool)
+        for f in firsts:
+            nxt = [g for g, _, _ in calls if g > f]
+            mine[f : min(nxt) if nxt else len(path)] = True
+        mine &= ~keep
+        lines = path.line[mine]
+        if len(lines):
+            said.append(
+                f"T{number} left out as asked (skip_tools): {int(mine.sum()):,} moves, lines "
+                f"{int(lines.min())}-{int(lines.max())}, not checked"
+            )
+    path.warnings[:0] = said  # first: the report keeps the first 50 warnings
+    after = np.zeros(len(path), bool)
+    after[1:] = ~keep[:-1]
+    path.breaks = (path.breaks | after)[keep]
+    path.points, path.rapid, path.feed, path.line = (
+        path.points[keep],
+        path.rapid[keep],
+        path.feed[keep],
+        path.line[keep],
+    )
+    path.tool = path.tool[keep]
+    path.tool_calls = None
+    if len(path.breaks):
+        path.breaks[0] = True
 
 
 def region_of(text: str | None) -> tuple[float, float, float, float] | None:

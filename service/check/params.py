@@ -144,9 +144,28 @@ class CheckRequest:
     tools: str | None = param(
         None, 'JSON tool table for the T numbers of a G-code program: {"1": "flat,10", "2": {...}}'
     )
+    skip_tools: str | None = param(
+        None,
+        "T numbers whose moves are left out of the check (a tap, a chamfer mill, a spot drill): 3,25; "
+        "the report says which and how many",
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
+        skip_numbers(self.skip_tools)
 
     def band(self) -> Band:
         return Band.from_params(self.chordal, self.scallop, self.lower, self.upper, self.iso_t)
+
+
+def skip_numbers(text: str | None) -> set[int]:
+    """The T numbers of skip_tools ("3,25", "T3 T25"), each a whole number."""
+    if not text:
+        return set()
+    out = set()
+    for tok in text.replace(",", " ").split():
+        tok = tok.upper().removeprefix("T")
+        if not tok.isdigit() or len(tok) > 6:
+            raise ParameterError("skip_tools", f"T numbers separated by commas (3,25), got {text!r}")
+        out.add(int(tok))
+    return out

@@ -280,12 +280,13 @@ class ToolDropper:
     def touching(self, P: np.ndarray, n: np.ndarray) -> np.ndarray:
         """(k, 3) tip positions at which the tool touches each point P with its surface's
         normal -n there (the tool's point whose outward normal is -n): the corner ball's
-        centre at P + r n, on the corner circle in the direction of n's XY."""
+        centre at C = P + r n, and the axis rho beyond C along n's XY (the tool rests on a
+        slope with its uphill corner: n leans away from it, towards the axis)."""
         P, n = np.asarray(P, float).reshape(-1, 3), np.asarray(n, float).reshape(-1, 3)
         c = P + self.r * n
         h = np.hypot(n[:, 0], n[:, 1])
         w = np.where(h > VERTICAL_N, 1.0 / np.maximum(h, 1e-300), 0.0)
-        axis = c[:, :2] - self.rho * n[:, :2] * w[:, None]
+        axis = c[:, :2] + self.rho * n[:, :2] * w[:, None]
         return np.column_stack([axis, c[:, 2] - self.r])
 
 

@@ -123,6 +123,29 @@ def test_reachability_of_the_tool_agrees_with_its_heights(part):
         assert (~blocked).sum() > 100
 
 
+def test_placed_on_a_convex_surface_the_tool_comes_down_to_its_place(part):
+    """On the convex cylinder and the dome's cap, the tool placed touching a point with its
+    matching normal (its uphill corner there) is free from above: dropped over the
+    placement it stops exactly there, and it is not blocked."""
+    fs = part.projector.fs
+    cyl = int(np.nonzero(part.face_ids == "smooth:convex")[0][0])
+    oy, oz, rc = fs.frame[cyl, 0, 1], fs.frame[cyl, 0, 2], fs.prm[cyl, 0]
+    sph = int(np.nonzero(part.face_ids == "normal.blend:cap")[0][0])
+    c, rs = fs.frame[sph, 0], fs.prm[sph, 0]
+    a = np.radians(np.linspace(-15.0, 15.0, 13))
+    P = np.vstack([
+        np.column_stack([np.full(len(a), 40.0), oy + rc * np.sin(a), oz + rc * np.cos(a)]),
+        np.column_stack([c[0] + rs * np.sin(a), np.full(len(a), c[1]), c[2] + rs * np.cos(a)]),
+    ])  # fmt: skip
+    n = np.vstack([np.column_stack([np.zeros(len(a)), np.sin(a), np.cos(a)]),
+                   np.column_stack([np.sin(a), np.zeros(len(a)), np.cos(a)])])  # fmt: skip
+    for tool in (FLAT, BULL, SMALL_BULL):
+        d = part.tool_dropper(tool)
+        tips = d.touching(P, n)
+        assert np.max(np.abs(d.tips(tips[:, 0], tips[:, 1]) - tips[:, 2])) < 1e-9
+        assert not d.blocked(tips, 1e-6).any()
+
+
 OCL_SCRIPT = textwrap.dedent(
     """
     import json, sys

@@ -441,3 +441,40 @@ def test_a_holder_that_dips_into_the_tangent_groove_is_a_collision_on_its_line(p
             assert rep["verdict"] == "not_certified"
         else:
             assert rep["collisions"] == []
+
+
+def test_skip_tools_leaves_a_taps_moves_out(part):
+    """A program whose second tool is a tap (plunging 8 mm into the part): refused with the
+    tap's line and the hint; with skip_tools=2 its moves are left out (no segment joins
+    across them: no gouge), the warning names T2 and its lines, and the other two tools'
+    deviations are those of the program without the tap."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import GOUGE, run_check
+    from service.errors import ParameterError, ParseError
+
+    lines = three_tool_gcode().decode().splitlines()
+    at = lines.index("T2 M6")
+    tap = ["(T9 D=6. CR=0. - ZMIN=-8. - RIGHT HAND TAP)", "T9 M6", "G0 X24. Y45.", "G43 Z10. H9",
+           "G1 Z-8. F200.", "G0 Z10.", "X26. Y47.", "G1 Z-8.", "G0 Z10.", "G49 G28 G91 Z0.", "G90"]  # fmt: skip
+    with_tap = ("\n".join(lines[:3] + lines[3:at] + tap + lines[at:]) + "\n").encode()
+    req = CheckRequest(grid_step=0.1, region="2,40,48,50")
+    with pytest.raises(ParseError) as exc:
+        prepare(with_tap, req)
+    issue = exc.value.issues[0]
+    assert issue.code == "tool-unsupported" and "skip_tools=9" in issue.message
+    assert with_tap.decode().splitlines()[issue.line - 1] == "T9 M6"
+    path, params = prepare(with_tap, CheckRequest(grid_step=0.1, region="2,40,48,50", skip_tools="9"))
+    first = with_tap.decode().splitlines().index("T9 M6") + 1
+    # the moves from G43 Z10. (G0 X24. Y45. after the G28 reaches no known position) to the last G0 Z10.
+    assert path.warnings[0] == f"T9 left out as asked (skip_tools): 7 moves, lines {first + 2}-{first + 8}, not checked"
+    got = run_check(path, params, part)
+    want_path, _ = prepare(three_tool_gcode(), req)
+    want = run_check(want_path, params, part)
+    assert not (got.status == GOUGE).any()
+    assert np.array_equal(got.status, want.status) and np.allclose(got.e, want.e, atol=1e-12, equal_nan=True)
+    for bad, why in (("4", "not in the program"), ("T9 x", "T numbers")):
+        with pytest.raises(ParameterError, match=why):
+            prepare(with_tap, CheckRequest(grid_step=0.1, skip_tools=bad))
+    with pytest.raises(ParameterError, match="every move"):
+        prepare(with_tap, CheckRequest(grid_step=0.1, skip_tools="1,2,3,9"))
