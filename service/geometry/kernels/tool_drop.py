@@ -299,12 +299,16 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
                 z, t = _line_cap(mk, qx, qy, r, rho)
                 x, y, zd = mk[1] + t * (mk[4] - mk[1]), mk[2] + t * (mk[5] - mk[2]), mk[3] + t * (mk[6] - mk[3])
             elif kind == MK_CURVE:
-                if mk[4] + r <= best:
-                    continue  # the piece's top cannot hold the tool higher
+                # the piece's bound: its top, capped at its box's distance; below what
+                # matters (the best so far, or for reachability the height asked), skipped
                 bx = max(mk[5] - qx, 0.0, qx - mk[7])
                 by = max(mk[6] - qy, 0.0, qy - mk[8])
-                if bx * bx + by * by > (rho + r + 1e-3) ** 2:
+                w = math.sqrt(bx * bx + by * by) - rho
+                if w > r + 1e-9:
                     continue  # out of reach
+                bound = mk[4] + (r if w <= 0.0 else math.sqrt(max(0.0, r * r - w * w)) + 1e-9)
+                if bound <= best or (stop < 1e300 and bound <= stop):
+                    continue
                 z, x, y, zd = _curve_cap(mk, qx, qy, r, rho, args[4], args[5])
             else:
                 x, y, zd = _mark_xy(mk, qx, qy)
@@ -337,14 +341,22 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
     # the circle: the samples' strict local maxima are refined (on a plane the whole circle
     # is one plateau, refined nowhere). A sample below the best so far is still computed:
     # next to a wall's top the peak can stand well above the samples either side of it
-    n = max(MIN_SAMPLES, int(math.ceil(2 * math.pi * rho / SAMPLE_STEP)))
+    reach = stop < 1e300  # reachability: only whether the tool stops above `stop` matters
+    # (and then MIN_SAMPLES only: a blocking face the samples miss leaves the point reachable,
+    # its excess the toolpath's — never excused without evidence)
+    n = MIN_SAMPLES if reach else max(MIN_SAMPLES, int(math.ceil(2 * math.pi * rho / SAMPLE_STEP)))
     g = np.empty(n)
     h = 2 * math.pi / n
     for k in range(n):
         t = k * h
-        g[k], _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, stop, P, args)
+        # for reachability the ball kernel skips every item that cannot hold it above stop
+        g[k], _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, stop if reach else NEG, stop, P, args)
         if g[k] > stop:
             return g[k]
+    if reach:
+        # no sample above: not refined (a peak between samples above stop would be missed,
+        # and the point called reachable — the toolpath blamed, never excused)
+        return best
     cand = np.full(REFINE, -1)
     for k in range(n):
         gk, ga, gb = g[k], g[k - 1], g[(k + 1) % n]
