@@ -248,7 +248,8 @@ class ToolDropper:
 
     def drop(self, xs, ys) -> Drop:
         """As DropCutter.drop, for the tool's centre: z (n,) the centre height (NaN where
-        the tool meets nothing), what the holding ball touches and where, its normal."""
+        the tool meets nothing), the contact point and its normal; for a flat or bull-nose
+        end, kind and index are not tracked (-1): see `contacts` for the holding ball."""
         if self.rho <= 0:
             return self.balls.drop(xs, ys)
         z, P, N, _ = self.contacts(xs, ys)
@@ -296,7 +297,7 @@ TWIN_PHI = 720
 TWIN_RADIAL = 24
 
 
-def _lower_surface(tool, r: float, rho: float):
+def _lower_surface(r: float, rho: float):
     """(params -> points) of the tool's lower surface about a tip at the origin, and the
     dense starting samples: the corner torus (phi, theta) and the flat disc (phi, s)."""
 
@@ -330,7 +331,7 @@ def tool_clearance(projector: Projector, tool, x: float, y: float, tip_z: float,
     its tip at (x, y, tip_z), to the solid: a dense sampling, its smallest values refined."""
     r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
     rho = tool.R - r if tool.shape != "ball" else 0.0
-    seeds = _lower_surface(tool, r, rho)
+    seeds = _lower_surface(r, rho)
     base = np.array([x, y, tip_z])
     pts = np.array([fn(p) for fn, p in seeds]) + base
     e = projector.project(pts).e

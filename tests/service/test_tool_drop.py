@@ -175,8 +175,6 @@ def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
     the tool is free halfway between the two answers, so OpenCAMLib's is the wrong one."""
     from cad.export import mesh
 
-    ocl = pytest.importorskip("opencamlib")
-    del ocl
     m = mesh(part.part, 0.002, 2.0)
     tri = m.vertices[m.triangles]
     xs, ys = np.meshgrid(np.arange(20.0, 190.0, 2.5), np.arange(60.0, 150.0, 2.5))
