@@ -50,3 +50,24 @@ def test_bad_tools_are_422(client):
     assert [lines[e["line"] - 1] for e in body["errors"]] == ["T2 M6", "T3 M6"]
     body = assert_problem(client.post("/v1/reports", params={"tools": "{1: flat}"}, content=three_tool_gcode()), 422)
     assert "tools" in body["detail"]
+
+
+def test_a_bull_nose_reference_toolpath_over_http_checks_back(client):
+    """POST /v1/toolpaths with a bull-nose: the G-code names it (the post-style comment and
+    T1 M6), and posted back as it is, the report's tool is that bull-nose, judged for reach;
+    a corner radius on a ball, or a bull-nose with technique b, is a 422 naming the field."""
+    body = {"technique": "a", "tool_shape": "bull", "corner_radius": 2, "window": [80, 150, 100, 200]}
+    r = client.post("/v1/toolpaths", json=body, timeout=300)
+    assert r.status_code == 200, r.text
+    assert "(T1 D=10 CR=2 - BULL NOSE END MILL)" in r.text and "\nT1 M6\n" in r.text
+    rep = client.post(
+        "/v1/reports", params={"grid_step": 0.25, "region": "82,152,98,198"}, content=r.content,
+        headers={"content-type": "application/octet-stream"}, timeout=300,
+    )  # fmt: skip
+    assert rep.status_code == 201, rep.text
+    tools = rep.json()["tools"]
+    assert [(t["shape"], t["corner_radius"], t["reachability"]) for t in tools] == [("bull", 2.0, True)]
+    assert rep.json()["summary"]["gouge"] == 0 and rep.json()["summary"]["unreachable"] > 0
+    for bad, field in (({"tool_shape": "ball"}, "corner_radius"), ({"technique": "b"}, "tool_shape")):
+        problem = assert_problem(client.post("/v1/toolpaths", json={**body, **bad}), 422)
+        assert field in str(problem)
