@@ -392,9 +392,9 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
 
 
 @njit(parallel=True, cache=True)
-def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
-    """Per line: the corner-ball centre height (NaN: nothing under the tool), the contact
-    point, its outward normal and the XY of the ball's centre that holds it."""
+def _drop_lines(xs, ys, stops, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
+    """Per line, tool_drop_one with its stop: the corner-ball centre height (NEG: nothing
+    under the tool), the contact point, its outward normal, the holding ball's XY."""
     n = len(xs)
     z = np.empty(n)
     P = np.empty((n, 3))
@@ -406,25 +406,24 @@ def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks
         B = np.zeros(9)
         args = (index, items, surf, trim, edges, nurbs)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
-            zz = tool_drop_one(xs[q], ys[q], r, rho, 1e300, Pt, B, args, marks, mindex, bindex)
-            z[q] = zz if zz > NEG else np.nan
+            z[q] = tool_drop_one(xs[q], ys[q], r, rho, stops[q], Pt, B, args, marks, mindex, bindex)
             P[q, 0], P[q, 1], P[q, 2] = B[0], B[1], B[2]
             N[q, 0], N[q, 1], N[q, 2] = B[4], B[5], B[6]
             C[q, 0], C[q, 1] = B[7], B[8]
     return z, P, N, C
 
 
-@njit(parallel=True, cache=True)
+def tool_drop_many(xs, ys, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
+    """Per line: the corner-ball centre height (NaN: nothing under the tool), the contact
+    point, its outward normal and the XY of the ball's centre that holds it."""
+    stops = np.full(len(xs), 1e300)
+    z, P, N, C = _drop_lines(xs, ys, stops, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex)
+    return np.where(z > NEG, z, np.nan), P, N, C
+
+
 def tool_blocked_many(tips, r, rho, slack, index, items, surf, trim, edges, nurbs, marks, mindex, bindex):
     """Per tip position: True when the tool dropped over it stops more than slack above."""
-    n = tips.shape[0]
-    out = np.zeros(n, np.bool_)
-    chunk = 256
-    for ch in prange((n + chunk - 1) // chunk):
-        Pt = np.zeros(7)
-        B = np.zeros(9)
-        args = (index, items, surf, trim, edges, nurbs)
-        for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
-            lim = tips[q, 2] + r + slack
-            out[q] = tool_drop_one(tips[q, 0], tips[q, 1], r, rho, lim, Pt, B, args, marks, mindex, bindex) > lim
-    return out
+    lim = np.ascontiguousarray(tips[:, 2] + r + slack)
+    xs, ys = np.ascontiguousarray(tips[:, 0]), np.ascontiguousarray(tips[:, 1])
+    z = _drop_lines(xs, ys, lim, r, rho, index, items, surf, trim, edges, nurbs, marks, mindex, bindex)[0]
+    return z > lim
