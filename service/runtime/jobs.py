@@ -377,7 +377,8 @@ class WorkerPool:
                 if self.config.retention_s and now - last_sweep >= min(RETENTION_SWEEP_S, self.config.retention_s / 2):
                     last_sweep = now
                     for rid in self.store.expired(now - self.config.retention_s):
-                        self.store.delete(rid)
+                        if self.active(rid) is None:  # not while its files are being made
+                            self.store.delete(rid)
                     for bid in self.store.expired_batches(now - self.config.retention_s):
                         self.store.delete_batch(bid)  # its reports went by their own age
             except StorageError as exc:

@@ -231,8 +231,19 @@ class Store:
         write_atomic(self.folder(report_id) / name, data)
         return hashlib.sha256(data).hexdigest()
 
+    def keep_file(self, report_id: str, name: str, written: Path) -> str:
+        """A file of a report written whole elsewhere in its folder (too large for memory):
+        synced, renamed to `name` (atomically), its SHA-256 (to record with `add_files`)."""
+        with open(written, "rb") as f:
+            os.fsync(f.fileno())
+        target = self.folder(report_id) / name
+        os.replace(written, target)
+        _fsync_dir(target.parent)
+        return _sha256(target)
+
     def add_files(self, report_id: str, digests: dict[str, str]) -> None:
-        """Record the checksums of files written to a report's folder (any state)."""
+        """Record the checksums of files written to a report's folder (any state); its
+        retention counts from then (a report is not deleted while its files are made)."""
         folder = self.folder(report_id)
         with self._db() as db:
             row = db.execute("SELECT files FROM reports WHERE id = ?", (report_id,)).fetchone()
@@ -240,7 +251,10 @@ class Store:
                 return
             files = {**json.loads(row[0]), **digests}
             size = sum((folder / n).stat().st_size for n in files if (folder / n).exists())
-            db.execute("UPDATE reports SET files = ?, bytes = ? WHERE id = ?", (json.dumps(files), size, report_id))
+            db.execute(
+                "UPDATE reports SET files = ?, bytes = ?, updated = ? WHERE id = ?",
+                (json.dumps(files), size, time.time(), report_id),
+            )
 
     def verified(self, rec: JobRecord, name: str) -> Path:
         """The path of a stored file whose content matches its recorded checksum; a missing or
