@@ -49,18 +49,6 @@ def _check(args: argparse.Namespace) -> int:
         t0 = time.perf_counter()
         problem: dict | None = None
         bar = Progress(Path(name).name, enabled=not args.quiet)
-        try:
-            if bar.tty:  # in a log the first line is the first stage (a refused file's lines come first)
-                bar(0.0, "reading the toolpath, building the part")
-            result, report = certify(Path(name).read_bytes(), req, progress=bar)
-        except (OSError, MillcertError) as exc:
-            bar.close()  # the bar's line ends before the problem is told
-            problem = _told(name, exc)
-        bar.close()
-        if problem is not None:
-            entries.append(Entry(Path(name).name, problem=problem, seconds=time.perf_counter() - t0))
-            code = 2
-            continue
         out = Path(args.out)
         if many:  # one folder per toolpath, named by its file
             stem, k = Path(name).stem, 1
@@ -69,6 +57,22 @@ def _check(args: argparse.Namespace) -> int:
                 stem = f"{Path(name).stem}-{k}"
             used.add(stem)
             out = out / stem
+        made = not out.exists()
+        try:
+            if bar.tty:  # in a log the first line is the first stage (a refused file's lines come first)
+                bar(0.0, "reading the toolpath, building the part")
+            out.mkdir(parents=True, exist_ok=True)  # the points are written there as the check goes
+            result, report = certify(Path(name).read_bytes(), req, out, progress=bar)
+        except (OSError, MillcertError) as exc:
+            bar.close()  # the bar's line ends before the problem is told
+            problem = _told(name, exc)
+            if made and out.is_dir() and not any(out.iterdir()):
+                out.rmdir()  # no folder left for a file that was not checked
+        bar.close()
+        if problem is not None:
+            entries.append(Entry(Path(name).name, problem=problem, seconds=time.perf_counter() - t0))
+            code = 2
+            continue
         files = write_report_folder(result, report, out)
         s = report["summary"]
         print(

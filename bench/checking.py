@@ -6,10 +6,11 @@ ratio of the fast projection to OpenCascade's BRepExtrema_DistShapeShape measure
 same run on the same machined points.
 
 Goals on the 2-core machine: projection >= 1,000,000 points/s, Z-buffer >= 150 million
-pairs/s, the whole report at 0.1 mm in under 5 s (#14; 15 s before) and 3 GiB. The 0.1 mm
-report is run again with the nominal heights cached (a second report of the same grid), and
-0.05 mm with its peak memory; 0.02 mm is not run: its merged arrays alone would need ~6 GiB
-until the memory bound of #14 is built.
+pairs/s, the whole report at 0.1 mm in under 5 s (#14; 15 s before), and memory set by the
+tile, not by the grid: 0.02 mm (some 100 million grid points) within 3 GiB. Each report is
+what a worker does: the check streamed to points.parquet (service.check.stream), its JSON,
+result.npz (the maps' raster); then the derived files (maps, renders, 3D view) apart. The
+0.1 mm report is run again with the nominal heights cached (a second report of the grid).
 """
 
 from __future__ import annotations
@@ -23,9 +24,11 @@ from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.gp import gp_Pnt
 
-from service.check.params import CheckParams
-from service.check.report import summarize
+from service.check.certify import report_bytes
+from service.check.params import CheckLimits, CheckParams
+from service.check.report import ensure_file, summarize
 from service.check.run import peak_rss, run_check
+from service.check.stream import stream_check
 from service.geometry.nominal import nominal_part
 from service.toolpath.generate import GenerateParams, generate
 from service.toolpath.model import Toolpath
@@ -67,7 +70,9 @@ def occ_points_per_second(part, pts: np.ndarray) -> float:
     return len(pts) / (time.perf_counter() - t)
 
 
-def main(steps=(0.5, 0.2, 0.1, 0.05)) -> None:
+def main(steps=(0.5, 0.2, 0.1, 0.05, 0.02)) -> None:
+    import tempfile
+
     t = time.perf_counter()
     part = nominal_part()
     print(f"nominal part (B-rep, face descriptions, rasters): {time.perf_counter() - t:.2f} s")
@@ -76,12 +81,26 @@ def main(steps=(0.5, 0.2, 0.1, 0.05)) -> None:
     run_check(path, CheckParams(R, grid_step=2.0, window=(0, 0, 20, 20)), part)
     print(f"path: {len(path):,} CL points; machine: 2 cores; stages timed after warm-up\n")
     occ_rate = None
+    limits = CheckLimits(max_grid_points=10**9)
     for g in steps:
-        peak_rss(reset=True)
-        t = time.perf_counter()
-        res = run_check(path, CheckParams(R, grid_step=g), part, measure_memory=True)
-        rep = summarize(res)
-        total = time.perf_counter() - t
+        with tempfile.TemporaryDirectory() as tmp:
+            folder = Path(tmp)
+            peak_rss(reset=True)
+            t = time.perf_counter()
+            res = stream_check(
+                path, CheckParams(R, grid_step=g), folder / "points.parquet", part, limits, measure_memory=True
+            )
+            rep = summarize(res)
+            for name, data in report_bytes(res, rep).items():
+                (folder / name).write_bytes(data)
+            total = time.perf_counter() - t
+            peak = peak_rss(reset=True) / 2**30
+            t = time.perf_counter()
+            for name in ("map.png", "render.png", "render-features.png", "view.json"):
+                ensure_file(folder, name)
+            files = time.perf_counter() - t
+            files_peak = peak_rss() / 2**30
+            parquet_mb = (folder / "points.parquet").stat().st_size / 2**20
         c, tm = res.counters, res.timings
         n_grid = len(res.xs) * len(res.ys)
         print(
@@ -94,9 +113,8 @@ def main(steps=(0.5, 0.2, 0.1, 0.05)) -> None:
         zb = c["zbuffer_pairs"] / tm["z-buffer"]
         pr = c["projected_points"] / tm["projection"]
         if occ_rate is None:
-            sample = np.column_stack(
-                [res.xs[res.ij[:, 1]], res.ys[res.ij[:, 0]], res.z_machined[res.ij[:, 0], res.ij[:, 1]]]
-            )
+            r = res.raster
+            sample = np.column_stack([r.xs[r.ij[:, 1]], r.ys[r.ij[:, 0]], r.z_machined[r.ij[:, 0], r.ij[:, 1]]])
             sample = sample[np.random.default_rng(0).choice(len(sample), 100, replace=False)]
             occ_rate = occ_points_per_second(part, sample)
         print(f"  z-buffer: {zb / 1e6:8.1f} million pairs/s (goal 150)")
@@ -104,7 +122,11 @@ def main(steps=(0.5, 0.2, 0.1, 0.05)) -> None:
             f"  projection: {pr:12,.0f} points/s (goal 1,000,000); OpenCascade DistShapeShape "
             f"{occ_rate:,.0f} points/s: ratio {pr / occ_rate:,.0f}x"
         )
-        print(f"  whole report: {total:.2f} s (goal at 0.1 mm: < 5 s)\n")
+        print(
+            f"  whole report: {total:.2f} s, peak RSS {peak:.2f} GiB (goals at 0.1 mm: < 5 s; at 0.02 mm: < 3 GiB); "
+            f"points.parquet {parquet_mb:,.0f} MiB"
+        )
+        print(f"  maps, renders, 3D view from its raster: {files:.2f} s, peak RSS {files_peak:.2f} GiB\n")
     cached_rerun(part, path, min(steps, key=lambda g: abs(g - 0.1)))
 
 
@@ -126,4 +148,4 @@ def cached_rerun(part, path, g: float) -> None:
 
 
 if __name__ == "__main__":
-    main(tuple(float(a) for a in sys.argv[1:]) or (0.5, 0.2, 0.1, 0.05))
+    main(tuple(float(a) for a in sys.argv[1:]) or (0.5, 0.2, 0.1, 0.05, 0.02))

@@ -16,7 +16,7 @@ from cad.layout import FEATURES
 from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest, skip_numbers
 from service.check.report import DERIVED_FILES, ensure_file, save_result, summarize
-from service.check.run import CheckResult, run_check
+from service.check.stream import StreamedCheck, stream_check
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part
 from service.toolpath.formats import read_toolpath
@@ -236,26 +236,30 @@ def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dic
 
 
 def certify(
-    data: bytes, req: CheckRequest, report_id: str | None = None, progress=None, limits: Limits = DEFAULT_LIMITS
-) -> tuple[CheckResult, dict]:
+    data: bytes, req: CheckRequest, out: Path, report_id: str | None = None, progress=None,
+    limits: Limits = DEFAULT_LIMITS,
+) -> tuple[StreamedCheck, dict]:  # fmt: skip
+    """Check a toolpath file, its points written to out/points.parquet as the tiles come; the
+    check and its report."""
     path, params = prepare(data, req, limits)
     part = nominal_part(params.part)
-    result = run_check(path, params, part, progress=progress)
+    result = stream_check(path, params, Path(out) / "points.parquet", part, progress=progress)
     report = summarize(result, report_id, parameters_of(req, path, params))
     if path.warnings:
         report["warnings"] = path.warnings[:50]
     return result, report
 
 
-def report_bytes(result: CheckResult, report: dict) -> dict[str, bytes]:
-    """report.json and result.npz, as the bytes to store."""
+def report_bytes(result: StreamedCheck, report: dict) -> dict[str, bytes]:
+    """report.json and result.npz (the maps' raster), as the bytes to store."""
     buf = io.BytesIO()
-    save_result(result, buf)
+    save_result(result.raster, buf)
     return {"report.json": json.dumps(report, indent=2, default=_json_default).encode(), "result.npz": buf.getvalue()}
 
 
-def write_report_folder(result: CheckResult, report: dict, out: Path) -> list[Path]:
-    """report.json, result.npz, points.csv and map.png in `out`."""
+def write_report_folder(result: StreamedCheck, report: dict, out: Path) -> list[Path]:
+    """report.json and result.npz beside the check's points.parquet in `out`, and the files
+    drawn from them (points.csv, the maps, the renders, the 3D view)."""
     out.mkdir(parents=True, exist_ok=True)
     for name, data in report_bytes(result, report).items():
         (out / name).write_bytes(data)

@@ -58,14 +58,13 @@ class LocalTiles:
 
     name = "local"
 
-    def run(self, inputs: list, params, part, tol, cache, clock, counters, on_tile: Callable[[int], None]) -> list:
+    def run(self, inputs: list, params, part, tol, cache, clock, counters, on_done: Callable[[int], None],
+            take: Callable[[Any], None]) -> None:  # fmt: skip
         from service.check.run import check_tile
 
-        out = []
         for n, inp in enumerate(inputs):
-            out.append(check_tile(inp, params, part, tol, clock, counters, cache))
-            on_tile(n + 1)
-        return out
+            take(check_tile(inp, params, part, tol, clock, counters, cache))
+            on_done(n + 1)
 
 
 class DaskTiles:
@@ -94,7 +93,10 @@ class DaskTiles:
                 raise EngineError(f"the Dask scheduler at {self.address} cannot be reached ({exc})") from None
             return self._client
 
-    def run(self, inputs: list, params, part, tol, cache, clock, counters, on_tile: Callable[[int], None]) -> list:
+    def run(self, inputs: list, params, part, tol, cache, clock, counters, on_done: Callable[[int], None],
+            take: Callable[[Any], None]) -> None:  # fmt: skip
+        """Every tile submitted at once; each taken in order as soon as it and those before it
+        are done (a tile that comes early waits, on its worker, for its turn)."""
         from distributed import as_completed
 
         client = self.client()
@@ -102,19 +104,21 @@ class DaskTiles:
         futures = [
             client.submit(compute_tile, inp, params, tol, cache_dir, retries=TILE_RETRIES, pure=False) for inp in inputs
         ]
-        order = {f.key: n for n, f in enumerate(futures)}
-        out: list = [None] * len(futures)
-        done = 0
+        finished: set = set()
+        following = 0  # the next tile to take
         try:
             for fut in as_completed(futures, loop=client.loop):
-                tile, timings, tile_counters = fut.result()
-                out[order[fut.key]] = tile
-                for k, v in timings.items():
-                    clock.add(k, v)
-                for k, v in tile_counters.items():
-                    counters[k] = counters.get(k, 0.0) + v
-                done += 1
-                on_tile(done)
+                finished.add(fut.key)
+                while following < len(futures) and futures[following].key in finished:
+                    tile, timings, tile_counters = futures[following].result()
+                    futures[following].release()  # its result is taken: the cluster may forget it
+                    for k, v in timings.items():
+                        clock.add(k, v)
+                    for k, v in tile_counters.items():
+                        counters[k] = counters.get(k, 0.0) + v
+                    take(tile)
+                    following += 1
+                on_done(len(finished))
         except EngineError:
             raise
         except (OSError, TimeoutError) as exc:
@@ -128,7 +132,6 @@ class DaskTiles:
         finally:
             for fut in futures:
                 fut.release()
-        return out
 
     def close(self) -> None:
         with self._lock:

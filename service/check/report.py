@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import csv
 import json
-import math
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,102 +15,41 @@ import numpy as np
 
 from service import __version__
 from service.check.render import write_feature_renders, write_render
-from service.check.run import EXCESS, GOUGE, IN_BAND, REACH_SHAPES, STATUSES, UNCUT, UNREACHABLE, CheckResult
+from service.check.run import REACH_SHAPES, STATUSES, CheckResult
+from service.check.tally import Chunk, Tally
 from service.check.view import view_data
 
-EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
-WORST_POINTS = 25
+
+def tally_of(res) -> Tally:
+    """The statistics of a check: gathered as its tiles came (a streamed check), or over its
+    arrays now, the same way (service.check.tally)."""
+    tally = getattr(res, "tally", None)
+    if tally is not None:
+        return tally
+    band = res.params.band
+    tally = Tally(res.part.face_features, band.lower, band.upper)
+    jj, ii = res.ij[:, 0], res.ij[:, 1]
+    tally.add(
+        Chunk(jj, ii, res.xs[ii], res.ys[jj], res.z_machined[jj, ii], res.z_nominal, res.e, res.face, res.status,
+              res.line, getattr(res, "tool", None))
+    )  # fmt: skip
+    return tally
 
 
-def _f(x) -> float | None:
-    return None if x is None or not math.isfinite(x) else float(x)
-
-
-def _stats(e: np.ndarray, status: np.ndarray) -> dict:
-    counts = np.bincount(status, minlength=len(STATUSES))
-    ev = np.isin(status, EVALUATED)
-    ee = e[ev]
-    n = int(ev.sum())
-    out: dict[str, Any] = {"evaluated": n}
-    out.update({name: int(counts[k]) for k, name in enumerate(STATUSES)})
-    if n:
-        gouge = ee[status[ev] == GOUGE]
-        excess = ee[status[ev] == EXCESS]
-        out.update(
-            {
-                "min": _f(ee.min()),
-                "max": _f(ee.max()),
-                "mean": _f(ee.mean()),
-                "std": _f(ee.std()),
-                "rms": _f(math.sqrt(float(np.mean(ee * ee)))),
-                "largest_gouge": _f(-gouge.min()) if len(gouge) else 0.0,
-                "largest_excess": _f(excess.max()) if len(excess) else 0.0,
-                "share_in_band": counts[IN_BAND] / n,
-            }
-        )
-    else:
-        out.update(
-            {
-                "min": None,
-                "max": None,
-                "mean": None,
-                "std": None,
-                "rms": None,
-                "largest_gouge": 0.0,
-                "largest_excess": 0.0,
-                "share_in_band": None,
-            }
-        )
-    out["verdict"] = verdict_of(counts, n)
-    return out
-
-
-def verdict_of(counts: np.ndarray, evaluated: int) -> str:
-    """certified: some points evaluated, none out of the band, none left uncut (a verdict is
-    never better than the evidence); not_checked: no point to judge by (a vertical face, a
-    feature left out of the check)."""
-    if counts[EXCESS] or counts[GOUGE] or counts[UNCUT]:
-        return "not_certified"
-    return "certified" if evaluated else "not_checked"
-
-
-def _exceedance(e, status, lower, upper):
-    x = np.zeros(len(e))
-    m = status == EXCESS
-    x[m] = e[m] - upper
-    m = status == GOUGE
-    x[m] = lower - e[m]
-    return x
-
-
-def summarize(res: CheckResult, report_id: str | None = None, parameters: dict | None = None) -> dict:
-    """The report's JSON (docs/contract.md; api/schemas.py types every field)."""
+def summarize(res, report_id: str | None = None, parameters: dict | None = None) -> dict:
+    """The report's JSON (docs/contract.md; api/schemas.py types every field) of a CheckResult
+    or a streamed check (service.check.stream)."""
     part = res.part
     band = res.params.band
-    e, status, face = res.e, res.status.astype(np.int64), res.face
-    over = _exceedance(e, status, band.lower, band.upper)
-    features, faces = [], []
-    feature_ids = list(dict.fromkeys(lab.feature for lab in part.part.labels))
-    feat_of_face = np.array([feature_ids.index(lab.feature) for lab in part.part.labels] + [-1], np.int64)
-
-    def groups(key: np.ndarray, n: int):
-        """The points of each key 0..n-1 (one sort, not a mask per group)."""
-        order = np.argsort(key, kind="stable")
-        bounds = np.searchsorted(key[order], np.arange(n + 1))
-        return [order[bounds[k] : bounds[k + 1]] for k in range(n)]
-
-    def stats(m: np.ndarray) -> dict:
-        s = _stats(e[m], status[m])
-        s["worst_exceedance"] = float(over[m].max()) if len(m) else 0.0
-        return s
-
-    for fid, m in zip(
-        feature_ids, groups(feat_of_face[face], len(feature_ids)), strict=True
-    ):  # face -1: the last entry, -1
-        features.append({"feature": fid, **stats(m)})
-    for lab, m in zip(part.part.labels, groups(face, len(part.part.labels)), strict=True):
-        faces.append({"face": lab.id, "feature": lab.feature, "kind": lab.kind, **stats(m)})
-    summary = _stats(e, status)
+    tally = tally_of(res)
+    n_faces = tally.n_faces
+    features = [{"feature": fid, **tally.stats(n_faces + k)} for k, fid in enumerate(tally.feature_ids)]
+    faces = [
+        {"face": lab.id, "feature": lab.feature, "kind": lab.kind, **tally.stats(k)}
+        for k, lab in enumerate(part.part.labels)
+    ]
+    summary = tally.stats(-1, with_worst=False)
+    points = tally.points
     verdict = summary.pop("verdict")
     if verdict == "not_checked":  # the toolpath evidenced nothing: not a certificate
         verdict = "not_certified"
@@ -122,24 +60,22 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
         (f for f in features if f["verdict"] == "not_certified"), key=lambda f: -f["worst_exceedance"]
     )
     failing_faces = sorted((f for f in faces if f["verdict"] == "not_certified"), key=lambda f: -f["worst_exceedance"])
-    worst = np.argsort(-over, kind="stable")[:WORST_POINTS]
-    worst = worst[over[worst] > 0]
-    jj, ii = res.ij[:, 0], res.ij[:, 1]
+    w = tally.worst
     worst_points = [
         {
-            "x": float(res.xs[ii[k]]),
-            "y": float(res.ys[jj[k]]),
-            "z_machined": float(res.z_machined[jj[k], ii[k]]),
-            "z_nominal": float(res.z_nominal[k]),
-            "deviation": float(e[k]),
-            "exceedance": float(over[k]),
-            "face": part.face_ids[face[k]],
-            "feature": part.face_features[face[k]],
-            "status": STATUSES[status[k]],
-            "toolpath_line": int(res.line[k]),
-            "tool": int(res.tool[k]) if res.tool is not None and res.tool[k] >= 0 else None,
+            "x": float(w["x"][k]),
+            "y": float(w["y"][k]),
+            "z_machined": float(w["z_machined"][k]),
+            "z_nominal": float(w["z_nominal"][k]),
+            "deviation": float(w["e"][k]),
+            "exceedance": float(w["over"][k]),
+            "face": part.face_ids[w["face"][k]],
+            "feature": part.face_features[w["face"][k]],
+            "status": STATUSES[w["status"][k]],
+            "toolpath_line": int(w["line"][k]),
+            "tool": int(w["tool"][k]) if w["tool"][k] >= 0 else None,
         }
-        for k in worst
+        for k in range(len(w.get("over", ())))
     ]
     tools = [
         {"index": i, **t.as_json(), "reachability": t.shape in REACH_SHAPES}
@@ -169,18 +105,18 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
             "step": res.params.grid_step,
             "nx": len(res.xs),
             "ny": len(res.ys),
-            "points_on_part": int(len(e)),
+            "points_on_part": points,
         },
         "toolpath": {"points": res.toolpath_points, "segments": res.toolpath_segments},
         "tools": tools,
         "coverage": {
             "region": list(res.params.window) if res.params.window else None,
             "features": list(res.params.features) if res.params.features else None,
-            "points": int(len(e)),
+            "points": points,
             "evaluated": summary["evaluated"],
             "uncut": summary["uncut"],
             "not_checkable": summary["not_checkable"],
-            "share_evaluated": summary["evaluated"] / len(e) if len(e) else 0.0,
+            "share_evaluated": summary["evaluated"] / points if points else 0.0,
         },
         "summary": summary,
         "failing": {"features": [f["feature"] for f in failing_features], "faces": [f["face"] for f in failing_faces]},
@@ -193,74 +129,101 @@ def summarize(res: CheckResult, report_id: str | None = None, parameters: dict |
     }
 
 
-def write_points_csv(res: Result, out: TextIO | str | os.PathLike) -> None:
-    """x,y,z_machined,z_nominal,deviation,face,feature,status,toolpath_line — one row per grid
-    point on the part (deviation empty where not evaluated)."""
+CSV_HEADER = ["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"]
+
+
+def write_points_csv(parquet: str | os.PathLike, out: TextIO | str | os.PathLike) -> None:
+    """points.csv from points.parquet, a row group at a time: x,y,z_machined,z_nominal,
+    deviation,face,feature,status,toolpath_line — one row per grid point on the part
+    (deviation empty where not evaluated)."""
     if isinstance(out, (str, os.PathLike)):
         with open(out, "w", newline="") as f:
-            write_points_csv(res, f)
+            write_points_csv(parquet, f)
         return
+    import pyarrow.parquet as pq
+
     w = csv.writer(out, lineterminator="\n")
-    w.writerow(["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"])
-    part = res.part
-    jj, ii = res.ij[:, 0], res.ij[:, 1]
-    xs, ys, zm = res.xs[ii], res.ys[jj], res.z_machined[jj, ii]
-    fids = np.where(res.face >= 0, part.face_ids[np.maximum(res.face, 0)], "")
-    feats = np.where(res.face >= 0, part.face_features[np.maximum(res.face, 0)], "")
-    names = np.array(STATUSES)[res.status]
-    for k in range(len(res.e)):
-        e = res.e[k]
-        w.writerow(
-            [
-                f"{xs[k]:.6f}",
-                f"{ys[k]:.6f}",
-                f"{zm[k]:.9f}",
-                f"{res.z_nominal[k]:.9f}",
-                "" if not math.isfinite(e) else f"{e:.9f}",
-                fids[k],
-                feats[k],
-                names[k],
-                int(res.line[k]),
-            ]
+    w.writerow(CSV_HEADER)
+    with pq.ParquetFile(parquet) as pf:
+        for batch in pf.iter_batches(batch_size=1 << 16):
+            cols = batch.to_pydict()
+            for x, y, zm, zn, e, fid, feat, st, line in zip(*(cols[c] for c in CSV_HEADER), strict=True):
+                w.writerow(
+                    [
+                        f"{x:.6f}",
+                        f"{y:.6f}",
+                        f"{zm:.9f}",
+                        f"{zn:.9f}",
+                        "" if e is None else f"{e:.9f}",
+                        fid or "",
+                        feat or "",
+                        st,
+                        line,
+                    ]
+                )
+
+
+PARQUET_ROW_GROUP = 1 << 20  # rows per row group at most: a reader can take the points a million at a time
+
+
+class PointsParquet:
+    """points.parquet written a chunk of points at a time (service.check.tally.Chunk), at full
+    precision: x, y, z_machined, z_nominal, deviation (null where not evaluated), face, feature
+    and status (dictionary-encoded), toolpath_line — one row per grid point on the part, in the
+    grid's row order."""
+
+    def __init__(self, path: str | os.PathLike, face_ids, face_features):
+        import pyarrow as pa
+
+        self.path = path
+        self.face_ids = pa.array([str(f) for f in face_ids], pa.string())
+        self.features = pa.array([str(f) for f in face_features], pa.string())
+        self.statuses = pa.array(list(STATUSES), pa.string())
+        self.writer: Any = None
+
+    def add(self, c: Chunk) -> None:
+        import pyarrow as pa
+        import pyarrow.parquet as pq
+
+        face_no = np.asarray(c.face)
+        face = pa.array(np.maximum(face_no, 0).astype(np.int32), mask=face_no < 0)  # null: no face there
+        e = np.asarray(c.e, np.float64)
+        table = pa.table(
+            {
+                "x": pa.array(np.asarray(c.x, np.float64)),
+                "y": pa.array(np.asarray(c.y, np.float64)),
+                "z_machined": pa.array(np.asarray(c.z_machined, np.float64)),
+                "z_nominal": pa.array(np.asarray(c.z_nominal, np.float64)),
+                "deviation": pa.array(e, mask=~np.isfinite(e)),
+                "face": pa.DictionaryArray.from_arrays(face, self.face_ids),
+                "feature": pa.DictionaryArray.from_arrays(face, self.features),
+                "status": pa.DictionaryArray.from_arrays(pa.array(np.asarray(c.status, np.int32)), self.statuses),
+                "toolpath_line": pa.array(np.asarray(c.line, np.int64)),
+            }
         )
+        if self.writer is None:
+            self.writer = pq.ParquetWriter(self.path, table.schema, compression="zstd")
+        self.writer.write_table(table, row_group_size=PARQUET_ROW_GROUP)
 
-
-PARQUET_ROW_GROUP = 1 << 20  # rows per row group: a reader can take the points a million at a time
+    def close(self) -> None:
+        """The file's footer written (an empty check: a file of no row)."""
+        if self.writer is None:
+            ints, floats = np.zeros(0, np.int64), np.zeros(0)
+            self.add(Chunk(ints, ints, floats, floats, floats, floats, floats, ints, ints, ints, None))
+        if self.writer is not None:
+            self.writer.close()
+            self.writer = None
 
 
 def write_points_parquet(res: Result, out: str | os.PathLike) -> None:
-    """The points of points.csv in Parquet, at full precision: x, y, z_machined, z_nominal,
-    deviation (null where not evaluated), face, feature and status (dictionary-encoded),
-    toolpath_line — one row per grid point on the part, in the grid's row order."""
-    import pyarrow as pa
-    import pyarrow.parquet as pq
-
-    part = res.part
+    """points.parquet of a whole check in memory."""
+    w = PointsParquet(out, res.part.face_ids, res.part.face_features)
     jj, ii = res.ij[:, 0], res.ij[:, 1]
-    face_ids = [str(f) for f in part.face_ids]
-    features = [str(f) for f in part.face_features]
-    no_face = res.face < 0  # null: no face there
-    face = pa.array(np.maximum(res.face, 0).astype(np.int32), mask=no_face)
-
-    def labels(names: list) -> pa.Array:
-        return pa.DictionaryArray.from_arrays(face, pa.array(names, pa.string()))
-
-    table = pa.table(
-        {
-            "x": pa.array(res.xs[ii]),
-            "y": pa.array(res.ys[jj]),
-            "z_machined": pa.array(res.z_machined[jj, ii]),
-            "z_nominal": pa.array(res.z_nominal),
-            "deviation": pa.array(res.e, mask=~np.isfinite(res.e)),
-            "face": labels(face_ids),
-            "feature": labels(features),
-            "status": pa.DictionaryArray.from_arrays(
-                pa.array(res.status.astype(np.int32)), pa.array(list(STATUSES), pa.string())
-            ),
-            "toolpath_line": pa.array(res.line.astype(np.int64)),
-        }
-    )
-    pq.write_table(table, out, row_group_size=PARQUET_ROW_GROUP, compression="zstd")
+    w.add(
+        Chunk(jj, ii, res.xs[ii], res.ys[jj], res.z_machined[jj, ii], res.z_nominal, res.e, res.face, res.status,
+              res.line, getattr(res, "tool", None))
+    )  # fmt: skip
+    w.close()
 
 
 @dataclass
@@ -297,6 +260,7 @@ def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
         line=res.line.astype(np.int64),
         band=np.array([res.params.band.lower, res.params.band.upper]),
         grid_step=res.params.grid_step,
+        stride=getattr(res.params, "stride", 1),
         tool_radius=res.params.tool_radius,
         face_ids=res.part.face_ids,
         face_features=res.part.face_features,
@@ -306,7 +270,10 @@ def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
 def load_result(file: str | os.PathLike) -> StoredResult:
     d = np.load(file, allow_pickle=False)
     band = SimpleNamespace(lower=float(d["band"][0]), upper=float(d["band"][1]))
-    params = SimpleNamespace(band=band, grid_step=float(d["grid_step"]), tool_radius=float(d["tool_radius"]))
+    stride = int(d["stride"]) if "stride" in d else 1  # a raster's block (1: every grid point)
+    params = SimpleNamespace(
+        band=band, grid_step=float(d["grid_step"]), tool_radius=float(d["tool_radius"]), stride=stride
+    )
     part = SimpleNamespace(face_ids=d["face_ids"], face_features=d["face_features"])
     return StoredResult(
         d["xs"],
@@ -330,19 +297,24 @@ DERIVED_FILES = (
     "render.png",
     "render-features.png",
     "view.json",
-)  # from result.npz, report.json
+)  # from result.npz, report.json, points.parquet (a check's own file since the points are streamed)
+ON_REQUEST = ("points.csv",)  # made when first asked for (at a fine grid, gigabytes of text)
 
 
 def make_file(folder: Path, name: str, out: Path) -> None:
-    """Write one of DERIVED_FILES of the report stored in `folder` to `out`."""
-    res = load_result(folder / "result.npz")
+    """Write one of DERIVED_FILES of the report stored in `folder` to `out`: points.csv from
+    points.parquet (made first from result.npz for a report stored before the points were
+    streamed: its result.npz holds every point), the pictures from result.npz."""
     if name == "points.csv":
-        write_points_csv(res, out)
-    elif name == "points.parquet":
+        write_points_csv(ensure_file(folder, "points.parquet"), out)
+        return
+    res = load_result(folder / "result.npz")
+    if name == "points.parquet":
         write_points_parquet(res, out)
     elif name == "map.png":
-        verdict = json.loads((folder / "report.json").read_text()).get("verdict", "")
-        write_maps(res, out, f"verdict: {verdict}")
+        rep = json.loads((folder / "report.json").read_text())
+        counts = [rep["summary"][s] for s in STATUSES] if "summary" in rep else None
+        write_maps(res, out, f"verdict: {rep.get('verdict', '')}", counts)
     elif name == "render.png":
         write_render(res, out)
     elif name == "render-features.png":
@@ -387,7 +359,7 @@ def _grids(res: Result):
     return st, ev, extent
 
 
-def status_panel(ax, res: Result, title: str = "status of each grid point") -> None:
+def status_panel(ax, res: Result, title: str = "status of each grid point", counts=None) -> None:
     """The paper's fig. 10: top view coloured by status, with the counts in the legend."""
     from matplotlib.colors import ListedColormap
     from matplotlib.patches import Patch
@@ -397,7 +369,8 @@ def status_panel(ax, res: Result, title: str = "status of each grid point") -> N
     ax.imshow(
         st, origin="lower", extent=extent, cmap=cmap, vmin=-0.5, vmax=len(STATUSES) - 0.5, interpolation="nearest"
     )
-    counts = np.bincount(res.status, minlength=len(STATUSES))
+    if counts is None:  # the points drawn (a raster's cells: give the report's own counts)
+        counts = np.bincount(res.status, minlength=len(STATUSES))
     ax.legend(
         handles=[Patch(color=STATUS_COLOURS[s], label=f"{s} ({counts[k]:,})") for k, s in enumerate(STATUSES)],
         loc="upper center",
@@ -435,14 +408,16 @@ def deviation_panel(fig, ax, res: Result, title: str | None = None) -> None:
 
 def _caption(res: Result) -> str:
     band = res.params.band
-    return (
-        f"grid step {res.params.grid_step:g} mm, tool radius {res.params.tool_radius:g} mm, "
-        f"band [{band.lower:g}, {band.upper:g}] mm"
-    )
+    f = getattr(res.params, "stride", 1)
+    grid = f"grid step {res.params.grid_step / f:g} mm"
+    if f > 1:
+        grid += f" (a pixel: the worst of {f} × {f} grid points)"
+    return f"{grid}, tool radius {res.params.tool_radius:g} mm, band [{band.lower:g}, {band.upper:g}] mm"
 
 
-def write_maps(res: Result, path: str | os.PathLike, title: str = "") -> None:
-    """PNG with the status map and the deviation map (diverging, saturated at the band)."""
+def write_maps(res: Result, path: str | os.PathLike, title: str = "", counts=None) -> None:
+    """PNG with the status map and the deviation map (diverging, saturated at the band); the
+    legend's counts are `counts` (per status) when given, else those of the points drawn."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -451,7 +426,7 @@ def write_maps(res: Result, path: str | os.PathLike, title: str = "") -> None:
     _, _, extent = _grids(res)
     aspect = (extent[3] - extent[2]) / max(1e-9, extent[1] - extent[0])
     fig, axes = plt.subplots(1, 2, figsize=(15, 6.8 * min(1.6, max(0.5, aspect)) + 1.2))
-    status_panel(axes[0], res)
+    status_panel(axes[0], res, counts=counts)
     deviation_panel(fig, axes[1], res)
     fig.suptitle((title + "  " if title else "") + _caption(res))
     fig.tight_layout()

@@ -9,9 +9,10 @@ not used.
 
 from __future__ import annotations
 
-import math
 import time
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 
@@ -108,43 +109,66 @@ def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
 
 
 COLLISION_BLOCK = 16  # grid cells per side of the blocks whose highest point skips a segment
+MAX_COLLISIONS = 50
 
 
-def assembly_check(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray, zn: np.ndarray, xs: np.ndarray,
-                   ys: np.ndarray, g: float, tol: Tolerances) -> list[dict]:  # fmt: skip
-    """The shank and the holder of every move (feed and rapid) against the part's highest
-    point on each grid line of the check: per toolpath line, the deepest intrusion (mm), its
-    place and the piece it hits; deepest first, at most 50."""
+@dataclass(frozen=True)
+class Assembly:
+    """The shanks and holders of a check's tools, and every move in tool tips: what a tile
+    needs to find where they enter the part (service.geometry.kernels.tools.assembly_collisions)."""
+
+    a: np.ndarray  # (m, 3) tip at each segment's start, mm
+    b: np.ndarray  # (m, 3) at its end
+    tool_of_seg: np.ndarray  # (m,)
+    prims: np.ndarray  # (p, 4) h, r_in, r_out, slope of every tool's pieces
+    prim_start: np.ndarray  # (tools + 1,) tool t's pieces from prim_start[t]
+    names: tuple[str, ...]  # each piece's name (shank, holder...)
+    reach: np.ndarray  # (m,) how far from its XY segment a segment's pieces reach
+
+
+def assembly_of(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray) -> Assembly | None:
+    """The assembly of the check's tools over every move (feed and rapid); None when no tool
+    has more than its flutes."""
+    if not any(tl.assembly() for tl in tools):
+        return None
     a, b, _, seg_end = tip_segments(path, tools, tool_of_point)
-    prims, start = [], [0]
-    names: list[str] = []
+    prims, start, names = [], [0], []
     for tl in tools:
         for name, h, r_in, r_out, slope in tl.assembly():
             prims.append((h, r_in, r_out, slope))
             names.append(name)
         start.append(len(prims))
-    height = np.where(np.isfinite(zn), zn, -np.inf)
-    depth, jj, ii, pp = assembly_collisions(
-        a, b, tool_of_point[seg_end], np.array(prims, float).reshape(-1, 4), np.array(start, np.int64), height,
-        xs[0], ys[0], g, COLLISION_BLOCK, block_max(height, COLLISION_BLOCK),
-    )  # fmt: skip
-    hits = np.nonzero(depth > tol.rapid_cut)[0]
+    prim = np.array(prims, float).reshape(-1, 4)
+    start_ = np.array(start, np.int64)
+    tool_of_seg = tool_of_point[seg_end]
+    reach_of_tool = np.array([prim[start_[t] : start_[t + 1], 2].max(initial=0.0) for t in range(len(tools))])
+    return Assembly(a, b, tool_of_seg, prim, start_, tuple(names), reach_of_tool[tool_of_seg])
+
+
+def collisions_of(hits: dict[int, tuple], path: Toolpath, seg_end: np.ndarray, tools_of_seg: np.ndarray,
+                  names: tuple[str, ...], xs: np.ndarray, ys: np.ndarray, tol: Tolerances) -> list[dict]:  # fmt: skip
+    """Per toolpath line, the deepest intrusion (mm) of the part into a shank or holder over
+    the segments' deepest (`hits`: segment → depth, row, column, piece, height), its place and
+    the piece it hits; deepest first, at most MAX_COLLISIONS."""
     by_line: dict[int, dict] = {}
-    for k in hits:
+    for k in sorted(hits):
+        depth, j, i, p, z = hits[k]
+        if depth <= tol.rapid_cut:
+            continue
         line = int(path.line[seg_end[k]])
-        if line in by_line and by_line[line]["depth"] >= depth[k]:
+        if line in by_line and by_line[line]["depth"] >= depth:
             continue
         by_line[line] = {
             "line": line,
-            "depth": float(depth[k]),
-            "x": float(xs[ii[k]]),
-            "y": float(ys[jj[k]]),
-            "z": float(zn[jj[k], ii[k]]),
-            "part": names[pp[k]],
-            "tool": int(tool_of_point[seg_end[k]]),
+            "depth": float(depth),
+            "x": float(xs[i]),
+            "y": float(ys[j]),
+            "z": float(z),
+            "part": names[p],
+            "tool": int(tools_of_seg[k]),
             "rapid": bool(path.rapid[seg_end[k]]),
         }
-    return sorted(by_line.values(), key=lambda c: -c["depth"])[:50]
+    return sorted(by_line.values(), key=lambda c: -c["depth"])[:MAX_COLLISIONS]
 
 
 TILE_POINTS = 1 << 22  # grid points of a tile by default (2048 × 2048): one tile up to 0.1 mm
@@ -152,11 +176,14 @@ TILE_POINTS = 1 << 22  # grid points of a tile by default (2048 × 2048): one ti
 STAGES = {"z-buffer": 0.3, "nominal heights": 0.15, "projection": 0.3, "reachability": 0.25}
 
 
-def tile_ranges(ny: int, nx: int, tile_points: int) -> list[tuple[int, int, int, int]]:
-    """(j0, j1, i0, i1) of square tiles of at most `tile_points` points covering ny × nx, row
-    blocks first."""
-    side = max(1, math.isqrt(max(1, tile_points)))
-    return [(j0, min(j0 + side, ny), i0, min(i0 + side, nx)) for j0 in range(0, ny, side) for i0 in range(0, nx, side)]
+def tile_ranges(ny: int, nx: int, tile_points: int, rows_multiple: int = 1) -> list[tuple[int, int, int, int]]:
+    """(j0, j1, i0, i1) of the tiles covering ny × nx: strips of whole rows, of at most
+    `tile_points` points (at least one row), their heights a multiple of `rows_multiple` (the
+    maps' blocks then never straddle two tiles). Whole rows keep the points of tile after tile
+    in the grid's row order: a report is written as its tiles come."""
+    rows = max(1, tile_points // max(1, nx))
+    rows = max(rows_multiple, rows - rows % rows_multiple)
+    return [(j0, min(j0 + rows, ny), 0, nx) for j0 in range(0, ny, rows)]
 
 
 @dataclass
@@ -179,6 +206,7 @@ class _Setup:
     R: float  # the ball's radius (the check's tool radius)
     z_stock: float
     wanted: np.ndarray | None  # faces of the features asked (None: all)
+    assembly: Assembly | None  # the shanks and holders, when a tool has them
 
 
 @dataclass
@@ -189,7 +217,6 @@ class _Tile:
     j0: int
     i0: int
     z_m: np.ndarray
-    zn: np.ndarray
     jj: np.ndarray
     ii: np.ndarray
     z_nominal: np.ndarray
@@ -199,6 +226,7 @@ class _Tile:
     line: np.ndarray
     tool: np.ndarray
     rapid_cuts: dict[int, tuple[int, float]]
+    hits: dict[int, tuple]  # segment → its shank's or holder's deepest in the part here
 
 
 @dataclass(frozen=True)
@@ -225,19 +253,41 @@ class TileInput:
     lines: np.ndarray  # the source line of each
     z_stock: float
     wanted: np.ndarray | None
+    # the moves whose shank or holder reaches the tile (their numbers, tips, tools), and the
+    # pieces (Assembly); None without an assembly
+    c_seg: np.ndarray | None = None
+    c_a: np.ndarray | None = None
+    c_b: np.ndarray | None = None
+    c_tool: np.ndarray | None = None
+    prims: np.ndarray | None = None
+    prim_start: np.ndarray | None = None
+
+
+def _meets(a: np.ndarray, b: np.ndarray, reach: np.ndarray, box: tuple[float, float, float, float]) -> np.ndarray:
+    """The segments a → b (m, 3) whose XY box grown by reach (m,) meets box (x0, x1, y0, y1)."""
+    lo = np.minimum(a[:, :2], b[:, :2]) - reach[:, None]
+    hi = np.maximum(a[:, :2], b[:, :2]) + reach[:, None]
+    x0, x1, y0, y1 = box
+    return np.nonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1))[0]
 
 
 def tile_input(s: _Setup, path: Toolpath, box: tuple[int, int, int, int]) -> TileInput:
     """The tile's input: the segments whose reach meets it (a grid step of margin: the kernel
     clips exactly), in the toolpath's order (the lowest number wins a tie, as untiled)."""
     j0, j1, i0, i1 = box
-    lo = np.minimum(s.a[:, :2], s.b[:, :2]) - s.reach[:, None]
-    hi = np.maximum(s.a[:, :2], s.b[:, :2]) + s.reach[:, None]
-    x0, x1, y0, y1 = s.xs[i0] - s.g, s.xs[i1 - 1] + s.g, s.ys[j0] - s.g, s.ys[j1 - 1] + s.g
-    idx = np.nonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1))[0]
-    return TileInput(
+    around = (s.xs[i0] - s.g, s.xs[i1 - 1] + s.g, s.ys[j0] - s.g, s.ys[j1 - 1] + s.g)
+    idx = _meets(s.a, s.b, s.reach, around)
+    inp = TileInput(
         box, float(s.xs[0]), float(s.ys[0]), s.g, s.xs[i0:i1], s.ys[j0:j1], s.one_ball, s.R, s.a[idx], s.b[idx],
         s.rapid[idx], s.tool_of_seg[idx], s.rows, s.tools, idx, path.line[s.seg_end[idx]], s.z_stock, s.wanted,
+    )  # fmt: skip
+    if s.assembly is None:
+        return inp
+    asm = s.assembly
+    c = _meets(asm.a, asm.b, asm.reach, around)
+    return replace(
+        inp, c_seg=c, c_a=asm.a[c], c_b=asm.b[c], c_tool=asm.tool_of_seg[c], prims=asm.prims,
+        prim_start=asm.prim_start,
     )  # fmt: skip
 
 
@@ -275,6 +325,9 @@ def check_tile(
     zn, fn, nn = part.nominal(xs, ys, cache)
     nz = nn[..., 2]
     clock("nominal heights")
+    hits = _assembly_hits(s, zn)
+    if s.c_seg is not None:
+        clock("collisions")
     hit = np.isfinite(zn)
     if s.wanted is not None:  # a part of the part, certified on purpose
         hit &= np.append(s.wanted, False)[np.where(fn >= 0, fn, len(s.wanted))]
@@ -340,7 +393,30 @@ def check_tile(
     seg_k = seg[jj, ii]
     line = _of_segment(s.lines, seg_k, 0)
     tool_k = _of_segment(s.tool_of_seg, seg_k, -1)
-    return _Tile(j0, i0, z_m, zn, jj + j0, ii + i0, zn[jj, ii], e, face, status, line, tool_k, cuts)
+    return _Tile(j0, i0, z_m, jj + j0, ii + i0, zn[jj, ii], e, face, status, line, tool_k, cuts, hits)
+
+
+def _assembly_hits(s: TileInput, zn: np.ndarray) -> dict[int, tuple]:
+    """Per segment whose shank or holder enters the part on this tile, its deepest there:
+    (depth, grid row, grid column, piece, the part's height there)."""
+    if s.c_seg is None or s.prims is None or s.prim_start is None or not len(s.c_seg):
+        return {}
+    j0, _, i0, _ = s.box
+    height = np.where(np.isfinite(zn), zn, -np.inf)
+    depth, at_j, at_i, at_p = assembly_collisions(
+        s.c_a, s.c_b, s.c_tool, s.prims, s.prim_start, height, s.x0, s.y0, s.g, COLLISION_BLOCK,
+        block_max(height, COLLISION_BLOCK), i0, j0,
+    )  # fmt: skip
+    return {
+        int(s.c_seg[k]): (
+            float(depth[k]),
+            int(at_j[k]) + j0,
+            int(at_i[k]) + i0,
+            int(at_p[k]),
+            float(zn[at_j[k], at_i[k]]),
+        )
+        for k in np.nonzero(depth > 0)[0]
+    }
 
 
 class _Clock:
@@ -379,9 +455,62 @@ def _of_segment(values: np.ndarray, seg: np.ndarray, missing: int) -> np.ndarray
     return out
 
 
-def run_check(
+class _Events:
+    """What the tiles say of whole moves: the rapids through material per segment (grid points,
+    deepest), the deepest intrusion of each segment's shank or holder."""
+
+    def __init__(self) -> None:
+        self.cuts: dict[int, list] = {}
+        self.hits: dict[int, tuple] = {}
+
+    def add(self, t: _Tile) -> None:
+        for seg, (count, depth) in t.rapid_cuts.items():
+            c = self.cuts.setdefault(seg, [0, 0.0])
+            c[0] += count
+            c[1] = max(c[1], depth)
+        for seg, hit in t.hits.items():
+            # the deepest; of equal depths the lower piece, then the lower row: the one the
+            # kernel finds first on the whole grid (pieces, then rows in order)
+            old = self.hits.get(seg)
+            if old is None or hit[0] > old[0] or (hit[0] == old[0] and hit[3] < old[3]):
+                self.hits[seg] = hit
+
+    def rapid_cuts(self, path: Toolpath, seg_end: np.ndarray) -> list[dict]:
+        return [
+            {"line": int(path.line[seg_end[seg]]), "grid_points": c[0], "depth": c[1]}
+            for seg, c in sorted(sorted(self.cuts.items()), key=lambda kv: -kv[1][0])[:50]
+        ]
+
+    def collisions(self, path: Toolpath, s: _Setup, tol: Tolerances) -> list[dict]:
+        if s.assembly is None:
+            return []
+        return collisions_of(self.hits, path, s.seg_end, s.tool_of_seg, s.assembly.names, s.xs, s.ys, tol)
+
+
+class Sink(Protocol):
+    """Where a check's tiles go, one after the other in the grid's row order."""
+
+    rows_multiple: int  # the tiles' heights are a multiple of it
+
+    def take(self, tile: _Tile) -> None: ...
+
+
+@dataclass
+class TileRun:
+    """A check whose tiles went to a sink: its setup, what the tiles said of whole moves, and
+    each stage's time and counters."""
+
+    setup: _Setup
+    events: _Events
+    timings: dict[str, float]
+    counters: dict[str, float]
+    clock: _Clock
+
+
+def run_tiles(
     path: Toolpath,
     params: CheckParams,
+    sink_for: Callable[[_Setup], Sink],
     part: NominalPart | None = None,
     limits: CheckLimits = CheckLimits(),
     tol: Tolerances = TOLERANCES,
@@ -390,10 +519,10 @@ def run_check(
     tile_points: int = TILE_POINTS,
     cache: NominalCache | None = None,
     engine=None,
-) -> CheckResult:
+) -> tuple[TileRun, NominalPart]:
     """Simulate, project, classify, tile by tile (`tile_points` grid points each) on `engine`
-    (service.check.engines: here, or a Dask cluster), merged into the result an untiled check
-    gives, bit for bit; the nominal heights from `cache` where it has them.
+    (service.check.engines: here, or a Dask cluster), each tile handed to the sink made for the
+    check, in the grid's row order; the nominal heights from `cache` where it has them.
     `progress(fraction, stage)` is called between stages."""
     timings: dict[str, float] = {}
     counters: dict[str, float] = dict.fromkeys(
@@ -427,64 +556,91 @@ def run_check(
     wanted = None if params.features is None else np.isin(part.face_features, params.features)
     setup = _Setup(
         xs, ys, params.grid_step, tools, tool_of_point, one_ball, a, b, rapid, seg_end, tool_of_seg, rows, reach, R,
-        part.box[5] + params.stock_allowance, wanted,
+        part.box[5] + params.stock_allowance, wanted, assembly_of(path, tools, tool_of_point),
     )  # fmt: skip
-    boxes = tile_ranges(len(ys), len(xs), tile_points)
+    sink = sink_for(setup)
+    boxes = tile_ranges(len(ys), len(xs), tile_points, sink.rows_multiple)
     clock.tiles = len(boxes)
     report(0.05, "z-buffer" if len(boxes) == 1 else f"tile 1 of {len(boxes)}: z-buffer")
 
-    def on_tile(done: int) -> None:
+    def on_done(done: int) -> None:
         clock.tile = done
         if done < len(boxes):
             report(0.05 + 0.85 * done / len(boxes), f"tile {done + 1} of {len(boxes)}")
 
+    events = _Events()
+
+    def take(tile: _Tile) -> None:
+        events.add(tile)
+        sink.take(tile)
+
     inputs = [tile_input(setup, path, box) for box in boxes]
-    tiles = (engine or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_tile)
+    (engine or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_done, take)
+    return TileRun(setup, events, timings, counters, clock), part
+
+
+class _Collect:
+    """The tiles kept, to be merged into one CheckResult."""
+
+    rows_multiple = 1
+
+    def __init__(self) -> None:
+        self.tiles: list[_Tile] = []
+
+    def take(self, tile: _Tile) -> None:
+        self.tiles.append(tile)
+
+
+def run_check(
+    path: Toolpath,
+    params: CheckParams,
+    part: NominalPart | None = None,
+    limits: CheckLimits = CheckLimits(),
+    tol: Tolerances = TOLERANCES,
+    progress=None,
+    measure_memory: bool = False,
+    tile_points: int = TILE_POINTS,
+    cache: NominalCache | None = None,
+    engine=None,
+) -> CheckResult:
+    """The check (run_tiles) with every array in memory: its tiles merged into the result an
+    untiled check gives, bit for bit. A report of any grid is written as its tiles come by
+    service.check.stream instead."""
+    sink = _Collect()
+    run, part = run_tiles(
+        path, params, lambda _: sink, part, limits, tol, progress, measure_memory, tile_points, cache, engine
+    )
+    report = progress or (lambda f, s: None)
     report(0.9, "merging")
-    res = _merge(setup, tiles, path, params, part, tol, clock)
-    res.timings, res.counters = timings, counters
+    res = _merge(run, sink.tiles, path, params, part, tol)
     report(1.0, "done")
     return res
 
 
-def _merge(
-    s: _Setup, tiles: list[_Tile], path: Toolpath, params: CheckParams, part: NominalPart, tol: Tolerances, clock
-) -> CheckResult:
-    """The tiles as one check: grids put together, points in the grid's row order, the rapids
-    through material summed per segment; the tool assembly against the whole part's heights."""
+def no_points() -> ParameterError:
+    """A check of features none of whose points lies in the checked region."""
+    return ParameterError("features", "no grid point of these features lies in the checked region")
+
+
+def _merge(run: TileRun, tiles: list[_Tile], path: Toolpath, params: CheckParams, part: NominalPart,
+           tol: Tolerances) -> CheckResult:  # fmt: skip
+    """The tiles as one check: grids put together, points tile after tile (whole rows: the
+    grid's row order)."""
+    s = run.setup
     ny, nx = len(s.ys), len(s.xs)
     z_m = np.empty((ny, nx))
-    zn = np.empty((ny, nx))
     for t in tiles:
         h, w = t.z_m.shape
         z_m[t.j0 : t.j0 + h, t.i0 : t.i0 + w] = t.z_m
-        zn[t.j0 : t.j0 + h, t.i0 : t.i0 + w] = t.zn
-    jj = np.concatenate([t.jj for t in tiles])
-    ii = np.concatenate([t.ii for t in tiles])
-    order = np.argsort(jj * nx + ii, kind="stable")
 
     def points(name: str) -> np.ndarray:
-        return np.concatenate([getattr(t, name) for t in tiles])[order]
+        return np.concatenate([getattr(t, name) for t in tiles])
 
-    jj, ii = jj[order], ii[order]
+    jj, ii = points("jj"), points("ii")
     if s.wanted is not None and not len(jj):
-        raise ParameterError("features", "no grid point of these features lies in the checked region")
-    cuts: dict[int, list] = {}
-    for t in tiles:
-        for seg, (count, depth) in t.rapid_cuts.items():
-            c = cuts.setdefault(seg, [0, 0.0])
-            c[0] += count
-            c[1] = max(c[1], depth)
-    rapid_cuts = [
-        {"line": int(path.line[s.seg_end[seg]]), "grid_points": c[0], "depth": c[1]}
-        for seg, c in sorted(sorted(cuts.items()), key=lambda kv: -kv[1][0])[:50]
-    ]
-    collisions = []
-    if any(tl.assembly() for tl in s.tools):
-        collisions = assembly_check(path, s.tools, s.tool_of_point, zn, s.xs, s.ys, s.g, tol)
-        clock("collisions")
+        raise no_points()
     return CheckResult(
         params, s.xs, s.ys, z_m, np.column_stack([jj, ii]), points("z_nominal"), points("e"), points("face"),
-        points("status"), points("line"), rapid_cuts, part, {}, {}, len(path), len(s.a), s.tools, points("tool"),
-        collisions,
+        points("status"), points("line"), run.events.rapid_cuts(path, s.seg_end), part, run.timings, run.counters,
+        len(path), len(s.a), s.tools, points("tool"), run.events.collisions(path, s, tol),
     )  # fmt: skip

@@ -16,34 +16,26 @@ import math
 import numpy as np
 
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE
+from service.geometry.grid import stride_for
 
 MAX_VERTICES = 250_000
 OFF_PART = 255  # status byte of a lattice vertex with no grid point on the part
 
 
-def stride_for(nx: int, ny: int, max_vertices: int = MAX_VERTICES) -> int:
-    """The smallest block size s whose lattice, ceil(nx/s) x ceil(ny/s), is within the budget."""
-    s = max(1, math.ceil(math.sqrt(nx * ny / max_vertices)))
-    while math.ceil(nx / s) * math.ceil(ny / s) > max_vertices:
-        s += 1
-    return s
-
-
-def _badness(res) -> np.ndarray:
+def badness(e: np.ndarray, status: np.ndarray, band) -> np.ndarray:
     """Per grid point on the part, the key by which a block chooses its point: gouges first (by
     depth past the band: a gouge cannot be machined away, excess can), then excess past the
     band, then the other evaluated points (by |e|), then the rest."""
-    e = np.asarray(res.e, np.float64)
-    st = np.asarray(res.status)
-    band = res.params.band
+    e = np.asarray(e, np.float64)
+    st = np.asarray(status)
     over = np.zeros(len(e))
     over[st == EXCESS] = e[st == EXCESS] - band.upper
     over[st == GOUGE] = band.lower - e[st == GOUGE]
     evaluated = np.isin(st, (IN_BAND, EXCESS, GOUGE, UNREACHABLE)) & np.isfinite(e)
     key = np.full(len(e), -1.0)  # uncut, not checkable: chosen only where nothing was judged
     key[evaluated] = np.minimum(np.abs(e[evaluated]), 1e3)
-    for status, base in ((EXCESS, 2e3), (GOUGE, 4e3)):
-        out = (st == status) & (over > 0)
+    for status_, base in ((EXCESS, 2e3), (GOUGE, 4e3)):
+        out = (st == status_) & (over > 0)
         key[out] = base + np.minimum(over[out], 1e3)
     return key
 
@@ -51,15 +43,19 @@ def _badness(res) -> np.ndarray:
 def choose(res, s: int) -> tuple[np.ndarray, int, int]:
     """For each s x s block of the grid, the index (into the report's points) of its worst point,
     -1 where the block has none; and the lattice's shape (mx, my)."""
-    ny, nx = len(res.ys), len(res.xs)
+    key = badness(res.e, res.status, res.params.band)
+    return choose_blocks(key, res.ij[:, 0], res.ij[:, 1], len(res.ys), len(res.xs), s)
+
+
+def choose_blocks(key: np.ndarray, jj: np.ndarray, ii: np.ndarray, ny: int, nx: int, s: int):
+    """choose on arrays: points (row jj, column ii) of an ny × nx grid and their keys."""
     my, mx = math.ceil(ny / s), math.ceil(nx / s)
-    key = np.full((my * s, mx * s), -np.inf)
+    keys = np.full((my * s, mx * s), -np.inf)
     index = np.full((my * s, mx * s), -1, np.int64)
-    jj, ii = res.ij[:, 0], res.ij[:, 1]
-    key[jj, ii] = _badness(res)
+    keys[jj, ii] = key
     index[jj, ii] = np.arange(len(jj))
     # blocks as the last axis: (my, mx, s*s)
-    kb = key.reshape(my, s, mx, s).transpose(0, 2, 1, 3).reshape(my, mx, s * s)
+    kb = keys.reshape(my, s, mx, s).transpose(0, 2, 1, 3).reshape(my, mx, s * s)
     ib = index.reshape(my, s, mx, s).transpose(0, 2, 1, 3).reshape(my, mx, s * s)
     best = np.argmax(kb, axis=2)  # the first of equal keys: deterministic
     chosen = np.take_along_axis(ib, best[..., None], axis=2)[..., 0]
@@ -70,7 +66,7 @@ def choose_reference(res, s: int) -> tuple[np.ndarray, int, int]:
     """choose's slow twin: a loop over the blocks, each scanned point by point."""
     ny, nx = len(res.ys), len(res.xs)
     my, mx = math.ceil(ny / s), math.ceil(nx / s)
-    key = _badness(res)
+    key = badness(res.e, res.status, res.params.band)
     where = {(int(j), int(i)): k for k, (j, i) in enumerate(res.ij)}
     chosen = np.full(my * mx, -1, np.int64)
     for bj in range(my):
@@ -112,8 +108,9 @@ def view_data(res, verdict: str = "", max_vertices: int = MAX_VERTICES) -> dict:
         "format": "millcert-view/1",
         "verdict": verdict,
         "band": {"lower": band.lower, "upper": band.upper},
-        "grid_step": res.params.grid_step,
-        "stride": s,
+        # of the check's grid (a raster's cell is itself the worst of stride × stride points)
+        "grid_step": res.params.grid_step / getattr(res.params, "stride", 1),
+        "stride": s * getattr(res.params, "stride", 1),
         "nx": mx,
         "ny": my,
         "statuses": list(STATUSES),

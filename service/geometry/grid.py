@@ -25,6 +25,14 @@ def grid_axes(box, step: float, window=None) -> tuple[np.ndarray, np.ndarray]:
     return xs, ys
 
 
+def stride_for(nx: int, ny: int, max_cells: int) -> int:
+    """The smallest block size s whose lattice, ceil(nx/s) x ceil(ny/s), is within max_cells."""
+    s = max(1, math.ceil(math.sqrt(nx * ny / max_cells)))
+    while math.ceil(nx / s) * math.ceil(ny / s) > max_cells:
+        s += 1
+    return s
+
+
 def xy_index(box: np.ndarray, grow: float, pad: float, min_cell: float, max_cells: int, *extra: float) -> Index:
     """An XY grid over the boxes (n, 6), padded by `pad`, of square cells of at least
     min_cell and at most max_cells of them, with per cell the boxes within `grow` of it

@@ -8,8 +8,10 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 import sqlite3
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -18,8 +20,9 @@ from cad import catalog
 from cad.testpart import TestPartParams
 from service.check.certify import report_bytes
 from service.check.params import Band, CheckParams
-from service.check.report import DERIVED_FILES, make_file, summarize
+from service.check.report import DERIVED_FILES, ON_REQUEST, make_file, summarize
 from service.check.run import run_check
+from service.check.stream import stream_check
 from service.errors import EngineError, MillcertError, ParameterError, StorageError, new_error_id
 from service.geometry.nominal import nominal_part
 from service.geometry.nominal_cache import NominalCache
@@ -62,7 +65,7 @@ def run_task(store: Store, task: Any, on_item: Callable[[str], None] | None = No
     if task.kind == "check":
         error = run_job(store, task.id, engine=engine)
         if error is None:
-            make_files(store, task.id)
+            make_files(store, task.id, eager=True)
         return error
     if task.kind == "files":
         make_files(store, task.id)
@@ -140,6 +143,7 @@ def run_job(
         return None
     if not store.claim(report_id):  # another dispatcher's worker took it first: one run
         return None
+    written: Path | None = None
     try:
         params = params_from_json(rec.request["check"])
         path = load_toolpath(store.verified(rec, "toolpath.npz"))
@@ -149,15 +153,21 @@ def run_job(
             if progress:
                 progress(frac, stage)
 
-        result = run_check(
-            path, params, nominal_part(params.part), progress=report, cache=nominal_cache(store), engine=engine
-        )
+        # the points go to points.parquet as the tiles come (a name of the worker's own until
+        # the check is whole); the rest of the report is made of the tally and the raster
+        written = store.folder(report_id) / f".points.parquet.{os.getpid()}.check"
+        result = stream_check(
+            path, params, written, nominal_part(params.part), progress=report, cache=nominal_cache(store),
+            engine=engine,
+        )  # fmt: skip
         rep = summarize(result, report_id, rec.request.get("parameters"))
         rep["filename"] = rec.filename
         if rec.request.get("warnings"):
             rep["warnings"] = rec.request["warnings"]
         digests = {n: store.write_file(report_id, n, data) for n, data in report_bytes(result, rep).items()}
+        digests["points.parquet"] = store.keep_file(report_id, "points.parquet", written)
         store.add_files(report_id, digests)
+        written = None
         summary = {"verdict": rep["verdict"], **rep["summary"]}
         store.update(report_id, status="done", progress=1.0, stage="done", verdict=rep["verdict"], summary=summary)
         return None
@@ -179,6 +189,9 @@ def run_job(
         detail = f"the check failed inside the server; its log has the details under error id {eid}"
         store.fail(report_id, "Internal error", detail, 500, error_id=eid)
         return {"status": 500, "detail": detail}
+    finally:
+        if written is not None:  # a check that did not end as a report leaves no points behind
+            written.unlink(missing_ok=True)
 
 
 def run_batch(store: Store, items: list[str], on_item: Callable[[str], None] | None = None, engine: Any = None) -> None:
@@ -190,11 +203,12 @@ def run_batch(store: Store, items: list[str], on_item: Callable[[str], None] | N
         if on_item is not None:
             on_item(rid)
         if run_job(store, rid, engine=engine) is None:
-            make_files(store, rid)
+            make_files(store, rid, eager=True)
 
 
-def make_files(store: Store, report_id: str) -> None:
-    """points.csv and map.png of a done report, each made once, atomically, with its checksum."""
+def make_files(store: Store, report_id: str, eager: bool = False) -> None:
+    """The derived files of a done report (DERIVED_FILES; `eager`, after its check: all but
+    those made on request), each made once, atomically, with its checksum."""
     rec = store.get(report_id)
     if rec is None or rec.status != "done":
         return
@@ -203,13 +217,16 @@ def make_files(store: Store, report_id: str) -> None:
     store.verified(rec, "report.json")
     made = {}
     for name in DERIVED_FILES:
-        if name in (rec.files or {}):
+        if name in (rec.files or {}) or (eager and name in ON_REQUEST):
             continue
-        tmp = folder / f".{name}.make.tmp"
-        make_file(folder, name, tmp)
-        data = tmp.read_bytes()
-        tmp.unlink()
-        made[name] = store.write_file(report_id, name, data)
+        if name == "points.csv" and "points.parquet" in (rec.files or {}):
+            store.verified(rec, "points.parquet")  # what it is made of
+        tmp = folder / f".{name}.{os.getpid()}.make.tmp"
+        try:
+            make_file(folder, name, tmp)
+            made[name] = store.keep_file(report_id, name, tmp)
+        finally:
+            tmp.unlink(missing_ok=True)
     if made:
         store.add_files(report_id, made)
 

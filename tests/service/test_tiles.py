@@ -81,13 +81,16 @@ def test_tiles_that_no_segment_reaches(part):
     same(run_check(path, params, part, tile_points=20 * 20), run_check(path, params, part, tile_points=10**9))
 
 
-def test_tiles_cover_the_grid_once():
-    boxes = tile_ranges(101, 57, 400)
-    seen = np.zeros((101, 57), int)
-    for j0, j1, i0, i1 in boxes:
-        assert j1 - j0 <= 20 and i1 - i0 <= 20
-        seen[j0:j1, i0:i1] += 1
-    assert (seen == 1).all()
+def test_tiles_cover_the_grid_once_in_row_order():
+    for ny, nx, points, multiple in ((101, 57, 400, 1), (101, 57, 400, 4), (10, 1000, 50, 1), (33, 7, 10**6, 3)):
+        boxes = tile_ranges(ny, nx, points, multiple)
+        seen = np.zeros((ny, nx), int)
+        for k, (j0, j1, i0, i1) in enumerate(boxes):
+            assert (i0, i1) == (0, nx)  # whole rows: tile after tile is the grid's row order
+            assert (j1 - j0) * nx <= max(points, nx * multiple)
+            assert j0 % multiple == 0 and (j1 - j0) % multiple == 0 or k == len(boxes) - 1
+            seen[j0:j1, i0:i1] += 1
+        assert (seen == 1).all() and [b[0] for b in boxes] == sorted(b[0] for b in boxes)
 
 
 def test_the_nominal_cache_gives_the_same_check_and_survives_damage(part, untiled, tmp_path):

@@ -338,14 +338,15 @@ def assembly_prim_low(x, y, ax, ay, az, bx, by, bz, h, r_in, r_out, slope):
 
 
 @njit(parallel=True, cache=True)
-def assembly_collisions(a, b, tool_of, prims, prim_start, zn, x0, y0, g, block, bmax):
+def assembly_collisions(a, b, tool_of, prims, prim_start, zn, x0, y0, g, block, bmax, i_off=0, j_off=0):
     """Per segment of tip positions a → b, the deepest intrusion of the part into what stands
     above its tool's flutes: zn (ny, nx) the part's highest point on each grid line (-inf
     off the part), prims the rows (h, r_in, r_out, slope) of every tool's assembly, tool t's
     from prim_start[t] to prim_start[t + 1]; bmax the highest zn in each block × block cells,
     which skips a segment whose primitives stay above everything under them. Returns depth
     (m,) (> 0: a collision, zn − the primitive's lowest point), its grid row, column and the
-    primitive (-1 where none)."""
+    primitive (-1 where none). A tile from column i_off, row j_off of the grid x0 + i g,
+    y0 + j g: zn, bmax and the rows and columns returned are the tile's own."""
     m = a.shape[0]
     ny, nx = zn.shape
     nby, nbx = bmax.shape
@@ -359,10 +360,10 @@ def assembly_collisions(a, b, tool_of, prims, prim_start, zn, x0, y0, g, block, 
         bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
         for p in range(prim_start[t], prim_start[t + 1]):
             h, r_in, r_out, slope = prims[p, 0], prims[p, 1], prims[p, 2], prims[p, 3]
-            i0 = max(0, int(math.ceil((min(ax, bx) - r_out - x0) / g - 1e-9)))
-            i1 = min(nx - 1, int(math.floor((max(ax, bx) + r_out - x0) / g + 1e-9)))
-            j0 = max(0, int(math.ceil((min(ay, by) - r_out - y0) / g - 1e-9)))
-            j1 = min(ny - 1, int(math.floor((max(ay, by) + r_out - y0) / g + 1e-9)))
+            i0 = max(0, int(math.ceil((min(ax, bx) - r_out - x0) / g - 1e-9)) - i_off)
+            i1 = min(nx - 1, int(math.floor((max(ax, bx) + r_out - x0) / g + 1e-9)) - i_off)
+            j0 = max(0, int(math.ceil((min(ay, by) - r_out - y0) / g - 1e-9)) - j_off)
+            j1 = min(ny - 1, int(math.floor((max(ay, by) + r_out - y0) / g + 1e-9)) - j_off)
             if i1 < i0 or j1 < j0:
                 continue
             top = -np.inf
@@ -372,17 +373,17 @@ def assembly_collisions(a, b, tool_of, prims, prim_start, zn, x0, y0, g, block, 
             if top <= min(az, bz) + h + depth[k]:
                 continue  # nothing under it reaches its lowest point (or beats the deepest found)
             for j in range(j0, j1 + 1):
-                y = y0 + j * g
+                y = y0 + (j + j_off) * g
                 xl, xh = shadow_on_row(y, ax, ay, bx, by, r_out)
                 if not (xl <= xh):
                     continue
-                ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)))
-                ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)))
+                ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)) - i_off)
+                ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)) - i_off)
                 for i in range(ia, ib + 1):
                     z = zn[j, i]
                     if z <= min(az, bz) + h + depth[k]:
                         continue
-                    low = assembly_prim_low(x0 + i * g, y, ax, ay, az, bx, by, bz, h, r_in, r_out, slope)
+                    low = assembly_prim_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, h, r_in, r_out, slope)
                     if z - low > depth[k]:
                         depth[k], at_j[k], at_i[k], at_p[k] = z - low, j, i, p
     return depth, at_j, at_i, at_p
