@@ -380,8 +380,8 @@ def check_tile(
             if tool.shape not in REACH_SHAPES or not len(mine):
                 continue
             dropper = part.tool_dropper(tool)
-            at_n = dropper.touching(N[mine], nn[jj[kk[mine]], ii[kk[mine]]])
-            ok = ~dropper.blocked(at_n, tol.reach_slack)
+            at = (jj[kk[mine]], ii[kk[mine]])
+            ok = part.reaches_nominal(tool, xs, ys, *at, N[mine], nn[at], tol.reach_slack, cache)
             if ok.any():
                 sel = exc[mine[ok]]
                 ok[ok] = ~dropper.blocked(dropper.touching(proj.P[sel], proj.n[sel]), tol.reach_slack)

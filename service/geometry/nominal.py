@@ -80,6 +80,29 @@ class NominalPart:
             cache.put(key, *out)
         return out
 
+    def reaches_nominal(self, tool, xs, ys, jj, ii, N, n, slack: float, cache: NominalCache | None = None):
+        """Whether `tool`, touching the nominal points N (k, 3) of grid lines (jj, ii) of the
+        grid xs × ys with its surface's normal n (k, 3), comes down there from above
+        (service.geometry.tool_drop); with a cache, each grid point's answer is kept and read
+        again by later checks of the grid with the same tool."""
+        dropper = self.tool_dropper(tool)
+        if cache is None:
+            return ~dropper.blocked(dropper.touching(N, n), slack)
+        if self._key is None:
+            self._key = part_fingerprint(self.projector)
+        key = cache.reach_key(cache.key(self._key, xs, ys), tool.row(), slack)
+        grid = cache.get_reach(key, (len(ys), len(xs)))
+        if grid is None:
+            grid = np.zeros((len(ys), len(xs)), np.int8)
+        known = grid[jj, ii]
+        todo = np.nonzero(known == 0)[0]
+        if len(todo):
+            ok = ~dropper.blocked(dropper.touching(N[todo], n[todo]), slack)
+            known[todo] = np.where(ok, 1, 2)
+            grid[jj[todo], ii[todo]] = known[todo]
+            cache.put_reach(key, grid)
+        return known == 1
+
     def nominal_reference(self, xs: np.ndarray, ys: np.ndarray, root_step: float = ROOT_STEP):
         """The slow twin of `nominal`: sign changes of the distance along each line, sampled
         every root_step mm and bisected (kernels.heights)."""

@@ -1,6 +1,8 @@
 """The nominal heights of a grid kept on disk: they depend on the part and the grid only (not
 the toolpath, not the tool), so every check of the same region at the same step, by any
-worker, reads them instead of dropping the zero-radius cutter again.
+worker, reads them instead of dropping the zero-radius cutter again. Beside them, per tool,
+whether the tool reaches each nominal point asked so far (the reachability test's first
+question depends on the part, the grid and the tool's shape only, not on the toolpath).
 
 Files are content-addressed: the key hashes the part's exact faces (every array the kernels
 see), the source of the code that computes the heights, and the grid's coordinates as stored
@@ -39,6 +41,13 @@ def code_fingerprint() -> str:
     return h.hexdigest()
 
 
+@lru_cache(maxsize=1)
+def reach_fingerprint() -> str:
+    """The heights' code and the tool drop-cutter's, whose answers the reach grids keep."""
+    here = Path(__file__).parent
+    return hashlib.sha256((code_fingerprint() + (here / "tool_drop.py").read_text()).encode()).hexdigest()
+
+
 def part_fingerprint(projector) -> str:
     """A hash of the exact faces the kernels see (surfaces, trims, B-splines)."""
     h = hashlib.sha256()
@@ -57,6 +66,7 @@ class NominalCache:
         self.folder = Path(folder)
         self.max_bytes = max_bytes
         self.hits = self.misses = 0
+        self.reach_hits = 0  # reach grids read
 
     def key(self, part_key: str, xs: np.ndarray, ys: np.ndarray) -> str:
         h = hashlib.sha256(f"v{VERSION}:{code_fingerprint()}:{part_key}".encode())
@@ -97,9 +107,46 @@ class NominalCache:
             _remove(tmp)
             log.warning("nominal cache: not written (%s)", exc.strerror or type(exc).__name__)
 
+    def reach_key(self, grid_key: str, tool_row: np.ndarray, slack: float) -> str:
+        """The key of a tool's reach at the nominal points of a grid (the grid's key, the
+        tool's cutting shape, the slack, and the tool drop-cutter's source)."""
+        h = hashlib.sha256(f"reach:v{VERSION}:{reach_fingerprint()}:{grid_key}:{slack!r}".encode())
+        h.update(np.ascontiguousarray(tool_row, np.float64).tobytes())
+        return h.hexdigest()
+
+    def get_reach(self, key: str, shape: tuple[int, int]) -> np.ndarray | None:
+        """The reach grid kept under key (int8: 0 not asked yet, 1 reachable, 2 blocked)."""
+        path = self.folder / f"{key}.npy"
+        try:
+            grid = np.load(path, allow_pickle=False)
+            if grid.shape != shape or grid.dtype != np.int8:
+                raise ValueError("shape")
+            os.utime(path)
+            self.reach_hits += 1
+        except FileNotFoundError:
+            return None
+        except (OSError, ValueError, EOFError) as exc:
+            log.warning("reach cache: %s unreadable (%s); computed again", path.name, type(exc).__name__)
+            _remove(path)
+            return None
+        return grid
+
+    def put_reach(self, key: str, grid: np.ndarray) -> None:
+        path = self.folder / f"{key}.npy"
+        tmp = self.folder / f".{key}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp"
+        try:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            with open(tmp, "wb") as f:
+                np.save(f, grid.astype(np.int8), allow_pickle=False)
+            os.replace(tmp, path)  # two workers: the last one's answers (each exact) are kept
+            self._trim()
+        except OSError as exc:
+            _remove(tmp)
+            log.warning("reach cache: not written (%s)", exc.strerror or type(exc).__name__)
+
     def _trim(self) -> None:
         files = []
-        for f in self.folder.glob("*.npz"):
+        for f in [*self.folder.glob("*.npz"), *self.folder.glob("*.npy")]:
             try:
                 st = f.stat()
             except FileNotFoundError:

@@ -120,6 +120,33 @@ def test_the_nominal_cache_gives_the_same_check_and_survives_damage(part, untile
     assert len(list(small.folder.glob("*.npz"))) == 0
 
 
+def test_the_reach_of_the_nominal_points_is_kept_per_tool(part, untiled, tmp_path):
+    """The reach test's first question (does the tool come down onto the nominal point?) is
+    kept per grid and tool: a second check reads it, and is the same; another tool is another
+    key; the answers kept are the ones used (a grid saying 'reachable' everywhere leaves fewer
+    points unreachable: only those the machined point's own question blocks)."""
+    from service.geometry.nominal_cache import NominalCache
+
+    path, params, ref = paths()["ball"], CheckParams(5.0, grid_step=1.0), untiled["ball"]
+    cache = NominalCache(tmp_path / "nominal")
+    same(run_check(path, params, part, tile_points=64 * 64, cache=cache), ref)
+    grids = sorted(cache.folder.glob("*.npy"))
+    assert cache.reach_hits == 0 and grids
+    again = NominalCache(tmp_path / "nominal")
+    same(run_check(path, params, part, tile_points=64 * 64, cache=again), ref)
+    assert again.reach_hits == len(grids)
+    other = NominalCache(tmp_path / "nominal")
+    run_check(path, CheckParams(4.0, grid_step=1.0), part, tile_points=64 * 64, cache=other)
+    assert other.reach_hits == 0 and len(list(cache.folder.glob("*.npy"))) > len(grids)
+    for g in grids:
+        np.save(g, np.ones(np.load(g).shape, np.int8))
+    told = run_check(path, params, part, tile_points=64 * 64, cache=NominalCache(tmp_path / "nominal"))
+    assert (ref.status == 3).sum() > 0 and (told.status == 3).sum() < (ref.status == 3).sum()
+    for g in grids:
+        g.write_bytes(b"damaged")
+    same(run_check(path, params, part, tile_points=64 * 64, cache=NominalCache(tmp_path / "nominal")), ref)
+
+
 def test_a_cache_that_cannot_be_written_only_means_no_cache(part, untiled, tmp_path):
     from service.geometry.nominal_cache import NominalCache
 
