@@ -9,7 +9,13 @@ import numpy as np
 import pytest
 
 from service.errors import ParameterError
-from service.geometry.kernels.tools import tool_low, tool_low_reference, tool_low_sampled, zbuffer_tools
+from service.geometry.kernels.tools import (
+    profile_at,
+    tool_low,
+    tool_low_reference,
+    tool_low_sampled,
+    zbuffer_tools,
+)
 from service.geometry.kernels.zbuffer import capsule_low, zbuffer
 from service.toolpath.tools import Tool, ball, tool_from_apt, tool_from_json
 
@@ -128,13 +134,21 @@ def test_flat_end_scallop_on_an_inclined_plane_is_the_closed_form():
         assert excess.max() == pytest.approx(m * s, abs=m * g + 1e-9)
 
 
+def test_the_kernels_profile_is_the_models():
+    for tool in TOOLS.values():
+        row = tool.row()
+        for rho in np.linspace(0.0, tool.rho_max, 301):
+            assert profile_at(rho, row) == pytest.approx(tool.height(rho), abs=1e-12), (tool.shape, rho)
+
+
 def test_zbuffer_with_tool_changes_against_the_twin_point_by_point():
-    """Three tools on one path (flat, bull, ball), rapids among them: every grid point's
-    height is the lowest twin answer over the segments of its kind."""
+    """Every shape on one path (flat, bull, ball, tapered, drill), rapids among them: every grid
+    point's height is the lowest twin answer over the segments of its kind (the kernel skips a
+    segment over a row where it cannot go below what is there: the answer is the same)."""
     rng = np.random.default_rng(9)
-    tools = [TOOLS["flat"], TOOLS["bull"], TOOLS["ball"]]
+    tools = [TOOLS["flat"], TOOLS["bull"], TOOLS["ball"], TOOLS["tapered"], TOOLS["drill"]]
     A, B = segments(rng, 45)
-    tool_of = np.repeat(np.arange(3), 15)
+    tool_of = np.repeat(np.arange(5), 9)
     rapid = rng.random(45) < 0.2
     rows = np.array([t.row() for t in tools])
     g = 0.9

@@ -216,6 +216,25 @@ def tool_low(x, y, ax, ay, az, bx, by, bz, tool, best=np.inf):
     return min(z, cone_low(wx, wy, dx, dy, az, dz, tool[4], tool[5], tool[6], tool[7]))
 
 
+@njit(cache=True)
+def profile_at(rho, tool):
+    """The tool's profile h(ρ): its surface's height above the tip at ρ from the axis (a row of
+    tools.Tool.row(); nondecreasing in ρ)."""
+    shape = int(tool[0])
+    if shape == BALL:
+        R = tool[1]
+        return R - math.sqrt(max(0.0, R * R - rho * rho))
+    if shape == FLAT:
+        return 0.0
+    if shape == BULL:
+        u = rho - tool[2]
+        return 0.0 if u <= 0.0 else tool[3] - math.sqrt(max(0.0, tool[3] * tool[3] - u * u))
+    rt = tool[3]
+    if rho <= tool[4]:
+        return rt - math.sqrt(max(0.0, rt * rt - rho * rho))
+    return tool[5] + tool[6] * (rho - tool[4])
+
+
 @njit(parallel=True, cache=True)
 def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
     """zbuffer (zbuffer.py) for segments of tip positions a → b, each cut by its tool
@@ -245,6 +264,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
             i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)) - i_off)
             zz = z_rapid if rapid[k] else z_feed
             ss = s_rapid if rapid[k] else s_feed
+            zlow = min(az, bz)
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
                 xl, xh = shadow_on_row(y, ax, ay, bx, by, R)
@@ -252,7 +272,13 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
                     continue
                 ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)) - i_off)
                 ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)) - i_off)
+                # the axis passes at least dy from any point of the row: no point of the tool
+                # over the row is below floor (a point kept lower already needs no tool_low)
+                dy = max(0.0, min(ay, by) - y, y - max(ay, by))
+                floor = zlow + profile_at(min(dy, R), tool) - 1e-9 * (1.0 + abs(zlow) + R)
                 for i in range(ia, ib + 1):
+                    if floor >= zz[j, i]:
+                        continue
                     z = tool_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, tool, zz[j, i])
                     if z < zz[j, i]:
                         zz[j, i] = z

@@ -151,6 +151,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
             i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)) - i_off)
             zz = z_rapid if rapid[k] else z_feed
             ss = s_rapid if rapid[k] else s_feed
+            zlow = min(az, bz)
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
                 # only the columns under the capsule's shadow on this row, not its box
@@ -159,7 +160,13 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                     continue  # the row misses it (and inf must not reach an int conversion)
                 ia = max(i0, int(math.ceil((xl - x0) / g - 1e-9)) - i_off)
                 ib = min(i1, int(math.floor((xh - x0) / g + 1e-9)) - i_off)
+                # no point of the capsule over this row is below floor: its centre line is
+                # at least dy away across the row (a point kept lower already needs no capsule)
+                dy = max(0.0, min(ay, by) - y, y - max(ay, by))
+                floor = zlow - math.sqrt(max(0.0, R * R - dy * dy)) - 1e-9 * (1.0 + abs(zlow) + R)
                 for i in range(ia, ib + 1):
+                    if floor >= zz[j, i]:
+                        continue
                     z = capsule_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, R)
                     if z < zz[j, i]:
                         zz[j, i] = z
