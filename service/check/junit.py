@@ -26,6 +26,7 @@ class Entry:
     problem: dict[str, Any] | None = None
     seconds: float = 0.0
     report_id: str | None = None
+    row: dict[str, Any] | None = None  # row_fields of the report, when known without it
 
 
 def _feature_failure(f: dict[str, Any], report: dict[str, Any]) -> tuple[str, str, str]:
@@ -132,12 +133,16 @@ SUMMARY_COLUMNS = (
 )
 
 
-def summary_row(entry: Entry, status: str) -> dict[str, Any]:
-    """One line of a batch's summary table."""
-    r = entry.report
+ROW_FIELDS = (
+    "verdict", "failing_features", "largest_gouge_mm", "largest_excess_mm", "share_in_band", "collisions", "rapid_cuts",
+)  # fmt: skip
+
+
+def row_fields(report: dict[str, Any] | None) -> dict[str, Any]:
+    """What a batch's summary table shows of a report (kept with the report's record when its
+    check ends, so that a batch's view reads no report.json)."""
+    r = report
     return {
-        "name": entry.name,
-        "status": status,
         "verdict": r["verdict"] if r else None,
         "failing_features": list(r["failing"]["features"]) if r else [],
         "largest_gouge_mm": r["summary"]["largest_gouge"] if r else None,
@@ -145,6 +150,16 @@ def summary_row(entry: Entry, status: str) -> dict[str, Any]:
         "share_in_band": r["summary"]["share_in_band"] if r else None,
         "collisions": len(r.get("collisions", [])) if r else None,
         "rapid_cuts": len(r.get("rapid_cuts", [])) if r else None,
+    }
+
+
+def summary_row(entry: Entry, status: str) -> dict[str, Any]:
+    """One line of a batch's summary table."""
+    fields = entry.row if entry.row is not None else row_fields(entry.report)
+    return {
+        "name": entry.name,
+        "status": status,
+        **{k: fields[k] for k in ROW_FIELDS},
         "report": f"/v1/reports/{entry.report_id}" if entry.report_id else None,
         "problem": (entry.problem or {}).get("detail") if entry.problem else None,
     }

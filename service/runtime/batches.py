@@ -71,29 +71,33 @@ def _status(item: dict, rec: JobRecord | None) -> str:
     return "refused" if item.get("problem") else "deleted"
 
 
-def entries(store: Store, batch: dict) -> list[tuple[Entry, str]]:
-    """(Entry, status) of each item: the report of a done item, the problem of a refused or
-    failed one (a report still running is an entry without either)."""
+def entries(store: Store, batch: dict, reports: bool = True) -> list[tuple[Entry, str]]:
+    """(Entry, status) of each item: the report of a done item (without `reports`, only its
+    row of the summary table, kept with its record), the problem of a refused or failed one (a
+    report still running is an entry without either)."""
     out = []
     for item, rec in item_records(store, batch):
         status = _status(item, rec)
-        report = problem = None
+        report = problem = row = None
         seconds = 0.0
-        if rec is not None and rec.status == "done":
+        kept = (rec.summary or {}).get("row") if rec is not None else None
+        if rec is not None and rec.status == "done" and not reports and kept is not None:
+            row = kept
+        elif rec is not None and rec.status == "done":
             report = json.loads(store.verified(rec, "report.json").read_bytes())
             seconds = float(sum(report.get("timings", {}).values()))
         elif rec is not None and rec.status not in ACTIVE:
             problem = rec.error or {"title": rec.status, "detail": f"the check ended {rec.status}"}
         elif rec is None:
             problem = item.get("problem") or {"title": "Deleted", "detail": "its report was deleted"}
-        out.append((Entry(item["name"], report, problem, seconds, item.get("report")), status))
+        out.append((Entry(item["name"], report, problem, seconds, item.get("report"), row), status))
     return out
 
 
 def batch_view(store: Store, batch: dict) -> dict[str, Any]:
     """The batch as the API answers it: its state, counts, verdict (once every item has
     ended: certified only when every toolpath is), the summary table, its links."""
-    rows = entries(store, batch)
+    rows = entries(store, batch, reports=False)
     counts: dict[str, int] = {}
     for _, status in rows:
         counts[status] = counts.get(status, 0) + 1
@@ -101,7 +105,7 @@ def batch_view(store: Store, batch: dict) -> dict[str, Any]:
     done = active == 0
     verdict = None
     if done:
-        certified = all(e.report is not None and e.report["verdict"] == "certified" for e, _ in rows)
+        certified = all(summary_row(e, s)["verdict"] == "certified" for e, s in rows)
         verdict = "certified" if certified else "not_certified"
     bid = batch["id"]
     return {

@@ -19,6 +19,7 @@ import numpy as np
 from cad import catalog
 from cad.testpart import TestPartParams
 from service.check.certify import report_bytes
+from service.check.junit import row_fields
 from service.check.params import Band, CheckParams
 from service.check.report import DERIVED_FILES, ON_REQUEST, make_file, summarize
 from service.check.run import run_check
@@ -168,7 +169,7 @@ def run_job(
         digests["points.parquet"] = store.keep_file(report_id, "points.parquet", written)
         store.add_files(report_id, digests)
         written = None
-        summary = {"verdict": rep["verdict"], **rep["summary"]}
+        summary = {"verdict": rep["verdict"], **rep["summary"], "row": row_fields(rep)}
         store.update(report_id, status="done", progress=1.0, stage="done", verdict=rep["verdict"], summary=summary)
         return None
     except (StorageError, OSError, sqlite3.Error) as exc:

@@ -46,7 +46,7 @@ def suites(xml_text: str) -> dict[str, ET.Element]:
     return {s.get("name"): s for s in root.findall("testsuite")}
 
 
-def test_a_zip_batch_gives_a_report_each_a_summary_and_junit(client):
+def test_a_zip_batch_gives_a_report_each_a_summary_and_junit(client, server):
     files = {"good.nc": flat_zigzag_gcode(), "posts/gouge.nc": flat_zigzag_gcode(z=-0.3), "broken.nc": BROKEN}
     r = client.post(
         "/v1/batches",
@@ -95,6 +95,12 @@ def test_a_zip_batch_gives_a_report_each_a_summary_and_junit(client):
     assert [row["name"] for row in table] == list(files)
     assert table[1]["failing_features"] == "block" and table[2]["status"] == "refused"
     assert batch["id"] in {b["id"] for b in client.get("/v1/batches").json()["items"]}
+    # the table's rows are kept with the reports' records: the batch's view reads no report.json
+    # (a damaged one shows when a report itself, or the JUnit file, is read)
+    gouge_id = items["posts/gouge.nc"]["report"].rsplit("/", 1)[1]
+    (server.data_dir / "reports" / gouge_id / "report.json").write_text("{}")
+    assert client.get(r.headers["location"]).json()["items"] == batch["items"]
+    assert_problem(client.get(batch["links"]["junit"]), 410)
 
     # deleting the batch deletes its reports
     assert client.delete(r.headers["location"]).status_code == 204
