@@ -9,14 +9,20 @@ import numpy as np
 
 from cad.testpart import FOOTPRINT
 from service.check.params import CheckLimits, CheckParams
+from service.check.run import TILE_POINTS
+from service.check.stream import RASTER_POINTS
 from service.errors import LimitError
 from service.geometry.grid import grid_axes
 from service.toolpath.model import Toolpath
 
-# measured peak resident memory of a worker on a check (run_check(measure_memory=True)):
-# ~0.6 GB with the part and its kernels loaded, then 100-350 bytes per grid point
-WORKER_BASE_BYTES = 700_000_000
-BYTES_PER_GRID_POINT = 200
+# measured peak resident memory of a worker on a check (bench/checking.py, a report streamed
+# as its tiles come: service.check.stream): ~0.5 GiB with the part and its kernels loaded, then
+# ~300 bytes per grid point of one tile (its grids, its points, the projection's work) and of
+# the raster kept for the maps (every point up to RASTER_POINTS, then a cell per block): a
+# whole-part report costs the same memory at 0.1 mm and at 0.02 mm
+WORKER_BASE_BYTES = 600_000_000
+BYTES_PER_TILE_POINT = 220
+BYTES_PER_RASTER_CELL = 80
 
 
 def grid_size(params: CheckParams) -> int:
@@ -50,7 +56,11 @@ def check_cost(path: Toolpath, params: CheckParams, limits: CheckLimits) -> int:
         raise LimitError(
             "max_segments", f"the toolpath has {len(path) - 1:,} segments, over the limit of {limits.max_segments:,}"
         )
-    need = WORKER_BASE_BYTES + BYTES_PER_GRID_POINT * n_grid
+    need = (
+        WORKER_BASE_BYTES
+        + BYTES_PER_TILE_POINT * min(n_grid, TILE_POINTS)
+        + BYTES_PER_RASTER_CELL * min(n_grid, RASTER_POINTS)
+    )
     if need > limits.max_memory_bytes:
         raise LimitError(
             "max_memory_bytes",

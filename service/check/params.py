@@ -88,7 +88,7 @@ class Band:
 
 @dataclass(frozen=True)
 class CheckLimits:
-    max_grid_points: int = 25_000_000
+    max_grid_points: int = 110_000_000  # the whole part at 0.02 mm (100 million): memory is the tile's
     max_segments: int = 10_000_000
     # the work a job may ask (service.check.cost.job_cost): grid points, plus the grid cells
     # under the tool along every segment; about 4 min of one worker on the 2-core machine

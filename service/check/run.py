@@ -171,7 +171,7 @@ def collisions_of(hits: dict[int, tuple], path: Toolpath, seg_end: np.ndarray, t
     return sorted(by_line.values(), key=lambda c: -c["depth"])[:MAX_COLLISIONS]
 
 
-TILE_POINTS = 1 << 22  # grid points of a tile by default (2048 × 2048): one tile up to 0.1 mm
+TILE_POINTS = 1 << 21  # grid points of a tile by default (2 million: rows of 1,000 to 10,000 points)
 # each stage of a tile: its share of the tile's time (for progress) and the stage after it
 STAGES = {"z-buffer": 0.3, "nominal heights": 0.15, "projection": 0.3, "reachability": 0.25}
 

@@ -248,7 +248,7 @@ def test_bad_toolpaths_are_422_with_line_and_column(client, body, params, code):
         ({"tool_radius": 5, "lower": -0.1}, "upper"),
         ({"tool_radius": 5, "chordal": 0.01, "iso_t": 0.05}, "band"),
         ({"tool_radius": 8}, "part_tool_radius"),
-        ({"tool_radius": 5, "grid_step": 0.02}, "max_grid_points"),
+        ({"tool_radius": 5, "grid_step": 0.01}, "max_grid_points"),
         ({"tool_radius": 5, "bogus": 1}, "bogus"),
     ],
 )
