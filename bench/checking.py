@@ -137,13 +137,21 @@ def cached_rerun(part, path, g: float) -> None:
     from service.geometry.nominal_cache import NominalCache
 
     with tempfile.TemporaryDirectory() as tmp:
-        run_check(path, CheckParams(R, grid_step=g), part, cache=NominalCache(Path(tmp)))
-        cache = NominalCache(Path(tmp))
+        folder = Path(tmp)
+        params = CheckParams(R, grid_step=g)
+        stream_check(path, params, folder / "first.parquet", part, cache=NominalCache(folder / "cache"))
+        cache = NominalCache(folder / "cache")
         t = time.perf_counter()
-        res = run_check(path, CheckParams(R, grid_step=g), part, cache=cache)
+        res = stream_check(path, params, folder / "points.parquet", part, cache=cache)
+        rep = summarize(res)
+        for name, data in report_bytes(res, rep).items():
+            (folder / name).write_bytes(data)
         total = time.perf_counter() - t
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in res.timings.items() if k != "nominal part")
-    print(f"grid step {g} mm again, nominal heights from the cache ({cache.hits} tile(s) read):")
+    print(
+        f"grid step {g} mm again, nominal heights and the tool's reach of them from the cache "
+        f"({cache.hits} tile(s), {cache.reach_hits} reach grid(s) read):"
+    )
     print(f"  whole report: {total:.2f} s ({stages})")
 
 

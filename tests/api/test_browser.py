@@ -85,7 +85,8 @@ def test_download_a_reference_toolpath_from_the_page(server, browser, tmp_path):
     page.select_option("#tp-technique", "b")
     page.select_option("#tp-format", "apt")
     with page.expect_download(timeout=240_000) as dl:
-        page.click("#toolpath-form button[type=submit]")
+        # the answer is the download, which may take longer than a click waits for navigation
+        page.click("#toolpath-form button[type=submit]", no_wait_after=True)
     out = tmp_path / "b.aptsource"
     dl.value.save_as(out)
     assert dl.value.suggested_filename == "millcert-technique-b-R5.aptsource"
