@@ -127,7 +127,8 @@ def main(steps=(0.5, 0.2, 0.1, 0.05, 0.02)) -> None:
             f"points.parquet {parquet_mb:,.0f} MiB"
         )
         print(f"  maps, renders, 3D view from its raster: {files:.2f} s, peak RSS {files_peak:.2f} GiB\n")
-    cached_rerun(part, path, min(steps, key=lambda g: abs(g - 0.1)))
+    if 0.1 in steps:
+        cached_rerun(part, path, 0.1)
 
 
 def cached_rerun(part, path, g: float) -> None:

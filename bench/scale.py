@@ -1,5 +1,5 @@
 """A check's tiles on Dask distributed against the same check here, on this 2-core machine:
-technique a's whole-part path at 0.05 mm (16 million grid points, tiles of 1024 × 1024) here and
+technique a's whole-part path at 0.05 mm (16 million grid points, tiles of a million: 262 rows) here and
 on LocalClusters of 1 and 2 worker processes; then a batch of 20 toolpaths at 0.5 mm, here and
 on 2 Dask workers; the efficiency of each, the per-tile cost and the coordination it pays, and
 from those an estimate of the speed-up on 16 cores and on 4 such machines — stated as an
@@ -52,7 +52,7 @@ def main() -> None:
     n_tiles = len(tile_ranges(4001, 4001, TILE))
     local, t_local = timed(lambda: run_check(path, params, part, tile_points=TILE))
     compute = sum(v for k, v in local.timings.items() if k != "nominal part")
-    print(f"0.05 mm whole part, {len(local.e):,} points, {n_tiles} tiles of 1024²")
+    print(f"0.05 mm whole part, {len(local.e):,} points, {n_tiles} tiles of {TILE:,} points")
     print(f"  here:              {t_local:6.1f} s (the tiles' stages {compute:.1f} s)")
     results = {}
     for n in (1, 2):

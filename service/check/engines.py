@@ -10,8 +10,9 @@
   folder. The scheduler unreachable, or lost during a check: an EngineError naming it — the
   job fails with that reason; the API goes on.
 
-The merge is the caller's (run_check): the same tiles merged the same way, whatever the engine,
-so a report is the same bit for bit through either.
+Either hands the tiles to the caller in the grid's order (service.check.run.run_tiles: a sink
+that writes them as they come, or keeps them to merge): the same tiles taken the same way,
+whatever the engine, so a report is the same bit for bit through either.
 """
 
 from __future__ import annotations

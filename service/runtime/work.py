@@ -238,4 +238,4 @@ def warm_up() -> None:
     part = nominal_part()
     pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0], [4.0, 2.0, 0.0]])
     path = Toolpath(pts, np.zeros(3, bool), np.full(3, np.nan), np.arange(1, 4), np.zeros(3, bool), reference="tip")
-    run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part)
+    summarize(run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part))  # the tally's kernel too
