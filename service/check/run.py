@@ -504,7 +504,6 @@ class TileRun:
     events: _Events
     timings: dict[str, float]
     counters: dict[str, float]
-    clock: _Clock
 
 
 def run_tiles(
@@ -576,7 +575,7 @@ def run_tiles(
 
     inputs = [tile_input(setup, path, box) for box in boxes]
     (engine or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_done, take)
-    return TileRun(setup, events, timings, counters, clock), part
+    return TileRun(setup, events, timings, counters), part
 
 
 class _Collect:
