@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import json
 import os
+import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -247,17 +248,19 @@ Result = CheckResult | StoredResult  # what the CSV and the maps are drawn from
 
 
 def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
-    np.savez_compressed(
-        file,
+    """result.npz: what np.savez_compressed writes, at zlib's fastest level. Its floats hardly
+    compress at any level, and level 6 spent 4.3 s of a 0.1 mm report (level 1: 1.2 s, the
+    file as small: 33 MiB)."""
+    arrays = dict(
         xs=res.xs,
         ys=res.ys,
-        z_machined=res.z_machined.astype(np.float64),
-        ij=res.ij.astype(np.int32),
+        z_machined=res.z_machined.astype(np.float64, copy=False),
+        ij=res.ij.astype(np.int32, copy=False),
         z_nominal=res.z_nominal,
         e=res.e,
-        face=res.face.astype(np.int32),
+        face=res.face.astype(np.int32, copy=False),
         status=res.status,
-        line=res.line.astype(np.int64),
+        line=res.line.astype(np.int64, copy=False),
         band=np.array([res.params.band.lower, res.params.band.upper]),
         grid_step=res.params.grid_step,
         stride=getattr(res.params, "stride", 1),
@@ -265,6 +268,10 @@ def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
         face_ids=res.part.face_ids,
         face_features=res.part.face_features,
     )
+    with zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        for name, a in arrays.items():
+            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def load_result(file: str | os.PathLike) -> StoredResult:
