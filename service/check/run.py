@@ -21,7 +21,7 @@ from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerance
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
 from service.geometry.kernels.tools import assembly_collisions, block_max, zbuffer_tools
-from service.geometry.kernels.zbuffer import zbuffer
+from service.geometry.kernels.zbuffer import machined_surface, zbuffer
 from service.geometry.nominal import NominalPart, nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.toolpath.model import Toolpath
@@ -310,12 +310,8 @@ def check_tile(
         )
     counters["zbuffer_pairs"] += float(pairs)
     z_stock = s.z_stock
-    z_all = np.minimum(z_feed, z_rapid)
-    seg = np.where(z_rapid < z_feed, s_rapid, s_feed)
-    uncut_grid = ~(z_all < z_stock)
-    z_m = np.minimum(z_all, z_stock)
-    # rapids that remove material the feed moves did not: a collision on a real machine
-    rc = z_rapid < np.minimum(z_feed, z_stock) - tol.rapid_cut
+    # rapids that remove material the feed moves did not (rc): a collision on a real machine
+    z_m, seg, uncut_grid, rc = machined_surface(z_feed, z_rapid, s_feed, s_rapid, z_stock, tol.rapid_cut)
     cuts: dict[int, tuple[int, float]] = {}
     if rc.any():
         below = np.minimum(z_feed, z_stock) - z_rapid

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import parallel_chunksize
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
 from OCP.BRepClass3d import BRepClass3d_SolidClassifier
 from OCP.BRepExtrema import BRepExtrema_DistShapeShape, BRepExtrema_SupportType
@@ -63,7 +64,10 @@ class Projector:
     def project_kernel(self, points: np.ndarray):
         """The numba kernel alone: (e, P, n, face, support, flag)."""
         pts = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
-        return project_many(pts, self.index, self.surf, self.trim, self.edges, self.nurbs)
+        # chunks of points handed to the threads one at a time: a B-spline face's point costs
+        # ten times a plane's, and equal shares left one core idle a third of the time
+        with parallel_chunksize(1):
+            return project_many(pts, self.index, self.surf, self.trim, self.edges, self.nurbs)
 
     def project(self, points: np.ndarray) -> Projection:
         """points : (n, 3) float64, mm."""

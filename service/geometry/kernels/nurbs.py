@@ -25,52 +25,66 @@ def find_span(n, p, t, knots, k0):
     return mid
 
 
-@njit(cache=True)
-def basis_ders(span, t, p, knots, k0, nd):
-    """ders[k, j]: k-th derivative of the p+1 non-zero basis functions at t."""
-    ndu = np.zeros((p + 1, p + 1))
-    left = np.zeros(p + 1)
-    right = np.zeros(p + 1)
-    ndu[0, 0] = 1.0
+@njit(cache=True, _nrt=False)
+def _basis_into(span, t, p, knots, k0, nd, w, o):
+    """basis_ders computed in w from offset o on (its tables one after the other: ndu, left,
+    right, a, ders); returns the offset of ders, (nd + 1, p + 1) row-major. The same
+    arithmetic as A2.3, without the five arrays each evaluation allocated (allocations were
+    most of a Newton step's time on a B-spline face)."""
+    p1 = p + 1
+    ndu, left = o, o + p1 * p1
+    right = left + p1
+    a = right + p1
+    ders = a + 2 * p1
+    for k in range(o, ders + (nd + 1) * p1):
+        w[k] = 0.0
+    w[ndu] = 1.0
     for j in range(1, p + 1):
-        left[j] = t - knots[k0 + span + 1 - j]
-        right[j] = knots[k0 + span + j] - t
+        w[left + j] = t - knots[k0 + span + 1 - j]
+        w[right + j] = knots[k0 + span + j] - t
         saved = 0.0
         for r in range(j):
-            ndu[j, r] = right[r + 1] + left[j - r]
-            temp = ndu[r, j - 1] / ndu[j, r] if ndu[j, r] != 0.0 else 0.0
-            ndu[r, j] = saved + right[r + 1] * temp
-            saved = left[j - r] * temp
-        ndu[j, j] = saved
-    ders = np.zeros((nd + 1, p + 1))
+            w[ndu + j * p1 + r] = w[right + r + 1] + w[left + j - r]
+            d_jr = w[ndu + j * p1 + r]
+            temp = w[ndu + r * p1 + j - 1] / d_jr if d_jr != 0.0 else 0.0
+            w[ndu + r * p1 + j] = saved + w[right + r + 1] * temp
+            saved = w[left + j - r] * temp
+        w[ndu + j * p1 + j] = saved
     for j in range(p + 1):
-        ders[0, j] = ndu[j, p]
-    a = np.zeros((2, p + 1))
+        w[ders + j] = w[ndu + j * p1 + p]
     for r in range(p + 1):
         s1, s2 = 0, 1
-        a[0, 0] = 1.0
+        w[a] = 1.0
         for k in range(1, nd + 1):
             d = 0.0
             rk, pk = r - k, p - k
             if r >= k:
-                a[s2, 0] = a[s1, 0] / ndu[pk + 1, rk] if ndu[pk + 1, rk] != 0.0 else 0.0
-                d = a[s2, 0] * ndu[rk, pk]
+                den = w[ndu + (pk + 1) * p1 + rk]
+                w[a + s2 * p1] = w[a + s1 * p1] / den if den != 0.0 else 0.0
+                d = w[a + s2 * p1] * w[ndu + rk * p1 + pk]
             j1 = 1 if rk >= -1 else -rk
             j2 = k - 1 if r - 1 <= pk else p - r
             for j in range(j1, j2 + 1):
-                a[s2, j] = (a[s1, j] - a[s1, j - 1]) / ndu[pk + 1, rk + j] if ndu[pk + 1, rk + j] != 0.0 else 0.0
-                d += a[s2, j] * ndu[rk + j, pk]
+                den = w[ndu + (pk + 1) * p1 + rk + j]
+                w[a + s2 * p1 + j] = (w[a + s1 * p1 + j] - w[a + s1 * p1 + j - 1]) / den if den != 0.0 else 0.0
+                d += w[a + s2 * p1 + j] * w[ndu + (rk + j) * p1 + pk]
             if r <= pk:
-                a[s2, k] = -a[s1, k - 1] / ndu[pk + 1, r] if ndu[pk + 1, r] != 0.0 else 0.0
-                d += a[s2, k] * ndu[r, pk]
-            ders[k, r] = d
+                den = w[ndu + (pk + 1) * p1 + r]
+                w[a + s2 * p1 + k] = -w[a + s1 * p1 + k - 1] / den if den != 0.0 else 0.0
+                d += w[a + s2 * p1 + k] * w[ndu + r * p1 + pk]
+            w[ders + k * p1 + r] = d
             s1, s2 = s2, s1
     r = p
     for k in range(1, nd + 1):
         for j in range(p + 1):
-            ders[k, j] *= r
+            w[ders + k * p1 + j] *= r
         r *= p - k
     return ders
+
+
+@njit(cache=True, _nrt=False)
+def _basis_size(p, nd):
+    return (p + 1) * (p + 1) + 4 * (p + 1) + (nd + 1) * (p + 1)
 
 
 @njit(cache=True)
@@ -81,9 +95,14 @@ def surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles):
     sv = find_span(nv - 1, pv, v, ns_knots, kv0)
     du = min(2, pu)
     dv = min(2, pv)
-    Nu = basis_ders(su, u, pu, ns_knots, ku0, du)
-    Nv = basis_ders(sv, v, pv, ns_knots, kv0, dv)
-    A = np.zeros((3, 3, 4))  # homogeneous: x w, y w, z w, w
+    # one work array: both bases, then the homogeneous sums A (3, 3, 4): x w, y w, z w, w
+    nbu = _basis_size(pu, du)
+    wk = np.empty(nbu + _basis_size(pv, dv) + 36)
+    Nu = _basis_into(su, u, pu, ns_knots, ku0, du, wk, 0)
+    Nv = _basis_into(sv, v, pv, ns_knots, kv0, dv, wk, nbu)
+    A = nbu + _basis_size(pv, dv)
+    for k in range(36):
+        wk[A + k] = 0.0
     for k in range(du + 1):
         for l in range(dv + 1):
             if k + l > 2:
@@ -92,23 +111,25 @@ def surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles):
                 for j in range(pv + 1):
                     idx = p0 + (su - pu + i) * nv + (sv - pv + j)
                     w = ns_poles[idx, 3]
-                    b = Nu[k, i] * Nv[l, j]
-                    A[k, l, 0] += b * ns_poles[idx, 0] * w
-                    A[k, l, 1] += b * ns_poles[idx, 1] * w
-                    A[k, l, 2] += b * ns_poles[idx, 2] * w
-                    A[k, l, 3] += b * w
+                    b = wk[Nu + k * (pu + 1) + i] * wk[Nv + l * (pv + 1) + j]
+                    at = A + (k * 3 + l) * 4
+                    wk[at] += b * ns_poles[idx, 0] * w
+                    wk[at + 1] += b * ns_poles[idx, 1] * w
+                    wk[at + 2] += b * ns_poles[idx, 2] * w
+                    wk[at + 3] += b * w
     out = np.zeros((3, 3, 3))
-    w00 = A[0, 0, 3]
+    H = wk[A : A + 36].reshape((3, 3, 4))
+    w00 = H[0, 0, 3]
     for c in range(3):
-        S = A[0, 0, c] / w00
-        Su = (A[1, 0, c] - A[1, 0, 3] * S) / w00
-        Sv = (A[0, 1, c] - A[0, 1, 3] * S) / w00
+        S = H[0, 0, c] / w00
+        Su = (H[1, 0, c] - H[1, 0, 3] * S) / w00
+        Sv = (H[0, 1, c] - H[0, 1, 3] * S) / w00
         out[0, 0, c] = S
         out[1, 0, c] = Su
         out[0, 1, c] = Sv
-        out[2, 0, c] = (A[2, 0, c] - 2 * A[1, 0, 3] * Su - A[2, 0, 3] * S) / w00
-        out[1, 1, c] = (A[1, 1, c] - A[1, 0, 3] * Sv - A[0, 1, 3] * Su - A[1, 1, 3] * S) / w00
-        out[0, 2, c] = (A[0, 2, c] - 2 * A[0, 1, 3] * Sv - A[0, 2, 3] * S) / w00
+        out[2, 0, c] = (H[2, 0, c] - 2 * H[1, 0, 3] * Su - H[2, 0, 3] * S) / w00
+        out[1, 1, c] = (H[1, 1, c] - H[1, 0, 3] * Sv - H[0, 1, 3] * Su - H[1, 1, 3] * S) / w00
+        out[0, 2, c] = (H[0, 2, c] - 2 * H[0, 1, 3] * Sv - H[0, 2, 3] * S) / w00
     return out
 
 
@@ -118,16 +139,20 @@ def curve_derivs(cid, t, nc_int, nc_knots, nc_poles):
     p, n, k0, p0, _ = nc_int[cid]
     span = find_span(n - 1, p, t, nc_knots, k0)
     nd = min(2, p)
-    N = basis_ders(span, t, p, nc_knots, k0, nd)
-    A = np.zeros((3, 4))
+    nb = _basis_size(p, nd)
+    wk = np.empty(nb + 12)
+    N = _basis_into(span, t, p, nc_knots, k0, nd, wk, 0)
+    A = wk[nb:].reshape((3, 4))
+    A[:] = 0.0
     for k in range(nd + 1):
         for i in range(p + 1):
             idx = p0 + span - p + i
             w = nc_poles[idx, 3]
-            A[k, 0] += N[k, i] * nc_poles[idx, 0] * w
-            A[k, 1] += N[k, i] * nc_poles[idx, 1] * w
-            A[k, 2] += N[k, i] * nc_poles[idx, 2] * w
-            A[k, 3] += N[k, i] * w
+            Nki = wk[N + k * (p + 1) + i]
+            A[k, 0] += Nki * nc_poles[idx, 0] * w
+            A[k, 1] += Nki * nc_poles[idx, 1] * w
+            A[k, 2] += Nki * nc_poles[idx, 2] * w
+            A[k, 3] += Nki * w
     out = np.zeros((3, 3))
     for c in range(3):
         C = A[0, c] / A[0, 3]

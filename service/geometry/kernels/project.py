@@ -34,19 +34,19 @@ FLAG_UV_BAND, FLAG_VERTEX = 1, 2
 # ---------------------------------------------------------------------------- feet on surfaces
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _dot(a, b):
     return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _wrap(x, lo, per):
     if per <= 0.0:
         return x
     return lo + ((x - lo) % per)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def canonical_foot(f, q, surf, P, n):
     """Foot of q on the untrimmed canonical surface of face f, written into P, with the
     outward unit normal there into n.
@@ -351,12 +351,12 @@ def edge_nearest(ei, q, edges, nurbs):
 # ---------------------------------------------------------------------------- one point
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _d2(p, xyz, i):
     return (p[0] - xyz[i, 0]) ** 2 + (p[1] - xyz[i, 1]) ** 2 + (p[2] - xyz[i, 2]) ** 2
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _box_d2(q, box, f):
     d2 = 0.0
     for c in range(3):
@@ -380,15 +380,21 @@ def normal_at(f, p, surf, nurbs):
     return n
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def project_one(q, cand, out_P, out_n, tmp, surf, trim, edges, nurbs):
     """One point, over the candidate faces cand (all of them, or those of its index cell),
     its nearest point and normal written into out_P, out_n; tmp is a data.Scratch.
     Returns (e, face, support, flag)."""
+    # every array is taken out of its tuple once, and the loops index: each reference numba
+    # makes (a field, an iterator, a view) costs an atomic increment and decrement, which
+    # were two thirds of this kernel's time
     lb, inside_f, P, n = tmp.lb, tmp.inside, tmp.P, tmp.n
-    kind, box, uv = surf.kind, surf.box, surf.uv
+    kind, box, uv, sgn = surf.kind, surf.box, surf.uv, surf.sgn
+    face_edge_start, face_edges, edge_box = edges.face_edge_start, edges.face_edges, edges.box
+    nc = len(cand)
     first, first_lb = cand[0], 1e300
-    for f in cand:
+    for m in range(nc):
+        f = cand[m]
         lb[f] = _box_d2(q, box, f)
         inside_f[f] = False
         if lb[f] < first_lb:
@@ -402,7 +408,8 @@ def project_one(q, cand, out_P, out_n, tmp, surf, trim, edges, nurbs):
     # pass 1: interior feet (cheap, and usually the answer): the nearest box first, for a
     # tight bound at once, then the boxes holding q, then the rest the bound lets through
     for sweep in range(3):
-        for f in cand:
+        for m in range(nc):
+            f = cand[m]
             if sweep == 0:
                 if f != first:
                     continue
@@ -412,11 +419,12 @@ def project_one(q, cand, out_P, out_n, tmp, surf, trim, edges, nurbs):
             amb = False
             e = 0.0
             if kind[f] == NURBS:
-                ok, u, v, Pn, nn, e, clamped = nurbs_foot(f, q, uv, surf.sgn, nurbs)
+                ok, u, v, Pn, nn, e, clamped = nurbs_foot(f, q, uv, sgn, nurbs)
                 if ok and not clamped:
                     interior, amb = in_face(f, u, v, uv, trim)
-                    P[:] = Pn
-                    n[:] = nn
+                    for c in range(3):
+                        P[c] = Pn[c]
+                        n[c] = nn[c]
                 elif not ok:
                     # Newton did not settle (a degenerate parametrisation, the apex): the face
                     # might hold a nearer point than its boundary, no nearer than its box;
@@ -433,21 +441,24 @@ def project_one(q, cand, out_P, out_n, tmp, surf, trim, edges, nurbs):
                 inside_f[f] = True  # its boundary is no nearer than this foot
             if interior and e * e < best:
                 best, best_e, best_f, best_support, best_edge = e * e, e, f, FACE, -1
-                out_P[:] = P
-                out_n[:] = n
+                for c in range(3):
+                    out_P[c] = P[c]
+                    out_n[c] = n[c]
     # pass 2: boundary edges of the faces that could still be nearer, each edge pruned by its box
-    for f in cand:
+    for m in range(nc):
+        f = cand[m]
         if lb[f] > best or inside_f[f]:
             continue
-        for j in range(edges.face_edge_start[f], edges.face_edge_start[f + 1]):
-            ei = edges.face_edges[j]
-            if _box_d2(q, edges.box, ei) > best:
+        for j in range(face_edge_start[f], face_edge_start[f + 1]):
+            ei = face_edges[j]
+            if _box_d2(q, edge_box, ei) > best:
                 continue
             d2, Pe, at_end = edge_nearest(ei, q, edges, nurbs)
             if d2 < best:
                 best, best_f, best_edge = d2, f, ei
                 best_support = VERTEX if at_end else EDGE
-                out_P[:] = Pe
+                for c in range(3):
+                    out_P[c] = Pe[c]
     flag = 0
     if amb_min <= best * (1 + 1e-9) + 1e-18:
         flag = FLAG_UV_BAND

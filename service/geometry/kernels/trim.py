@@ -10,12 +10,12 @@ import numpy as np
 from numba import njit, prange
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _cross(ax, ay, bx, by, cx, cy):
     return (bx - ax) * (cy - ay) - (by - ay) * (cx - ax)
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _segments_cross(p1x, p1y, p2x, p2y, q1x, q1y, q2x, q2y):
     d1 = _cross(q1x, q1y, q2x, q2y, p1x, p1y)
     d2 = _cross(q1x, q1y, q2x, q2y, p2x, p2y)
@@ -37,7 +37,7 @@ def _inside_polygon(u, v, seg, s0, s1):
     return inside
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _seg_dist2(px, py, ax, ay, bx, by):
     dx, dy = bx - ax, by - ay
     L2 = dx * dx + dy * dy
@@ -47,7 +47,7 @@ def _seg_dist2(px, py, ax, ay, bx, by):
     return ex * ex + ey * ey
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def _face_grid(f, uv, band, dims):
     """Face f's raster: (nu, nv, u0, v0, du, dv, pad)."""
     nu, nv = dims[f, 0], dims[f, 1]
@@ -119,7 +119,7 @@ def build_raster(uv, seg, seg_start, band, max_cells):
     return dims, cell_start, state, centre_in, count, members
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def in_face_tol(f, u, v, uv, trim, on2):
     """(inside, ambiguous): the UV point against face f's trimming (data.Trims), exact to its
     segments; ambiguous when closer than the face's sampling band to a segment. A point
@@ -156,7 +156,7 @@ def in_face_tol(f, u, v, uv, trim, on2):
     return inside or (on_edge and not amb), amb
 
 
-@njit(cache=True)
+@njit(cache=True, _nrt=False)
 def in_face(f, u, v, uv, trim):
     """in_face_tol with the boundary taken as exact to 1e-12 in UV."""
     return in_face_tol(f, u, v, uv, trim, 1e-24)

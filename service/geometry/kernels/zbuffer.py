@@ -143,8 +143,15 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
         r0 = bi * band_rows
         r1 = min(ny, r0 + band_rows)
         npairs = 0
-        for m in range(cnt[bi], cnt[bi + 1]):
-            k = members[m]
+        # the band's segments lowest first: the grid then holds its final heights early and
+        # the floor test below turns most of the later, higher capsules away. Of equal
+        # heights the lower segment number is kept, as in the path's order
+        band = members[cnt[bi] : cnt[bi + 1]]
+        zlows = np.empty(len(band))
+        for m in range(len(band)):
+            zlows[m] = min(a[band[m], 2], b[band[m], 2])
+        for m in np.argsort(zlows, kind="mergesort"):
+            k = band[m]
             ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
             bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
             i0 = max(0, int(math.ceil((min(ax, bx) - R - x0) / g - 1e-9)) - i_off)
@@ -168,12 +175,34 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                     if floor >= zz[j, i]:
                         continue
                     z = capsule_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, R)
-                    if z < zz[j, i]:
+                    if z < zz[j, i] or (z == zz[j, i] and k < ss[j, i]):
                         zz[j, i] = z
                         ss[j, i] = k
                 npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs
     return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
+
+
+@njit(parallel=True, cache=True)
+def machined_surface(z_feed, z_rapid, s_feed, s_rapid, z_stock, rapid_cut):
+    """The feed and rapid passes merged in one pass over the grid: (z_m, the machined height,
+    capped by the stock top; seg, the segment that made it; uncut, where no move went below
+    the stock; rc, where a rapid went deeper than the feed moves and the stock by more than
+    rapid_cut)."""
+    ny, nx = z_feed.shape
+    z_m = np.empty((ny, nx))
+    seg = np.empty((ny, nx), s_feed.dtype)
+    uncut = np.empty((ny, nx), np.bool_)
+    rc = np.empty((ny, nx), np.bool_)
+    for j in prange(ny):
+        for i in range(nx):
+            zf, zr = z_feed[j, i], z_rapid[j, i]
+            z_all = min(zf, zr)
+            seg[j, i] = s_rapid[j, i] if zr < zf else s_feed[j, i]
+            uncut[j, i] = not (z_all < z_stock)
+            z_m[j, i] = min(z_all, z_stock)
+            rc[j, i] = zr < min(zf, z_stock) - rapid_cut
+    return z_m, seg, uncut, rc
 
 
 def capsule_low_reference(x: float, y: float, A, B, R: float) -> float:
