@@ -167,6 +167,9 @@ def write_points_csv(parquet: str | os.PathLike, out: TextIO | str | os.PathLike
 PARQUET_ROW_GROUP = 1 << 20  # rows per row group at most: a reader can take the points a million at a time
 
 
+DICTIONARY_COLUMNS = ["x", "y", "face", "feature", "status", "toolpath_line"]
+
+
 class PointsParquet:
     """points.parquet written a chunk of points at a time (service.check.tally.Chunk), at full
     precision: x, y, z_machined, z_nominal, deviation (null where not evaluated), face, feature
@@ -203,7 +206,11 @@ class PointsParquet:
             }
         )
         if self.writer is None:
-            self.writer = pq.ParquetWriter(self.path, table.schema, compression="zstd")
+            # dictionaries where values repeat (grid coordinates, lines, the categories); the
+            # heights and deviations do not, and trying them was a third of the writing
+            self.writer = pq.ParquetWriter(
+                self.path, table.schema, compression="zstd", use_dictionary=DICTIONARY_COLUMNS
+            )
         self.writer.write_table(table, row_group_size=PARQUET_ROW_GROUP)
 
     def close(self) -> None:
@@ -242,25 +249,23 @@ class StoredResult:
     line: np.ndarray
     params: SimpleNamespace
     part: SimpleNamespace
+    # the per-point arrays are points.parquet's rows (a streamed raster of every grid point):
+    # result.npz then keeps the grid's heights only, and reads the points back from beside it
+    points_in_parquet: bool = False
 
 
 Result = CheckResult | StoredResult  # what the CSV and the maps are drawn from
 
 
 def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
-    """result.npz: what np.savez_compressed writes, at zlib's fastest level. Its floats hardly
-    compress at any level, and level 6 spent 4.3 s of a 0.1 mm report (level 1: 1.2 s, the
-    file as small: 33 MiB)."""
+    """result.npz: what np.savez_compressed writes, at zlib's fastest level (its floats hardly
+    compress at any level, and level 6 spent 4.3 s of a 0.1 mm report). A raster of every grid
+    point whose points are in points.parquet keeps only the grid's heights: the rest would be
+    the same numbers twice (and 1 s of a 0.1 mm report)."""
     arrays = dict(
         xs=res.xs,
         ys=res.ys,
         z_machined=res.z_machined.astype(np.float64, copy=False),
-        ij=res.ij.astype(np.int32, copy=False),
-        z_nominal=res.z_nominal,
-        e=res.e,
-        face=res.face.astype(np.int32, copy=False),
-        status=res.status,
-        line=res.line.astype(np.int64, copy=False),
         band=np.array([res.params.band.lower, res.params.band.upper]),
         grid_step=res.params.grid_step,
         stride=getattr(res.params, "stride", 1),
@@ -268,6 +273,15 @@ def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
         face_ids=res.part.face_ids,
         face_features=res.part.face_features,
     )
+    if not getattr(res, "points_in_parquet", False):
+        arrays.update(
+            ij=res.ij.astype(np.int32, copy=False),
+            z_nominal=res.z_nominal,
+            e=res.e,
+            face=res.face.astype(np.int32, copy=False),
+            status=res.status,
+            line=res.line.astype(np.int64, copy=False),
+        )
     with zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
         for name, a in arrays.items():
             with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
@@ -275,6 +289,7 @@ def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
 
 
 def load_result(file: str | os.PathLike) -> StoredResult:
+    """result.npz, with its points read from points.parquet beside it where it keeps none."""
     d = np.load(file, allow_pickle=False)
     band = SimpleNamespace(lower=float(d["band"][0]), upper=float(d["band"][1]))
     stride = int(d["stride"]) if "stride" in d else 1  # a raster's block (1: every grid point)
@@ -282,18 +297,44 @@ def load_result(file: str | os.PathLike) -> StoredResult:
         band=band, grid_step=float(d["grid_step"]), tool_radius=float(d["tool_radius"]), stride=stride
     )
     part = SimpleNamespace(face_ids=d["face_ids"], face_features=d["face_features"])
+    xs, ys = d["xs"], d["ys"]
+    if "ij" in d:
+        points = tuple(d[k] for k in ("ij", "z_nominal", "e", "face", "status", "line"))
+    else:
+        points = points_of_parquet(Path(file).parent / "points.parquet", xs, ys, part.face_ids)
+    ij, z_nominal, e, face, status, line = points
     return StoredResult(
-        d["xs"],
-        d["ys"],
-        d["z_machined"],
-        d["ij"],
-        d["z_nominal"],
-        d["e"],
-        d["face"],
-        d["status"],
-        d["line"],
-        params,
-        part,
+        xs, ys, d["z_machined"], ij, z_nominal, e, face, status, line, params, part, points_in_parquet="ij" not in d
+    )
+
+
+def points_of_parquet(path: Path, xs: np.ndarray, ys: np.ndarray, face_ids) -> tuple[np.ndarray, ...]:
+    """(ij, z_nominal, e, face, status, line) of points.parquet's rows: the grid indices of
+    their x and y (the grid's own floats), the face and status numbers of their labels."""
+    import pyarrow as pa
+    import pyarrow.compute as pc
+    import pyarrow.parquet as pq
+
+    t = pq.read_table(path, columns=["x", "y", "z_nominal", "deviation", "face", "status", "toolpath_line"])
+    x, y = t["x"].to_numpy(), t["y"].to_numpy()
+    ii, jj = np.searchsorted(xs, x), np.searchsorted(ys, y)
+    on_grid = (ii < len(xs)) & (jj < len(ys))
+    if not (on_grid.all() and np.array_equal(xs[ii], x) and np.array_equal(ys[jj], y)):
+        raise ValueError(f"{path.name} does not lie on result.npz's grid")
+
+    def numbers(column: str, labels) -> np.ndarray:
+        names = pa.array([str(v) for v in labels], pa.string())
+        at = pc.index_in(t[column].cast(pa.string()), value_set=names)
+        return pc.fill_null(at, -1).to_numpy().astype(np.int64)
+
+    e = t["deviation"].to_numpy()  # nulls (not evaluated) come back as NaN
+    return (
+        np.column_stack([jj, ii]).astype(np.int64),
+        t["z_nominal"].to_numpy(),
+        e.astype(np.float64, copy=False),
+        numbers("face", face_ids),
+        numbers("status", STATUSES).astype(np.int8),
+        t["toolpath_line"].to_numpy().astype(np.int64, copy=False),
     )
 
 

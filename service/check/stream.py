@@ -2,11 +2,11 @@
 points appended to points.parquet, added to the statistics (service.check.tally) and to the
 raster the maps, renders and the 3D view are drawn from, then let go.
 
-The raster is the grid itself up to RASTER_POINTS points (then result.npz holds every point,
-as a whole check's would); past it, one cell of each f × f block, keeping the block's worst
-point (the deepest gouge, else the largest excess past the band, else the largest |e|: the
-3D view's choice, service.check.view) and the machined height of its first grid point (the
-shaded render's). The tiles' heights are multiples of f, so a block is never cut in two.
+The raster is the grid itself up to RASTER_POINTS points (result.npz then keeps the grid's
+heights, its points being points.parquet's rows); past it, one cell of each f × f block,
+keeping the block's worst point (the deepest gouge, else the largest excess past the band,
+else the largest |e|: the 3D view's choice, service.check.view) and the machined height of
+its first grid point (the shaded render's). The tiles' heights are multiples of f, so a block is never cut in two.
 """
 
 from __future__ import annotations
@@ -75,7 +75,7 @@ class Raster:
         z = np.concatenate(self.z_rows) if self.z_rows else np.zeros((0, len(self.xs)))
         return StoredResult(
             self.xs, self.ys, z, np.column_stack([jj, ii]).astype(np.int64), z_nominal, e, face, status, line,
-            self.params, self.part,
+            self.params, self.part, points_in_parquet=self.f == 1,
         )  # fmt: skip
 
 

@@ -216,12 +216,12 @@ def make_files(store: Store, report_id: str, eager: bool = False) -> None:
     folder = store.folder(report_id)
     store.verified(rec, "result.npz")
     store.verified(rec, "report.json")
+    if "points.parquet" in (rec.files or {}):
+        store.verified(rec, "points.parquet")  # points.csv's rows, and the raster's points
     made = {}
     for name in DERIVED_FILES:
         if name in (rec.files or {}) or (eager and name in ON_REQUEST):
             continue
-        if name == "points.csv" and "points.parquet" in (rec.files or {}):
-            store.verified(rec, "points.parquet")  # what it is made of
         tmp = folder / f".{name}.{os.getpid()}.make.tmp"
         try:
             make_file(folder, name, tmp)

@@ -13,8 +13,9 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from service.check.certify import report_bytes
 from service.check.params import CheckParams
-from service.check.report import summarize, write_points_csv, write_points_parquet
+from service.check.report import load_result, save_result, summarize, write_points_csv, write_points_parquet
 from service.check.run import run_check, tile_ranges
 from service.check.stream import stream_check
 from service.check.tally import Chunk, Tally, tally_reference
@@ -90,6 +91,27 @@ def test_a_streamed_report_is_the_whole_checks(part, whole, tmp_path, name, rows
         assert a.shape == b.shape and np.array_equal(a, b.astype(a.dtype), equal_nan=True), field
     assert r.params.grid_step == ref.params.grid_step
     assert not list(tmp_path.glob(".*"))  # no file of the writer's left
+
+
+def test_a_stored_raster_reads_its_points_back_from_points_parquet(part, whole, tmp_path):
+    ref = whole["tool changes"]
+    got = stream_check(
+        all_paths()["tool changes"], PARAMS, tmp_path / "points.parquet", part, tile_points=7 * len(ref.xs)
+    )
+    (tmp_path / "result.npz").write_bytes(report_bytes(got, summarize(got, "r"))["result.npz"])
+    assert set(np.load(tmp_path / "result.npz")) >= {"xs", "ys", "z_machined"}
+    assert "e" not in np.load(tmp_path / "result.npz")  # the points are not written twice
+    stored = load_result(tmp_path / "result.npz")
+    assert stored.points_in_parquet
+    for field in ("xs", "ys", "z_machined", "ij", "z_nominal", "e", "face", "status", "line"):
+        a, b = np.asarray(getattr(stored, field)), np.asarray(getattr(ref, field))
+        assert a.shape == b.shape and np.array_equal(a, b.astype(a.dtype), equal_nan=True), field
+    # a raster of blocks keeps its cells itself, and a whole check's result.npz every point
+    blocks = stream_check(paths()["ball"], PARAMS, tmp_path / "b.parquet", part, raster_points=len(ref.xs) * 4)
+    save_result(blocks.raster, tmp_path / "blocks.npz")
+    assert not load_result(tmp_path / "blocks.npz").points_in_parquet
+    save_result(ref, tmp_path / "whole.npz")
+    assert "e" in np.load(tmp_path / "whole.npz")
 
 
 def test_past_its_size_the_raster_keeps_each_blocks_worst_point(part, whole, tmp_path):
