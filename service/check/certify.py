@@ -4,7 +4,6 @@ request, read the toolpath strictly, run the checking means, write the report.""
 from __future__ import annotations
 
 import dataclasses
-import io
 import json
 import math
 from dataclasses import asdict
@@ -15,7 +14,7 @@ import numpy as np
 from cad.layout import FEATURES
 from cad.testpart import TestPartParams
 from service.check.params import CheckParams, CheckRequest, skip_numbers
-from service.check.report import DERIVED_FILES, ensure_file, save_result, summarize
+from service.check.report import DERIVED_FILES, ensure_file, summarize
 from service.check.stream import StreamedCheck, stream_check
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part
@@ -251,10 +250,11 @@ def certify(
 
 
 def report_bytes(result: StreamedCheck, report: dict) -> dict[str, bytes]:
-    """report.json and result.npz (the maps' raster), as the bytes to store."""
-    buf = io.BytesIO()
-    save_result(result.raster, buf)
-    return {"report.json": json.dumps(report, indent=2, default=_json_default).encode(), "result.npz": buf.getvalue()}
+    """report.json and result.npz (the maps' raster, made by the check itself), as the bytes to store."""
+    return {
+        "report.json": json.dumps(report, indent=2, default=_json_default).encode(),
+        "result.npz": result.raster_npz,
+    }
 
 
 def write_report_folder(result: StreamedCheck, report: dict, out: Path) -> list[Path]:

@@ -7,6 +7,7 @@ import csv
 import json
 import os
 import zipfile
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
@@ -174,7 +175,9 @@ class PointsParquet:
     """points.parquet written a chunk of points at a time (service.check.tally.Chunk), at full
     precision: x, y, z_machined, z_nominal, deviation (null where not evaluated), face, feature
     and status (dictionary-encoded), toolpath_line — one row per grid point on the part, in the
-    grid's row order."""
+    grid's row order. Each chunk is encoded and written by a thread of its own while the next
+    tile is computed (pyarrow lets go of the GIL); one chunk at most waits, and a failed write
+    is raised by the next add or by close."""
 
     def __init__(self, path: str | os.PathLike, face_ids, face_features):
         import pyarrow as pa
@@ -184,6 +187,8 @@ class PointsParquet:
         self.features = pa.array([str(f) for f in face_features], pa.string())
         self.statuses = pa.array(list(STATUSES), pa.string())
         self.writer: Any = None
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: Future | None = None
 
     def add(self, c: Chunk) -> None:
         import pyarrow as pa
@@ -211,16 +216,42 @@ class PointsParquet:
             self.writer = pq.ParquetWriter(
                 self.path, table.schema, compression="zstd", use_dictionary=DICTIONARY_COLUMNS
             )
-        self.writer.write_table(table, row_group_size=PARQUET_ROW_GROUP)
+        self._wait()
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(1, thread_name_prefix="points.parquet")
+        self._pending = self._pool.submit(self.writer.write_table, table, row_group_size=PARQUET_ROW_GROUP)
+
+    def _wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
 
     def close(self) -> None:
-        """The file's footer written (an empty check: a file of no row)."""
-        if self.writer is None:
-            ints, floats = np.zeros(0, np.int64), np.zeros(0)
-            self.add(Chunk(ints, ints, floats, floats, floats, floats, floats, ints, ints, ints, None))
+        """Every chunk written and the file's footer (an empty check: a file of no row)."""
+        try:
+            if self.writer is None:
+                ints, floats = np.zeros(0, np.int64), np.zeros(0)
+                self.add(Chunk(ints, ints, floats, floats, floats, floats, floats, ints, ints, ints, None))
+            self._wait()
+            writer, self.writer = self.writer, None
+            writer.close()  # the footer: a full disk here fails the check
+        finally:
+            self.abandon()
+
+    def abandon(self) -> None:
+        """The writer let go whatever happened to it (a check that failed: its file is deleted)."""
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.exception()  # waited for; its error, if any, is the failed check's business
         if self.writer is not None:
-            self.writer.close()
-            self.writer = None
+            writer, self.writer = self.writer, None
+            try:
+                writer.close()
+            except OSError:
+                pass  # a full disk: the file is being thrown away
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
 
 
 def write_points_parquet(res: Result, out: str | os.PathLike) -> None:

@@ -319,7 +319,6 @@ def check_tile(
             cuts[int(s.seg[s_])] = (int(c_), float(np.max(below[rc & (s_rapid == s_)])))
     clock("z-buffer")
     zn, fn, nn = part.nominal(xs, ys, cache)
-    nz = nn[..., 2]
     clock("nominal heights")
     hits = _assembly_hits(s, zn)
     if s.c_seg is not None:
@@ -327,17 +326,20 @@ def check_tile(
     hit = np.isfinite(zn)
     if s.wanted is not None:  # a part of the part, certified on purpose
         hit &= np.append(s.wanted, False)[np.where(fn >= 0, fn, len(s.wanted))]
-    jj, ii = np.nonzero(hit)
+    # the points by their flat index in the tile (row order, as np.nonzero): a gather from
+    # a flat array costs a third of a two-index one, and there are a dozen per tile
+    flat = np.flatnonzero(hit)
+    jj, ii = np.divmod(flat, nx)
     k = len(jj)
     status = np.full(k, IN_BAND, np.int8)
-    uncut = uncut_grid[jj, ii]
-    not_checkable = (np.abs(nz[jj, ii]) < tol.not_checkable_nz) & ~uncut
+    uncut = uncut_grid.ravel()[flat]
+    not_checkable = (np.abs(nn.reshape(-1, 3)[flat, 2]) < tol.not_checkable_nz) & ~uncut
     status[uncut] = UNCUT
     status[not_checkable] = NOT_CHECKABLE
     ev = status == IN_BAND
     e = np.full(k, np.nan)
-    face = fn[jj, ii].copy()
-    pts = np.column_stack([xs[ii[ev]], ys[jj[ev]], z_m[jj[ev], ii[ev]]])
+    face = fn.ravel()[flat]
+    pts = np.column_stack([xs[ii[ev]], ys[jj[ev]], z_m.ravel()[flat[ev]]])
     proj = part.projector.project(pts)
     counters["projected_points"] += float(len(pts))
     counters["projected_by_occ"] += float(proj.exact_by_occ.sum())
@@ -386,10 +388,10 @@ def check_tile(
     counters["reachability_checks"] += float(len(exc))
     clock("reachability")
     status[ev] = st
-    seg_k = seg[jj, ii]
+    seg_k = seg.ravel()[flat]
     line = _of_segment(s.lines, seg_k, 0)
     tool_k = _of_segment(s.tool_of_seg, seg_k, -1)
-    return _Tile(j0, i0, z_m, jj + j0, ii + i0, zn[jj, ii], e, face, status, line, tool_k, cuts, hits)
+    return _Tile(j0, i0, z_m, jj + j0, ii + i0, zn.ravel()[flat], e, face, status, line, tool_k, cuts, hits)
 
 
 def _assembly_hits(s: TileInput, zn: np.ndarray) -> dict[int, tuple]:
@@ -445,9 +447,10 @@ class _Clock:
 
 def _of_segment(values: np.ndarray, seg: np.ndarray, missing: int) -> np.ndarray:
     """values[seg], `missing` where seg is -1 (no segment made the point; a tile may have none)."""
-    out = np.full(len(seg), missing, values.dtype)
-    made = seg >= 0
-    out[made] = values[seg[made]]
+    if not len(values):
+        return np.full(len(seg), missing, values.dtype)
+    out = values[seg]  # -1 reads the last value, replaced below
+    out[seg < 0] = missing
     return out
 
 

@@ -11,7 +11,9 @@ its first grid point (the shaded render's). The tiles' heights are multiples of 
 
 from __future__ import annotations
 
+import io
 import os
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
@@ -19,7 +21,7 @@ from types import SimpleNamespace
 import numpy as np
 
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
-from service.check.report import PointsParquet, StoredResult
+from service.check.report import PointsParquet, StoredResult, save_result
 from service.check.run import TILE_POINTS, _Setup, _Tile, no_points, run_tiles
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
@@ -74,8 +76,8 @@ class Raster:
             z_nominal, e, status = np.zeros(0), np.zeros(0), np.zeros(0, np.int8)
         z = np.concatenate(self.z_rows) if self.z_rows else np.zeros((0, len(self.xs)))
         return StoredResult(
-            self.xs, self.ys, z, np.column_stack([jj, ii]).astype(np.int64), z_nominal, e, face, status, line,
-            self.params, self.part, points_in_parquet=self.f == 1,
+            self.xs, self.ys, z, np.column_stack([jj, ii]).astype(np.int64, copy=False), z_nominal, e, face, status,
+            line, self.params, self.part, points_in_parquet=self.f == 1,
         )  # fmt: skip
 
 
@@ -116,6 +118,7 @@ class StreamedCheck:
     toolpath_points: int
     toolpath_segments: int
     tools: list = field(default_factory=list)
+    raster_npz: bytes = b""  # result.npz of the raster (service.check.report.save_result)
 
 
 def stream_check(
@@ -148,19 +151,31 @@ def stream_check(
             path, params, sink_for, part_, limits, tol, progress, measure_memory, tile_points, cache, engine
         )
         sink = sinks[0]
-        sink.points.close()
+        # result.npz compressed while the last tile's points are written: both let go of
+        # the GIL, and each was a tenth of a 0.1 mm report
+        raster = sink.raster.result()
+        with ThreadPoolExecutor(1) as pool:
+            npz = pool.submit(_npz_bytes, raster)
+            sink.points.close()
+            raster_npz = npz.result()
         s = run.setup
         if s.wanted is not None and not sink.tally.points:
             raise no_points()
         os.replace(tmp, target)
     except BaseException:
         for r in sinks:
-            r.points.close()
+            r.points.abandon()
         tmp.unlink(missing_ok=True)
         raise
     report = progress or (lambda f, st: None)
     report(1.0, "done")
     return StreamedCheck(
-        params, s.xs, s.ys, part_, sink.tally, sink.raster.result(), target, run.events.rapid_cuts(path, s.seg_end),
-        run.events.collisions(path, s, tol), run.timings, run.counters, len(path), len(s.a), s.tools,
+        params, s.xs, s.ys, part_, sink.tally, raster, target, run.events.rapid_cuts(path, s.seg_end),
+        run.events.collisions(path, s, tol), run.timings, run.counters, len(path), len(s.a), s.tools, raster_npz,
     )  # fmt: skip
+
+
+def _npz_bytes(raster: StoredResult) -> bytes:
+    buf = io.BytesIO()
+    save_result(raster, buf)
+    return buf.getvalue()

@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from service.geometry.kernels.zbuffer import bin_segments, capsule_low, shadow_on_row
+from service.geometry.kernels.zbuffer import BLOCK, bin_segments, capsule_low, shadow_on_row
 
 BALL, FLAT, BULL, TAPERED = 0, 1, 2, 3
 
@@ -164,8 +164,8 @@ def torus_low(wx, wy, dx, dy, az, dz, r0, r, best):
         rho_n = math.sqrt((wx - tn * dx) ** 2 + (wy - tn * dy) ** 2)
         u = min(max(rho_n - r0, 0.0), r)
         bound = az + dz * (lo if dz >= 0.0 else hi) + r - math.sqrt(max(0.0, r * r - u * u))
-        if bound >= min(best, out):
-            continue
+        if bound > min(best, out):
+            continue  # (a piece that can tie is solved: of equal heights the lower segment wins)
         out = min(out, _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r))
     return out
 
@@ -198,7 +198,8 @@ def cone_low(wx, wy, dx, dy, az, dz, rho_t, h_t, k, rho_max):
 def tool_low(x, y, ax, ay, az, bx, by, bz, tool, best=np.inf):
     """Lowest z of the tool (a row of tools.Tool.row()) swept from tip A to tip B on the
     vertical line (x, y); +inf when the line misses it. `best`: a height already reached
-    there — a primitive that cannot go below it may be skipped (the answer is then >= best)."""
+    there — a primitive that cannot reach it may be skipped (the answer is then > best): an
+    answer at or below best is exact."""
     shape = int(tool[0])
     wx, wy, dx, dy, dz = x - ax, y - ay, bx - ax, by - ay, bz - az
     if shape == BALL:
@@ -211,7 +212,7 @@ def tool_low(x, y, ax, ay, az, bx, by, bz, tool, best=np.inf):
         return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], min(z, best)))
     rt = tool[3]
     z = capsule_low(x, y, ax, ay, az + rt, bx, by, bz + rt, rt)
-    if min(az, bz) + tool[5] >= min(z, best):
+    if min(az, bz) + tool[5] > min(z, best):
         return z  # the cone stands h_t above the tip at least
     return min(z, cone_low(wx, wy, dx, dy, az, dz, tool[4], tool[5], tool[6], tool[7]))
 
@@ -250,12 +251,21 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
     cnt, members, lo, hi = bin_segments(a, b, reach, y0, g, ny, band_rows, j_off)
     nb = len(cnt) - 1
     pairs = np.zeros(nb, np.int64)
+    nblk = (nx + BLOCK - 1) // BLOCK
     for bi in prange(nb):
         r0 = bi * band_rows
         r1 = min(ny, r0 + band_rows)
         npairs = 0
-        for m in range(cnt[bi], cnt[bi + 1]):
-            k = members[m]
+        bmax_f = np.full((r1 - r0, nblk), np.inf)  # each block's highest height (zbuffer.py)
+        bmax_r = np.full((r1 - r0, nblk), np.inf)
+        # lowest first, ties to the lower segment (zbuffer.py). tool_low's answer is exact
+        # below the height it is given and equal to it only when the true one is
+        band = members[cnt[bi] : cnt[bi + 1]]
+        zlows = np.empty(len(band))
+        for m in range(len(band)):
+            zlows[m] = min(a[band[m], 2], b[band[m], 2])
+        for m in np.argsort(zlows, kind="mergesort"):
+            k = band[m]
             tool = tools[tool_of[k]]
             R = reach[k]
             ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
@@ -264,6 +274,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
             i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)) - i_off)
             zz = z_rapid if rapid[k] else z_feed
             ss = s_rapid if rapid[k] else s_feed
+            bm = bmax_r if rapid[k] else bmax_f
             zlow = min(az, bz)
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
@@ -276,13 +287,28 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
                 # over the row is below floor (a point kept lower already needs no tool_low)
                 dy = max(0.0, min(ay, by) - y, y - max(ay, by))
                 floor = zlow + profile_at(min(dy, R), tool) - 1e-9 * (1.0 + abs(zlow) + R)
-                for i in range(ia, ib + 1):
-                    if floor >= zz[j, i]:
-                        continue
-                    z = tool_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, tool, zz[j, i])
-                    if z < zz[j, i]:
-                        zz[j, i] = z
-                        ss[j, i] = k
+                i = ia
+                while i <= ib:
+                    blk = i // BLOCK
+                    end = min(ib, (blk + 1) * BLOCK - 1)
+                    if floor >= bm[j - r0, blk]:
+                        i = end + 1
+                        continue  # no point of the block is above the floor
+                    changed = False
+                    for col in range(i, end + 1):
+                        if floor >= zz[j, col]:
+                            continue
+                        z = tool_low(x0 + (col + i_off) * g, y, ax, ay, az, bx, by, bz, tool, zz[j, col])
+                        if z < zz[j, col] or (z == zz[j, col] and k < ss[j, col]):
+                            zz[j, col] = z
+                            ss[j, col] = k
+                            changed = True
+                    if changed:
+                        top = -np.inf
+                        for c in range(blk * BLOCK, min(nx, (blk + 1) * BLOCK)):
+                            top = max(top, zz[j, c])
+                        bm[j - r0, blk] = top
+                    i = end + 1
                 npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs
     return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()

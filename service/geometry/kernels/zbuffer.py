@@ -90,6 +90,9 @@ def shadow_on_row(y, ax, ay, bx, by, R):
     return lo - m, hi + m
 
 
+BLOCK = 16  # columns of a block of the Z-buffer's bound
+
+
 @njit(cache=True)
 def bin_segments(a, b, reach, y0, g, ny, band_rows, j_off=0):
     """Segments per band of rows (CSR): a segment goes to every band its shadow (its XY
@@ -139,10 +142,15 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
     cnt, members, lo, hi = bin_segments(a, b, np.full(a.shape[0], R), y0, g, ny, band_rows, j_off)
     nb = len(cnt) - 1
     pairs = np.zeros(nb, np.int64)
+    nblk = (nx + BLOCK - 1) // BLOCK
     for bi in prange(nb):
         r0 = bi * band_rows
         r1 = min(ny, r0 + band_rows)
         npairs = 0
+        # the highest height kept in each block of BLOCK columns of the band's rows (feed,
+        # rapid): a capsule whose floor is not below it changes none of the block's points
+        bmax_f = np.full((r1 - r0, nblk), np.inf)
+        bmax_r = np.full((r1 - r0, nblk), np.inf)
         # the band's segments lowest first: the grid then holds its final heights early and
         # the floor test below turns most of the later, higher capsules away. Of equal
         # heights the lower segment number is kept, as in the path's order
@@ -158,6 +166,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
             i1 = min(nx - 1, int(math.floor((max(ax, bx) + R - x0) / g + 1e-9)) - i_off)
             zz = z_rapid if rapid[k] else z_feed
             ss = s_rapid if rapid[k] else s_feed
+            bm = bmax_r if rapid[k] else bmax_f
             zlow = min(az, bz)
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
@@ -171,13 +180,28 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                 # at least dy away across the row (a point kept lower already needs no capsule)
                 dy = max(0.0, min(ay, by) - y, y - max(ay, by))
                 floor = zlow - math.sqrt(max(0.0, R * R - dy * dy)) - 1e-9 * (1.0 + abs(zlow) + R)
-                for i in range(ia, ib + 1):
-                    if floor >= zz[j, i]:
+                i = ia
+                while i <= ib:
+                    blk = i // BLOCK
+                    end = min(ib, (blk + 1) * BLOCK - 1)
+                    if floor >= bm[j - r0, blk]:
+                        i = end + 1
                         continue
-                    z = capsule_low(x0 + (i + i_off) * g, y, ax, ay, az, bx, by, bz, R)
-                    if z < zz[j, i] or (z == zz[j, i] and k < ss[j, i]):
-                        zz[j, i] = z
-                        ss[j, i] = k
+                    changed = False
+                    for col in range(i, end + 1):
+                        if floor >= zz[j, col]:
+                            continue
+                        z = capsule_low(x0 + (col + i_off) * g, y, ax, ay, az, bx, by, bz, R)
+                        if z < zz[j, col] or (z == zz[j, col] and k < ss[j, col]):
+                            zz[j, col] = z
+                            ss[j, col] = k
+                            changed = True
+                    if changed:
+                        top = -np.inf
+                        for c in range(blk * BLOCK, min(nx, (blk + 1) * BLOCK)):
+                            top = max(top, zz[j, c])
+                        bm[j - r0, blk] = top
+                    i = end + 1
                 npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs
     return z_feed, z_rapid, s_feed, s_rapid, pairs.sum()
