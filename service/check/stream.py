@@ -6,7 +6,8 @@ The raster is the grid itself up to RASTER_POINTS points (result.npz then keeps 
 heights, its points being points.parquet's rows); past it, one cell of each f × f block,
 keeping the block's worst point (the deepest gouge, else the largest excess past the band,
 else the largest |e|: the 3D view's choice, service.check.view) and the machined height of
-its first grid point (the shaded render's). The tiles' heights are multiples of f, so a block is never cut in two.
+its first grid point (the shaded render's). The tiles' heights are multiples of f, so a block
+is never cut in two.
 """
 
 from __future__ import annotations
