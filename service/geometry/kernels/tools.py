@@ -36,7 +36,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from service.geometry.kernels.zbuffer import BLOCK, bin_segments, capsule_low, shadow_on_row
+from service.geometry.kernels.zbuffer import BLOCK, bin_segments, block_top, capsule_low, lowest_first, shadow_on_row
 
 BALL, FLAT, BULL, TAPERED = 0, 1, 2, 3
 
@@ -260,12 +260,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
         bmax_r = np.full((r1 - r0, nblk), np.inf)
         # lowest first, ties to the lower segment (zbuffer.py). tool_low's answer is exact
         # below the height it is given and equal to it only when the true one is
-        band = members[cnt[bi] : cnt[bi + 1]]
-        zlows = np.empty(len(band))
-        for m in range(len(band)):
-            zlows[m] = min(a[band[m], 2], b[band[m], 2])
-        for m in np.argsort(zlows, kind="mergesort"):
-            k = band[m]
+        for k in lowest_first(members[cnt[bi] : cnt[bi + 1]], a, b):
             tool = tools[tool_of[k]]
             R = reach[k]
             ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
@@ -304,10 +299,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
                             ss[j, col] = k
                             changed = True
                     if changed:
-                        top = -np.inf
-                        for c in range(blk * BLOCK, min(nx, (blk + 1) * BLOCK)):
-                            top = max(top, zz[j, c])
-                        bm[j - r0, blk] = top
+                        bm[j - r0, blk] = block_top(zz, j, blk)
                     i = end + 1
                 npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs

@@ -94,6 +94,24 @@ BLOCK = 16  # columns of a block of the Z-buffer's bound
 
 
 @njit(cache=True)
+def lowest_first(band, a, b):
+    """The segments `band` ordered by their lower end's height (stable)."""
+    zlows = np.empty(len(band))
+    for m in range(len(band)):
+        zlows[m] = min(a[band[m], 2], b[band[m], 2])
+    return band[np.argsort(zlows, kind="mergesort")]
+
+
+@njit(cache=True)
+def block_top(zz, j, blk):
+    """The highest height of block blk (BLOCK columns) of row j."""
+    top = -np.inf
+    for c in range(blk * BLOCK, min(zz.shape[1], (blk + 1) * BLOCK)):
+        top = max(top, zz[j, c])
+    return top
+
+
+@njit(cache=True)
 def bin_segments(a, b, reach, y0, g, ny, band_rows, j_off=0):
     """Segments per band of rows (CSR): a segment goes to every band its shadow (its XY
     segment grown by reach[k]) touches; rows j_off.. of the grid from y0."""
@@ -154,12 +172,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
         # the band's segments lowest first: the grid then holds its final heights early and
         # the floor test below turns most of the later, higher capsules away. Of equal
         # heights the lower segment number is kept, as in the path's order
-        band = members[cnt[bi] : cnt[bi + 1]]
-        zlows = np.empty(len(band))
-        for m in range(len(band)):
-            zlows[m] = min(a[band[m], 2], b[band[m], 2])
-        for m in np.argsort(zlows, kind="mergesort"):
-            k = band[m]
+        for k in lowest_first(members[cnt[bi] : cnt[bi + 1]], a, b):
             ax, ay, az = a[k, 0], a[k, 1], a[k, 2]
             bx, by, bz = b[k, 0], b[k, 1], b[k, 2]
             i0 = max(0, int(math.ceil((min(ax, bx) - R - x0) / g - 1e-9)) - i_off)
@@ -197,10 +210,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                             ss[j, col] = k
                             changed = True
                     if changed:
-                        top = -np.inf
-                        for c in range(blk * BLOCK, min(nx, (blk + 1) * BLOCK)):
-                            top = max(top, zz[j, c])
-                        bm[j - r0, blk] = top
+                        bm[j - r0, blk] = block_top(zz, j, blk)
                     i = end + 1
                 npairs += max(0, ib - ia + 1)
         pairs[bi] = npairs
