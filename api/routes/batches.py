@@ -23,7 +23,8 @@ from service.check.params import CheckRequest
 from service.errors import BusyError, LimitError, MillcertError, StorageError
 from service.runtime.batches import ARCHIVE_TYPES, batch_junit, batch_view, summary_csv, unpack_zip
 from service.runtime.jobs import Task, WorkerPool
-from service.runtime.storage import ACTIVE, Store
+from service.runtime.schema import ACTIVE
+from service.runtime.storage import Store
 
 router = APIRouter(prefix="/v1/batches", tags=["batches"])
 BatchId = Annotated[str, PathParam(pattern="^[0-9a-f]{32}$", description="batch id")]

@@ -20,7 +20,8 @@ from typing import Any
 
 from service.check.junit import SUMMARY_COLUMNS, Entry, junit_xml, summary_row
 from service.errors import LimitError, ParameterError
-from service.runtime.storage import ACTIVE, JobRecord, Store
+from service.runtime.schema import ACTIVE
+from service.runtime.storage import JobRecord, Store
 
 ARCHIVE_TYPES = ("application/zip", "application/x-zip-compressed")
 

@@ -46,60 +46,14 @@ from typing import Any, BinaryIO
 import numpy as np
 
 from service.errors import StorageError
+from service.runtime.schema import version_4
 from service.toolpath.model import Toolpath
 
 log = logging.getLogger("millcert.storage")
 
-ACTIVE = ("queued", "running")
-TERMINAL = ("done", "failed", "cancelled", "damaged")
 SCHEMA_VERSION = 4
 DEAD_AFTER_S = 30.0  # a dispatcher silent this long is gone: its jobs are another's
 SWEEP_AGE_S = 600.0  # what a start-up sweep removes is at least this old (a creation takes less)
-SCHEMA = f"""
-CREATE TABLE IF NOT EXISTS reports (
-    id TEXT PRIMARY KEY,
-    tenant TEXT NOT NULL DEFAULT '',
-    created REAL NOT NULL,
-    updated REAL NOT NULL,
-    status TEXT NOT NULL CHECK (status IN ({", ".join(f"'{s}'" for s in ACTIVE + TERMINAL)})),
-    progress REAL NOT NULL DEFAULT 0,
-    stage TEXT NOT NULL DEFAULT '',
-    filename TEXT NOT NULL DEFAULT '',
-    request TEXT NOT NULL,
-    verdict TEXT,
-    summary TEXT,
-    error TEXT,
-    files TEXT NOT NULL DEFAULT '{{}}',
-    bytes INTEGER NOT NULL DEFAULT 0,
-    owner TEXT NOT NULL DEFAULT ''
-);
-CREATE INDEX IF NOT EXISTS reports_created ON reports (created);
-CREATE INDEX IF NOT EXISTS reports_updated ON reports (updated);
-CREATE INDEX IF NOT EXISTS reports_tenant ON reports (tenant, created);
-CREATE TABLE IF NOT EXISTS tokens (
-    id TEXT PRIMARY KEY,
-    name TEXT NOT NULL,
-    tenant TEXT NOT NULL,
-    scopes TEXT NOT NULL,
-    hash TEXT NOT NULL UNIQUE,
-    created REAL NOT NULL,
-    revoked REAL
-);
-CREATE TABLE IF NOT EXISTS meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS batches (
-    id TEXT PRIMARY KEY,
-    tenant TEXT NOT NULL DEFAULT '',
-    created REAL NOT NULL,
-    name TEXT NOT NULL DEFAULT '',
-    request TEXT NOT NULL,
-    items TEXT NOT NULL
-);
-CREATE INDEX IF NOT EXISTS batches_tenant ON batches (tenant, created);
-CREATE TABLE IF NOT EXISTS dispatchers (
-    id TEXT PRIMARY KEY, seen REAL NOT NULL, host TEXT NOT NULL DEFAULT '', pid INTEGER NOT NULL DEFAULT 0,
-    started TEXT NOT NULL DEFAULT ''
-);
-"""
 # version 1 had neither tenants, checksums, nor the cancelled and damaged states; version 2
 # no batches; version 3 no owners
 _COLUMNS_V1 = "id, created, updated, status, progress, stage, filename, request, verdict, summary, error"
@@ -597,15 +551,14 @@ def _migrate(db: sqlite3.Connection) -> None:
         if old:  # version 1: rebuild the table (SQLite cannot change a CHECK constraint in place)
             db.execute("ALTER TABLE reports RENAME TO reports_v1")
             db.execute("DROP INDEX IF EXISTS reports_created")
-        for statement in SCHEMA.split(";"):  # not executescript: it would commit
-            if statement.strip():
-                db.execute(statement)
+        columns = {r[1] for r in db.execute("PRAGMA table_info(reports)")}
+        if columns and "owner" not in columns:  # version 2 or 3 (before the index on owners)
+            db.execute("ALTER TABLE reports ADD COLUMN owner TEXT NOT NULL DEFAULT ''")
+        for statement in version_4("sqlite"):  # one by one: executescript would commit
+            db.execute(statement)
         if old:
             db.execute(f"INSERT INTO reports ({_COLUMNS_V1}) SELECT {_COLUMNS_V1} FROM reports_v1")
             db.execute("DROP TABLE reports_v1")
-        columns = {r[1] for r in db.execute("PRAGMA table_info(reports)")}
-        if "owner" not in columns:  # version 2 or 3
-            db.execute("ALTER TABLE reports ADD COLUMN owner TEXT NOT NULL DEFAULT ''")
         db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         db.execute("COMMIT")
     except BaseException:

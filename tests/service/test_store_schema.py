@@ -44,3 +44,54 @@ def test_a_version_1_database_is_rebuilt_with_its_rows(tmp_path):
     store = Store(tmp_path)
     rec = store.get("cd" * 16)
     assert rec is not None and rec.status == "done" and rec.verdict == "certified" and rec.tenant == ""
+
+
+def test_a_version_3_database_gains_owners_and_their_index(tmp_path):
+    store = Store(tmp_path)
+    with sqlite3.connect(store.db_path) as db:
+        db.execute("INSERT INTO reports (id, created, updated, status, request) VALUES ('r3', 1, 1, 'queued', '{}')")
+        db.execute("DROP INDEX reports_status")
+        db.execute("ALTER TABLE reports DROP COLUMN owner")
+        db.execute("PRAGMA user_version = 3")
+    store = Store(tmp_path)
+    with sqlite3.connect(store.db_path) as db:
+        assert db.execute("SELECT id, owner FROM reports").fetchall() == [("r3", "")]
+        indexes = {r[1] for r in db.execute("PRAGMA index_list(reports)")}
+    assert {"reports_status", "reports_created", "reports_tenant"} <= indexes
+
+
+def test_sqlite_and_postgresql_hold_the_same_tables_columns_and_indexes(tmp_path):
+    """One schema (service.runtime.schema) for both: what each database says it holds agrees,
+    table by table, column by column (name, nullability), index by index."""
+    import psycopg
+
+    from tests.service.postgres import postgres_url
+
+    store = Store(tmp_path)
+    with sqlite3.connect(store.db_path) as db:
+        tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
+        lite = {t: {(r[1], bool(r[3] or r[5])) for r in db.execute(f"PRAGMA table_info({t})")} for t in tables}
+        lite_ix = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'index' AND sql IS NOT NULL")}
+    with postgres_url() as url:
+        Store(tmp_path / "pg", url)
+        with psycopg.connect(url) as c:
+            schema = c.execute("SELECT current_schema()").fetchone()[0]
+            rows = c.execute(
+                "SELECT table_name, column_name, is_nullable = 'NO' FROM information_schema.columns "
+                "WHERE table_schema = %s AND table_name <> 'alembic_version'",
+                (schema,),
+            ).fetchall()
+            pg_ix = {
+                r[0]
+                for r in c.execute(
+                    "SELECT indexname FROM pg_indexes WHERE schemaname = %s AND indexname NOT LIKE '%%_pkey' "
+                    "AND indexname NOT LIKE '%%_key' AND tablename <> 'alembic_version'",
+                    (schema,),
+                )
+            }
+    pg: dict[str, set] = {}
+    for table, column, required in rows:
+        pg.setdefault(table, set()).add((column, required))
+    assert lite == pg
+    assert lite_ix == pg_ix
+    assert {"reports", "tokens", "meta", "batches", "dispatchers"} == set(pg)
