@@ -246,3 +246,33 @@ def test_technique_a_with_the_tool_checks_clean(part, tool):
     )
     ball_res = run_check(ball_path, ball_params, part)
     assert np.mean(ball_res.status[in_groove(ball_res)] == IN_BAND) > 0.95
+
+
+def test_technique_a_with_a_bull_nose_fits_its_step_over_to_the_dome(part):
+    """Technique a with a bull-nose over a quarter of the dome (plane, concave torus, sphere):
+    the step-over is fitted pass by pass to the cusp the two swept tools leave, so the check
+    finds no excess (what is above the band is only what the tool cannot reach) and no gouge,
+    where the flat step-over of the tool's plane (6.4 mm) leaves millimetre cusps on the
+    slopes."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import EXCESS, GOUGE, IN_BAND, run_check
+    from service.toolpath.formats.gcode import write_gcode
+    from service.toolpath.generate import GenerateParams, generate
+
+    window, region = (40.0, 75.0, 62.0, 97.0), "42,77,58,93"
+    gp = GenerateParams(tool_shape="bull", corner_radius=2.0, window=window)
+    fitted = generate(part, gp)
+    flat = generate(part, GenerateParams(**{**gp.__dict__, "curvature_aware": False}))
+    results = {}
+    for name, tp in (("fitted", fitted), ("flat", flat)):
+        path, params = prepare(write_gcode(tp).encode(), CheckRequest(grid_step=0.1, region=region))
+        assert path.tools[0].describe() == BULL.describe()
+        results[name] = run_check(path, params, part)
+    res = results["fitted"]
+    assert not (res.status == GOUGE).any()
+    assert not (res.status == EXCESS).any(), np.nanmax(res.e[res.status == EXCESS])
+    assert np.mean(res.status == IN_BAND) > 0.95
+    assert np.mean(results["flat"].status == EXCESS) > 0.3  # what the plane's step-over leaves
+    ys = np.unique(np.round(fitted.points[:, 1], 9))
+    assert len(ys) < 4 * len(np.unique(np.round(flat.points[:, 1], 9))) + 60

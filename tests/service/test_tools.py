@@ -10,6 +10,9 @@ import pytest
 
 from service.errors import ParameterError
 from service.geometry.kernels.tools import (
+    cusps,
+    cusps_reference,
+    envelope_between,
     profile_at,
     tool_low,
     tool_low_reference,
@@ -117,6 +120,50 @@ def test_bull_nose_scallop_on_a_flat_floor_is_the_closed_form():
         want = r - math.sqrt(r * r - (s / 2 - r0) ** 2) if s / 2 > r0 else 0.0
         assert zf.max() == pytest.approx(want, abs=1e-5)  # the grid holds the midpoint to 5e-3 mm
         assert zf.min() == pytest.approx(0.0, abs=1e-12)
+
+
+@pytest.mark.parametrize("name", ["ball", "flat", "bull", "tapered"])
+def test_the_cusp_between_two_passes_against_its_slow_twin(name):
+    """Where two passes' swept envelopes cross (technique a's step-over for a bull-nose) equals
+    the twin's crossing to 1e-9 mm, on rising, curving passes with a gap in one (NaN), on
+    planes through and off the sampled x, between contacts close together and far apart; and
+    the envelope between them is the lower of the two passes' `tool_low`."""
+    tool = TOOLS[name]
+    xs = np.linspace(0.0, 3.0, 5)
+    za = 0.3 * xs + 0.05 * xs**2
+    zb = za + 0.1 * np.sin(3 * xs) + 0.02
+    zb[3] = np.nan
+    X = np.array([0.4, 1.5, 2.2, 2.9, 0.0])
+    lo = np.array([0.0, -0.3, 0.2, 0.1, 0.5])
+    hi = np.array([1.7, 1.2, 1.9, 0.9, 0.5])
+    ours = cusps(xs, 0.0, za, 1.7, zb, tool.row(), X, lo, hi)
+    twin = cusps_reference(xs, 0.0, za, 1.7, zb, tool, X, lo, hi)
+    assert np.array_equal(np.isnan(ours[:, 1]), np.isnan(twin[:, 1]))
+    assert np.isfinite(ours[:, 1]).sum() >= 4
+    assert np.nanmax(np.abs(ours[:, 1] - twin[:, 1])) < 1e-9
+    Y = lo[:, None] + (hi - lo)[:, None] * np.array([0.25, 0.5, 0.75])
+    env = envelope_between(xs, 0.0, za, 1.7, zb, tool.row(), X, Y)
+    for k, m in [(0, 1), (2, 0), (3, 2)]:
+        want = min(
+            tool_low_reference(X[k], Y[k, m], (xs[i], y, z[i]), (xs[i + 1], y, z[i + 1]), tool)
+            for y, z in ((0.0, za), (1.7, zb))
+            for i in range(len(xs) - 1)
+            if np.isfinite(z[i]) and np.isfinite(z[i + 1])
+        )
+        assert env[k, m] == pytest.approx(want, abs=1e-9)
+
+
+def test_the_cusp_of_a_bull_nose_on_a_flat_floor_is_the_closed_form():
+    """Two level passes s apart on z = 0, contacts under the corners that face each other: the
+    envelopes cross midway at r − √(r² − (s/2 − r0)²)."""
+    tool = Tool("bull", 10.0, corner_radius=2.0)
+    xs = np.linspace(0.0, 20.0, 41)
+    for s in (7.0, 8.0, 9.5):
+        r0, r = 3.0, 2.0
+        X, lo, hi = np.array([10.0]), np.array([r0]), np.array([s - r0])
+        top = cusps(xs, 0.0, np.zeros(41), s, np.zeros(41), tool.row(), X, lo, hi)
+        assert top[0, 0] == pytest.approx(s / 2, abs=1e-9)
+        assert top[0, 1] == pytest.approx(r - math.sqrt(r * r - (s / 2 - r0) ** 2), abs=1e-12)
 
 
 def test_flat_end_scallop_on_an_inclined_plane_is_the_closed_form():

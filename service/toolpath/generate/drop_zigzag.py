@@ -2,9 +2,13 @@
 
 Technique a — inverse offset (`drop_cutter_zigzag`): zig-zag passes parallel to xOz, each CL
 point from the exact drop-cutter. The step-over comes from the scallop height hc: the flat
-formula s = 2 sqrt(2 R hc - hc^2), or (curvature-aware, the default) a step fitted pass by
-pass so that the cusp between the two balls, measured against the circle through the two
-contact points with their normals, stays under hc. Along a pass the CL points are spaced by
+formula s = 2 sqrt(2 R hc - hc^2) (a bull-nose's: its flat plus its corners'), or
+(curvature-aware, the default) a step fitted pass by pass so that the cusp between two
+passes stays under hc: a ball's where the two balls' circles meet in the plane normal to the
+pass, a bull-nose's where the two swept tools' envelopes cross between the contacts, and the
+envelope between them (both measured by their exact distance to the part). A flat end keeps
+the flat step-over (its diameter): on a slope it leaves a staircase no step-over brings
+under hc. Along a pass the CL points are spaced by
 the chordal deviation Mt: a base sampling is refined until the chord's midpoint is within
 Mt/2 of the exact drop-cutter height, then decimated back to the fewest points whose chords
 stay within Mt/2 of every sample. Where the drop-cutter height jumps (the ball leaving an
@@ -22,12 +26,14 @@ from cad.kinds import CYLINDER, FACE, PLANE
 from service.errors import ParameterError
 from service.geometry.kernels.drop_faces import EXACT_FIT
 from service.geometry.kernels.paths import decimate
+from service.geometry.kernels.tools import cusps, envelope_between
 from service.geometry.nominal import NominalPart
 from service.toolpath.generate.params import (
     BASE_SPACING,
     GenerateLimits,
     GenerateParams,
     flat_step_over,
+    plane_scallop,
     to_toolpath,
     tool_of,
 )
@@ -164,6 +170,77 @@ def _scallop(projector, Ca, Cb, Pa, Pb, ka, kb) -> np.ndarray:
     return h
 
 
+ENVELOPE_SAMPLES = 7  # heights of the two passes' envelope read between them, besides the cusp
+
+
+def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb) -> np.ndarray:
+    """The most material two passes of a bull-nose (or any tool of service.toolpath.tools)
+    leave between them, at each contact of pass a: on the vertical plane through that contact
+    across the passes, the exact distance to the part of the point between the two contacts
+    where the passes' swept envelopes cross (the cusp) and of ENVELOPE_SAMPLES points of
+    their lower envelope between the contacts (a flat bottom over a curved surface leaves
+    material away from its contact too). The contacts, not the axes, bound the gap: a tool on a
+    slope touches off its axis, and the material between the axes is cut by other passes.
+
+    Ca, Cb: the passes' centre points (the corner circle's: tip + r) at the same xs; Pa, Pb:
+    their contacts, na, nb: the normals there. NaN where the two contacts do not lie on one
+    smooth stretch of surface, as in _scallop (normals over 30 deg apart, a pass steeper than
+    70 deg, a contact on an edge, contacts not across from each other); envelope points over
+    another face than the contacts' or turned away from them are out of the tool's reach
+    whatever the step (a groove narrower than the tool, the side of a block holding the flat
+    bottom up), not scallop."""
+    lift = tool.centre_height
+    xs, ya, yb = Ca[:, 0], float(Ca[0, 1]), float(Cb[0, 1])
+    za, zb = Ca[:, 2] - lift, Cb[:, 2] - lift
+    slope = -na[:, 0] / np.maximum(na[:, 2], 1e-300)
+    ok = (
+        np.all(np.isfinite(Pa), axis=1)
+        & np.all(np.isfinite(Pb), axis=1)
+        & (np.abs(Pb[:, 0] - Pa[:, 0]) <= yb - ya)  # b's contact across from a's
+        & (np.abs(slope) < 2.75)
+        & (np.sum(na * nb, axis=1) > math.cos(math.radians(30)))
+    )
+    h = np.full(len(Ca), np.nan)
+    k = np.nonzero(ok)[0]
+    if not len(k):
+        return h
+    X, lo, hi = Pa[k, 0], Pa[k, 1], Pb[k, 1]
+    gap = hi > lo  # contacts that overlap (or cross) leave no gap: no cusp
+    h[k[~gap]] = 0.0
+    k, X, lo, hi = k[gap], X[gap], lo[gap], hi[gap]
+    if not len(k):
+        return h
+    row = tool.row()
+    top = cusps(xs, ya, za, yb, zb, row, X, lo, hi)
+    m = ENVELOPE_SAMPLES
+    Y = lo[:, None] + (hi - lo)[:, None] * (np.arange(1, m + 1) / (m + 1))[None, :]
+    env = envelope_between(xs, ya, za, yb, zb, row, X, Y)
+    pts = np.empty((len(k), m + 1, 3))
+    pts[:, 0] = np.column_stack([X, top[:, 0], top[:, 1]])
+    pts[:, 1:, 0] = X[:, None]
+    pts[:, 1:, 1] = Y
+    pts[:, 1:, 2] = env
+    fine = np.all(np.isfinite(pts[:, :, 2]), axis=1)
+    k, pts = k[fine], pts[fine]
+    if not len(k):
+        return h
+    proj = projector.project(pts.reshape(-1, 3))
+    e = proj.e.reshape(len(k), m + 1)
+    face = proj.face.reshape(len(k), m + 1)
+    cp = projector.project(np.concatenate([Pa[k], Pb[k]]))
+    contact = cp.face.reshape(2, len(k))
+    facing = np.einsum("kmc,kc->km", proj.n.reshape(len(k), m + 1, 3), na[k]) > math.cos(math.radians(30))
+    on = (
+        ((face == contact[0][:, None]) | (face == contact[1][:, None]))
+        & facing
+        & (proj.support.reshape(len(k), m + 1) == FACE)
+    )
+    # a contact on an edge (the tool resting on a rim) makes no scallop either, as in _scallop
+    inside = np.all(cp.support.reshape(2, len(k)) == FACE, axis=0)
+    h[k] = np.where(inside, np.max(np.where(on, e, 0.0), axis=1), np.nan)
+    return h
+
+
 def _wall_offsets(part: NominalPart, R: float, axis: int) -> np.ndarray:
     """Where a ball touches a vertical wall facing along `axis` (0: x, 1: y): planes facing
     +-axis, and vertical cylinders at their extremes along it. A pass along such a wall at
@@ -192,9 +269,17 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     both cases the passes along walls parallel to them."""
     R, hc = p.tool_radius, p.scallop
     # the fitted step-over reads a ball's scallop between passes; another tool takes the flat one
-    fitted = p.step_over is None and p.curvature_aware and p.tool_shape == "ball"
-    s_flat = p.step_over or flat_step_over(R, hc, {"ball": R, "flat": 0.0}.get(p.tool_shape, p.corner_radius))
-    passes = (y1 - y0) / (s_flat * (STEP_RANGE[0] if fitted else 1.0))
+    # the fitted step-over reads the cusp between passes: a ball's from its circles, a
+    # bull-nose's from the two swept tools. A flat end stays at the flat step-over: on a plane it
+    # leaves no cusp, and on a slope a sawtooth that no practical step-over brings under hc
+    fitted = p.step_over is None and p.curvature_aware and p.tool_shape in ("ball", "bull")
+    r = {"ball": R, "flat": 0.0}.get(p.tool_shape, p.corner_radius)
+    s_flat = p.step_over or flat_step_over(R, hc, r)
+    # the smallest step: a quarter of the flat one (a ball), of a ball of the corner radius (a
+    # bull-nose: where its corner does the cutting, on a slope); the largest, four times the
+    # flat one within the tool's diameter (where its neighbour's envelope still meets)
+    s_min = s_flat if p.tool_shape == "ball" else flat_step_over(r, hc)
+    passes = (y1 - y0) / (s_min * STEP_RANGE[0] if fitted else s_flat)
     if passes > limits.max_passes:
         raise ParameterError(
             "step_over" if p.step_over else "scallop",
@@ -214,11 +299,18 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
             ]
         )
     )
-    lo, hi = (STEP_RANGE[0] * s_flat, STEP_RANGE[1] * s_flat) if fitted else (s_flat, s_flat)
+    lo, hi = (STEP_RANGE[0] * s_min, min(STEP_RANGE[1] * s_flat, 1.99 * R)) if fitted else (s_flat, s_flat)
+    tool = tool_of(p)
 
     def row(y):
         d = dropper.drop(xs, np.full(len(xs), y))
-        return np.column_stack([xs, np.full(len(xs), y), d.z]), d.P, d.kind
+        C = np.column_stack([xs, np.full(len(xs), y), d.z])
+        return (C, d.P, d.kind) if p.tool_shape == "ball" else (C, (d.P, d.n), d.kind)
+
+    def scallop(Ca, Cb, Pa, Pb, ka, kb):
+        if p.tool_shape == "ball":
+            return _scallop(part.projector, Ca, Cb, Pa, Pb, ka, kb)
+        return _tool_scallop(part.projector, tool, Ca, Cb, Pa[0], Pb[0], Pa[1], Pb[1])  # (P, n) each
 
     ys = [y0]
     Ca, Pa, ka = row(y0) if fitted else (None, None, None)
@@ -235,10 +327,10 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
                 break
             Cb, Pb, kb = row(y + step)
             with np.errstate(invalid="ignore", divide="ignore"):
-                h = _scallop(part.projector, Ca, Cb, Pa, Pb, ka, kb)
+                h = scallop(Ca, Cb, Pa, Pb, ka, kb)
             # where no one surface holds both contacts (an edge, a wall between), the flat
             # scallop of the step: the step only grows where every x allows it
-            h = np.where(np.isnan(h), R - math.sqrt(max(R * R - step * step / 4, 0.0)), h)
+            h = np.where(np.isnan(h), plane_scallop(R, step, r), h)
             worst = float(np.max(h))
             if worst > hc and step > lo * 1.0001:
                 step *= max(0.3, 0.98 * math.sqrt(target / worst))

@@ -42,6 +42,17 @@ def flat_step_over(tool_radius: float, scallop: float, corner_radius: float | No
     return 2.0 * (tool_radius - r) + 2.0 * math.sqrt(max(0.0, 2.0 * r * h - h * h))
 
 
+def plane_scallop(tool_radius: float, step: float, corner_radius: float | None = None) -> float:
+    """The cusp left between passes `step` apart on a plane (the inverse of flat_step_over): a
+    ball's R − sqrt(R² − s²/4), a bull-nose's from its corners beyond the flat 2(R − r) (r when
+    the corners no longer overlap); a flat end leaves none."""
+    r = tool_radius if corner_radius is None else corner_radius
+    u = step / 2 - (tool_radius - r)  # how far past the flat each corner must reach
+    if u <= 0:
+        return 0.0
+    return r - math.sqrt(max(r * r - u * u, 0.0))
+
+
 @dataclass(frozen=True)
 class GenerateParams:
     """What a generator needs: the technique, the tool, the tolerances Mt (chordal) and hc
@@ -58,7 +69,9 @@ class GenerateParams:
     chordal: float = param(0.01, "Mt: chordal deviation along a pass, mm", ge=0.0001, le=1)
     scallop: float = param(0.01, "hc: scallop height between passes, mm", ge=0.0001, le=1)
     reference: Reference = param("tip", "the CL point written out")
-    curvature_aware: bool = param(True, "technique a: step-over fitted to the surface (else the flat one)")
+    curvature_aware: bool = param(
+        True, "technique a: step-over fitted to the surface, ball or bull-nose (else the flat one)"
+    )
     step_over: float | None = param(
         None, "a fixed step-over, mm, instead of one from hc", ge=0.001, le=2 * MAX_TOOL_RADIUS
     )
