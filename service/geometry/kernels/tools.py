@@ -437,10 +437,12 @@ def cusps_reference(xs, ya, za, yb, zb, tool, X, lo, hi, samples: int = 61) -> n
         ys = np.linspace(lo[k], hi[k], samples)
         g = [env(x, y, ya, za) - env(x, y, yb, zb) for y in ys]
         m = next((j for j in range(samples) if g[j] >= 0), None)
-        if m is None:  # a below b all the way: its height at the far end
+        if m is None:  # a below b all the way: a's height at the far end
             y = ys[-1]
-        elif m == 0:
+            top = env(x, y, ya, za)
+        elif m == 0:  # b below a all the way: b's height at the near end
             y = ys[0]
+            top = env(x, y, yb, zb)
         else:
             a, b = ys[m - 1], ys[m]
             for _ in range(60):
@@ -450,9 +452,7 @@ def cusps_reference(xs, ya, za, yb, zb, tool, X, lo, hi, samples: int = 61) -> n
                 else:
                     b = c
             y = (a + b) / 2
-        top = min(env(x, y, ya, za), env(x, y, yb, zb)) if 0 < (m or 0) else None
-        if top is None:
-            top = env(x, y, ya, za) if m is None else env(x, y, yb, zb)
+            top = min(env(x, y, ya, za), env(x, y, yb, zb))
         if math.isfinite(top):
             out[k] = y, top
     return out
