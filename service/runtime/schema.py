@@ -74,5 +74,5 @@ def version_4(dialect: str) -> list[str]:
     ]
 
 
-# the tables, newest first, so that a drop goes in the order their references allow
+# the tables in the reverse of their creation (version_4's order), as a downgrade drops them
 TABLES = ("dispatchers", "batches", "meta", "tokens", "reports")

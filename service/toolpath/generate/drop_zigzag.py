@@ -173,7 +173,17 @@ def _scallop(projector, Ca, Cb, Pa, Pb, ka, kb) -> np.ndarray:
 ENVELOPE_SAMPLES = 7  # heights of the two passes' envelope read between them, besides the cusp
 
 
-def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb) -> np.ndarray:
+def _contacts(projector, P) -> tuple[np.ndarray, np.ndarray]:
+    """(face, support) of each contact point P (-1 where the tool meets nothing)."""
+    face, support = np.full(len(P), -1), np.full(len(P), -1)
+    on = np.all(np.isfinite(P), axis=1)
+    if on.any():
+        proj = projector.project(P[on])
+        face[on], support[on] = proj.face, proj.support
+    return face, support
+
+
+def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb, ca, cb) -> np.ndarray:
     """The most material two passes of a bull-nose (or any tool of service.toolpath.tools)
     leave between them, at each contact of pass a: on the vertical plane through that contact
     across the passes, the exact distance to the part of the point between the two contacts
@@ -183,12 +193,12 @@ def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb) -> np.ndarray:
     slope touches off its axis, and the material between the axes is cut by other passes.
 
     Ca, Cb: the passes' centre points (the corner circle's: tip + r) at the same xs; Pa, Pb:
-    their contacts, na, nb: the normals there. NaN where the two contacts do not lie on one
-    smooth stretch of surface, as in _scallop (normals over 30 deg apart, a pass steeper than
-    70 deg, a contact on an edge, contacts not across from each other); envelope points over
-    another face than the contacts' or turned away from them are out of the tool's reach
-    whatever the step (a groove narrower than the tool, the side of a block holding the flat
-    bottom up), not scallop."""
+    their contacts, na, nb: the normals there, ca, cb: their (face, support) (_contacts).
+    NaN where the two contacts do not lie on one smooth stretch of surface, as in _scallop
+    (normals over 30 deg apart, a pass steeper than 70 deg, a contact on an edge, contacts not
+    across from each other); envelope points over another face than the contacts' or turned
+    away from them are out of the tool's reach whatever the step (a groove narrower than the
+    tool, the side of a block holding the flat bottom up), not scallop."""
     lift = tool.centre_height
     xs, ya, yb = Ca[:, 0], float(Ca[0, 1]), float(Cb[0, 1])
     za, zb = Ca[:, 2] - lift, Cb[:, 2] - lift
@@ -227,8 +237,7 @@ def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb) -> np.ndarray:
     proj = projector.project(pts.reshape(-1, 3))
     e = proj.e.reshape(len(k), m + 1)
     face = proj.face.reshape(len(k), m + 1)
-    cp = projector.project(np.concatenate([Pa[k], Pb[k]]))
-    contact = cp.face.reshape(2, len(k))
+    contact = np.stack([ca[0][k], cb[0][k]])
     facing = np.einsum("kmc,kc->km", proj.n.reshape(len(k), m + 1, 3), na[k]) > math.cos(math.radians(30))
     on = (
         ((face == contact[0][:, None]) | (face == contact[1][:, None]))
@@ -236,7 +245,7 @@ def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb) -> np.ndarray:
         & (proj.support.reshape(len(k), m + 1) == FACE)
     )
     # a contact on an edge (the tool resting on a rim) makes no scallop either, as in _scallop
-    inside = np.all(cp.support.reshape(2, len(k)) == FACE, axis=0)
+    inside = (ca[1][k] == FACE) & (cb[1][k] == FACE)
     h[k] = np.where(inside, np.max(np.where(on, e, 0.0), axis=1), np.nan)
     return h
 
@@ -303,17 +312,19 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     tool = tool_of(p)
 
     def row(y):
+        """A pass's centre points and its drop (with, for a bull-nose, where its contacts lie:
+        their faces and supports, projected once per pass rather than once per trial)."""
         d = dropper.drop(xs, np.full(len(xs), y))
         C = np.column_stack([xs, np.full(len(xs), y), d.z])
-        return (C, d.P, d.kind) if p.tool_shape == "ball" else (C, (d.P, d.n), d.kind)
+        return C, d, None if p.tool_shape == "ball" else _contacts(part.projector, d.P)
 
-    def scallop(Ca, Cb, Pa, Pb, ka, kb):
+    def scallop(Ca, Cb, da, db, ca, cb):
         if p.tool_shape == "ball":
-            return _scallop(part.projector, Ca, Cb, Pa, Pb, ka, kb)
-        return _tool_scallop(part.projector, tool, Ca, Cb, Pa[0], Pb[0], Pa[1], Pb[1])  # (P, n) each
+            return _scallop(part.projector, Ca, Cb, da.P, db.P, da.kind, db.kind)
+        return _tool_scallop(part.projector, tool, Ca, Cb, da.P, db.P, da.n, db.n, ca, cb)
 
     ys = [y0]
-    Ca, Pa, ka = row(y0) if fitted else (None, None, None)
+    Ca, da, ca = row(y0) if fitted else (None, None, None)
     step = s_flat
     target = 0.95 * hc
     while ys[-1] < y1 - 1e-9:
@@ -325,9 +336,9 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
             step = min(max(step, lo), hi, cap)
             if not fitted:
                 break
-            Cb, Pb, kb = row(y + step)
+            Cb, db, cb = row(y + step)
             with np.errstate(invalid="ignore", divide="ignore"):
-                h = scallop(Ca, Cb, Pa, Pb, ka, kb)
+                h = scallop(Ca, Cb, da, db, ca, cb)
             # where no one surface holds both contacts (an edge, a wall between), the flat
             # scallop of the step: the step only grows where every x allows it
             h = np.where(np.isnan(h), plane_scallop(R, step, r), h)
@@ -338,7 +349,7 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
             break
         ys.append(y + step)
         if fitted:
-            Ca, Pa, ka = Cb, Pb, kb
+            Ca, da, ca = Cb, db, cb
             if worst < 0.7 * hc:
                 step = step * min(1.5, math.sqrt(target / max(worst, 1e-12)))
         if step >= cap - 1e-12:
