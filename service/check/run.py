@@ -15,6 +15,7 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
+from numba import parallel_chunksize
 
 from service.check.engines import LocalTiles
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
@@ -302,12 +303,15 @@ def check_tile(
     xs, ys, g = s.xs, s.ys, s.g
     nx, ny = len(xs), len(ys)
     a, b, rapid = s.a, s.b, s.rapid
-    if s.one_ball:  # the ball kernel, on ball centres
-        z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer(a, b, rapid, s.R, s.x0, s.y0, g, nx, ny, 8, i0, j0)
-    else:
-        z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer_tools(
-            a, b, rapid, s.tool_of_seg, s.rows, s.x0, s.y0, g, nx, ny, 8, i0, j0
-        )
+    # the bands of rows handed to the threads four at a time, as they finish: the part's
+    # features crowd some rows, and a half of the grid each left one core idle
+    with parallel_chunksize(4):
+        if s.one_ball:  # the ball kernel, on ball centres
+            z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer(a, b, rapid, s.R, s.x0, s.y0, g, nx, ny, 8, i0, j0)
+        else:
+            z_feed, z_rapid, s_feed, s_rapid, pairs = zbuffer_tools(
+                a, b, rapid, s.tool_of_seg, s.rows, s.x0, s.y0, g, nx, ny, 8, i0, j0
+            )
     counters["zbuffer_pairs"] += float(pairs)
     z_stock = s.z_stock
     # rapids that remove material the feed moves did not (rc): a collision on a real machine

@@ -136,6 +136,56 @@ def test_capsule_closed_form_against_brute_force():
     assert pairs > 0
 
 
+def _d2_of_opencascade(s, u: float, v: float) -> np.ndarray:
+    from OCP.gp import gp_Pnt, gp_Vec
+
+    P, vs = gp_Pnt(), [gp_Vec() for _ in range(5)]
+    s.D2(u, v, P, *vs)
+    Su, Sv, Suu, Svv, Suv = (np.array([w.X(), w.Y(), w.Z()]) for w in vs)
+    return np.array([[[P.X(), P.Y(), P.Z()], Sv, Svv], [Su, Suv, Su * 0], [Suu, Su * 0, Su * 0]])
+
+
+def test_bspline_derivatives_agree_with_opencascade(part):
+    """surface_derivs (S and its derivatives to order 2) against OpenCascade's D2 on every
+    B-spline face of the part (single Bezier patches: the Bernstein path), on copies of them
+    with knots inserted (several spans: the general recurrence) and on rational copies (a
+    weight changed), at parameters inside and just outside each face's UV box."""
+    from OCP.BRepTools import BRepTools
+
+    from cad.faces import _bspline_surface, _pack_surface
+    from cad.kinds import NURBS
+    from service.geometry.kernels.nurbs import surface_derivs
+
+    rng = np.random.default_rng(3)
+    tried = 0
+    for f in np.nonzero(part.projector.surf.kind == NURBS)[0]:
+        face = part.projector.faces[f]
+        base = _bspline_surface(face)
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+        spans = base.Copy()
+        spans.InsertUKnot(u0 + 0.37 * (u1 - u0), 1, 1e-12)
+        spans.InsertVKnot(v0 + 0.61 * (v1 - v0), 1, 1e-12)
+        weighted = spans.Copy()
+        weighted.SetWeight(2, 2, 1.7)
+        for s in (base, spans, weighted):
+            ns_int, ns_knots, ns_poles, seeds = [], [], [], []
+            _pack_surface(s, face, ns_int, ns_knots, ns_poles, seeds)
+            ints, knots = np.array(ns_int, np.int64), np.array(ns_knots, np.float64)
+            poles = np.array(ns_poles, np.float64).reshape(-1, 4)
+            for _ in range(40):
+                u = rng.uniform(u0 - 0.02 * (u1 - u0), u1 + 0.02 * (u1 - u0))
+                v = rng.uniform(v0 - 0.02 * (v1 - v0), v1 + 0.02 * (v1 - v0))
+                u, v = min(max(u, s.Bounds()[0]), s.Bounds()[1]), min(max(v, s.Bounds()[2]), s.Bounds()[3])
+                got = surface_derivs(0, u, v, ints, knots, poles)
+                want = _d2_of_opencascade(s, u, v)
+                scale = 1.0 + np.abs(want).max()
+                for k, l in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)):
+                    assert np.abs(got[k, l] - want[k, l]).max() < 1e-9 * scale, (f, k, l, u, v)
+                tried += 1
+        assert spans.NbUKnots() > base.NbUKnots() and weighted.IsURational()
+    assert tried >= 6 * 3 * 40
+
+
 def test_zbuffer_on_a_zigzag_against_brute_force():
     """Passes along X on the grid's rows and columns (the shadows' ends fall on grid
     points exactly), with slopes, against the brute force."""

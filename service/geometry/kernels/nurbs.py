@@ -83,6 +83,42 @@ def _basis_into(span, t, p, knots, k0, nd, w, o):
 
 
 @njit(cache=True, _nrt=False)
+def _bezier_basis_into(t, p, a, b, nd, w, o):
+    """_basis_into for a knot vector of one span [a, b] (p + 1 knots at each end): the
+    Bernstein polynomials of s = (t - a) / (b - a) and their derivatives, in the same layout,
+    without a division per term (the butterfly's and the ruled faces' patches are single
+    Bezier patches, and the general recurrence was most of their evaluation)."""
+    p1 = p + 1
+    tab, ders = o, o + p1 * p1  # tab[q p1 + i]: B_i^q(s), degrees q = 0..p
+    h = 1.0 / (b - a)
+    s = (t - a) * h
+    r = 1.0 - s
+    w[tab] = 1.0
+    for q in range(1, p1):
+        prev, row = tab + (q - 1) * p1, tab + q * p1
+        w[row] = r * w[prev]
+        for i in range(1, q):
+            w[row + i] = r * w[prev + i] + s * w[prev + i - 1]
+        w[row + q] = s * w[prev + q - 1]
+    for i in range(p1):
+        w[ders + i] = w[tab + p * p1 + i]
+    if nd >= 1:  # dB_i^p/dt = p h (B_{i-1}^{p-1} - B_i^{p-1})
+        row = tab + (p - 1) * p1
+        for i in range(p1):
+            lo = w[row + i - 1] if i >= 1 else 0.0
+            hi = w[row + i] if i <= p - 1 else 0.0
+            w[ders + p1 + i] = p * h * (lo - hi)
+    if nd >= 2:  # d2B_i^p/dt2 = p (p - 1) h^2 (B_{i-2}^{p-2} - 2 B_{i-1}^{p-2} + B_i^{p-2})
+        row = tab + (p - 2) * p1
+        for i in range(p1):
+            b2 = w[row + i - 2] if i >= 2 else 0.0
+            b1 = w[row + i - 1] if 1 <= i <= p - 1 else 0.0
+            b0 = w[row + i] if i <= p - 2 else 0.0
+            w[ders + 2 * p1 + i] = p * (p - 1) * h * h * (b2 - 2.0 * b1 + b0)
+    return ders
+
+
+@njit(cache=True, _nrt=False)
 def _basis_size(p, nd):
     return (p + 1) * (p + 1) + 4 * (p + 1) + (nd + 1) * (p + 1)
 
@@ -90,7 +126,8 @@ def _basis_size(p, nd):
 @njit(cache=True)
 def surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles):
     """out[k, l] = d^(k+l) S / du^k dv^l for k + l <= 2 (rational quotient rule)."""
-    pu, pv, nu, nv, ku0, kv0, p0, _ = ns_int[sid]
+    pu, pv, nu, nv = ns_int[sid, 0], ns_int[sid, 1], ns_int[sid, 2], ns_int[sid, 3]
+    ku0, kv0, p0 = ns_int[sid, 4], ns_int[sid, 5], ns_int[sid, 6]
     su = find_span(nu - 1, pu, u, ns_knots, ku0)
     sv = find_span(nv - 1, pv, v, ns_knots, kv0)
     du = min(2, pu)
@@ -98,8 +135,15 @@ def surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles):
     # one work array: both bases, then the homogeneous sums A (3, 3, 4): x w, y w, z w, w
     nbu = _basis_size(pu, du)
     wk = np.empty(nbu + _basis_size(pv, dv) + 36)
-    Nu = _basis_into(su, u, pu, ns_knots, ku0, du, wk, 0)
-    Nv = _basis_into(sv, v, pv, ns_knots, kv0, dv, wk, nbu)
+    if nu == pu + 1 and ns_knots[ku0] == ns_knots[ku0 + pu] and ns_knots[ku0 + nu] == ns_knots[ku0 + nu + pu]:
+        # one span, clamped: a Bezier patch in u
+        Nu = _bezier_basis_into(u, pu, ns_knots[ku0], ns_knots[ku0 + nu], du, wk, 0)
+    else:
+        Nu = _basis_into(su, u, pu, ns_knots, ku0, du, wk, 0)
+    if nv == pv + 1 and ns_knots[kv0] == ns_knots[kv0 + pv] and ns_knots[kv0 + nv] == ns_knots[kv0 + nv + pv]:
+        Nv = _bezier_basis_into(v, pv, ns_knots[kv0], ns_knots[kv0 + nv], dv, wk, nbu)
+    else:
+        Nv = _basis_into(sv, v, pv, ns_knots, kv0, dv, wk, nbu)
     A = nbu + _basis_size(pv, dv)
     for k in range(36):
         wk[A + k] = 0.0
@@ -118,18 +162,19 @@ def surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles):
                     wk[at + 2] += b * ns_poles[idx, 2] * w
                     wk[at + 3] += b * w
     out = np.zeros((3, 3, 3))
-    H = wk[A : A + 36].reshape((3, 3, 4))
-    w00 = H[0, 0, 3]
+    # H[k, l, :] = wk[A + (3 k + l) 4 :][:4], the homogeneous sums of the (k, l) derivative
+    h00, h10, h01, h20, h11, h02 = A, A + 12, A + 4, A + 24, A + 16, A + 8
+    w00 = wk[h00 + 3]
     for c in range(3):
-        S = H[0, 0, c] / w00
-        Su = (H[1, 0, c] - H[1, 0, 3] * S) / w00
-        Sv = (H[0, 1, c] - H[0, 1, 3] * S) / w00
+        S = wk[h00 + c] / w00
+        Su = (wk[h10 + c] - wk[h10 + 3] * S) / w00
+        Sv = (wk[h01 + c] - wk[h01 + 3] * S) / w00
         out[0, 0, c] = S
         out[1, 0, c] = Su
         out[0, 1, c] = Sv
-        out[2, 0, c] = (H[2, 0, c] - 2 * H[1, 0, 3] * Su - H[2, 0, 3] * S) / w00
-        out[1, 1, c] = (H[1, 1, c] - H[1, 0, 3] * Sv - H[0, 1, 3] * Su - H[1, 1, 3] * S) / w00
-        out[0, 2, c] = (H[0, 2, c] - 2 * H[0, 1, 3] * Sv - H[0, 2, 3] * S) / w00
+        out[2, 0, c] = (wk[h20 + c] - 2 * wk[h10 + 3] * Su - wk[h20 + 3] * S) / w00
+        out[1, 1, c] = (wk[h11 + c] - wk[h10 + 3] * Sv - wk[h01 + 3] * Su - wk[h11 + 3] * S) / w00
+        out[0, 2, c] = (wk[h02 + c] - 2 * wk[h01 + 3] * Sv - wk[h02 + 3] * S) / w00
     return out
 
 

@@ -124,8 +124,20 @@ def canonical_foot(f, q, surf, P, n):
 @njit(cache=True)
 def _f2(sid, u, v, q, ns_int, ns_knots, ns_poles):
     D = surface_derivs(sid, u, v, ns_int, ns_knots, ns_poles)
-    r = D[0, 0] - q
-    return _dot(r, r), D
+    rx, ry, rz = D[0, 0, 0] - q[0], D[0, 0, 1] - q[1], D[0, 0, 2] - q[2]
+    return rx * rx + ry * ry + rz * rz, D
+
+
+@njit(cache=True, inline="always")
+def _dd(D, i, j, k, l):
+    """D[i, j] . D[k, l], without the views a row of D would make."""
+    return D[i, j, 0] * D[k, l, 0] + D[i, j, 1] * D[k, l, 1] + D[i, j, 2] * D[k, l, 2]
+
+
+@njit(cache=True, inline="always")
+def _dr(D, i, j, q):
+    """D[i, j] . (S - q), S = D[0, 0]."""
+    return D[i, j, 0] * (D[0, 0, 0] - q[0]) + D[i, j, 1] * (D[0, 0, 1] - q[1]) + D[i, j, 2] * (D[0, 0, 2] - q[2])
 
 
 @njit(cache=True)
@@ -195,12 +207,12 @@ def _nurbs_newton(f, q, sid, u, v, uv, sgn, nurbs):
     u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
     fu, D = _f2(sid, u, v, q, ns_int, ns_knots, ns_poles)
     for _ in range(100):
-        r = D[0, 0] - q
-        Su, Sv = D[1, 0], D[0, 1]
-        gu, gv = _dot(Su, r), _dot(Sv, r)
-        huu = _dot(Su, Su) + _dot(D[2, 0], r)
-        huv = _dot(Su, Sv) + _dot(D[1, 1], r)
-        hvv = _dot(Sv, Sv) + _dot(D[0, 2], r)
+        # S = D[0, 0], Su = D[1, 0], Sv = D[0, 1], r = S - q (scalars: no array per step)
+        a11, a12, a22 = _dd(D, 1, 0, 1, 0), _dd(D, 1, 0, 0, 1), _dd(D, 0, 1, 0, 1)
+        gu, gv = _dr(D, 1, 0, q), _dr(D, 0, 1, q)
+        huu = a11 + _dr(D, 2, 0, q)
+        huv = a12 + _dr(D, 1, 1, q)
+        hvv = a22 + _dr(D, 0, 2, q)
         # active set: a parameter on its bound with the gradient pushing outwards is frozen
         fix_u = (u <= u0 and gu > 0) or (u >= u1 and gu < 0)
         fix_v = (v <= v0 and gv > 0) or (v >= v1 and gv < 0)
@@ -208,20 +220,19 @@ def _nurbs_newton(f, q, sid, u, v, uv, sgn, nurbs):
             break
         # converged to 1e-11 mm (100 times inside the optimality test below): a further
         # step would only fight round-off, through a line search of 40 halvings
-        if (fix_u or gu * gu <= 1e-22 * _dot(Su, Su)) and (fix_v or gv * gv <= 1e-22 * _dot(Sv, Sv)):
+        if (fix_u or gu * gu <= 1e-22 * a11) and (fix_v or gv * gv <= 1e-22 * a22):
             break
         det = huu * hvv - huv * huv
         if fix_u:
-            du, dv = 0.0, (-gv / hvv if hvv > 0 else -gv / (_dot(Sv, Sv) + 1e-30))
+            du, dv = 0.0, (-gv / hvv if hvv > 0 else -gv / (a22 + 1e-30))
         elif fix_v:
-            du, dv = (-gu / huu if huu > 0 else -gu / (_dot(Su, Su) + 1e-30)), 0.0
+            du, dv = (-gu / huu if huu > 0 else -gu / (a11 + 1e-30)), 0.0
         elif det > 1e-300 and huu > 0:
             du = -(hvv * gu - huv * gv) / det
             dv = -(huu * gv - huv * gu) / det
         else:
             # the Hessian is indefinite (far from a saddle-shaped patch): Gauss-Newton, whose
             # matrix J^T J is positive semi-definite, with the line search below
-            a11, a12, a22 = _dot(Su, Su), _dot(Su, Sv), _dot(Sv, Sv)
             dg = a11 * a22 - a12 * a12
             if dg > 1e-300:
                 du = -(a22 * gu - a12 * gv) / dg
@@ -243,8 +254,7 @@ def _nurbs_newton(f, q, sid, u, v, uv, sgn, nurbs):
                 # an absolute error ~ 2 |S - q| ulp(|S|), far above the gain of a step of a few
                 # nm; take the Newton step when it shrinks the gradient instead, f growing by
                 # no more than that round-off
-                rn = Dn[0, 0] - q
-                gnu, gnv = _dot(Dn[1, 0], rn), _dot(Dn[0, 1], rn)
+                gnu, gnv = _dr(Dn, 1, 0, q), _dr(Dn, 0, 1, q)
                 noise = 4e-15 * math.sqrt(fu) * (1.0 + abs(q[0]) + abs(q[1]) + abs(q[2]))
                 ok_step = fn <= fu * (1 + 1e-12) + noise + 1e-24 and gnu * gnu + gnv * gnv < 0.25 * g_now
             if ok_step:

@@ -181,6 +181,8 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
             ss = s_rapid if rapid[k] else s_feed
             bm = bmax_r if rapid[k] else bmax_f
             zlow = min(az, bz)
+            xmin, xmax = min(ax, bx), max(ax, bx)
+            margin = 1e-9 * (1.0 + abs(zlow) + R)  # round-off: a floor is never above the truth
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
                 # only the columns under the capsule's shadow on this row, not its box
@@ -192,7 +194,7 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                 # no point of the capsule over this row is below floor: its centre line is
                 # at least dy away across the row (a point kept lower already needs no capsule)
                 dy = max(0.0, min(ay, by) - y, y - max(ay, by))
-                floor = zlow - math.sqrt(max(0.0, R * R - dy * dy)) - 1e-9 * (1.0 + abs(zlow) + R)
+                floor = zlow - math.sqrt(max(0.0, R * R - dy * dy)) - margin
                 i = ia
                 while i <= ib:
                     blk = i // BLOCK
@@ -202,9 +204,19 @@ def zbuffer(a, b, rapid, R, x0, y0, g, nx, ny, band_rows=8, i_off=0, j_off=0):
                         continue
                     changed = False
                     for col in range(i, end + 1):
-                        if floor >= zz[j, col]:
+                        zc = zz[j, col]
+                        if floor >= zc:
                             continue
-                        z = capsule_low(x0 + (col + i_off) * g, y, ax, ay, az, bx, by, bz, R)
+                        x = x0 + (col + i_off) * g
+                        # the point's floor: the centre line is at least dx along the row and
+                        # dy across it away, so no point of the capsule over it is below
+                        # zlow - sqrt(R^2 - dx^2 - dy^2); past a segment's ends (most of its
+                        # shadow: segments are shorter than the tool) that turns most away
+                        dx = max(0.0, xmin - x, x - xmax)
+                        h = zlow - zc - margin
+                        if h >= 0.0 and h * h >= R * R - dx * dx - dy * dy:
+                            continue
+                        z = capsule_low(x, y, ax, ay, az, bx, by, bz, R)
                         if z < zz[j, col] or (z == zz[j, col] and k < ss[j, col]):
                             zz[j, col] = z
                             ss[j, col] = k
