@@ -90,7 +90,7 @@ def main(steps=(0.5, 0.2, 0.1, 0.05, 0.02)) -> None:
             peak_rss(reset=True)
             t = time.perf_counter()
             res = stream_check(
-                path, CheckParams(R, grid_step=g), folder / "points.parquet", part, limits, measure_memory=True
+                path, CheckParams(R, grid_step=g), folder / "points.parquet", part, limits=limits, measure_memory=True
             )
             rep = summarize(res)
             for name, data in report_bytes(res, rep).items():

@@ -22,7 +22,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
+from typing import Any, Protocol
 
 from service.check.params import CheckParams, Tolerances
 from service.errors import EngineError
@@ -52,6 +52,18 @@ def compute_tile(inp, params: CheckParams, tol: Tolerances, cache_dir: str | Non
     cache = NominalCache(Path(cache_dir)) if cache_dir else None
     tile = check_tile(inp, params, part, tol, clock, counters, cache)
     return tile, timings, counters
+
+
+class Engine(Protocol):
+    """Where tiles are computed: `run` computes each of `inputs` (service.check.run.TileInput)
+    and hands them to `take` in their order, calling `on_done(tiles finished)` as they end;
+    stage times go to `clock`, counts to `counters`."""
+
+    name: str
+
+    def run(self, inputs: list, params: CheckParams, part: Any, tol: Tolerances, cache: Any, clock: Any,
+            counters: dict[str, float], on_done: Callable[[int], None],
+            take: Callable[[Any], None]) -> None: ...  # fmt: skip
 
 
 class LocalTiles:

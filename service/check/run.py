@@ -12,12 +12,12 @@ from __future__ import annotations
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Protocol
+from typing import Protocol, TypedDict, Unpack
 
 import numpy as np
 from numba import parallel_chunksize
 
-from service.check.engines import LocalTiles
+from service.check.engines import Engine, LocalTiles
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
@@ -509,23 +509,34 @@ class TileRun:
     counters: dict[str, float]
 
 
+class RunOptions(TypedDict, total=False):
+    """How a check runs, beside what it checks: the keywords that run_tiles, run_check and
+    service.check.stream.stream_check take (each missing one: the default of run_tiles)."""
+
+    limits: CheckLimits  # the grid's and the toolpath's bounds (default CheckLimits())
+    tol: Tolerances  # default TOLERANCES
+    progress: Callable[[float, str], None] | None  # progress(fraction, stage) between stages
+    measure_memory: bool  # each stage's peak RSS into the counters
+    tile_points: int  # grid points of a tile (default TILE_POINTS)
+    cache: NominalCache | None  # the nominal heights, where it has them
+    engine: Engine | None  # where the tiles are computed (default: here, LocalTiles)
+
+
 def run_tiles(
     path: Toolpath,
     params: CheckParams,
     sink_for: Callable[[_Setup], Sink],
     part: NominalPart | None = None,
-    limits: CheckLimits = CheckLimits(),
-    tol: Tolerances = TOLERANCES,
-    progress=None,
-    measure_memory: bool = False,
-    tile_points: int = TILE_POINTS,
-    cache: NominalCache | None = None,
-    engine=None,
+    **how: Unpack[RunOptions],
 ) -> tuple[TileRun, NominalPart]:
-    """Simulate, project, classify, tile by tile (`tile_points` grid points each) on `engine`
-    (service.check.engines: here, or a Dask cluster), each tile handed to the sink made for the
-    check, in the grid's row order; the nominal heights from `cache` where it has them.
-    `progress(fraction, stage)` is called between stages."""
+    """Simulate, project, classify, tile by tile on `engine` (service.check.engines: here, or a
+    Dask cluster), each tile handed to the sink made for the check, in the grid's row order;
+    the nominal heights from `cache` where it has them (RunOptions)."""
+    limits = how.get("limits", CheckLimits())
+    tol = how.get("tol", TOLERANCES)
+    progress = how.get("progress")
+    measure_memory = how.get("measure_memory", False)
+    cache = how.get("cache")
     timings: dict[str, float] = {}
     counters: dict[str, float] = dict.fromkeys(
         ("zbuffer_pairs", "projected_points", "projected_by_occ", "reachability_checks"), 0.0
@@ -561,7 +572,7 @@ def run_tiles(
         part.box[5] + params.stock_allowance, wanted, assembly_of(path, tools, tool_of_point),
     )  # fmt: skip
     sink = sink_for(setup)
-    boxes = tile_ranges(len(ys), len(xs), tile_points, sink.rows_multiple)
+    boxes = tile_ranges(len(ys), len(xs), how.get("tile_points", TILE_POINTS), sink.rows_multiple)
     clock.tiles = len(boxes)
     report(0.05, "z-buffer" if len(boxes) == 1 else f"tile 1 of {len(boxes)}: z-buffer")
 
@@ -577,7 +588,7 @@ def run_tiles(
         sink.take(tile)
 
     inputs = [tile_input(setup, path, box) for box in boxes]
-    (engine or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_done, take)
+    (how.get("engine") or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_done, take)
     return TileRun(setup, events, timings, counters), part
 
 
@@ -594,27 +605,16 @@ class _Collect:
 
 
 def run_check(
-    path: Toolpath,
-    params: CheckParams,
-    part: NominalPart | None = None,
-    limits: CheckLimits = CheckLimits(),
-    tol: Tolerances = TOLERANCES,
-    progress=None,
-    measure_memory: bool = False,
-    tile_points: int = TILE_POINTS,
-    cache: NominalCache | None = None,
-    engine=None,
+    path: Toolpath, params: CheckParams, part: NominalPart | None = None, **how: Unpack[RunOptions]
 ) -> CheckResult:
     """The check (run_tiles) with every array in memory: its tiles merged into the result an
     untiled check gives, bit for bit. A report of any grid is written as its tiles come by
     service.check.stream instead."""
     sink = _Collect()
-    run, part = run_tiles(
-        path, params, lambda _: sink, part, limits, tol, progress, measure_memory, tile_points, cache, engine
-    )
-    report = progress or (lambda f, s: None)
+    run, part = run_tiles(path, params, lambda _: sink, part, **how)
+    report = how.get("progress") or (lambda f, s: None)
     report(0.9, "merging")
-    res = _merge(run, sink.tiles, path, params, part, tol)
+    res = _merge(run, sink.tiles, path, params, part, how.get("tol", TOLERANCES))
     report(1.0, "done")
     return res
 

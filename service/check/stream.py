@@ -18,17 +18,17 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import SimpleNamespace
+from typing import Unpack
 
 import numpy as np
 
-from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
+from service.check.params import TOLERANCES, CheckParams
 from service.check.report import PointsParquet, StoredResult, save_result
-from service.check.run import TILE_POINTS, _Setup, _Tile, no_points, run_tiles
+from service.check.run import RunOptions, _Setup, _Tile, no_points, run_tiles
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
 from service.geometry.grid import stride_for
 from service.geometry.nominal import NominalPart, nominal_part
-from service.geometry.nominal_cache import NominalCache
 from service.toolpath.model import Toolpath
 
 RASTER_POINTS = 1 << 22  # cells of the maps' raster at most (2048 × 2048): the whole grid up to 0.1 mm
@@ -127,19 +127,17 @@ def stream_check(
     params: CheckParams,
     parquet: str | os.PathLike,
     part: NominalPart | None = None,
-    limits: CheckLimits = CheckLimits(),
-    tol: Tolerances = TOLERANCES,
-    progress=None,
-    measure_memory: bool = False,
-    tile_points: int = TILE_POINTS,
-    cache: NominalCache | None = None,
-    engine=None,
+    *,
     raster_points: int = RASTER_POINTS,
+    in_place: bool = False,
+    **how: Unpack[RunOptions],
 ) -> StreamedCheck:
     """The check (service.check.run.run_tiles), its points written to `parquet` as the tiles
-    come (a file beside it until the last, then renamed: the whole file or none)."""
+    come: into a file beside it until the last, then renamed (the whole file or none); with
+    `in_place`, into `parquet` itself, for a caller that renames it when whole (the store,
+    service.runtime.storage.Store.keep_file). A check that fails leaves neither."""
     target = Path(parquet)
-    tmp = target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    tmp = target if in_place else target.with_name(f".{target.name}.{os.getpid()}.tmp")
     part_ = part or nominal_part(params.part)
     sinks: list[_Report] = []
 
@@ -148,9 +146,7 @@ def stream_check(
         return sinks[0]
 
     try:
-        run, _ = run_tiles(
-            path, params, sink_for, part_, limits, tol, progress, measure_memory, tile_points, cache, engine
-        )
+        run, _ = run_tiles(path, params, sink_for, part_, **how)
         sink = sinks[0]
         # result.npz compressed while the last tile's points are written: both let go of
         # the GIL, and each was a tenth of a 0.1 mm report
@@ -162,17 +158,19 @@ def stream_check(
         s = run.setup
         if s.wanted is not None and not sink.tally.points:
             raise no_points()
-        os.replace(tmp, target)
+        if tmp != target:
+            os.replace(tmp, target)
     except BaseException:
         for r in sinks:
             r.points.abandon()
         tmp.unlink(missing_ok=True)
         raise
-    report = progress or (lambda f, st: None)
+    report = how.get("progress") or (lambda f, st: None)
     report(1.0, "done")
+    collisions = run.events.collisions(path, s, how.get("tol", TOLERANCES))
     return StreamedCheck(
-        params, s.xs, s.ys, part_, sink.tally, raster, target, run.events.rapid_cuts(path, s.seg_end),
-        run.events.collisions(path, s, tol), run.timings, run.counters, len(path), len(s.a), s.tools, raster_npz,
+        params, s.xs, s.ys, part_, sink.tally, raster, target, run.events.rapid_cuts(path, s.seg_end), collisions,
+        run.timings, run.counters, len(path), len(s.a), s.tools, raster_npz,
     )  # fmt: skip
 
 

@@ -143,7 +143,9 @@ def run_job(
         log.warning("job %s: not queued (%s); left as it is", report_id, rec.status if rec else "no such job")
         return None
     if not store.claim(report_id):  # another dispatcher's worker took it first: one run
+        log.info("job %s: claimed by another worker first; not run here", report_id)
         return None
+    log.info("job %s: claimed by worker %d", report_id, os.getpid())
     written: Path | None = None
     try:
         params = params_from_json(rec.request["check"])
@@ -154,12 +156,13 @@ def run_job(
             if progress:
                 progress(frac, stage)
 
-        # the points go to points.parquet as the tiles come (a name of the worker's own until
-        # the check is whole); the rest of the report is made of the tally and the raster
+        # the points go to points.parquet as the tiles come, under a name of the worker's own
+        # that the store renames once, when the report is saved; the rest of the report is
+        # made of the tally and the raster
         written = store.folder(report_id) / f".points.parquet.{os.getpid()}.check"
         result = stream_check(
-            path, params, written, nominal_part(params.part), progress=report, cache=nominal_cache(store),
-            engine=engine,
+            path, params, written, nominal_part(params.part), in_place=True, progress=report,
+            cache=nominal_cache(store), engine=engine,
         )  # fmt: skip
         rep = summarize(result, report_id, rec.request.get("parameters"))
         rep["filename"] = rec.filename
