@@ -179,8 +179,8 @@ def test_bspline_derivatives_agree_with_opencascade(part):
                 got = surface_derivs(0, u, v, ints, knots, poles)
                 want = _d2_of_opencascade(s, u, v)
                 scale = 1.0 + np.abs(want).max()
-                for k, l in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)):
-                    assert np.abs(got[k, l] - want[k, l]).max() < 1e-9 * scale, (f, k, l, u, v)
+                for i, j in ((0, 0), (1, 0), (0, 1), (2, 0), (1, 1), (0, 2)):
+                    assert np.abs(got[i, j] - want[i, j]).max() < 1e-9 * scale, (f, i, j, u, v)
                 tried += 1
         assert spans.NbUKnots() > base.NbUKnots() and weighted.IsURational()
     assert tried >= 6 * 3 * 40
