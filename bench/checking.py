@@ -7,8 +7,8 @@ same run on the same machined points.
 
 Goals on the 2-core machine: projection >= 1,000,000 points/s, Z-buffer >= 150 million
 pairs/s, the whole report at 0.1 mm in under 5 s (#14; 15 s in session 7, 11 s cached at the
-start of session 10), and memory set by the tile, not by the grid: 0.02 mm (some 100 million
-grid points) within 3 GiB. Each report is what a worker does: the check streamed to
+start of session 10, 4.4-5.9 s cached in session 12), and memory set by the tile, not by
+the grid: 0.02 mm (some 100 million grid points) within 3 GiB. Each report is what a worker does: the check streamed to
 points.parquet (service.check.stream), its JSON, result.npz (the maps' raster); then the
 derived files (maps, renders, 3D view) apart. OpenCascade's rate, printed beside, tells how
 loaded the shared machine was during the run. The
