@@ -27,17 +27,15 @@ def _load(args: argparse.Namespace) -> tuple:
 def _simulate(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from service.check.run import segments_of
     from service.cmm.measure import machine_error, virtual_cmm, write_results
-    from service.cmm.simulated import simulated_deviation
+    from service.cmm.simulated import simulated_for
     from service.errors import MillcertError
 
     try:
         part, plan, path, radius = _load(args)
         P = np.array([q["P"] for q in plan["points"]])
         n = np.array([q["n"] for q in plan["points"]])
-        a, b, _, _ = segments_of(path, radius)
-        e_s = simulated_deviation(P, n, a, b, radius)
+        e_s = simulated_for(path, P, n, radius)
         ok = np.isfinite(e_s)
         M = virtual_cmm(
             P, n, np.where(ok, e_s, 0.0), machine_error(args.field, args.amount, P, n), args.sigma, args.seed

@@ -159,7 +159,9 @@ class ToolOut(BaseModel):
     shape: Literal["ball", "flat", "bull", "tapered", "drill"]
     diameter: float
     description: str
-    reachability: bool = Field(description="whether excess under it can be judged unreachable (ball tools)")
+    reachability: bool = Field(
+        description="whether excess under it can be judged unreachable (ball, flat and bull-nose tools)"
+    )
 
 
 class Collision(Strict):

@@ -26,7 +26,7 @@ from api.uploads import read_body
 from api.views import record
 from service.cmm.measure import read_measurements
 from service.cmm.params import PlanParams
-from service.cmm.plan import require_ball
+from service.cmm.plan import require_plannable
 from service.errors import ParseError, ParseIssue, StorageError
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.plans import ACTIVE, Plans
@@ -100,7 +100,7 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
     if rec.status != "done":
         raise StarletteHTTPException(409, f"report {report_id} is {rec.status}: a plan needs a done report")
     toolpath = (await run_in_threadpool(store.verified, rec, "toolpath.npz")).read_bytes()
-    require_ball(await run_in_threadpool(load_toolpath, io.BytesIO(toolpath)))  # 422 before anything is stored
+    require_plannable(await run_in_threadpool(load_toolpath, io.BytesIO(toolpath)))  # 422 before anything is stored
     check = rec.request["check"]
     state = {
         "report_id": report_id,

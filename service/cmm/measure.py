@@ -204,8 +204,7 @@ def three_way(part, plan: dict, surface: dict[str, np.ndarray], path, tool_radiu
     e_m, e_s, m, the face the measured point lands on; per feature and overall their
     statistics and the verdicts of the part, the CAM and the process; the plan's points with no
     measurement, listed."""
-    from service.check.run import segments_of
-    from service.cmm.simulated import simulated_deviation
+    from service.cmm.simulated import simulated_for
 
     pts = [q for q in plan["points"] if q["label"] in surface]
     missing = [q["label"] for q in plan["points"] if q["label"] not in surface]
@@ -216,8 +215,7 @@ def three_way(part, plan: dict, surface: dict[str, np.ndarray], path, tool_radiu
     M = np.array([surface[q["label"]] for q in pts])
     proj = part.projector.project(M)
     e_m = proj.e
-    a, b, _, _ = segments_of(path, tool_radius)
-    e_s = simulated_deviation(P, n, a, b, tool_radius)
+    e_s = simulated_for(path, P, n, tool_radius)
     landed_ids = part.face_ids[proj.face]
     off = landed_ids != np.array([q["face"] for q in pts])
     # m compares two deviations of the same point: e_s lies along the planned normal, and so

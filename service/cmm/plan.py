@@ -185,20 +185,45 @@ def reachability(part: NominalPart, P: np.ndarray, n: np.ndarray, z_clear: float
 
 
 def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams):
-    """(cl_index, P, n, face) of the CL points whose ball is in contact with the part."""
+    """(cl_index, P, n, face) of the CL points whose tool is in contact with the part: a
+    ball's centre at R from it; any other tool (flat, bull-nose) dropped over the point's
+    axis stops at the point's height, on the point it touches."""
+    from service.check.run import tools_of
+
+    tools, tool_of_point = tools_of(path, tool_radius)
     feed = np.nonzero(~path.rapid)[0]
-    centres = path.centers(tool_radius)[feed]
-    # thinned first: one CL point per cell of a THIN-th of the spacing (the plan's points are
-    # spread by the spacing afterwards; the rest would be projected for nothing)
-    _, keep = np.unique(np.floor(centres / (p.spacing / THIN)).astype(np.int64), axis=0, return_index=True)
-    keep = np.sort(keep)
-    feed, centres = feed[keep], centres[keep]
-    e, P, n, face, support, flag = part.projector.project_kernel(centres)
-    # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction; nor
-    # is a point the kernel flags (its nearest point near a trimming boundary, so near an edge:
-    # OpenCascade would settle it, at 5 ms a point, for a point a CMM should not take anyway)
-    contact = (np.abs(e - tool_radius) <= p.contact_tolerance) & (support == FACE) & (flag == 0)
-    return feed[contact], P[contact], n[contact], face[contact]
+    found = []
+    for t_index, tool in enumerate(tools):
+        mine = feed[tool_of_point[feed] == t_index]
+        at = path.points[mine]
+        if tool.shape == "ball":
+            at = path.centers(tool.R)[mine]
+        elif path.reference == "center":
+            at = at - np.array([0.0, 0.0, tool.centre_height])
+        # thinned first: one CL point per cell of a THIN-th of the spacing (the plan's points
+        # are spread by the spacing afterwards; the rest would be projected for nothing)
+        _, keep = np.unique(np.floor(at / (p.spacing / THIN)).astype(np.int64), axis=0, return_index=True)
+        keep = np.sort(keep)
+        mine, at = mine[keep], at[keep]
+        if tool.shape == "ball":
+            e, P, n, face, support, flag = part.projector.project_kernel(at)
+            near = np.abs(e - tool.R) <= p.contact_tolerance
+        else:
+            dropper = part.tool_dropper(tool)
+            z, P, n, _ = dropper.contacts(at[:, 0], at[:, 1])  # z: the corner ball's centre, r over the tip
+            near = np.abs(z - dropper.r - at[:, 2]) <= p.contact_tolerance
+            P = np.where(np.isfinite(P), P, 0.0)
+            e, _, _, face, support, flag = part.projector.project_kernel(P)
+            near &= np.isfinite(z) & (np.abs(e) <= 1e-6)
+        # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction;
+        # nor is a point the kernel flags (its nearest point near a trimming boundary, so near
+        # an edge: OpenCascade would settle it, at 5 ms a point, for a point a CMM should not
+        # take anyway)
+        contact = near & (support == FACE) & (flag == 0)
+        found.append((mine[contact], P[contact], n[contact], face[contact]))
+    cl, P, n, face = (np.concatenate(col) for col in zip(*found, strict=True))
+    order = np.argsort(cl, kind="stable")  # the toolpath's order, whatever the tools
+    return cl[order], P[order], n[order], face[order]
 
 
 def _spread(idx: np.ndarray, pts: np.ndarray, spacing: float) -> np.ndarray:
@@ -247,18 +272,25 @@ def face_areas(part: NominalPart) -> np.ndarray:
     return part._face_areas  # type: ignore[attr-defined]
 
 
-def require_ball(path: Toolpath) -> None:
-    """The plan's contact points and e_s are a ball's (a capsule per segment): refuse others."""
-    if path.tools and any(t.shape != "ball" for t in path.tools):
-        used = ", ".join(t.describe() for t in path.tools)
+PLAN_SHAPES = ("ball", "flat", "bull")  # the cutters whose contact points a drop-cutter finds
+
+
+def require_plannable(path: Toolpath) -> None:
+    """A plan's contact points come from the drop-cutter of each tool: refuse a toolpath with
+    a tool that has none yet (tapered, drill)."""
+    other = [t for t in path.tools or [] if t.shape not in PLAN_SHAPES]
+    if other:
+        used = ", ".join(t.describe() for t in other)
         raise ParameterError(
-            "report", f"a probe plan is made from a ball-end toolpath's CL points; this one uses {used}"
+            "report",
+            f"a probe plan is made from the CL points of ball, flat and bull-nose tools; this toolpath also "
+            f"uses {used}, whose contact points are not found yet",
         )
 
 
 def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams | None = None) -> Plan:
     """The plan: chosen points that the stylus reaches, and those left out with their reason."""
-    require_ball(path)
+    require_plannable(path)
     p = p or PlanParams()
     t0 = time.perf_counter()
     cl, P, n, face, total = select(part, path, tool_radius, p)

@@ -157,13 +157,18 @@ def _along(P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, radius: f
     parts = [_ball(o, u, a[seg], radius), _ball(o, u, b[seg], radius), _cylinder(o, u, a[seg], b[seg], radius)]
     lo = np.concatenate([x[0] for x in parts])
     hi = np.concatenate([x[1] for x in parts])
-    line = np.concatenate([q, q, q])
+    return _merged(len(P), np.concatenate([q, q, q]), lo, hi, reach)
+
+
+def _merged(lines: int, line: np.ndarray, lo: np.ndarray, hi: np.ndarray, reach: float) -> np.ndarray:
+    """e_s of each of `lines` lines from the intervals [lo, hi] of the pairs (line (k,) its
+    line), merged per line (_surface)."""
     keep = lo <= hi
     line, iv = line[keep], np.column_stack([lo[keep], hi[keep]])
     order = np.argsort(line, kind="stable")
     line, iv = line[order], iv[order]
-    bounds = np.searchsorted(line, np.arange(len(P) + 1))
-    return np.array([_surface(iv[bounds[k] : bounds[k + 1]], reach) for k in range(len(P))])
+    bounds = np.searchsorted(line, np.arange(lines + 1))
+    return np.array([_surface(iv[bounds[k] : bounds[k + 1]], reach) for k in range(lines)])
 
 
 def simulated_deviation(
@@ -191,6 +196,53 @@ def simulated_deviation(
 SHORT_REACH = 0.5  # mm
 
 
+def simulated_deviation_tools(
+    P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, tool_of: np.ndarray, tools: list,
+    reach: float = REACH,
+) -> np.ndarray:  # fmt: skip
+    """e_s (k,) as simulated_deviation, for any cutter: tips a → b (m, 3) per segment, each cut
+    by tools[tool_of[k]] (service.toolpath.tools.Tool). What a move removes is the swept tool
+    and its shank over it — the region on or above the swept tool's lower surface, the
+    Z-buffer's model — and along each line that region is one interval per move, found by
+    service.geometry.kernels.tools.line_intervals (a ball's: its capsule, widened upwards by
+    the shank over it; the two agree wherever the line does not pass over a capsule)."""
+    from service.geometry.kernels.tools import line_intervals
+
+    P, n = np.asarray(P, np.float64).reshape(-1, 3), np.asarray(n, np.float64).reshape(-1, 3)
+    rows = np.array([t.row() for t in tools])
+    out = np.full(len(P), np.inf)
+    if not len(a):
+        return out
+    bins = SegmentBins(a, b, float(rows[:, 7].max()))
+    bins.hi[:, 2] = np.inf  # the shank over the tool: a move removes all that stands above it
+    todo = np.arange(len(P))
+    for r in (min(reach, SHORT_REACH), reach):
+        if not len(todo):
+            break
+        p, u = P[todo], n[todo]
+        ends = np.stack([p - r * u, p + r * u])
+        q, seg = bins.pairs(ends.min(axis=0), ends.max(axis=0))
+        lo, hi = line_intervals(p, u, q, seg, a, b, np.asarray(tool_of, np.int64), rows, r)
+        e = _merged(len(p), q, lo, hi, r)
+        final = (np.abs(e) < r) | (r == reach)
+        out[todo[final]] = e[final]
+        todo = todo[~final]
+    return out
+
+
+def simulated_for(path, P: np.ndarray, n: np.ndarray, tool_radius: float, reach: float = REACH) -> np.ndarray:
+    """e_s of a toolpath (service.toolpath.model.Toolpath) with its own cutters, or one ball of
+    tool_radius: the capsules' closed form for one ball, simulated_deviation_tools else."""
+    from service.check.run import segments_of, tip_segments, tools_of
+
+    tools, tool_of_point = tools_of(path, tool_radius)
+    if len(tools) == 1 and tools[0].shape == "ball":
+        a, b, _, _ = segments_of(path, tools[0].R)
+        return simulated_deviation(P, n, a, b, tools[0].R, reach)
+    a, b, _, seg_end = tip_segments(path, tools, tool_of_point)
+    return simulated_deviation_tools(P, n, a, b, tool_of_point[seg_end], tools, reach)
+
+
 def simulated_deviation_reference(
     P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, radius: float, reach: float = REACH, samples: int = 4001
 ) -> np.ndarray:
@@ -203,6 +255,29 @@ def simulated_deviation_reference(
         t = np.clip(((x - a) * ab).sum(axis=1) / L2, 0.0, 1.0)
         d2 = ((a + t[:, None] * ab - x) ** 2).sum(axis=1)
         return bool((d2 <= radius * radius).any())
+
+    return _sampled(P, n, inside, reach, samples)
+
+
+def simulated_deviation_tools_reference(
+    P: np.ndarray, n: np.ndarray, a: np.ndarray, b: np.ndarray, tool_of: np.ndarray, tools: list,
+    reach: float = REACH, samples: int = 401,
+) -> np.ndarray:  # fmt: skip
+    """The slow twin of simulated_deviation_tools: membership — on or above the lower surface
+    of some move's swept tool, that surface's height by tool_low_reference (a golden section
+    on the tool model's profile, not the kernels' primitives) — sampled along the line, the
+    change of state found by bisection."""
+    from service.geometry.kernels.tools import tool_low_reference
+
+    def inside(x: np.ndarray) -> bool:
+        return any(x[2] >= tool_low_reference(x[0], x[1], a[k], b[k], tools[tool_of[k]]) for k in range(len(a)))
+
+    return _sampled(P, n, inside, reach, samples)
+
+
+def _sampled(P: np.ndarray, n: np.ndarray, inside, reach: float, samples: int) -> np.ndarray:
+    """e_s by a membership test `inside(x)` sampled along each line, each change of state
+    found by bisection to 1e-12 mm (the twins above)."""
 
     def crossing(p: np.ndarray, u: np.ndarray, t0: float, t1: float) -> float:
         s0 = inside(p + t0 * u)

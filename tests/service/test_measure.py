@@ -18,7 +18,14 @@ from service.cmm.measure import (
 )
 from service.cmm.params import PlanParams
 from service.cmm.plan import plan_json, probe_plan
-from service.cmm.simulated import SegmentBins, simulated_deviation, simulated_deviation_reference
+from service.cmm.simulated import (
+    SegmentBins,
+    simulated_deviation,
+    simulated_deviation_reference,
+    simulated_deviation_tools,
+    simulated_deviation_tools_reference,
+    simulated_for,
+)
 from service.errors import ParseError
 from service.geometry.projection import project_reference
 from service.toolpath.generate import GenerateParams, generate
@@ -73,6 +80,103 @@ def test_e_s_through_tangled_capsules_matches_the_twin():
         ok = np.isfinite(fast)
         assert np.abs(fast[ok] - slow[ok]).max(initial=0) < 1e-9, trial
         assert (fast[ok] < 0).any() or trial > 0  # cut points are met
+
+
+def test_e_s_for_any_cutter_on_a_ball_is_the_capsules_closed_form(setup):
+    """The general e_s (the region on or above each move's swept tool, by line_intervals) with
+    a ball, on the plan's lines: the capsules' closed form (the two regions differ only over a
+    capsule, where no line from a nominal point along its outward normal goes)."""
+    from service.check.run import tip_segments
+    from service.toolpath.tools import ball
+
+    path, plan, P, n, e_s, _ = setup
+    tool = ball(5.0)
+    a, b, _, _ = tip_segments(path, [tool], np.zeros(len(path), np.int64))
+    general = simulated_deviation_tools(P, n, a, b, np.zeros(len(a), np.int64), [tool])
+    assert np.array_equal(np.isfinite(general), np.isfinite(e_s))
+    ok = np.isfinite(e_s)
+    assert ok.sum() > 20 and np.abs(general[ok] - e_s[ok]).max() < 1e-9
+
+
+@pytest.mark.parametrize("shape", ["bull", "flat", "tapered"])
+def test_e_s_of_other_cutters_matches_the_twin(shape):
+    """Short moves of a bull-nose, a flat end and a tapered ball around points with lines in
+    every direction, so that lines enter, leave and re-enter what the moves remove: the kernel
+    (concave maximum, then bisection, on the kernels' tool_low) against the twin (membership
+    by the tool model's golden section, sampled, then bisection)."""
+    from service.toolpath.tools import Tool
+
+    tool = {
+        "bull": Tool("bull", diameter=4.0, corner_radius=0.8),
+        "flat": Tool("flat", diameter=3.0),
+        "tapered": Tool("tapered", diameter=0.0, tip_radius=0.5, taper_angle=10.0, flute_length=4.0),
+    }[shape]
+    rng = np.random.default_rng({"bull": 1, "flat": 2, "tapered": 3}[shape])
+    P = rng.uniform(-1, 1, (5, 3))
+    n = rng.normal(size=(5, 3))
+    n[0] = (0.0, 0.0, 1.0)  # a vertical line too
+    n /= np.linalg.norm(n, axis=1)[:, None]
+    a = rng.uniform(-3, 3, (8, 3)) - np.array([0.0, 0.0, 1.0])
+    b = a + rng.normal(0, 1.5, (8, 3))
+    tool_of = np.zeros(len(a), np.int64)
+    fast = simulated_deviation_tools(P, n, a, b, tool_of, [tool], reach=3.0)
+    slow = simulated_deviation_tools_reference(P, n, a, b, tool_of, [tool], reach=3.0, samples=601)
+    assert np.array_equal(np.isinf(fast), np.isinf(slow)), (fast, slow)
+    ok = np.isfinite(fast)
+    assert ok.sum() >= 2 and np.abs(fast[ok] - slow[ok]).max() < 1e-9, (fast, slow)
+
+
+def test_e_s_of_a_flat_end_over_a_plane_is_its_closed_form():
+    """A flat end (D 6) moved along x at z = 1 over points of the plane z = 0 with normal +z:
+    e_s is 1 under the tool's footprint (|y| <= 3), none past it; tilted lines (n in the xz
+    plane at angle θ from z) meet the tool's bottom at 1 / cos θ."""
+    from service.toolpath.tools import Tool
+
+    tool = Tool("flat", diameter=6.0)
+    a, b = np.array([[-20.0, 0.0, 1.0]]), np.array([[20.0, 0.0, 1.0]])
+    ys = np.array([0.0, 1.0, 2.9, 3.1])
+    P = np.column_stack([np.zeros(4), ys, np.zeros(4)])
+    n = np.tile([0.0, 0.0, 1.0], (4, 1))
+    got = simulated_deviation_tools(P, n, a, b, np.zeros(1, np.int64), [tool])
+    assert np.allclose(got[:3], 1.0, atol=1e-12) and np.isinf(got[3])
+    th = np.radians([10.0, 30.0, 45.0])
+    tilted = np.column_stack([np.sin(th), np.zeros(3), np.cos(th)])
+    got = simulated_deviation_tools(np.zeros((3, 3)), tilted, a, b, np.zeros(1, np.int64), [tool])
+    assert np.allclose(got, 1.0 / np.cos(th), atol=1e-12)
+
+
+def test_a_bull_nose_toolpath_gets_a_plan_and_its_e_s(part):
+    """Technique a with a bull-nose over a window of the dome: a probe plan from its CL points
+    (contacts from the bull-nose's drop-cutter), its points on the exact faces, and e_s along
+    their normals: within the scallop technique a leaves, and equal to the general kernel's
+    value through simulated_for."""
+    window = (40.0, 75.0, 62.0, 97.0)
+    path = generate(part, GenerateParams(tool_shape="bull", corner_radius=2.0, window=window, scallop=0.05))
+    assert path.tools[0].shape == "bull"
+    plan = plan_json(probe_plan(part, path, 5.0, PlanParams(spacing=4.0)))
+    assert len(plan["points"]) >= 10
+    P = np.array([q["P"] for q in plan["points"]])
+    n = np.array([q["n"] for q in plan["points"]])
+    on = part.projector.project(P)
+    assert np.abs(on.e).max() < 1e-6  # on the exact faces
+    e_s = simulated_for(path, P, n, 5.0)
+    ok = np.isfinite(e_s)
+    assert ok.mean() > 0.9
+    assert e_s[ok].max() < 0.2 and e_s[ok].min() > -0.01  # touched, at most the scallop left
+
+
+def test_a_plan_of_a_tool_with_no_drop_cutter_is_refused_with_the_tool(part):
+    """A tapered ball's contact points are not found yet: its plan is a 422 that names it."""
+    from service.errors import ParameterError
+    from service.toolpath.model import Toolpath
+    from service.toolpath.tools import Tool
+
+    tool = Tool("tapered", diameter=0.0, tip_radius=1.0, taper_angle=5.0, flute_length=20.0)
+    pts = np.array([[10.0, 10.0, 30.0], [20.0, 10.0, 30.0]])
+    path = Toolpath(pts, np.zeros(2, bool), np.full(2, 500.0), np.arange(1, 3), np.zeros(2, bool),
+                    tools=[tool], tool=np.zeros(2, np.int64))  # fmt: skip
+    with pytest.raises(ParameterError, match="tapered"):
+        probe_plan(part, path, 5.0)
 
 
 def test_the_segment_bins_keep_what_the_box_test_over_all_keeps():
