@@ -10,39 +10,36 @@ from service.cmm.dmis import read_program
 from service.cmm.measure import machine_error, virtual_cmm, write_results
 from tests.api.test_http import assert_problem
 
+DOME = {"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
+BULL_DOME = {**DOME, "window": [40, 75, 62, 97], "tool_shape": "bull", "corner_radius": 2.0}
 
-def _report_of_the_dome(client):
-    r = client.post(
-        "/v1/toolpaths", json={"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
-    )
+
+def _report_of_the_dome(client, asked=DOME):
+    r = client.post("/v1/toolpaths", json=asked)
     assert r.status_code == 200
-    rep = client.post(
-        "/v1/reports", params={"tool_radius": 5, "grid_step": 0.5, "region": "18,53,62,97"}, content=r.content
-    )
+    region = ",".join(str(v) for v in asked["window"])
+    rep = client.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.5, "region": region}, content=r.content)
     assert rep.status_code == 201, rep.text
-    return rep.json()["id"]
+    return rep.json()["id"], r.content
 
 
-def measured_dome(client, field="thermal", tolerance=0.005):
+def measured_dome(client, field="thermal", tolerance=0.005, asked=DOME):
     """A report of the dome, its plan, and the virtual CMM's results of the part as milled (the
     simulated surface plus a machine error field, 2 µm noise) posted against it: (report id,
     plan, plan body, the measurement's answer, the field where measured)."""
-    rid = _report_of_the_dome(client)
+    rid, program = _report_of_the_dome(client, asked)
     r = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 6.0})
     assert r.status_code == 201, r.text
     plan = r.json()
     body = client.get(plan["links"]["plan"]).json()
     P = np.array([q["P"] for q in body["points"]])
     n = np.array([q["n"] for q in body["points"]])
-    from service.check.run import segments_of
-    from service.cmm.simulated import simulated_deviation
-    from service.toolpath.formats import read_toolpath
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.cmm.simulated import simulated_for
 
-    tp = read_toolpath(client.post(
-        "/v1/toolpaths", json={"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
-    ).content)  # fmt: skip
-    a, b, _, _ = segments_of(tp, 5.0)
-    e_s = simulated_deviation(P, n, a, b, 5.0)
+    path, _ = prepare(program, CheckRequest(tool_radius=5.0))  # with the cutter its comments name
+    e_s = simulated_for(path, P, n, 5.0)
     ok = np.isfinite(e_s)
     truth = machine_error(field, 0.02, P, n)
     M = virtual_cmm(P, n, np.where(ok, e_s, 0), truth, 0.002, seed=3)
@@ -78,8 +75,20 @@ def test_plan_measure_and_split_over_http(client, part):
     assert_problem(client.get(f"/v1/reports/{'0' * 32}/probe-plans"), 404)
 
 
+def test_a_bull_nose_program_is_planned_measured_and_split_over_http(client, part):
+    """Technique a with a bull-nose (its tool in the program's comments): the plan's points
+    are the bull-nose's contacts, the server's e_s is the bull-nose's, and the machine error
+    is recovered as with a ball."""
+    rid, plan, body, m, truth = measured_dome(client, asked=BULL_DOME)
+    assert plan["status"] == "done" and plan["summary"]["points"] >= 10
+    report = client.get(f"/v1/reports/{rid}").json()
+    assert [t["shape"] for t in report["tools"]] == ["bull"]
+    got = np.array([p["machine_error"] for p in m["report"]["points"]])
+    assert np.sqrt(np.mean((got - truth) ** 2)) < 1.5 * 0.002
+
+
 def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, server):
-    rid = _report_of_the_dome(client)
+    rid, _ = _report_of_the_dome(client)
     plan = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 10.0}).json()
     before = set((server.data_dir / "plans" / plan["id"]).glob("measurements/*"))
     bad = "DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(NOPE)=FEAT/POINT,CART,1,2,3\nENDFIL\n"
@@ -96,7 +105,7 @@ def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, serve
 def test_the_pages_make_a_plan_and_take_measured_results(client, part):
     from tests.server import csrf_of
 
-    rid = _report_of_the_dome(client)
+    rid, _ = _report_of_the_dome(client)
     csrf = csrf_of(client)
     page = client.get(f"/reports/{rid}")
     assert 'id="plan-form"' in page.text
