@@ -150,8 +150,10 @@ def _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r):
 
 
 @njit(cache=True)
-def torus_low(wx, wy, dx, dy, az, dz, r0, r, best):
-    """The corner torus's lowest point, or inf; `best`: skip what cannot beat it."""
+def torus_low(wx, wy, dx, dy, az, dz, r0, r, best, own=np.inf):
+    """The corner torus's lowest point, or inf; skipped where it cannot beat `best` (a height
+    another move reached: a tie with it is solved, for the tie rule) or reach below `own`
+    (this move's flat disc: a tie with it is this move's own height either way)."""
     out = np.inf
     a0, a1, b0, b1 = _pieces(wx, wy, dx, dy, r0, r0 + r)
     for lo, hi in ((a0, a1), (b0, b1)):
@@ -164,7 +166,9 @@ def torus_low(wx, wy, dx, dy, az, dz, r0, r, best):
         rho_n = math.sqrt((wx - tn * dx) ** 2 + (wy - tn * dy) ** 2)
         u = min(max(rho_n - r0, 0.0), r)
         bound = az + dz * (lo if dz >= 0.0 else hi) + r - math.sqrt(max(0.0, r * r - u * u))
-        if bound > min(best, out):
+        if bound >= min(own, out):
+            continue  # no lower than this move's own height elsewhere
+        if bound - 1e-12 * (1.0 + abs(bound)) > best:  # (round-off: a bound is never above the truth)
             continue  # (a piece that can tie is solved: of equal heights the lower segment wins)
         out = min(out, _convex_min(lo, hi, wx, wy, dx, dy, az, dz, r0, r))
     return out
@@ -209,7 +213,7 @@ def tool_low(x, y, ax, ay, az, bx, by, bz, tool, best=np.inf):
         return disc_low(wx, wy, dx, dy, az, dz, tool[2])
     if shape == BULL:
         z = disc_low(wx, wy, dx, dy, az, dz, tool[2])
-        return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], min(z, best)))
+        return min(z, torus_low(wx, wy, dx, dy, az, dz, tool[2], tool[3], best, z))
     rt = tool[3]
     z = capsule_low(x, y, ax, ay, az + rt, bx, by, bz + rt, rt)
     if min(az, bz) + tool[5] > min(z, best):
