@@ -181,15 +181,23 @@ class WorkerPool:
             self._enqueue(Task("check", rid, tenant))
 
     def _ended_elsewhere(self) -> None:
-        """A job cancelled or deleted through another API process: its worker here stops."""
+        """A job cancelled or deleted through another API process, or failed by a dispatcher
+        that counted this one dead (a process frozen past DEAD_AFTER_S, then woken): its worker
+        here stops. (A job its own worker ended is not: only an adopter writes 'Interrupted'.)"""
         running = {w.item or w.task.id: w for w in self.workers if w.task is not None and w.task.kind == "check"}
         running.update({w.item: w for w in self.workers if w.item is not None})
         if not running:
             return
         states = self.store.statuses(list(running))
         for rid, w in running.items():
-            if states.get(rid) in (None, "cancelled") and w.task is not None:
-                self._replace(w, "cancelled on request")
+            state = states.get(rid)
+            if state == "failed":
+                rec = self.store.get(rid)
+                if rec is None or (rec.error or {}).get("title") != "Interrupted":
+                    continue
+            if state in (None, "cancelled", "failed") and w.task is not None:
+                why = "taken over: another dispatcher counted this one gone" if state == "failed" else None
+                self._replace(w, why or "cancelled on request")
 
     # --- what the API asks -------------------------------------------------------------------
 
@@ -285,6 +293,7 @@ class WorkerPool:
 
     def _replace(self, w: _Worker, reason: str) -> None:
         task, w.task, item, w.item = w.task, None, w.item, None
+        log.warning("worker %s stopped: %s%s", w.proc.pid, reason, f" (task {task.kind} {task.id})" if task else "")
         try:
             w.proc.kill()
         except Exception:  # noqa: BLE001

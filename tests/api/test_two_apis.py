@@ -136,8 +136,15 @@ def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path):
                 ends = [wait_done(cb, f"/v1/reports/{rid}", timeout=240) for rid in pile]
                 assert [e["status"] for e in ends] == ["done"] * 12, ends
                 # the job a was running when it froze was failed by the adopter; a's worker,
-                # awake again, cannot turn it back into a report
+                # awake again, is stopped (it cannot turn it back into a report)
                 assert wait_done(cb, f"/v1/reports/{busy_id}", timeout=120)["status"] == "failed"
+                t0 = time.time()
+                while (
+                    "taken over: another dispatcher counted this one gone"
+                    not in (data.parent / f"server-{a.port}.log").read_text()
+                ):
+                    assert time.time() - t0 < 60
+                    time.sleep(0.5)
 
                 def tried_at_a() -> int:  # a's worker, done with that job, goes through its queue
                     log = (data.parent / f"server-{a.port}.log").read_text()
