@@ -21,6 +21,16 @@ LONG = {"tool_radius": 5, "grid_step": 0.05}
 MEDIUM = {"tool_radius": 5, "grid_step": 0.1}
 
 
+def started(client: httpx.Client, params: dict) -> str:
+    """A job of the flat zig-zag posted with these parameters, once its worker runs it: its id."""
+    rid = client.post("/v1/reports", params=params, content=flat_zigzag_gcode()).json()["id"]
+    t0 = time.time()
+    while client.get(f"/v1/reports/{rid}").json()["status"] != "running":
+        assert time.time() - t0 < 60
+        time.sleep(0.2)
+    return rid
+
+
 @pytest.fixture
 def two(tmp_path):
     data = tmp_path / "shared"
@@ -59,12 +69,7 @@ def test_a_report_of_one_is_read_followed_and_deleted_through_the_other(two):
         assert cb.delete(f"/v1/reports/{rid}").status_code == 204
         assert ca.get(f"/v1/reports/{rid}").status_code == 404
         # a long job of one, cancelled through the other: it stops there
-        r = ca.post("/v1/reports", params=LONG, content=flat_zigzag_gcode())
-        long_id = r.json()["id"]
-        t0 = time.time()
-        while ca.get(f"/v1/reports/{long_id}").json()["status"] != "running":
-            assert time.time() - t0 < 60
-            time.sleep(0.2)
+        long_id = started(ca, LONG)
         assert cb.post(f"/v1/reports/{long_id}/cancel").status_code == 200
         assert ca.get(f"/v1/reports/{long_id}").json()["status"] == "cancelled"
         # the worker of a is free again: a small job there is done at once
@@ -77,11 +82,7 @@ def test_the_jobs_of_a_killed_api_process_are_taken_over_and_run_once(two):
     a, b = two
     with a.client() as ca, b.client() as cb:
         # a's one worker is busy with a long job; two more wait in its queue
-        long_id = ca.post("/v1/reports", params=LONG, content=flat_zigzag_gcode()).json()["id"]
-        t0 = time.time()
-        while ca.get(f"/v1/reports/{long_id}").json()["status"] != "running":
-            assert time.time() - t0 < 60
-            time.sleep(0.2)
+        long_id = started(ca, LONG)
         waiting = [ca.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode(y1=y)).json()["id"] for y in (5, 6)]
         assert [ca.get(f"/v1/reports/{rid}").json()["status"] for rid in waiting] == ["queued", "queued"]
         a.stop(signal.SIGKILL)
@@ -112,11 +113,7 @@ def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path):
             with a.client() as ca, b.client() as cb:
                 # a job of some seconds: when a wakes up its worker is soon free again, and
                 # takes its queue while the adopter still works through the pile
-                busy_id = ca.post("/v1/reports", params=MEDIUM, content=flat_zigzag_gcode()).json()["id"]
-                t0 = time.time()
-                while ca.get(f"/v1/reports/{busy_id}").json()["status"] != "running":
-                    assert time.time() - t0 < 60
-                    time.sleep(0.2)
+                busy_id = started(ca, MEDIUM)
 
                 def post(y: float) -> str:
                     with a.client() as client:
