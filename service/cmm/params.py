@@ -22,7 +22,12 @@ class PlanParams:
     retract: float = param(2.0, "retract along the normal after the touch, mm", gt=0, le=50)
     clearance: float = param(10.0, "moves between points run this high above the part, mm", gt=0, le=500)
     margin: float = param(0.2, "no part of the stylus comes closer to the solid than this on a move, mm", gt=0, le=10)
-    contact_tolerance: float = param(0.5, "a CL point is in contact when its ball is this close to the part, mm", gt=0)
+    contact_tolerance: float = param(
+        0.5,
+        "a CL point is in contact when its tool is this close to the part (a flat or bull-nose end: "
+        "dropped over the point's axis, it stops this close to the point's height), mm",
+        gt=0,
+    )
 
     def __post_init__(self) -> None:
         check_fields(self)
