@@ -31,12 +31,22 @@ def test_three_tool_changes_over_http(client, server):
     )
     assert again.status_code == 201, again.text
     assert again.json()["summary"] == rep["summary"]
-    # a probe plan needs a ball's CL points
-    before = set((server.data_dir / "plans").glob("*")) if (server.data_dir / "plans").exists() else set()
-    body = assert_problem(client.post(f"/v1/reports/{rep['id']}/probe-plans", json={}), 422)
-    assert "bull-nose" in body["detail"]
-    after = set((server.data_dir / "plans").glob("*")) if (server.data_dir / "plans").exists() else set()
-    assert after == before
+    # a probe plan takes its points from the contacts of each tool's own drop-cutter
+    plan = client.post(f"/v1/reports/{rep['id']}/probe-plans", json={})
+    assert plan.status_code == 201, plan.text
+    assert plan.json()["summary"]["points"] > 0
+    # a tapered tool has none yet: its program's plan is a 422 that names it, nothing stored
+    tapered = '{"1": "flat,10", "2": "tapered,1,5,30", "3": "ball,10"}'
+    rep2 = client.post(
+        "/v1/reports",
+        params={"grid_step": 0.5, "region": "2,40,48,50", "tools": tapered},
+        content=three_tool_gcode(comments=False),
+    )
+    assert rep2.status_code == 201, rep2.text
+    before = set((server.data_dir / "plans").glob("*"))
+    body = assert_problem(client.post(f"/v1/reports/{rep2.json()['id']}/probe-plans", json={}), 422)
+    assert "tapered" in body["detail"]
+    assert set((server.data_dir / "plans").glob("*")) == before
 
 
 def test_bad_tools_are_422(client):
