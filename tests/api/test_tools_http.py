@@ -7,6 +7,17 @@ from tests.api.test_http import assert_problem
 from tests.service.test_tools import three_tool_gcode
 
 
+def _with_table(client, table: str, grid_step: float = 0.2) -> dict:
+    """The report of the three-tool program without its comments, its tools from this table."""
+    r = client.post(
+        "/v1/reports",
+        params={"grid_step": grid_step, "region": "2,40,48,50", "tools": table},
+        content=three_tool_gcode(comments=False),
+    )
+    assert r.status_code == 201, r.text
+    return r.json()
+
+
 def test_three_tool_changes_over_http(client, server):
     r = client.post(
         "/v1/reports",
@@ -23,28 +34,21 @@ def test_three_tool_changes_over_http(client, server):
     assert {p["tool"] for p in rep["worst_points"]} <= {0, 1, 2}
     bull = [f for f in rep["faces"] if f["face"] == "block:top"][0]
     assert bull["max"] > 0.26  # the bull-nose's cusp, 0.268 mm, is on the block top
-    table = '{"1": "flat,10", "2": "bull,10,2", "3": "ball,10"}'
-    again = client.post(
-        "/v1/reports",
-        params={"grid_step": 0.2, "region": "2,40,48,50", "tools": table},
-        content=three_tool_gcode(comments=False),
-    )
-    assert again.status_code == 201, again.text
-    assert again.json()["summary"] == rep["summary"]
-    # a probe plan takes its points from the contacts of each tool's own drop-cutter
+    again = _with_table(client, '{"1": "flat,10", "2": "bull,10,2", "3": "ball,10"}')
+    assert again["summary"] == rep["summary"]
+    # a probe plan takes its points from the contacts of each tool's own drop-cutter: of more
+    # than one of the three here
     plan = client.post(f"/v1/reports/{rep['id']}/probe-plans", json={})
     assert plan.status_code == 201, plan.text
-    assert plan.json()["summary"]["points"] > 0
+    points = client.get(plan.json()["links"]["plan"]).json()["points"]
+    lines = three_tool_gcode().decode().splitlines()
+    changes = [k + 1 for k, text in enumerate(lines) if text.startswith(("T2 M6", "T3 M6"))]
+    tools_planned = {sum(q["toolpath_line"] > c for c in changes) for q in points}
+    assert len(points) > 0 and len(tools_planned) >= 2, tools_planned
     # a tapered tool has none yet: its program's plan is a 422 that names it, nothing stored
-    tapered = '{"1": "flat,10", "2": "tapered,1,5,30", "3": "ball,10"}'
-    rep2 = client.post(
-        "/v1/reports",
-        params={"grid_step": 0.5, "region": "2,40,48,50", "tools": tapered},
-        content=three_tool_gcode(comments=False),
-    )
-    assert rep2.status_code == 201, rep2.text
+    rep2 = _with_table(client, '{"1": "flat,10", "2": "tapered,1,5,30", "3": "ball,10"}', grid_step=0.5)
     before = set((server.data_dir / "plans").glob("*"))
-    body = assert_problem(client.post(f"/v1/reports/{rep2.json()['id']}/probe-plans", json={}), 422)
+    body = assert_problem(client.post(f"/v1/reports/{rep2['id']}/probe-plans", json={}), 422)
     assert "tapered" in body["detail"]
     assert set((server.data_dir / "plans").glob("*")) == before
 
