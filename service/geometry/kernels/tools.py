@@ -275,6 +275,8 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
             ss = s_rapid if rapid[k] else s_feed
             bm = bmax_r if rapid[k] else bmax_f
             zlow = min(az, bz)
+            xmin, xmax = min(ax, bx), max(ax, bx)
+            margin = 1e-9 * (1.0 + abs(zlow) + R)  # round-off: a floor is never above the truth
             for j in range(max(r0, lo[k]), min(r1 - 1, hi[k]) + 1):
                 y = y0 + (j + j_off) * g
                 xl, xh = shadow_on_row(y, ax, ay, bx, by, R)
@@ -285,7 +287,7 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
                 # the axis passes at least dy from any point of the row: no point of the tool
                 # over the row is below floor (a point kept lower already needs no tool_low)
                 dy = max(0.0, min(ay, by) - y, y - max(ay, by))
-                floor = zlow + profile_at(min(dy, R), tool) - 1e-9 * (1.0 + abs(zlow) + R)
+                floor = zlow + profile_at(min(dy, R), tool) - margin
                 i = ia
                 while i <= ib:
                     blk = i // BLOCK
@@ -295,9 +297,16 @@ def zbuffer_tools(a, b, rapid, tool_of, tools, x0, y0, g, nx, ny, band_rows=8, i
                         continue  # no point of the block is above the floor
                     changed = False
                     for col in range(i, end + 1):
-                        if floor >= zz[j, col]:
+                        zc = zz[j, col]
+                        if floor >= zc:
                             continue
-                        z = tool_low(x0 + (col + i_off) * g, y, ax, ay, az, bx, by, bz, tool, zz[j, col])
+                        x = x0 + (col + i_off) * g
+                        # the point's floor: the axis passes at least √(dx² + dy²) from it
+                        # (zbuffer.py); past the disc's radius it turns most pairs away
+                        dx = max(0.0, xmin - x, x - xmax)
+                        if dx > 0.0 and zlow + profile_at(min(math.sqrt(dx * dx + dy * dy), R), tool) - margin >= zc:
+                            continue
+                        z = tool_low(x, y, ax, ay, az, bx, by, bz, tool, zc)
                         if z < zz[j, col] or (z == zz[j, col] and k < ss[j, col]):
                             zz[j, col] = z
                             ss[j, col] = k
