@@ -98,13 +98,19 @@ def tools_of(path: Toolpath, tool_radius: float) -> tuple[list[Tool], np.ndarray
     return [ball(tool_radius)], np.zeros(len(path), np.int64)
 
 
-def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
-    """segments_of, in tool tips: a 'centre' CL point is its own tool's centre height above
+def tip_points(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray) -> np.ndarray:
+    """The CL points as tool tips: a 'centre' CL point is its own tool's centre height above
     the tip."""
     pts = path.points
     if path.reference == "center":
         lift = np.array([t.centre_height for t in tools])[tool_of_point]
         pts = pts - np.column_stack([np.zeros(len(pts)), np.zeros(len(pts)), lift])
+    return pts
+
+
+def tip_segments(path: Toolpath, tools: list[Tool], tool_of_point: np.ndarray):
+    """segments_of, in tool tips (tip_points)."""
+    pts = tip_points(path, tools, tool_of_point)
     ia, ib = segment_ends(path)
     return np.ascontiguousarray(pts[ia]), np.ascontiguousarray(pts[ib]), path.rapid[ib].copy(), ib
 

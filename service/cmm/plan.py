@@ -188,18 +188,15 @@ def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanPar
     """(cl_index, P, n, face) of the CL points whose tool is in contact with the part: a
     ball's centre at R from it; any other tool (flat, bull-nose) dropped over the point's
     axis stops at the point's height, on the point it touches."""
-    from service.check.run import tools_of
+    from service.check.run import tip_points, tools_of
 
     tools, tool_of_point = tools_of(path, tool_radius)
+    tips = tip_points(path, tools, tool_of_point)
     feed = np.nonzero(~path.rapid)[0]
     found = []
     for t_index, tool in enumerate(tools):
         mine = feed[tool_of_point[feed] == t_index]
-        at = path.points[mine]
-        if tool.shape == "ball":
-            at = path.centers(tool.R)[mine]
-        elif path.reference == "center":
-            at = at - np.array([0.0, 0.0, tool.centre_height])
+        at = path.centers(tool.R)[mine] if tool.shape == "ball" else tips[mine]
         # thinned first: one CL point per cell of a THIN-th of the spacing (the plan's points
         # are spread by the spacing afterwards; the rest would be projected for nothing)
         _, keep = np.unique(np.floor(at / (p.spacing / THIN)).astype(np.int64), axis=0, return_index=True)

@@ -33,7 +33,7 @@ from typing import Any
 
 from service.errors import BusyError, StorageError
 from service.runtime.notify import Notifier
-from service.runtime.storage import DEAD_AFTER_S, Store
+from service.runtime.storage import DEAD_AFTER_S, INTERRUPTED, Store
 from service.runtime.work import run_task, warm_up
 
 log = logging.getLogger("millcert.jobs")
@@ -183,7 +183,7 @@ class WorkerPool:
     def _ended_elsewhere(self) -> None:
         """A job cancelled or deleted through another API process, or failed by a dispatcher
         that counted this one dead (a process frozen past DEAD_AFTER_S, then woken): its worker
-        here stops. (A job its own worker ended is not: only an adopter writes 'Interrupted'.)"""
+        here stops. (A job its own worker ended is not: only an adopter writes INTERRUPTED.)"""
         running = {w.item or w.task.id: w for w in self.workers if w.task is not None and w.task.kind == "check"}
         running.update({w.item: w for w in self.workers if w.item is not None})
         if not running:
@@ -191,13 +191,17 @@ class WorkerPool:
         states = self.store.statuses(list(running))
         for rid, w in running.items():
             state = states.get(rid)
-            if state == "failed":
-                rec = self.store.get(rid)
-                if rec is None or (rec.error or {}).get("title") != "Interrupted":
-                    continue
-            if state in (None, "cancelled", "failed") and w.task is not None:
-                why = "taken over: another dispatcher counted this one gone" if state == "failed" else None
-                self._replace(w, why or "cancelled on request")
+            if w.task is None:
+                continue
+            if state in (None, "cancelled"):
+                self._replace(w, "cancelled on request")
+            elif state == "failed" and self._interrupted(rid):
+                self._replace(w, "taken over: another dispatcher counted this one gone")
+
+    def _interrupted(self, report_id: str) -> bool:
+        """Failed by an adopter (storage.Store.adopt), not by its own worker."""
+        rec = self.store.get(report_id)
+        return rec is not None and (rec.error or {}).get("title") == INTERRUPTED
 
     # --- what the API asks -------------------------------------------------------------------
 

@@ -53,6 +53,7 @@ log = logging.getLogger("millcert.storage")
 
 SCHEMA_VERSION = 4
 DEAD_AFTER_S = 30.0  # a dispatcher silent this long is gone: its jobs are another's
+INTERRUPTED = "Interrupted"  # the title of a running job that adopt() failed: only it writes this
 SWEEP_AGE_S = 600.0  # what a start-up sweep removes is at least this old (a creation takes less)
 # version 1 had neither tenants, checksums, nor the cancelled and damaged states; version 2
 # no batches; version 3 no owners
@@ -320,7 +321,7 @@ class Store:
         problem = json.dumps(
             {
                 "type": "about:blank",
-                "title": "Interrupted",
+                "title": INTERRUPTED,
                 "status": 500,
                 "detail": "the service stopped while this job was running; submit it again",
             }
