@@ -87,7 +87,7 @@ services:
     environment:
       MILLCERT_CACHE_DIR: /home/millcert/.cache/millcert
     volumes:
-      - millcert-shared:/data  # the nominal heights' cache, shared with the API processes
+      - millcert-shared:/data  # shared with the API processes: the nominal cache, the reports' files the merge writes
     depends_on:
       - dask-scheduler
     deploy:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 from dataclasses import asdict
 from pathlib import Path
 
@@ -250,11 +251,12 @@ def certify(
 
 
 def report_bytes(result: StreamedCheck, report: dict) -> dict[str, bytes]:
-    """report.json and result.npz (the maps' raster, made by the check itself), as the bytes to store."""
-    return {
-        "report.json": json.dumps(report, indent=2, default=_json_default).encode(),
-        "result.npz": result.raster_npz,
-    }
+    """report.json and result.npz (the maps' raster, made by the check itself), as the bytes to
+    store; result.npz not when the merge wrote it to a file (result.raster_file)."""
+    out = {"report.json": json.dumps(report, indent=2, default=_json_default).encode()}
+    if result.raster_file is None:
+        out["result.npz"] = result.raster_npz
+    return out
 
 
 def write_report_folder(result: StreamedCheck, report: dict, out: Path) -> list[Path]:
@@ -263,6 +265,8 @@ def write_report_folder(result: StreamedCheck, report: dict, out: Path) -> list[
     out.mkdir(parents=True, exist_ok=True)
     for name, data in report_bytes(result, report).items():
         (out / name).write_bytes(data)
+    if result.raster_file is not None:
+        os.replace(result.raster_file, out / "result.npz")
     return [out / "report.json", out / "result.npz"] + [ensure_file(out, name) for name in DERIVED_FILES]
 
 

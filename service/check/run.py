@@ -10,9 +10,9 @@ not used.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field, replace
-from typing import Protocol, TypedDict, Unpack
+from typing import Any, Protocol, TypedDict, Unpack
 
 import numpy as np
 from numba import parallel_chunksize
@@ -504,15 +504,38 @@ class Sink(Protocol):
     def take(self, tile: _Tile) -> None: ...
 
 
+class Merge:
+    """A sink that is a task of its own (a report's files, service.check.stream): called with
+    the tiles in the grid's row order wherever the engine runs it — here, or on a Dask worker,
+    so it pickles and writes to the shared folder — it returns what the tiles said of whole
+    moves and what `merge` makes of them."""
+
+    rows_multiple = 1  # the tiles' heights are a multiple of it
+
+    def __call__(self, tiles: Iterator[_Tile]) -> tuple[_Events, Any]:
+        events = _Events()
+
+        def seen() -> Iterator[_Tile]:
+            for tile in tiles:
+                events.add(tile)
+                yield tile
+
+        return events, self.merge(seen())
+
+    def merge(self, tiles: Iterator[_Tile]) -> Any:
+        raise NotImplementedError
+
+
 @dataclass
 class TileRun:
-    """A check whose tiles went to a sink: its setup, what the tiles said of whole moves, and
-    each stage's time and counters."""
+    """A check whose tiles went to a sink: its setup, what the tiles said of whole moves, each
+    stage's time and counters, and what a Merge made of the tiles."""
 
     setup: _Setup
     events: _Events
     timings: dict[str, float]
     counters: dict[str, float]
+    merged: Any = None
 
 
 class RunOptions(TypedDict, total=False):
@@ -531,7 +554,7 @@ class RunOptions(TypedDict, total=False):
 def run_tiles(
     path: Toolpath,
     params: CheckParams,
-    sink_for: Callable[[_Setup], Sink],
+    sink_for: Callable[[_Setup], Sink | Merge],
     part: NominalPart | None = None,
     **how: Unpack[RunOptions],
 ) -> tuple[TileRun, NominalPart]:
@@ -587,14 +610,18 @@ def run_tiles(
         if done < len(boxes):
             report(0.05 + 0.85 * done / len(boxes), f"tile {done + 1} of {len(boxes)}")
 
+    inputs = [tile_input(setup, path, box) for box in boxes]
+    engine = how.get("engine") or LocalTiles()
+    if isinstance(sink, Merge):
+        events, merged = engine.merge(inputs, params, part, tol, cache, clock, counters, on_done, sink)
+        return TileRun(setup, events, timings, counters, merged), part
     events = _Events()
 
     def take(tile: _Tile) -> None:
         events.add(tile)
         sink.take(tile)
 
-    inputs = [tile_input(setup, path, box) for box in boxes]
-    (how.get("engine") or LocalTiles()).run(inputs, params, part, tol, cache, clock, counters, on_done, take)
+    engine.run(inputs, params, part, tol, cache, clock, counters, on_done, take)
     return TileRun(setup, events, timings, counters), part
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import os
+from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -24,9 +25,10 @@ import numpy as np
 
 from service.check.params import TOLERANCES, CheckParams
 from service.check.report import PointsParquet, StoredResult, save_result
-from service.check.run import RunOptions, _Setup, _Tile, no_points, run_tiles
+from service.check.run import Merge, RunOptions, _Setup, _Tile, no_points, run_tiles
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
+from service.errors import EngineError
 from service.geometry.grid import stride_for
 from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.model import Toolpath
@@ -43,16 +45,16 @@ def chunk_of(t: _Tile, xs: np.ndarray, ys: np.ndarray) -> Chunk:
 class Raster:
     """The check at one cell per f × f block of the grid (f = 1: every point)."""
 
-    def __init__(self, s: _Setup, params: CheckParams, part: NominalPart, f: int):
+    def __init__(self, xs: np.ndarray, ys: np.ndarray, params: CheckParams, face_ids, face_features, f: int):
         self.f, self.band = f, params.band
-        self.xs, self.ys = s.xs[::f], s.ys[::f]
-        self.nx = len(s.xs)
+        self.xs, self.ys = xs[::f], ys[::f]
+        self.nx = len(xs)
         self.z_rows: list[np.ndarray] = []
         self.parts: list[tuple[np.ndarray, ...]] = []
         self.params = SimpleNamespace(
             band=params.band, grid_step=params.grid_step * f, tool_radius=params.tool_radius, stride=f
         )
-        self.part = SimpleNamespace(face_ids=part.face_ids, face_features=part.face_features)
+        self.part = SimpleNamespace(face_ids=face_ids, face_features=face_features)
 
     def add(self, t: _Tile, c: Chunk) -> None:
         f = self.f
@@ -82,22 +84,54 @@ class Raster:
         )  # fmt: skip
 
 
-class _Report:
-    """The sink of a streamed check: points.parquet, the statistics and the raster."""
+@dataclass
+class Written:
+    """What a report's merge made: the statistics, and the raster (result.npz) — as bytes and
+    a StoredResult where it ran here, in `npz_file` where it ran elsewhere."""
 
-    def __init__(self, s: _Setup, params: CheckParams, part: NominalPart, parquet: Path, raster_points: int):
-        self.s = s
+    tally: Tally
+    raster: StoredResult | None
+    raster_npz: bytes
+
+
+class ReportMerge(Merge):
+    """The merge of a streamed report: each tile's points appended to points.parquet, added to
+    the statistics and to the raster, then let go. Plain arrays and paths: it runs here or on
+    a Dask worker (service.check.engines), where `npz_file` (on the shared folder) takes the
+    raster instead of the bytes sent back."""
+
+    def __init__(self, s: _Setup, params: CheckParams, part: NominalPart, parquet: Path, raster_points: int,
+                 npz_file: Path | None = None):  # fmt: skip
+        self.xs, self.ys, self.params = s.xs, s.ys, params
+        self.face_ids, self.face_features = np.asarray(part.face_ids), np.asarray(part.face_features)
+        self.parquet, self.npz_file = str(parquet), None if npz_file is None else str(npz_file)
         self.rows_multiple = stride_for(len(s.xs), len(s.ys), raster_points)
-        band = params.band
-        self.tally = Tally(part.face_features, band.lower, band.upper)
-        self.raster = Raster(s, params, part, self.rows_multiple)
-        self.points = PointsParquet(parquet, part.face_ids, part.face_features)
 
-    def take(self, tile: _Tile) -> None:
-        c = chunk_of(tile, self.s.xs, self.s.ys)
-        self.tally.add(c)
-        self.raster.add(tile, c)
-        self.points.add(c)
+    def merge(self, tiles: Iterator[_Tile]) -> Written:
+        band = self.params.band
+        tally = Tally(self.face_features, band.lower, band.upper)
+        raster = Raster(self.xs, self.ys, self.params, self.face_ids, self.face_features, self.rows_multiple)
+        points = PointsParquet(self.parquet, self.face_ids, self.face_features)
+        try:
+            for tile in tiles:
+                c = chunk_of(tile, self.xs, self.ys)
+                tally.add(c)
+                raster.add(tile, c)
+                points.add(c)
+            kept = raster.result()
+            # result.npz compressed while the last tile's points are written: both let go of
+            # the GIL, and each was a tenth of a 0.1 mm report
+            with ThreadPoolExecutor(1) as pool:
+                npz = pool.submit(_npz_bytes, kept)
+                points.close()
+                data = npz.result()
+        except BaseException:
+            points.abandon()
+            raise
+        if self.npz_file is None:
+            return Written(tally, kept, data)
+        Path(self.npz_file).write_bytes(data)
+        return Written(tally, None, b"")
 
 
 @dataclass
@@ -110,7 +144,7 @@ class StreamedCheck:
     ys: np.ndarray
     part: NominalPart
     tally: Tally
-    raster: StoredResult
+    raster: StoredResult | None  # None when the merge ran elsewhere (raster_file)
     points_parquet: Path
     rapid_cuts: list[dict]
     collisions: list[dict]
@@ -120,6 +154,7 @@ class StreamedCheck:
     toolpath_segments: int
     tools: list = field(default_factory=list)
     raster_npz: bytes = b""  # result.npz of the raster (service.check.report.save_result)
+    raster_file: Path | None = None  # or the file it is in, when the merge ran elsewhere
 
 
 def stream_check(
@@ -135,42 +170,43 @@ def stream_check(
     """The check (service.check.run.run_tiles), its points written to `parquet` as the tiles
     come: into a file beside it until the last, then renamed (the whole file or none); with
     `in_place`, into `parquet` itself, for a caller that renames it when whole (the store,
-    service.runtime.storage.Store.keep_file). A check that fails leaves neither."""
+    service.runtime.storage.Store.keep_file). On an engine whose merge runs elsewhere (Dask),
+    result.npz is a file beside it too (raster_file), and both paths must be on the folder
+    the cluster shares. A check that fails leaves none of them."""
     target = Path(parquet)
     tmp = target if in_place else target.with_name(f".{target.name}.{os.getpid()}.tmp")
+    engine = how.get("engine")
+    npz_file = (
+        target.with_name(f".result.npz.{os.getpid()}.{id(target):x}.tmp") if getattr(engine, "remote", False) else None
+    )
     part_ = part or nominal_part(params.part)
-    sinks: list[_Report] = []
-
-    def sink_for(s: _Setup) -> _Report:
-        sinks.append(_Report(s, params, part_, tmp, raster_points))
-        return sinks[0]
-
     try:
-        run, _ = run_tiles(path, params, sink_for, part_, **how)
-        sink = sinks[0]
-        # result.npz compressed while the last tile's points are written: both let go of
-        # the GIL, and each was a tenth of a 0.1 mm report
-        raster = sink.raster.result()
-        with ThreadPoolExecutor(1) as pool:
-            npz = pool.submit(_npz_bytes, raster)
-            sink.points.close()
-            raster_npz = npz.result()
+        run, _ = run_tiles(
+            path, params, lambda s: ReportMerge(s, params, part_, tmp, raster_points, npz_file), part_, **how
+        )
+        written: Written = run.merged
         s = run.setup
-        if s.wanted is not None and not sink.tally.points:
+        if s.wanted is not None and not written.tally.points:
             raise no_points()
+        for f in (tmp, npz_file):
+            if f is not None and not f.exists():
+                raise EngineError(
+                    f"the cluster's merge wrote {f}, which is not here: the API and every Dask worker must share "
+                    "one data folder (MILLCERT_DATA_DIR) at the same path"
+                )
         if tmp != target:
             os.replace(tmp, target)
     except BaseException:
-        for r in sinks:
-            r.points.abandon()
-        tmp.unlink(missing_ok=True)
+        for f in (tmp, npz_file):
+            if f is not None:
+                f.unlink(missing_ok=True)
         raise
     report = how.get("progress") or (lambda f, st: None)
     report(1.0, "done")
     collisions = run.events.collisions(path, s, how.get("tol", TOLERANCES))
     return StreamedCheck(
-        params, s.xs, s.ys, part_, sink.tally, raster, target, run.events.rapid_cuts(path, s.seg_end), collisions,
-        run.timings, run.counters, len(path), len(s.a), s.tools, raster_npz,
+        params, s.xs, s.ys, part_, written.tally, written.raster, target, run.events.rapid_cuts(path, s.seg_end),
+        collisions, run.timings, run.counters, len(path), len(s.a), s.tools, written.raster_npz, npz_file,
     )  # fmt: skip
 
 

@@ -147,6 +147,7 @@ def run_job(
         return None
     log.info("job %s: claimed by worker %d", report_id, os.getpid())
     written: Path | None = None
+    raster_file: Path | None = None
     try:
         params = params_from_json(rec.request["check"])
         path = load_toolpath(store.verified(rec, "toolpath.npz"))
@@ -168,7 +169,11 @@ def run_job(
         rep["filename"] = rec.filename
         if rec.request.get("warnings"):
             rep["warnings"] = rec.request["warnings"]
+        raster_file = result.raster_file  # result.npz, where the cluster's merge wrote it
         digests = {n: store.write_file(report_id, n, data) for n, data in report_bytes(result, rep).items()}
+        if raster_file is not None:
+            digests["result.npz"] = store.keep_file(report_id, "result.npz", raster_file)
+            raster_file = None
         digests["points.parquet"] = store.keep_file(report_id, "points.parquet", written)
         store.add_files(report_id, digests)
         written = None
@@ -194,8 +199,9 @@ def run_job(
         store.fail(report_id, "Internal error", detail, 500, error_id=eid)
         return {"status": 500, "detail": detail}
     finally:
-        if written is not None:  # a check that did not end as a report leaves no points behind
-            written.unlink(missing_ok=True)
+        for left in (written, raster_file):  # a check that did not end as a report leaves no file behind
+            if left is not None:
+                left.unlink(missing_ok=True)
 
 
 def run_batch(store: Store, items: list[str], on_item: Callable[[str], None] | None = None, engine: Any = None) -> None:

@@ -59,6 +59,13 @@ def test_reports_through_a_dask_cluster_and_a_scheduler_that_dies(tmp_path, serv
             r = local.post("/v1/reports", params=PARAMS, content=flat_zigzag_gcode())
             here = wait_done(local, f"/v1/reports/{r.json()['id']}")
             assert _report(via_dask) == _report(here)  # the same report, through either engine
+            # its files were written by the cluster's merge task, in the shared data folder
+            for name in ("map.png", "points.csv"):
+                got = c.get(f"/v1/reports/{via_dask['id']}/{name}")
+                assert got.status_code == 200 and got.content == local.get(f"/v1/reports/{here['id']}/{name}").content
+            folder = data / "reports" / via_dask["id"]
+            assert {"points.parquet", "result.npz"} <= {p.name for p in folder.iterdir()}
+            assert not [p.name for p in folder.iterdir() if p.name.startswith(".")]  # no worker's file left
             _stop(scheduler)
             r = c.post("/v1/reports", params=PARAMS, content=flat_zigzag_gcode(y1=8))
             failed = wait_done(c, f"/v1/reports/{r.json()['id']}", timeout=120)

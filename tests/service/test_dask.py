@@ -1,17 +1,23 @@
 """Tiles on a real Dask distributed cluster (worker processes): the same check bit for bit as
 here, a worker killed in the middle of a check (its tiles run again elsewhere), a scheduler
-that cannot be reached (EngineError naming it)."""
+that cannot be reached (EngineError naming it); a report merged by a task of the cluster
+(the same report, points and raster as here), and that task's worker killed mid-merge."""
 
+import json
 import os
 import signal
 import threading
 import time
 
+import pyarrow.parquet as pq
 import pytest
 
+from service.check.certify import report_bytes
 from service.check.engines import DaskTiles
 from service.check.params import CheckParams
+from service.check.report import summarize
 from service.check.run import run_check
+from service.check.stream import stream_check
 from service.errors import EngineError
 from tests.service.test_tiles import paths, same
 
@@ -80,3 +86,72 @@ def test_a_scheduler_that_cannot_be_reached_is_an_engine_error(part):
     engine = DaskTiles("tcp://127.0.0.1:9", connect_timeout_s=2)
     with pytest.raises(EngineError, match="cannot be reached"):
         run_check(paths()["ball"], CheckParams(5.0, grid_step=2.0), part, engine=engine)
+
+
+def _streamed(path, folder, part, **how):
+    """A streamed report in `folder`: its JSON, points.parquet's table and result.npz's bytes
+    (points.parquet's own bytes vary from run to run in one process: how pyarrow encodes the
+    label columns' dictionaries)."""
+    folder.mkdir()
+    res = stream_check(
+        path, CheckParams(5.0, grid_step=1.0), folder / "points.parquet", part, tile_points=20 * 20, **how
+    )
+    rep = summarize(res, "r")
+    rep.pop("timings")
+    for name, data in report_bytes(res, rep).items():
+        (folder / name).write_bytes(data)
+    if res.raster_file is not None:
+        res.raster_file.replace(folder / "result.npz")
+    return (
+        json.dumps(rep, sort_keys=True),
+        pq.read_table(folder / "points.parquet"),
+        (folder / "result.npz").read_bytes(),
+    )
+
+
+@pytest.mark.parametrize("name", ["ball", "tool changes"])
+def test_a_report_merged_on_the_cluster_is_the_local_one(part, cluster, name, tmp_path):
+    engine = DaskTiles(cluster.scheduler_address, cache_dir=tmp_path / "nominal")
+    try:
+        there = _streamed(paths()[name], tmp_path / "dask", part, engine=engine)
+    finally:
+        engine.close()
+    here = _streamed(paths()[name], tmp_path / "here", part)
+    assert there[0] == here[0] and there[1].equals(here[1]) and there[2] == here[2]
+    assert sorted(p.name for p in (tmp_path / "dask").iterdir()) == ["points.parquet", "report.json", "result.npz"]
+
+
+def test_the_merges_worker_killed_and_the_report_completes(part, cluster, tmp_path):
+    """The worker that runs the merge task killed after a few tiles: the merge starts again on
+    the other worker (the tiles' results are kept until it ends) and writes the same report."""
+    engine = DaskTiles(cluster.scheduler_address)
+    seen, killed = [], []
+
+    def progress(fraction, stage):
+        seen.append(fraction)
+
+    def kill_the_merge():
+        client = engine.client()
+        t0 = time.time()
+        while time.time() - t0 < 300 and not killed:
+            if len(seen) >= 5:  # a few tiles done (and taken by the merge): the rest in flight
+                for address, keys in client.processing().items():
+                    if any(str(k).startswith("merge_task") for k in keys):
+                        worker = next(w for w in cluster.workers.values() if w.worker_address == address)
+                        os.kill(worker.process.pid, signal.SIGKILL)
+                        killed.append(worker.process.pid)
+                        return
+            time.sleep(0.02)
+
+    killer = threading.Thread(target=kill_the_merge)
+    killer.start()
+    try:
+        there = _streamed(paths()["ball"], tmp_path / "dask", part, engine=engine, progress=progress)
+    finally:
+        killer.join()
+        engine.close()
+    assert killed, "the merge's worker was not seen"
+    with pytest.raises(ProcessLookupError):
+        os.kill(killed[0], 0)
+    here = _streamed(paths()["ball"], tmp_path / "here", part)
+    assert there[0] == here[0] and there[1].equals(here[1]) and there[2] == here[2]
