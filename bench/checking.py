@@ -103,6 +103,10 @@ def main(steps=(0.5, 0.2, 0.1, 0.05, 0.02)) -> None:
             files = time.perf_counter() - t
             files_peak = peak_rss() / 2**30
             parquet_mb = (folder / "points.parquet").stat().st_size / 2**20
+            if occ_rate is None:  # 100 machined points, for OpenCascade's rate
+                r = res.stored_raster()
+                sample = np.column_stack([r.xs[r.ij[:, 1]], r.ys[r.ij[:, 0]], r.z_machined[r.ij[:, 0], r.ij[:, 1]]])
+                sample = sample[np.random.default_rng(0).choice(len(sample), 100, replace=False)]
         c, tm = res.counters, res.timings
         n_grid = len(res.xs) * len(res.ys)
         print(
@@ -115,9 +119,6 @@ def main(steps=(0.5, 0.2, 0.1, 0.05, 0.02)) -> None:
         zb = c["zbuffer_pairs"] / tm["z-buffer"]
         pr = c["projected_points"] / tm["projection"]
         if occ_rate is None:
-            r = res.raster
-            sample = np.column_stack([r.xs[r.ij[:, 1]], r.ys[r.ij[:, 0]], r.z_machined[r.ij[:, 0], r.ij[:, 1]]])
-            sample = sample[np.random.default_rng(0).choice(len(sample), 100, replace=False)]
             occ_rate = occ_points_per_second(part, sample)
         print(f"  z-buffer: {zb / 1e6:8.1f} million pairs/s (goal 150)")
         print(

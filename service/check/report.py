@@ -4,6 +4,7 @@ worst points, the points CSV and the maps (paper fig. 10: status map and deviati
 from __future__ import annotations
 
 import csv
+import io
 import json
 import os
 import zipfile
@@ -288,39 +289,108 @@ class StoredResult:
 Result = CheckResult | StoredResult  # what the CSV and the maps are drawn from
 
 
+def _grid_arrays(xs, ys, params, part) -> dict[str, Any]:
+    """result.npz's arrays beside the machined heights and the points."""
+    return dict(
+        xs=xs,
+        ys=ys,
+        band=np.array([params.band.lower, params.band.upper]),
+        grid_step=params.grid_step,
+        stride=getattr(params, "stride", 1),
+        tool_radius=params.tool_radius,
+        face_ids=part.face_ids,
+        face_features=part.face_features,
+    )
+
+
+def point_arrays(ij, z_nominal, e, face, status, line) -> dict[str, np.ndarray]:
+    return dict(
+        ij=ij.astype(np.int32, copy=False),
+        z_nominal=z_nominal,
+        e=e,
+        face=face.astype(np.int32, copy=False),
+        status=status,
+        line=line.astype(np.int64, copy=False),
+    )
+
+
+def _npz(file: str | os.PathLike | BinaryIO) -> zipfile.ZipFile:
+    return zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED, compresslevel=1)
+
+
+def _write_npy(zf: zipfile.ZipFile, name: str, a) -> None:
+    with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
+        np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+
+
 def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
     """result.npz: what np.savez_compressed writes, at zlib's fastest level (its floats hardly
     compress at any level, and level 6 spent 4.3 s of a 0.1 mm report). A raster of every grid
     point whose points are in points.parquet keeps only the grid's heights: the rest would be
     the same numbers twice (and 1 s of a 0.1 mm report)."""
-    arrays = dict(
-        xs=res.xs,
-        ys=res.ys,
-        z_machined=res.z_machined.astype(np.float64, copy=False),
-        band=np.array([res.params.band.lower, res.params.band.upper]),
-        grid_step=res.params.grid_step,
-        stride=getattr(res.params, "stride", 1),
-        tool_radius=res.params.tool_radius,
-        face_ids=res.part.face_ids,
-        face_features=res.part.face_features,
-    )
+    arrays = {"z_machined": res.z_machined.astype(np.float64, copy=False)}
+    arrays.update(_grid_arrays(res.xs, res.ys, res.params, res.part))
     if not getattr(res, "points_in_parquet", False):
-        arrays.update(
-            ij=res.ij.astype(np.int32, copy=False),
-            z_nominal=res.z_nominal,
-            e=res.e,
-            face=res.face.astype(np.int32, copy=False),
-            status=res.status,
-            line=res.line.astype(np.int64, copy=False),
-        )
-    with zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED, compresslevel=1) as zf:
+        arrays.update(point_arrays(res.ij, res.z_nominal, res.e, res.face, res.status, res.line))
+    with _npz(file) as zf:
         for name, a in arrays.items():
-            with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
-                np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
+            _write_npy(zf, name, a)
 
 
-def load_result(file: str | os.PathLike) -> StoredResult:
-    """result.npz, with its points read from points.parquet beside it where it keeps none."""
+class ResultWriter:
+    """result.npz written as a check goes — the file save_result writes: the machined heights
+    a block of rows at a time, each compressed by a thread of its own while the next tile is
+    computed (zlib lets go of the GIL; at the end of a 0.1 mm report this was 0.2-0.3 s), the
+    rest when it ends."""
+
+    def __init__(self, xs, ys, params, part):
+        self.grid = _grid_arrays(xs, ys, params, part)
+        self.shape = (len(ys), len(xs))
+        self.rows_written = 0
+        self.buf = io.BytesIO()
+        self.zf = _npz(self.buf)
+        self.z = self.zf.open("z_machined.npy", "w", force_zip64=True)
+        header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.float64)), "fortran_order": False}
+        np.lib.format.write_array_header_1_0(self.z, {**header, "shape": self.shape})
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="result.npz")
+        self._pending: Future | None = None
+
+    def rows(self, z: np.ndarray) -> None:
+        """The next rows of the heights, (h, nx)."""
+        z = np.ascontiguousarray(z, np.float64)
+        if z.ndim != 2 or z.shape[1] != self.shape[1] or self.rows_written + z.shape[0] > self.shape[0]:
+            raise ValueError(f"rows {z.shape} do not continue heights of {self.shape}")
+        self._wait()
+        self._pending = self._pool.submit(self.z.write, z.reshape(-1).data)  # z's own buffer, not a copy
+        self.rows_written += z.shape[0]
+
+    def _wait(self) -> None:
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            pending.result()
+
+    def finish(self, points: dict[str, np.ndarray] | None = None) -> bytes:
+        """The file's bytes, with the points of a raster that keeps its own (None: they are
+        points.parquet's rows)."""
+        try:
+            self._wait()
+            if self.rows_written != self.shape[0]:
+                raise ValueError(f"{self.rows_written} rows of heights written, of {self.shape[0]}")
+            self.z.close()
+            for name, a in {**self.grid, **(points or {})}.items():
+                _write_npy(self.zf, name, a)
+            self.zf.close()
+            return self.buf.getvalue()
+        finally:
+            self._pool.shutdown()
+
+    def abandon(self) -> None:
+        self._pool.shutdown(cancel_futures=True)
+
+
+def load_result(file: str | os.PathLike | BinaryIO, points_parquet: Path | None = None) -> StoredResult:
+    """result.npz, with its points read from points.parquet (beside it, unless given) where it
+    keeps none."""
     d = np.load(file, allow_pickle=False)
     band = SimpleNamespace(lower=float(d["band"][0]), upper=float(d["band"][1]))
     stride = int(d["stride"]) if "stride" in d else 1  # a raster's block (1: every grid point)
@@ -332,7 +402,8 @@ def load_result(file: str | os.PathLike) -> StoredResult:
     if "ij" in d:
         points = tuple(d[k] for k in ("ij", "z_nominal", "e", "face", "status", "line"))
     else:
-        points = points_of_parquet(Path(file).parent / "points.parquet", xs, ys, part.face_ids)
+        where = points_parquet or Path(file).parent / "points.parquet"  # type: ignore[arg-type]
+        points = points_of_parquet(where, xs, ys, part.face_ids)
     ij, z_nominal, e, face, status, line = points
     return StoredResult(
         xs, ys, d["z_machined"], ij, z_nominal, e, face, status, line, params, part, points_in_parquet="ij" not in d

@@ -24,7 +24,7 @@ from typing import Unpack
 import numpy as np
 
 from service.check.params import TOLERANCES, CheckParams
-from service.check.report import PointsParquet, StoredResult, save_result
+from service.check.report import PointsParquet, ResultWriter, StoredResult, load_result, point_arrays
 from service.check.run import Merge, RunOptions, _Setup, _Tile, no_points, run_tiles
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
@@ -43,24 +43,24 @@ def chunk_of(t: _Tile, xs: np.ndarray, ys: np.ndarray) -> Chunk:
 
 
 class Raster:
-    """The check at one cell per f × f block of the grid (f = 1: every point)."""
+    """The check at one cell per f × f block of the grid (f = 1: every point, which are
+    points.parquet's rows), written to result.npz as the tiles come (ResultWriter)."""
 
     def __init__(self, xs: np.ndarray, ys: np.ndarray, params: CheckParams, face_ids, face_features, f: int):
         self.f, self.band = f, params.band
         self.xs, self.ys = xs[::f], ys[::f]
         self.nx = len(xs)
-        self.z_rows: list[np.ndarray] = []
         self.parts: list[tuple[np.ndarray, ...]] = []
-        self.params = SimpleNamespace(
+        grid = SimpleNamespace(
             band=params.band, grid_step=params.grid_step * f, tool_radius=params.tool_radius, stride=f
         )
-        self.part = SimpleNamespace(face_ids=face_ids, face_features=face_features)
+        part = SimpleNamespace(face_ids=face_ids, face_features=face_features)
+        self.out = ResultWriter(self.xs, self.ys, grid, part)
 
     def add(self, t: _Tile, c: Chunk) -> None:
         f = self.f
-        self.z_rows.append(t.z_m[::f, ::f])
+        self.out.rows(t.z_m[::f, ::f])
         if f == 1:
-            self.parts.append((c.jj, c.ii, c.z_nominal, c.e, c.face, c.status, c.line))
             return
         h = t.z_m.shape[0]
         key = badness(c.e, c.status, self.band)
@@ -71,26 +71,27 @@ class Raster:
             (t.j0 // f + cells // mx, cells % mx, c.z_nominal[k], c.e[k], c.face[k], c.status[k], c.line[k])
         )
 
-    def result(self) -> StoredResult:
+    def npz(self) -> bytes:
+        """result.npz, whole."""
+        if self.f == 1:
+            return self.out.finish()
         if self.parts:
             jj, ii, z_nominal, e, face, status, line = (np.concatenate(col) for col in zip(*self.parts, strict=True))
         else:
             jj, ii, face, line = (np.zeros(0, np.int64) for _ in range(4))
             z_nominal, e, status = np.zeros(0), np.zeros(0), np.zeros(0, np.int8)
-        z = np.concatenate(self.z_rows) if self.z_rows else np.zeros((0, len(self.xs)))
-        return StoredResult(
-            self.xs, self.ys, z, np.column_stack([jj, ii]).astype(np.int64, copy=False), z_nominal, e, face, status,
-            line, self.params, self.part, points_in_parquet=self.f == 1,
-        )  # fmt: skip
+        return self.out.finish(point_arrays(np.column_stack([jj, ii]), z_nominal, e, face, status, line))
+
+    def abandon(self) -> None:
+        self.out.abandon()
 
 
 @dataclass
 class Written:
-    """What a report's merge made: the statistics, and the raster (result.npz) — as bytes and
-    a StoredResult where it ran here, in `npz_file` where it ran elsewhere."""
+    """What a report's merge made: the statistics, and result.npz — its bytes where it ran
+    here, `npz_file` where it ran elsewhere (then b"")."""
 
     tally: Tally
-    raster: StoredResult | None
     raster_npz: bytes
 
 
@@ -118,20 +119,20 @@ class ReportMerge(Merge):
                 tally.add(c)
                 raster.add(tile, c)
                 points.add(c)
-            kept = raster.result()
-            # result.npz compressed while the last tile's points are written: both let go of
-            # the GIL, and each was a tenth of a 0.1 mm report
+            # result.npz finished while the last tile's points are written: both let go of
+            # the GIL
             with ThreadPoolExecutor(1) as pool:
-                npz = pool.submit(_npz_bytes, kept)
+                npz = pool.submit(raster.npz)
                 points.close()
                 data = npz.result()
         except BaseException:
             points.abandon()
+            raster.abandon()
             raise
         if self.npz_file is None:
-            return Written(tally, kept, data)
+            return Written(tally, data)
         Path(self.npz_file).write_bytes(data)
-        return Written(tally, None, b"")
+        return Written(tally, b"")
 
 
 @dataclass
@@ -144,7 +145,6 @@ class StreamedCheck:
     ys: np.ndarray
     part: NominalPart
     tally: Tally
-    raster: StoredResult | None  # None when the merge ran elsewhere (raster_file)
     points_parquet: Path
     rapid_cuts: list[dict]
     collisions: list[dict]
@@ -155,6 +155,12 @@ class StreamedCheck:
     tools: list = field(default_factory=list)
     raster_npz: bytes = b""  # result.npz of the raster (service.check.report.save_result)
     raster_file: Path | None = None  # or the file it is in, when the merge ran elsewhere
+
+    def stored_raster(self) -> StoredResult:
+        """The raster as result.npz keeps it (its points read back from points.parquet where
+        it keeps none): what the maps, renders and 3D view are drawn from."""
+        npz = self.raster_file if self.raster_file is not None else io.BytesIO(self.raster_npz)
+        return load_result(npz, self.points_parquet)
 
 
 def stream_check(
@@ -205,12 +211,6 @@ def stream_check(
     report(1.0, "done")
     collisions = run.events.collisions(path, s, how.get("tol", TOLERANCES))
     return StreamedCheck(
-        params, s.xs, s.ys, part_, written.tally, written.raster, target, run.events.rapid_cuts(path, s.seg_end),
+        params, s.xs, s.ys, part_, written.tally, target, run.events.rapid_cuts(path, s.seg_end),
         collisions, run.timings, run.counters, len(path), len(s.a), s.tools, written.raster_npz, npz_file,
     )  # fmt: skip
-
-
-def _npz_bytes(raster: StoredResult) -> bytes:
-    buf = io.BytesIO()
-    save_result(raster, buf)
-    return buf.getvalue()

@@ -121,8 +121,13 @@ class Tally:
         _add_points(face, self.feat_of_face, self.n_faces, status, e, over, self.counts, self.n, self.f)
         # the worst points: the chunk's best candidates, then the running list's and theirs
         # sorted together (stable: of equal exceedance, the earlier point first, as untiled)
-        top = np.argsort(-over, kind="stable")[:WORST_POINTS]
-        top = top[over[top] > 0]
+        # (the points past the band only, and of them those at or above the WORST_POINTS-th
+        # largest: a sort of the whole chunk was a tenth of a 0.1 mm report's tally)
+        pos = np.flatnonzero(over > 0)
+        if len(pos) > WORST_POINTS:
+            kth = np.partition(over[pos], len(pos) - WORST_POINTS)[len(pos) - WORST_POINTS]
+            pos = pos[over[pos] >= kth]
+        top = pos[np.argsort(-over[pos], kind="stable")[:WORST_POINTS]]
         tool = c.tool if c.tool is not None else np.full(len(e), -1, np.int64)
         new = {name: np.asarray(getattr(c, name) if name != "tool" else tool)[top] for name in WORST_FIELDS}
         new["over"], new["index"] = over[top], self.points + top

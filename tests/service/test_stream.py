@@ -84,8 +84,9 @@ def test_a_streamed_report_is_the_whole_checks(part, whole, tmp_path, name, rows
     assert report_json(got) == report_json(ref)
     write_points_parquet(ref, tmp_path / "whole.parquet")
     assert decoded(tmp_path / "points.parquet").equals(decoded(tmp_path / "whole.parquet"))
-    # up to its size the raster is every point: result.npz as the whole check's
-    r = got.raster
+    # up to its size the raster is every point: result.npz (its points points.parquet's rows)
+    # as the whole check's
+    r = got.stored_raster()
     for field in ("xs", "ys", "z_machined", "ij", "z_nominal", "e", "face", "status", "line"):
         a, b = np.asarray(getattr(r, field)), np.asarray(getattr(ref, field))
         assert a.shape == b.shape and np.array_equal(a, b.astype(a.dtype), equal_nan=True), field
@@ -108,7 +109,7 @@ def test_a_stored_raster_reads_its_points_back_from_points_parquet(part, whole, 
         assert a.shape == b.shape and np.array_equal(a, b.astype(a.dtype), equal_nan=True), field
     # a raster of blocks keeps its cells itself, and a whole check's result.npz every point
     blocks = stream_check(paths()["ball"], PARAMS, tmp_path / "b.parquet", part, raster_points=len(ref.xs) * 4)
-    save_result(blocks.raster, tmp_path / "blocks.npz")
+    (tmp_path / "blocks.npz").write_bytes(blocks.raster_npz)
     assert not load_result(tmp_path / "blocks.npz").points_in_parquet
     save_result(ref, tmp_path / "whole.npz")
     assert "e" in np.load(tmp_path / "whole.npz")
@@ -124,7 +125,7 @@ def test_past_its_size_the_raster_keeps_each_blocks_worst_point(part, whole, tmp
     ]
     f = 5
     assert math.ceil(nx / f) * math.ceil(ny / f) <= budget
-    r = runs[0].raster
+    r = runs[0].stored_raster()
     assert r.params.grid_step == 5.0 and np.array_equal(r.xs, ref.xs[::f]) and np.array_equal(r.ys, ref.ys[::f])
     assert np.array_equal(r.z_machined, ref.z_machined[::f, ::f])
     chosen, mx, my = choose_reference(ref, f)
@@ -133,7 +134,7 @@ def test_past_its_size_the_raster_keeps_each_blocks_worst_point(part, whole, tmp
     assert np.array_equal(r.ij, np.column_stack([cells // mx, cells % mx]))
     for field in ("z_nominal", "e", "face", "status", "line"):
         assert np.array_equal(getattr(r, field), getattr(ref, field)[chosen[have]], equal_nan=True), field
-    other = runs[1].raster  # tiles of other heights: the same raster
+    other = runs[1].stored_raster()  # tiles of other heights: the same raster
     for field in ("ij", "e", "status", "z_machined"):
         assert np.array_equal(getattr(other, field), getattr(r, field), equal_nan=True)
 
@@ -199,3 +200,23 @@ def test_the_tally_is_its_slow_twin_and_does_not_depend_on_the_chunks():
     over[status == 2] = -0.02 - e[status == 2]
     want = np.argsort(-over, kind="stable")[:25]
     assert np.array_equal(results[0].worst["index"], want[over[want] > 0])
+
+
+def test_the_worst_points_of_equal_exceedance_come_in_their_order():
+    """Deviations of two decimals: hundreds of points tie at each exceedance, and the worst 25
+    are the stable order's (the earlier point first), whatever the chunks."""
+    features = np.array(["a", "b"])
+    e, status, face = random_points(20_000, len(features), 3)
+    e = np.round(e - 3.0, 2)
+    over = np.zeros(len(e))
+    over[status == 1] = e[status == 1] - 0.03
+    over[status == 2] = -0.02 - e[status == 2]
+    want = np.argsort(-over, kind="stable")[:25]
+    assert len(np.unique(over[want])) < 25  # ties among them
+    for cuts in ([], [7, 5000, 12_345]):
+        t = Tally(features, -0.02, 0.03)
+        bounds = [0, *cuts, len(e)]
+        for lo, hi in zip(bounds[:-1], bounds[1:], strict=True):
+            z, idx = np.zeros(hi - lo), np.arange(lo, hi)
+            t.add(Chunk(idx, idx, z, z, z, z, e[lo:hi], face[lo:hi], status[lo:hi], idx, None))
+        assert np.array_equal(t.worst["index"], want[over[want] > 0])
