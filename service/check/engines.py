@@ -191,11 +191,16 @@ class DaskTiles:
         except (OSError, TimeoutError) as exc:
             raise EngineError(f"the Dask cluster at {self.address} was lost during the check ({exc})") from None
         except Exception as exc:
-            if type(exc).__name__ in ("CancelledError", "CommClosedError", "FutureCancelledError", "KilledWorker"):
-                raise EngineError(
-                    f"the Dask cluster at {self.address} could not compute a tile ({type(exc).__name__}: {exc})"
-                ) from None
-            raise
+            raise self._own(exc) from None
+
+    def _own(self, exc: BaseException) -> BaseException:
+        """A task's failure as the check's own error, or the cluster's (a worker that kept
+        dying, a cancelled task) as an EngineError."""
+        if type(exc).__name__ in ("CancelledError", "CommClosedError", "FutureCancelledError", "KilledWorker"):
+            return EngineError(
+                f"the Dask cluster at {self.address} could not compute a tile ({type(exc).__name__}: {exc})"
+            )
+        return exc
 
     def run(self, inputs: list, params, part, tol, cache, clock, counters, on_done: Callable[[int], None],
             take: Callable[[Any], None]) -> None:  # fmt: skip
@@ -207,11 +212,15 @@ class DaskTiles:
         futures = self._submit(client, inputs, params, tol, cache)
         finished: set = set()
         following = 0  # the next tile to take
+        own: BaseException | None = None
         try:
             with self._cluster():
                 for fut in as_completed(futures, loop=client.loop):
                     finished.add(fut.key)
                     while following < len(futures) and futures[following].key in finished:
+                        if futures[following].status == "error":  # the tile's own failure: as it is
+                            own = futures[following].exception()
+                            break
                         tile, timings, tile_counters = futures[following].result()
                         futures[following].release()  # its result is taken: the cluster may forget it
                         for k, v in timings.items():
@@ -219,7 +228,11 @@ class DaskTiles:
                         _add(counters, tile_counters)
                         take(tile)
                         following += 1
+                    if own is not None:
+                        break
                     on_done(len(finished))
+            if own is not None:
+                raise self._own(own)
         finally:
             for fut in futures:
                 fut.release()
@@ -234,6 +247,7 @@ class DaskTiles:
         client = self.client()
         futures = self._submit(client, inputs, params, tol, cache)
         merged = client.submit(merge_task, Held(futures), merge, retries=TILE_RETRIES, pure=False)
+        own: BaseException | None = None
         try:
             with self._cluster():
                 done = 0
@@ -242,7 +256,12 @@ class DaskTiles:
                         break
                     done += 1
                     on_done(done)
-                out, timings, tile_counters = merged.result()
+                if merged.status == "error":
+                    own = merged.exception()
+                else:
+                    out, timings, tile_counters = merged.result()
+            if own is not None:  # the merge's own failure (a tile's, a full disk): as it is
+                raise self._own(own)
         finally:
             merged.release()
             for fut in futures:

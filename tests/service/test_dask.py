@@ -155,3 +155,18 @@ def test_the_merges_worker_killed_and_the_report_completes(part, cluster, tmp_pa
         os.kill(killed[0], 0)
     here = _streamed(paths()["ball"], tmp_path / "here", part)
     assert there[0] == here[0] and there[1].equals(here[1]) and there[2] == here[2]
+
+
+def test_a_merge_that_fails_on_its_own_says_why(part, cluster, tmp_path):
+    """The merge task cannot write where it was asked (a folder that is not there): the check
+    fails with that error, not as a lost cluster, and leaves no file."""
+    engine = DaskTiles(cluster.scheduler_address)
+    try:
+        with pytest.raises(FileNotFoundError):
+            stream_check(
+                paths()["ball"], CheckParams(5.0, grid_step=2.0), tmp_path / "gone" / "points.parquet", part,
+                engine=engine,
+            )  # fmt: skip
+    finally:
+        engine.close()
+    assert not list(tmp_path.rglob("*"))
