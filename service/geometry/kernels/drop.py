@@ -242,7 +242,7 @@ def drop_many(xs, ys, R, index, items, surf, trim, edges, nurbs):
     P = np.empty((n, 3))
     N = np.zeros((n, 3))
     low = np.full(n, np.nan)
-    chunk = 1024
+    chunk = min(1024, max(1, n // 8))  # a call of a few points still spread over the threads
     for ch in prange((n + chunk - 1) // chunk):
         Pt = np.zeros(7)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
@@ -262,7 +262,7 @@ def blocked_many(centres, R, slack, index, items, surf, trim, edges, nurbs):
     """Per centre: True when a ball dropped over it stops more than slack above it."""
     n = centres.shape[0]
     out = np.zeros(n, np.bool_)
-    chunk = 1024
+    chunk = min(1024, max(1, n // 8))  # a call of a few points still spread over the threads
     for ch in prange((n + chunk - 1) // chunk):
         Pt = np.zeros(7)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):

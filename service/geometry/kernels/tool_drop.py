@@ -400,7 +400,9 @@ def _drop_lines(xs, ys, stops, r, rho, index, items, surf, trim, edges, nurbs, m
     P = np.empty((n, 3))
     N = np.zeros((n, 3))
     C = np.empty((n, 2))
-    chunk = 256
+    # a call of a few points (a pass's base sampling or a refinement: 60 on average in
+    # technique a) still spread over the threads: chunks of 256 left one core idle
+    chunk = min(256, max(1, n // 8))
     for ch in prange((n + chunk - 1) // chunk):
         Pt = np.zeros(7)
         B = np.zeros(9)
