@@ -444,11 +444,14 @@ class Store:
         return [r[0] for r in rows]
 
     def sweep(self) -> dict[str, int]:
-        """At start-up: remove what interrupted creations and deletions left, and fail the jobs
-        whose folder is gone. The counts of each, also logged."""
+        """At start-up: remove what interrupted creations and deletions left, and the files a
+        killed worker (or an orphaned merge task of the cluster) left half-written in the folder
+        of a job that has since ended; fail the jobs whose folder is gone. The counts of each,
+        also logged."""
         with self._db() as db:
-            ids = {r[0] for r in db.execute("SELECT id FROM reports")}
-        removed = 0
+            status = dict(db.execute("SELECT id, status FROM reports").fetchall())
+        ids = set(status)
+        removed = files = 0
         settled = time.time() - SWEEP_AGE_S  # younger: another API process may be making it now
         for entry in self.reports.iterdir():
             if entry.name.startswith((".new-", ".del-")) or (entry.is_dir() and entry.name not in ids):
@@ -459,13 +462,18 @@ class Store:
                     continue
                 shutil.rmtree(entry, ignore_errors=True)
                 removed += 1
+            elif entry.is_dir() and status.get(entry.name) not in ("queued", "running"):
+                files += _remove_stale_temps(entry, settled)
         lost = [rid for rid in ids if not (self.reports / rid).is_dir()]
         for rid in lost:
             if not self.fail(rid, "Stored files lost", "the folder of this job was missing at start; submit it again"):
                 self.mark_damaged(rid, "folder")  # a report that had ended
-        if removed or lost:
-            log.warning("sweep: removed %d leftover folders, %d jobs had lost their files", removed, len(lost))
-        return {"removed": removed, "lost": len(lost)}
+        if removed or lost or files:
+            log.warning(
+                "sweep: removed %d leftover folders and %d half-written files, %d jobs had lost their files",
+                removed, files, len(lost),
+            )  # fmt: skip
+        return {"removed": removed, "files": files, "lost": len(lost)}
 
     # --- batches -----------------------------------------------------------------------------
 
@@ -650,6 +658,20 @@ def _sha256(path: Path) -> str:
         for chunk in iter(lambda: f.read(1 << 20), b""):
             h.update(chunk)
     return h.hexdigest()
+
+
+def _remove_stale_temps(folder: Path, settled: float) -> int:
+    """The hidden files of a report's folder older than `settled` (its writers' temporary
+    names all start with a dot: nothing kept does); how many were removed."""
+    n = 0
+    for f in folder.iterdir():
+        try:
+            if f.name.startswith(".") and f.is_file() and f.stat().st_mtime <= settled:
+                f.unlink()
+                n += 1
+        except FileNotFoundError:
+            continue
+    return n
 
 
 def _fsync_dir(folder: Path) -> None:

@@ -120,14 +120,23 @@ def test_leftovers_of_interrupted_creations_are_swept_at_start(tmp_path):
         f.unlink()
     (reports / lost).rmdir()
     hour_ago = time.time() - 3600  # left by a process killed a while ago
-    for name in (".new-" + "a" * 32, "b" * 32):
+    # a worker killed while writing the points of a job that ended since (run again by another
+    # process), and a cluster's orphaned merge: half-written files in the job's folder
+    (reports / kept / ".points.parquet.999.check").write_bytes(b"PAR1")
+    (reports / kept / ".result.npz.999.7f00.tmp").write_bytes(b"PK")
+    (reports / kept / ".points.csv.999.ab12cd34.tmp").write_bytes(b"x,y")
+    for name in (".new-" + "a" * 32, "b" * 32, *(f"{kept}/{f.name}" for f in (reports / kept).glob(".*"))):
         os.utime(reports / name, (hour_ago, hour_ago))
+    (reports / kept / ".points.parquet.998.check").write_bytes(b"PAR1")  # just written: kept
     (reports / (".new-" + "c" * 32)).mkdir()  # just made: maybe another API process's, now
+    files_before = {p.name for p in (reports / kept).iterdir() if not p.name.startswith(".")}
     s = Server(data, workers=1).start()
     try:
         with s.client() as c:
             names = {p.name for p in reports.iterdir()}
             assert names == {kept, ".new-" + "c" * 32}
+            inside = {p.name for p in (reports / kept).iterdir()}
+            assert inside == files_before | {".points.parquet.998.check"}
             assert c.get(f"/v1/reports/{kept}").json()["status"] == "done"
             job = c.get(f"/v1/reports/{lost}").json()
             assert job["status"] == "damaged" and "missing" in job["error"]["detail"]
