@@ -170,3 +170,53 @@ def test_a_merge_that_fails_on_its_own_says_why(part, cluster, tmp_path):
     finally:
         engine.close()
     assert not list(tmp_path.rglob("*"))
+
+
+def test_a_merge_nobody_wants_any_more_stops(part, cluster, tmp_path):
+    """The API process's connection lost mid-report (its client closed, as when the process
+    is killed or its job cancelled): the merge task stops (its tiles are cancelled with the
+    client that wanted them) instead of running the report to its end, and writes nothing
+    more — no thread of a worker left waiting in it either."""
+    engine = DaskTiles(cluster.scheduler_address)
+    seen, failed = [], []
+
+    def progress(fraction, stage):
+        seen.append(fraction)
+
+    def run():
+        try:
+            stream_check(
+                paths()["ball"], CheckParams(5.0, grid_step=0.5), tmp_path / "points.parquet", part,
+                tile_points=10 * 201, engine=engine, progress=progress,
+            )  # fmt: skip
+        except Exception as exc:  # noqa: BLE001 — what the API side saw: the check did not end
+            failed.append(exc)
+
+    check = threading.Thread(target=run)
+    check.start()
+    t0 = time.time()
+    while len(seen) < 5 and time.time() - t0 < 300:
+        time.sleep(0.01)
+    engine.close()  # the API process gone
+    check.join(60)
+    assert failed and not check.is_alive()
+    with distributed.Client(cluster.scheduler_address) as watcher:
+        t0 = time.time()
+        while time.time() - t0 < 60 and any(
+            str(k).startswith("merge_task") for ks in watcher.processing().values() for k in ks
+        ):
+            time.sleep(0.1)
+        busy = [k for ks in watcher.processing().values() for k in ks]
+    assert not any(str(k).startswith("merge_task") for k in busy)
+    time.sleep(1.0)
+    assert not list(tmp_path.iterdir())  # no half-written file, no result.npz written after the API left
+
+    def threads_in_the_merge():
+        import sys
+        import traceback
+
+        frames = sys._current_frames().values()
+        return sum(any(f.name == "merge_task" for f in traceback.extract_stack(fr)) for fr in frames)
+
+    with distributed.Client(cluster.scheduler_address) as watcher:
+        assert sum(watcher.run(threads_in_the_merge).values()) == 0
