@@ -304,6 +304,7 @@ def _grid_arrays(xs, ys, params, part) -> dict[str, Any]:
 
 
 def point_arrays(ij, z_nominal, e, face, status, line) -> dict[str, np.ndarray]:
+    """result.npz's per-point arrays, in the types it keeps them in."""
     return dict(
         ij=ij.astype(np.int32, copy=False),
         z_nominal=z_nominal,

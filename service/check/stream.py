@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import io
 import os
+import uuid
 from collections.abc import Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -183,7 +184,9 @@ def stream_check(
     tmp = target if in_place else target.with_name(f".{target.name}.{os.getpid()}.tmp")
     engine = how.get("engine")
     npz_file = (
-        target.with_name(f".result.npz.{os.getpid()}.{id(target):x}.tmp") if getattr(engine, "remote", False) else None
+        target.with_name(f".result.npz.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+        if getattr(engine, "remote", False)
+        else None
     )
     part_ = part or nominal_part(params.part)
     try:
