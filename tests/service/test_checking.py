@@ -17,6 +17,7 @@ from service.check.report import summarize
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
 from service.errors import ParameterError
 from service.geometry.grid import grid_axes
+from service.geometry.kernels.project import nearest_seed, nearest_seed_reference
 from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_reference
 from service.geometry.nominal import nominal_part
 from service.geometry.projection import project_reference
@@ -143,6 +144,24 @@ def _d2_of_opencascade(s, u: float, v: float) -> np.ndarray:
     s.D2(u, v, P, *vs)
     Su, Sv, Suu, Svv, Suv = (np.array([w.X(), w.Y(), w.Z()]) for w in vs)
     return np.array([[[P.X(), P.Y(), P.Z()], Sv, Svv], [Su, Suv, Su * 0], [Suu, Su * 0, Su * 0]])
+
+
+def test_the_nearest_seed_is_the_full_scans(part):
+    """The projection's Newton starts at the nearest seed of a B-spline face: found through
+    the seeds' blocks, it is the one a scan of every seed finds (the first of equals), for
+    points all around each face, on its seeds themselves and on the midpoints of neighbours
+    (ties)."""
+    nurbs = part.projector.nurbs
+    rng = np.random.default_rng(7)
+    assert nurbs.s_seed.shape[0] > 0
+    for sid in range(nurbs.s_seed.shape[0]):
+        seeds, blocks = nurbs.s_seed[sid], nurbs.s_block[sid]
+        xyz = seeds[:, 2:5]
+        lo, hi = xyz.min(axis=0) - 5.0, xyz.max(axis=0) + 5.0
+        qs = [rng.uniform(lo, hi) for _ in range(3000)] + list(xyz) + list(0.5 * (xyz[1:] + xyz[:-1]))
+        for q in qs:
+            q = np.ascontiguousarray(q, float)
+            assert nearest_seed(q, seeds, blocks) == nearest_seed_reference(q, seeds)
 
 
 def test_bspline_derivatives_agree_with_opencascade(part):

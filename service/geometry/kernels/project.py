@@ -140,6 +140,56 @@ def _dr(D, i, j, q):
     return D[i, j, 0] * (D[0, 0, 0] - q[0]) + D[i, j, 1] * (D[0, 0, 1] - q[1]) + D[i, j, 2] * (D[0, 0, 2] - q[2])
 
 
+@njit(cache=True, _nrt=False)
+def _block_lb(q, blocks, b):
+    """A lower bound of |q − s|² over the seeds s of block b (data.seed_blocks)."""
+    dx, dy, dz = blocks[b, 0] - q[0], blocks[b, 1] - q[1], blocks[b, 2] - q[2]
+    d = math.sqrt(dx * dx + dy * dy + dz * dz) - blocks[b, 3]
+    return d * d if d > 0.0 else 0.0
+
+
+@njit(cache=True, _nrt=False)
+def nearest_seed(q, seeds, blocks):
+    """The index of q's nearest seed (the lowest index of equals): the answer of a scan of
+    every seed, the blocks whose bound cannot beat the best so far skipped — the nearest
+    block first, for a tight bound at once."""
+    nb = blocks.shape[0]
+    side = int(math.sqrt(seeds.shape[0]) + 0.5)
+    nbs = int(math.sqrt(nb) + 0.5)
+    bs = side // nbs
+    first, first_lb = 0, 1e300
+    for b in range(nb):
+        lb = _block_lb(q, blocks, b)
+        if lb < first_lb:
+            first, first_lb = b, lb
+    best, bi = 1e300, 0
+    for k in range(nb + 1):
+        b = first if k == 0 else k - 1
+        if k > 0 and (b == first or _block_lb(q, blocks, b) > best):
+            continue
+        bu, bv = b // nbs, b % nbs
+        for iu in range(bu * bs, bu * bs + bs):
+            for iv in range(bv * bs, bv * bs + bs):
+                i = iu * side + iv
+                dx, dy, dz = seeds[i, 2] - q[0], seeds[i, 3] - q[1], seeds[i, 4] - q[2]
+                d2 = dx * dx + dy * dy + dz * dz
+                if d2 < best or (d2 == best and i < bi):
+                    best, bi = d2, i
+    return bi
+
+
+@njit(cache=True)
+def nearest_seed_reference(q, seeds):
+    """The slow twin: every seed, the first of equals."""
+    best, bi = 1e300, 0
+    for i in range(seeds.shape[0]):
+        dx, dy, dz = seeds[i, 2] - q[0], seeds[i, 3] - q[1], seeds[i, 4] - q[2]
+        d2 = dx * dx + dy * dy + dz * dz
+        if d2 < best:
+            best, bi = d2, i
+    return bi
+
+
 @njit(cache=True)
 def nurbs_foot(f, q, uv, sgn, nurbs):
     """Nearest point of q on the NURBS surface within the face's UV box (see _nurbs_newton).
@@ -151,12 +201,7 @@ def nurbs_foot(f, q, uv, sgn, nurbs):
     sid = nurbs.surf_id[f]
     ns_int, ns_knots, ns_poles = nurbs.s_int, nurbs.s_knots, nurbs.s_poles
     seeds = nurbs.s_seed[sid]
-    best, bi = 1e300, 0
-    for i in range(seeds.shape[0]):
-        dx, dy, dz = seeds[i, 2] - q[0], seeds[i, 3] - q[1], seeds[i, 4] - q[2]
-        d2 = dx * dx + dy * dy + dz * dz
-        if d2 < best:
-            best, bi = d2, i
+    bi = nearest_seed(q, seeds, nurbs.s_block[sid])
     u, v = seeds[bi, 0], seeds[bi, 1]
     for attempt in range(3):
         ok, u, v, P, n, e, clamped, degenerate = _nurbs_newton(f, q, sid, u, v, uv, sgn, nurbs)
