@@ -315,31 +315,31 @@ def point_arrays(ij, z_nominal, e, face, status, line) -> dict[str, np.ndarray]:
     )
 
 
-def _npz(file: str | os.PathLike | BinaryIO) -> zipfile.ZipFile:
-    return zipfile.ZipFile(file, "w", zipfile.ZIP_DEFLATED, compresslevel=1)
-
-
 def _write_npy(zf: zipfile.ZipFile, name: str, a) -> None:
     with zf.open(f"{name}.npy", "w", force_zip64=True) as f:
         np.lib.format.write_array(f, np.asanyarray(a), allow_pickle=False)
 
 
 def save_result(res, file: str | os.PathLike | BinaryIO) -> None:
-    """result.npz: what np.savez_compressed writes, at zlib's fastest level (its floats hardly
-    compress at any level, and level 6 spent 4.3 s of a 0.1 mm report). A raster of every grid
-    point whose points are in points.parquet keeps only the grid's heights: the rest would be
-    the same numbers twice (and 1 s of a 0.1 mm report)."""
-    arrays = {"z_machined": res.z_machined.astype(np.float64, copy=False)}
-    arrays.update(_grid_arrays(res.xs, res.ys, res.params, res.part))
+    """result.npz of a whole result at once (what ResultWriter writes as a check goes): what
+    np.savez_compressed writes, at zlib's fastest level (its floats hardly compress at any
+    level, and level 6 spent 4.3 s of a 0.1 mm report). A raster of every grid point whose
+    points are in points.parquet keeps only the grid's heights: the rest would be the same
+    numbers twice (and 1 s of a 0.1 mm report)."""
+    out = ResultWriter(res.xs, res.ys, res.params, res.part)
+    out.rows(res.z_machined)
+    points = None
     if not getattr(res, "points_in_parquet", False):
-        arrays.update(point_arrays(res.ij, res.z_nominal, res.e, res.face, res.status, res.line))
-    with _npz(file) as zf:
-        for name, a in arrays.items():
-            _write_npy(zf, name, a)
+        points = point_arrays(res.ij, res.z_nominal, res.e, res.face, res.status, res.line)
+    data = out.finish(points)
+    if isinstance(file, (str, os.PathLike)):
+        Path(file).write_bytes(data)
+    else:
+        file.write(data)
 
 
 class ResultWriter:
-    """result.npz written as a check goes — the file save_result writes: the machined heights
+    """result.npz written as a check goes (save_result: a whole result at once): the machined heights
     a block of rows at a time, each compressed by a thread of its own while the next tile is
     computed (zlib lets go of the GIL; at the end of a 0.1 mm report this was 0.2-0.3 s), the
     rest when it ends."""
@@ -349,7 +349,7 @@ class ResultWriter:
         self.shape = (len(ys), len(xs))
         self.rows_written = 0
         self.buf = io.BytesIO()
-        self.zf = _npz(self.buf)
+        self.zf = zipfile.ZipFile(self.buf, "w", zipfile.ZIP_DEFLATED, compresslevel=1)
         self.z = self.zf.open("z_machined.npy", "w", force_zip64=True)
         header = {"descr": np.lib.format.dtype_to_descr(np.dtype(np.float64)), "fortran_order": False}
         np.lib.format.write_array_header_1_0(self.z, {**header, "shape": self.shape})

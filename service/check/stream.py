@@ -154,7 +154,7 @@ class StreamedCheck:
     toolpath_points: int
     toolpath_segments: int
     tools: list = field(default_factory=list)
-    raster_npz: bytes = b""  # result.npz of the raster (service.check.report.save_result)
+    raster_npz: bytes = b""  # result.npz of the raster (service.check.report.ResultWriter)
     raster_file: Path | None = None  # or the file it is in, when the merge ran elsewhere
 
     def stored_raster(self) -> StoredResult:
