@@ -9,6 +9,7 @@ import numpy as np
 
 from cad.testpart import TestPart, TestPartParams, build_testpart
 from service.errors import GeometryError
+from service.geometry.cone_drop import ConeDropper
 from service.geometry.dropcutter import DropCutter
 from service.geometry.kernels.heights import nominal_heights
 from service.geometry.nominal_cache import NominalCache, part_fingerprint
@@ -47,12 +48,13 @@ class NominalPart:
             self._droppers[key] = DropCutter(self.projector, key)
         return self._droppers[key]
 
-    def tool_dropper(self, tool) -> ToolDropper:
-        """The drop-cutter of a ball, flat or bull-nose tool (service.toolpath.tools.Tool),
-        on the ball drop-cutter of its corner radius."""
-        r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}.get(tool.shape)
-        if r is None:
-            raise ValueError(f"no drop-cutter for a {tool.shape} tool yet")
+    def tool_dropper(self, tool) -> ToolDropper | ConeDropper:
+        """The drop-cutter of a tool (service.toolpath.tools.Tool): a ball, flat or bull-nose
+        end on the ball drop-cutter of its corner radius; a tapered tool or a drill on its
+        tip ball's and the solid's height field."""
+        if tool.shape in ("tapered", "drill"):
+            return ConeDropper(self.projector, tool, self.dropper(tool.centre_height), self.dropper(0.0))
+        r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
         return ToolDropper(self.projector, tool, self.dropper(r))
 
     def drop(self, xs, ys, tool_radius: float) -> np.ndarray:

@@ -297,16 +297,24 @@ TWIN_PHI = 720
 TWIN_RADIAL = 24
 
 
-def _lower_surface(r: float, rho: float):
+def _lower_surface(tool):
     """(params -> points) of the tool's lower surface about a tip at the origin, and the
-    dense starting samples: the corner torus (phi, theta) and the flat disc (phi, s)."""
+    dense starting samples: a ball's or a bull-nose's corner torus (phi, theta) and flat
+    disc (phi, s); a tapered tool's tip ball (phi, theta) and cone (phi, s); a drill's cone."""
 
     # the bounded parameters as sin^2 of free ones: a minimum on the boundary (the disc's
-    # rim, the torus's bottom circle or its equator) is then an interior one of a smooth
-    # function, which Nelder-Mead finds
+    # rim, the torus's bottom circle or its equator, the cone's ends) is then an interior one
+    # of a smooth function, which Nelder-Mead finds
+    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius, "tapered": tool.tip_radius, "drill": 0.0}[tool.shape]
+    row = tool.row()
+    rho_t, h_t, k, rho_max = row[4], row[5], row[6], row[7]
+    conic = tool.shape in ("tapered", "drill")
+    rho = 0.0 if conic else tool.R - r if tool.shape != "ball" else 0.0
+    top = math.atan(k) if conic else math.pi / 2  # the tip ball's cap ends at pi/2 - alpha, where the cone starts
+
     def torus(p):
         phi, b = p
-        th = math.pi / 2 * math.sin(b) ** 2
+        th = top * math.sin(b) ** 2
         w = rho + r * math.sin(th)
         return np.array([w * math.cos(phi), w * math.sin(phi), r - r * math.cos(th)])
 
@@ -315,23 +323,31 @@ def _lower_surface(r: float, rho: float):
         s = math.sin(a) ** 2
         return np.array([rho * s * math.cos(phi), rho * s * math.sin(phi), 0.0])
 
+    def cone(p):
+        phi, a = p
+        w = rho_t + (rho_max - rho_t) * math.sin(a) ** 2
+        return np.array([w * math.cos(phi), w * math.sin(phi), h_t + k * (w - rho_t)])
+
     phis = np.linspace(0, 2 * math.pi, TWIN_PHI, endpoint=False)
     seeds = []
     if r > 0:
-        for th in np.linspace(0, math.pi / 2, TWIN_RADIAL):
-            seeds += [(torus, (p, math.asin(math.sqrt(th / (math.pi / 2))))) for p in phis]
+        for th in np.linspace(0, top, TWIN_RADIAL):
+            seeds += [(torus, (p, math.asin(math.sqrt(th / top)))) for p in (phis if th > 0 else phis[:1])]
     if rho > 0:
         for s in np.linspace(0, 1, TWIN_RADIAL):
-            seeds += [(disc, (p, math.asin(math.sqrt(s)))) for p in phis]
+            seeds += [(disc, (p, math.asin(math.sqrt(s)))) for p in (phis if s > 0 else phis[:1])]
+    if conic:
+        for s in np.linspace(0, 1, 2 * TWIN_RADIAL):
+            seeds += [
+                (cone, (p, math.asin(math.sqrt(s)))) for p in (phis if s > 0 or tool.shape == "tapered" else phis[:1])
+            ]
     return seeds
 
 
 def tool_clearance(projector: Projector, tool, x: float, y: float, tip_z: float, refine: int = 6) -> float:
     """The smallest signed distance (mm, negative inside) from the tool's lower surface,
     its tip at (x, y, tip_z), to the solid: a dense sampling, its smallest values refined."""
-    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
-    rho = tool.R - r if tool.shape != "ball" else 0.0
-    seeds = _lower_surface(r, rho)
+    seeds = _lower_surface(tool)
     base = np.array([x, y, tip_z])
     pts = np.array([fn(p) for fn, p in seeds]) + base
     e = projector.project(pts).e
@@ -342,7 +358,12 @@ def tool_clearance(projector: Projector, tool, x: float, y: float, tip_z: float,
         def d(p, fn=fn):
             return float(projector.project((fn(p) + base)[None]).e[0])
 
-        res = minimize(d, np.array(p0), method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-15, "maxiter": 400})
+        # a first simplex of the samples' spacing (the default's 5 % of a parameter is
+        # nothing at the tool's bottom, where it is 0)
+        p0 = np.array(p0)
+        simplex = [p0, p0 + [2 * math.pi / TWIN_PHI, 0.0], p0 + [0.0, 0.05]]
+        opts = {"xatol": 1e-12, "fatol": 1e-15, "maxiter": 600, "initial_simplex": simplex}
+        res = minimize(d, p0, method="Nelder-Mead", options=opts)
         best = min(best, float(res.fun))
     return best
 

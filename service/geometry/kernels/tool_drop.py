@@ -252,6 +252,65 @@ def _brent_max(qx, qy, rho, r, a, b, x, fx, P, args):
 
 
 @njit(cache=True)
+def circle_max(qx, qy, rho, r, stop, best, P, best_P, args):
+    """The highest of best and f_r on the circle of radius rho about q (f_r: the drop of a
+    ball of radius r, args its drop-cutter's), best_P[:7] its contact and best_P[7:9] the
+    ball's XY where the circle gives it; with stop < 1e300, returns as soon as a value above
+    stop is found (see the module's docstring for what the sampling can miss)."""
+    # the circle: the samples' strict local maxima are refined (on a plane the whole circle
+    # is one plateau, refined nowhere). A sample below the best so far is still computed:
+    # next to a wall's top the peak can stand well above the samples either side of it
+    reach = stop < 1e300  # reachability: only whether the tool stops above `stop` matters
+    # (and then MIN_SAMPLES only: a blocking face the samples miss leaves the point reachable,
+    # its excess the toolpath's — never excused without evidence)
+    n = MIN_SAMPLES if reach else max(MIN_SAMPLES, int(math.ceil(2 * math.pi * rho / SAMPLE_STEP)))
+    g = np.empty(n)
+    h = 2 * math.pi / n
+    for k in range(n):
+        t = k * h
+        # for reachability the ball kernel skips every item that cannot hold it above stop
+        g[k], _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, stop if reach else NEG, stop, P, args)
+        if g[k] > stop:
+            return g[k]
+    if reach:
+        # no sample above: not refined (a peak between samples above stop would be missed,
+        # and the point called reachable — the toolpath blamed, never excused)
+        return best
+    cand = np.full(REFINE, -1)
+    for k in range(n):
+        gk, ga, gb = g[k], g[k - 1], g[(k + 1) % n]
+        if gk <= NEG or gk < ga or gk < gb or (gk == ga and gk == gb):
+            continue
+        # keep the REFINE highest local maxima
+        lo = 0
+        for s in range(1, REFINE):
+            if cand[s] < 0 or (cand[lo] >= 0 and g[cand[s]] < g[cand[lo]]):
+                lo = s
+        if cand[lo] < 0 or g[cand[lo]] < gk:
+            cand[lo] = k
+    top = -1  # the highest sample holds the answer where nothing refines above it (a plateau)
+    for k in range(n):
+        if g[k] > best and (top < 0 or g[k] > g[top]):
+            top = k
+    if top >= 0:
+        t = top * h
+        best, _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, 1e300, P, args)
+        best_P[:7] = P[:7]
+        best_P[7], best_P[8] = qx + rho * math.cos(t), qy + rho * math.sin(t)
+    for s in range(REFINE):
+        k = cand[s]
+        if k < 0 or g[k] < best - REFINE_BELOW:
+            continue
+        t, z = _brent_max(qx, qy, rho, r, (k - 1) * h, (k + 1) * h, k * h, g[k], P, args)
+        if z > best:
+            zz, it = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, 1e300, P, args)
+            best = zz
+            best_P[:7] = P[:7]
+            best_P[7], best_P[8] = qx + rho * math.cos(t), qy + rho * math.sin(t)
+    return best
+
+
+@njit(cache=True)
 def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
     """The highest corner-ball centre over the disc of radius rho about q (the tip is r
     below it), NEG where nothing is under the tool; best_P[:7] the contact of the ball
@@ -338,57 +397,7 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
                 best_P[7], best_P[8] = cx, cy
                 if best > stop:
                     return best
-    # the circle: the samples' strict local maxima are refined (on a plane the whole circle
-    # is one plateau, refined nowhere). A sample below the best so far is still computed:
-    # next to a wall's top the peak can stand well above the samples either side of it
-    reach = stop < 1e300  # reachability: only whether the tool stops above `stop` matters
-    # (and then MIN_SAMPLES only: a blocking face the samples miss leaves the point reachable,
-    # its excess the toolpath's — never excused without evidence)
-    n = MIN_SAMPLES if reach else max(MIN_SAMPLES, int(math.ceil(2 * math.pi * rho / SAMPLE_STEP)))
-    g = np.empty(n)
-    h = 2 * math.pi / n
-    for k in range(n):
-        t = k * h
-        # for reachability the ball kernel skips every item that cannot hold it above stop
-        g[k], _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, stop if reach else NEG, stop, P, args)
-        if g[k] > stop:
-            return g[k]
-    if reach:
-        # no sample above: not refined (a peak between samples above stop would be missed,
-        # and the point called reachable — the toolpath blamed, never excused)
-        return best
-    cand = np.full(REFINE, -1)
-    for k in range(n):
-        gk, ga, gb = g[k], g[k - 1], g[(k + 1) % n]
-        if gk <= NEG or gk < ga or gk < gb or (gk == ga and gk == gb):
-            continue
-        # keep the REFINE highest local maxima
-        lo = 0
-        for s in range(1, REFINE):
-            if cand[s] < 0 or (cand[lo] >= 0 and g[cand[s]] < g[cand[lo]]):
-                lo = s
-        if cand[lo] < 0 or g[cand[lo]] < gk:
-            cand[lo] = k
-    top = -1  # the highest sample holds the answer where nothing refines above it (a plateau)
-    for k in range(n):
-        if g[k] > best and (top < 0 or g[k] > g[top]):
-            top = k
-    if top >= 0:
-        t = top * h
-        best, _ = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, 1e300, P, args)
-        best_P[:7] = P[:7]
-        best_P[7], best_P[8] = qx + rho * math.cos(t), qy + rho * math.sin(t)
-    for s in range(REFINE):
-        k = cand[s]
-        if k < 0 or g[k] < best - REFINE_BELOW:
-            continue
-        t, z = _brent_max(qx, qy, rho, r, (k - 1) * h, (k + 1) * h, k * h, g[k], P, args)
-        if z > best:
-            zz, it = _ball(qx + rho * math.cos(t), qy + rho * math.sin(t), r, NEG, 1e300, P, args)
-            best = zz
-            best_P[:7] = P[:7]
-            best_P[7], best_P[8] = qx + rho * math.cos(t), qy + rho * math.sin(t)
-    return best
+    return circle_max(qx, qy, rho, r, stop, best, P, best_P, args)
 
 
 @njit(parallel=True, cache=True)

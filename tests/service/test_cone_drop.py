@@ -1,0 +1,214 @@
+"""The drop-cutter of tapered ball mills and drills on the exact faces: against the slow twin
+(the exact distance of a dense, refined sampling of the tool's lower surface — tip ball and
+cone), against closed forms at the block's edge and on the dome's spherical cap, its
+reachability against its own heights, the faces it refuses, and against OpenCAMLib's
+ConeCutter and BallConeCutter on the part's STL."""
+
+import json
+import math
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from service.geometry.tool_drop import tool_clearance, tool_drop_reference
+from service.toolpath.tools import Tool, tool_from_json
+
+TAPER_5 = tool_from_json({"shape": "tapered", "tip_radius": 1.0, "taper_angle": 5.0, "flute_length": 30.0})
+TAPER_15 = tool_from_json({"shape": "tapered", "tip_radius": 0.5, "taper_angle": 15.0, "flute_length": 12.0})
+DRILL_60 = Tool("drill", 8.0, point_angle=60.0)
+SPOT_90 = Tool("drill", 10.0, point_angle=90.0)
+TOOLS = [TAPER_5, TAPER_15, DRILL_60]
+IDS = ["taper-5", "taper-15", "drill-60"]
+DELTA = 1e-8
+
+
+def _edge_tolerance(part) -> float:
+    """The B-rep's largest edge tolerance (1.8e-6 mm on the part's intersection edges): within
+    it of an edge the solid's side is the classifier's guess — OpenCascade's and the
+    projection's agree — so a clearance against an edge is known only to it."""
+    from OCP.BRep import BRep_Tool
+    from OCP.TopAbs import TopAbs_EDGE
+    from OCP.TopExp import TopExp_Explorer
+    from OCP.TopoDS import TopoDS
+
+    ex, tol = TopExp_Explorer(part.part.shape, TopAbs_EDGE), 0.0
+    while ex.More():
+        tol = max(tol, BRep_Tool.Tolerance_s(TopoDS.Edge_s(ex.Current())))
+        ex.Next()
+    return tol
+
+
+def _profile_points(part, tool, per_kind=6):
+    """Points where the tool is held by its cone or its rim (not its tip ball), a few per
+    kind of contact (face, edge, vertex, rim), picked from a 0.37 mm grid over the part,
+    with the tool's heights, contacts and their supports."""
+    d = part.tool_dropper(tool)
+    X, Y = np.meshgrid(np.arange(0.0, 200.0, 0.37), np.arange(0.0, 200.0, 0.37))
+    xs, ys = X.ravel(), Y.ravel()
+    z, P, _, _ = d.contacts(xs, ys)
+    dist = np.hypot(P[:, 0] - xs, P[:, 1] - ys)
+    cone = np.isfinite(z) & (dist > tool.row()[4] + 1e-9)
+    rim = cone & (dist >= tool.rho_max - 1e-6)
+    sel = np.nonzero(cone)[0]
+    support = part.projector.project(P[sel]).support
+    rng = np.random.default_rng(3)
+    pick = [rng.choice(sel[support == s], min(per_kind, (support == s).sum()), replace=False)
+            for s in np.unique(support)]  # fmt: skip
+    if rim.any():
+        pick.append(rng.choice(np.nonzero(rim)[0], min(per_kind, rim.sum()), replace=False))
+    i = np.unique(np.concatenate(pick))
+    return xs[i], ys[i], z[i] - d.r, P[i], np.isin(i, np.nonzero(rim)[0])
+
+
+@pytest.mark.parametrize("tool", TOOLS, ids=IDS)
+def test_heights_agree_with_the_exact_twin(part, tool):
+    """Where the cone or the rim holds the tool: the contact it reports lies on the solid
+    (exact distance 0) and on the tool's lower surface at our height — so any lower and the
+    tool enters — and 1e-8 mm above our height the twin finds the tool free (within the
+    B-rep's edge tolerance of an edge). Our height is then the twin's to 1e-8 mm on faces."""
+    from cad.kinds import FACE
+
+    xs, ys, tips, P, _ = _profile_points(part, tool)
+    assert len(xs) >= 12
+    proj = part.projector.project(P)
+    assert np.max(np.abs(proj.e)) < 1e-9
+    rho = np.hypot(P[:, 0] - xs, P[:, 1] - ys)
+    surface = tips + np.array([tool.height(r) for r in rho])
+    assert np.max(np.abs(surface - P[:, 2])) < 1e-9
+    edge_tol = _edge_tolerance(part)
+    assert edge_tol < 1e-5
+    for x, y, t, s in zip(xs, ys, tips, proj.support, strict=True):
+        above = tool_clearance(part.projector, tool, x, y, t + DELTA)
+        assert above >= (-1e-11 if s == FACE else -edge_tol), (x, y, t, s, above)
+
+
+def test_bisection_twin_finds_the_same_height(part):
+    """The twin's own bisection, a millimetre either side, where the cone holds the tool on a
+    face: the same height to 1e-8 mm."""
+    from cad.kinds import FACE
+
+    xs, ys, tips, P, _ = _profile_points(part, TAPER_15, per_kind=3)
+    on_face = np.nonzero(part.projector.project(P).support == FACE)[0][:2]
+    assert len(on_face) == 2
+    for i in on_face:
+        t = tool_drop_reference(part.projector, TAPER_15, xs[i], ys[i], tips[i] - 1.0, tips[i] + 1.0)
+        assert abs(t - tips[i]) < 1e-8
+
+
+def test_closed_forms_at_the_block_edge_and_on_the_cap(part):
+    """The block's outer edge (top z = 0, its side vertical, nothing beyond): the axis d
+    outside it, the tool's tip stands h(d) below the top, ball, cone and all, until the rim.
+    The dome's cap (a sphere of radius rs about c): a 90° spot drill beside it touches it on
+    its circle of 45° slope, at rs sin α above the centre, so its tip is c_z + rs sin α -
+    (|w| - rs cos α) / tan α."""
+    x0, y = part.box[0], 100.0
+    for tool in TOOLS:
+        d_out = np.linspace(0.0, tool.rho_max - 1e-3, 60)
+        got = part.tool_dropper(tool).tips(x0 - d_out, np.full(len(d_out), y))
+        want = -np.array([tool.height(r) for r in d_out])
+        assert np.max(np.abs(got - want)) < 1e-9, tool.describe()
+    fs = part.projector.fs
+    sph = int(np.nonzero(part.face_ids == "normal.blend:cap")[0][0])
+    c, rs = fs.frame[sph, 0], fs.prm[sph, 0]
+    a = math.radians(45.0)
+    d = part.tool_dropper(SPOT_90)
+    w = np.linspace(rs * math.cos(a) + 0.2, rs * math.cos(a) + 1.4, 25)
+    z, P, _, _ = d.contacts(c[0] + w, np.full(len(w), c[1]))
+    on_cap = part.projector.project(P).face == sph
+    assert on_cap.sum() > 20
+    want = c[2] + rs * math.sin(a) - (w - rs * math.cos(a)) / math.tan(a)
+    assert np.max(np.abs((z - d.r - want)[on_cap])) < 1e-9
+
+
+def test_refuses_what_it_cannot_solve(part):
+    """A 118° drill's cone has the slope of the smooth feature's NURBS patch somewhere on it:
+    the contacts inside such a patch are not in the kernel's list, and the tool is refused
+    with the face named, rather than dropped short."""
+    with pytest.raises(ValueError, match="NURBS face as steep as the tool's cone"):
+        part.tool_dropper(Tool("drill", 6.0, point_angle=118.0))
+
+
+def test_reachability_of_the_tool_agrees_with_its_heights(part):
+    """Placed touching nominal points with its matching normal (its tip ball, or its rim
+    where the surface is steeper than its cone): blocked exactly where the tool dropped
+    there stops above the placement; free on the flat top far from walls."""
+    rng = np.random.default_rng(5)
+    x0, y0, _, x1, y1, _ = part.box
+    xs, ys = rng.uniform(x0, x1, 400), rng.uniform(y0, y1, 400)
+    nom = part.dropper(0.0).drop(xs, ys)
+    hit = np.isfinite(nom.z)
+    for tool in TOOLS:
+        d = part.tool_dropper(tool)
+        tips = d.touching(nom.P[hit], nom.n[hit])
+        blocked = d.blocked(tips, 1e-6)
+        stops = d.tips(tips[:, 0], tips[:, 1])
+        assert np.array_equal(blocked, stops > tips[:, 2] + 1e-6)
+        assert (~blocked).sum() > 100
+        assert np.max(np.abs(stops[~blocked] - tips[~blocked, 2])) <= 1e-6
+
+
+OCL_SCRIPT = textwrap.dedent(
+    """
+    import json, math, sys
+    import numpy as np, opencamlib as ocl
+    tri = np.load(sys.argv[1]); xs = np.load(sys.argv[2]); ys = np.load(sys.argv[3])
+    kind, a, b, angle, z_min = sys.argv[4], float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7]), float(sys.argv[8])
+    s = ocl.STLSurf()
+    for t in tri:
+        s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
+    cut = ocl.ConeCutter(a, angle, 30.0) if kind == "cone" else ocl.BallConeCutter(a, b, angle)
+    d = ocl.BatchDropCutter(); d.setSTL(s); d.setCutter(cut); d.setThreads(1)
+    for x, y in zip(xs, ys):
+        d.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
+    d.run()
+    print(json.dumps([p.z for p in d.getCLPoints()]))
+    """
+)
+
+
+@pytest.mark.parametrize("tool", [DRILL_60, TAPER_15], ids=["ConeCutter", "BallConeCutter"])
+def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
+    """OpenCAMLib's BatchDropCutter (in a subprocess) with its ConeCutter (the drill) and
+    BallConeCutter (the tapered ball: ball diameter 2 rt, cone to D at the taper), on the
+    part's STL at 0.002 mm, over the grooves, the normal blend, the butterfly and the smooth
+    feature: the tip heights agree within the mesh's chordal error along the contact
+    normal; where they do not, the exact twin halfway between says which is right."""
+    from cad.export import mesh
+
+    m = mesh(part.part, 0.002, 2.0)
+    tri = m.vertices[m.triangles]
+    xs, ys = np.meshgrid(np.arange(20.0, 190.0, 2.5), np.arange(60.0, 195.0, 2.5))
+    xs, ys = xs.ravel(), ys.ravel()
+    files = []
+    for name, arr in (("tri", tri), ("xs", xs), ("ys", ys)):
+        files.append(tmp_path / f"{name}.npy")
+        np.save(files[-1], arr)
+    z_min = part.box[2] - 1.0
+    if tool.shape == "drill":
+        args = ["cone", tool.diameter, 0.0, math.radians(tool.point_angle / 2)]
+    else:
+        args = ["ballcone", 2 * tool.tip_radius, 2 * tool.rho_max, math.radians(tool.taper_angle)]
+    run = subprocess.run([sys.executable, "-c", OCL_SCRIPT, *map(str, files), *map(str, args), str(z_min)],
+                         capture_output=True, text=True, timeout=600)  # fmt: skip
+    if run.returncode < 0:
+        pytest.skip(f"OpenCAMLib's BatchDropCutter died (signal {-run.returncode}) on this mesh")
+    assert run.returncode == 0, run.stderr
+    theirs = np.array(json.loads(run.stdout))
+    d = part.tool_dropper(tool)
+    drop = d.drop(xs, ys)
+    ours = drop.z - d.r
+    on = theirs > z_min + 1e-6
+    assert np.array_equal(on, np.isfinite(ours))
+    nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
+    gap = np.where(on, np.abs(theirs - ours) * nz, 0.0)
+    differ = np.nonzero(gap > 0.002 * 1.5)[0]
+    assert len(differ) < 0.05 * on.sum()
+    for i in differ[np.argsort(-gap[differ])][:8]:
+        mid = (theirs[i] + ours[i]) / 2
+        clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
+        assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
+    rest = np.delete(gap, differ)
+    print(f"{tool.describe()}: {on.sum()} points, {len(differ)} apart, elsewhere max {rest.max():.1e} mm")
