@@ -160,7 +160,8 @@ class ToolOut(BaseModel):
     diameter: float
     description: str
     reachability: bool = Field(
-        description="whether excess under it can be judged unreachable (ball, flat and bull-nose tools)"
+        description="whether excess under it can be judged unreachable: true where the part has a drop-cutter "
+        "for the tool (every shape, unless a face is one the tool's cone cannot be solved on)"
     )
 
 

@@ -1,5 +1,6 @@
-"""Drop-cutter speed of the flat and bull-nose end mills: ours on the exact faces against
-OpenCAMLib's BatchDropCutter (CylCutter, BullCutter) on the part's STL, on the same points
+"""Drop-cutter speed of the flat and bull-nose end mills, a drill and a tapered ball: ours on the
+exact faces against OpenCAMLib's BatchDropCutter (CylCutter, BullCutter, ConeCutter,
+BallConeCutter) on the part's STL, on the same points
 (a zig-zag over the whole part every `step` mm), in the same run, on two meshes: the STL
 download's defaults (0.01 mm, 5 deg) and a fine one (0.001 mm, 2 deg) — the one to agree
 with to its chordal error; OpenCAMLib's time grows with the triangles under the cutter, ours
@@ -12,6 +13,7 @@ more than the mesh explains, the exact twin (`tool_clearance`) says which side i
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 import tempfile
@@ -25,29 +27,47 @@ import numpy as np
 from cad.export import mesh
 from service.geometry.nominal import nominal_part
 from service.geometry.tool_drop import tool_clearance
-from service.toolpath.tools import Tool
+from service.toolpath.tools import Tool, tool_from_json
 
 MESHES = (("STL at download defaults", 0.01, 5.0), ("fine STL", 0.001, 2.0))
 if "--fine-flat" in sys.argv:  # a look at one case
     MESHES = MESHES[1:]
-TOOLS = {"CylCutter": Tool("flat", 10.0), "BullCutter": Tool("bull", 10.0, corner_radius=2.0)}
+TOOLS = {
+    "CylCutter": Tool("flat", 10.0),
+    "BullCutter": Tool("bull", 10.0, corner_radius=2.0),
+    "ConeCutter": Tool("drill", 8.0, point_angle=60.0),
+    "BallConeCutter": tool_from_json(
+        {"shape": "tapered", "tip_radius": 0.5, "taper_angle": 15.0, "flute_length": 12.0}
+    ),
+}
 TWIN_CHECKS = 6
 
 OCL = """
 import json, sys, time
 import numpy as np, opencamlib as ocl
 tri = np.load(sys.argv[1]); xs = np.load(sys.argv[2]); ys = np.load(sys.argv[3])
-shape, d, r, z_min, threads = sys.argv[4], float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7]), int(sys.argv[8])
+name, (a, b, c), z_min, threads = sys.argv[4], map(float, sys.argv[5:8]), float(sys.argv[8]), int(sys.argv[9])
 s = ocl.STLSurf()
 for t in tri:
     s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
-cut = ocl.CylCutter(d, 30.0) if shape == "flat" else ocl.BullCutter(d, r, 30.0)
+cut = {"CylCutter": lambda: ocl.CylCutter(a, c), "BullCutter": lambda: ocl.BullCutter(a, b, c),
+       "ConeCutter": lambda: ocl.ConeCutter(a, b, c), "BallConeCutter": lambda: ocl.BallConeCutter(a, b, c)}[name]()
 b = ocl.BatchDropCutter(); b.setSTL(s); b.setCutter(cut); b.setThreads(threads)
 for x, y in zip(xs, ys):
     b.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
 t = time.perf_counter(); b.run(); sec = time.perf_counter() - t
 print(json.dumps({"z": [p.z for p in b.getCLPoints()], "seconds": sec}))
 """
+
+
+def _ocl_args(tool: Tool) -> tuple[float, float, float]:
+    """The three numbers of OpenCAMLib's cutter for the tool (lengths 30 mm: longer than any
+    wall of the part)."""
+    if tool.shape == "drill":
+        return tool.diameter, math.radians(tool.point_angle / 2), 30.0
+    if tool.shape == "tapered":
+        return 2 * tool.tip_radius, 2 * tool.rho_max, math.radians(tool.taper_angle)
+    return tool.diameter, tool.corner_radius, 30.0
 
 
 def main(step: float = 1.0, threads: int = 2) -> None:
@@ -80,11 +100,8 @@ def main(step: float = 1.0, threads: int = 2) -> None:
                     continue
                 drop, t_ours, r = ours[cutter]
                 tips = drop.z - r
-                run = subprocess.run(
-                    [sys.executable, "-c", OCL, *files, tool.shape, str(tool.diameter), str(tool.corner_radius),
-                     str(z_min), str(threads)],
-                    capture_output=True, text=True,
-                )  # fmt: skip
+                run = subprocess.run([sys.executable, "-c", OCL, *files, cutter, *map(str, _ocl_args(tool)), str(z_min),
+                                      str(threads)], capture_output=True, text=True)  # fmt: skip
                 if run.returncode != 0:
                     print(f"  OpenCAMLib {cutter}: died (exit {run.returncode}) on this mesh: {run.stderr[-200:]}")
                     continue

@@ -106,6 +106,8 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             changes.append((first, SKIPPED))
             continue
         found = table.get(number) if table is not None else comments.get(number)
+        if isinstance(found, str) and len(numbers) == 1 and tool is not None:
+            found = None  # a comment that cannot define the only tool: the request's tool is it
         if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
             # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
             found = tool if tool is not None else ball(float(req.tool_radius))  # type: ignore[arg-type]

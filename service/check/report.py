@@ -18,7 +18,7 @@ import numpy as np
 
 from service import __version__
 from service.check.render import write_feature_renders, write_render
-from service.check.run import REACH_SHAPES, STATUSES, CheckResult
+from service.check.run import STATUSES, CheckResult
 from service.check.tally import Chunk, Tally
 from service.check.view import view_data
 
@@ -81,7 +81,7 @@ def summarize(res, report_id: str | None = None, parameters: dict | None = None)
         for k in range(len(w.get("over", ())))
     ]
     tools = [
-        {"index": i, **t.as_json(), "reachability": t.shape in REACH_SHAPES}
+        {"index": i, **t.as_json(), "reachability": part.reach_known(t)}
         for i, t in enumerate(getattr(res, "tools", []))
     ]
     return {

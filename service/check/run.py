@@ -28,7 +28,6 @@ from service.geometry.nominal_cache import NominalCache
 from service.toolpath.model import Toolpath
 from service.toolpath.tools import Tool, ball
 
-REACH_SHAPES = ("ball", "flat", "bull")  # the tools whose reach the drop-cutter knows
 STATUSES = ("in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable")
 IN_BAND, EXCESS, GOUGE, UNREACHABLE, UNCUT, NOT_CHECKABLE = range(6)
 
@@ -378,14 +377,15 @@ def check_tile(
         # the tool of the segment that machined each point, placed touching the point with
         # its own surface's normal (a ball: centred at Q + R n; a flat or bull-nose end:
         # its corner ball there, on the corner circle), then dropped (service.geometry.
-        # tool_drop). A tapered tool's or a drill's reach is not known yet: its excess
-        # stays the toolpath's (a verdict is never better than the evidence)
+        # tool_drop, cone_drop). A tool the part has no drop-cutter for (a face it cannot
+        # solve: NominalPart.reach_known) leaves its excess the toolpath's (a verdict is
+        # never better than the evidence)
         seg_exc = seg[jj[kk], ii[kk]]
         t_exc = _of_segment(s.tool_of_seg, seg_exc, -1)
         reach = np.ones(len(exc), bool)
         for t_index, tool in enumerate(s.tools):
             mine = np.nonzero(t_exc == t_index)[0]
-            if tool.shape not in REACH_SHAPES or not len(mine):
+            if not len(mine) or not part.reach_known(tool):
                 continue
             dropper = part.tool_dropper(tool)
             at = (jj[kk[mine]], ii[kk[mine]])

@@ -210,8 +210,10 @@ def candidates(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanPar
             z, P, n, _ = dropper.contacts(at[:, 0], at[:, 1])  # z: the corner ball's centre, r over the tip
             near = np.abs(z - dropper.r - at[:, 2]) <= p.contact_tolerance
             P = np.where(np.isfinite(P), P, 0.0)
-            e, _, _, face, support, flag = part.projector.project_kernel(P)
-            near &= np.isfinite(z) & (np.abs(e) <= 1e-6)
+            e, _, n_face, face, support, flag = part.projector.project_kernel(P)
+            # a contact of the face proper: its normal the face's (not the tool's own at an
+            # edge it rests on — a point exactly on the edge may project onto either face)
+            near &= np.isfinite(z) & (np.abs(e) <= 1e-6) & (np.einsum("ij,ij->i", n, n_face) >= 1 - 1e-9)
         # on a face proper: an edge's or a vertex's pseudo-normal is no measuring direction;
         # nor is a point the kernel flags (its nearest point near a trimming boundary, so near
         # an edge: OpenCascade would settle it, at 5 ms a point, for a point a CMM should not
@@ -269,25 +271,19 @@ def face_areas(part: NominalPart) -> np.ndarray:
     return part._face_areas  # type: ignore[attr-defined]
 
 
-PLAN_SHAPES = ("ball", "flat", "bull")  # the cutters whose contact points a drop-cutter finds
-
-
-def require_plannable(path: Toolpath) -> None:
+def require_plannable(path: Toolpath, part: NominalPart) -> None:
     """A plan's contact points come from the drop-cutter of each tool: refuse a toolpath with
-    a tool that has none yet (tapered, drill)."""
-    other = [t for t in path.tools or [] if t.shape not in PLAN_SHAPES]
-    if other:
-        used = ", ".join(t.describe() for t in other)
-        raise ParameterError(
-            "report",
-            f"a probe plan is made from the CL points of ball, flat and bull-nose tools; this toolpath also "
-            f"uses {used}, whose contact points are not found yet",
-        )
+    a tool whose drop-cutter refuses a face of the part (cone_drop.ConeDropper), naming it."""
+    for t in path.tools or []:
+        try:
+            part.tool_dropper(t)
+        except ValueError as exc:
+            raise ParameterError("report", f"a probe plan is made from the CL points' contacts; {exc}") from None
 
 
 def probe_plan(part: NominalPart, path: Toolpath, tool_radius: float, p: PlanParams | None = None) -> Plan:
     """The plan: chosen points that the stylus reaches, and those left out with their reason."""
-    require_plannable(path)
+    require_plannable(path, part)
     p = p or PlanParams()
     t0 = time.perf_counter()
     cl, P, n, face, total = select(part, path, tool_radius, p)

@@ -37,6 +37,7 @@ class NominalPart:
         self.face_ids = np.array([lab.id for lab in part.labels])
         self.face_features = np.array([lab.feature for lab in part.labels])
         self._droppers: dict[float, DropCutter] = {}
+        self._tool_droppers: dict[tuple, ToolDropper | ConeDropper | ValueError] = {}
         self._key: str | None = None  # the exact faces' fingerprint, for the nominal cache
 
     def dropper(self, tool_radius: float) -> DropCutter:
@@ -49,13 +50,37 @@ class NominalPart:
         return self._droppers[key]
 
     def tool_dropper(self, tool) -> ToolDropper | ConeDropper:
-        """The drop-cutter of a tool (service.toolpath.tools.Tool): a ball, flat or bull-nose
-        end on the ball drop-cutter of its corner radius; a tapered tool or a drill on its
-        tip ball's and the solid's height field."""
-        if tool.shape in ("tapered", "drill"):
-            return ConeDropper(self.projector, tool, self.dropper(tool.centre_height), self.dropper(0.0))
-        r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
-        return ToolDropper(self.projector, tool, self.dropper(r))
+        """The drop-cutter of a tool (service.toolpath.tools.Tool), built once per cutting
+        profile: a ball, flat or bull-nose end on the ball drop-cutter of its corner radius;
+        a tapered tool or a drill on its tip ball's and the solid's height field. ValueError
+        where the part has a face it cannot solve for that tool (cone_drop.ConeDropper)."""
+        key = tuple(np.round(tool.row(), 12))
+        kept = self._tool_droppers.get(key)
+        if isinstance(kept, ValueError):
+            raise kept
+        if kept is None:
+            try:
+                if tool.shape in ("tapered", "drill"):
+                    kept = ConeDropper(self.projector, tool, self.dropper(tool.centre_height), self.dropper(0.0))
+                else:
+                    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
+                    kept = ToolDropper(self.projector, tool, self.dropper(r))
+            except ValueError as refused:
+                kept = refused
+            if len(self._tool_droppers) >= 8:
+                self._tool_droppers.pop(next(iter(self._tool_droppers)))
+            self._tool_droppers[key] = kept
+            if isinstance(kept, ValueError):
+                raise kept
+        return kept
+
+    def reach_known(self, tool) -> bool:
+        """Whether this part has a drop-cutter for the tool: its reach can be checked."""
+        try:
+            self.tool_dropper(tool)
+        except ValueError:
+            return False
+        return True
 
     def drop(self, xs, ys, tool_radius: float) -> np.ndarray:
         """Drop-cutter heights of the ball centre at (xs, ys), NaN off the part (see

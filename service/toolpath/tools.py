@@ -373,6 +373,8 @@ _MASTERCAM = re.compile(r"\(\s*T(\d+)\s*\|\s*([^|)]*?)\s*\|[^)]*?TOOL DIA\.\s*-\
 
 def _shape_of(name: str, d: float, cr: float) -> str | None:
     n = name.upper()
+    if "TAPER" in n:
+        return "tapered"
     if any(w in n for w in ("DRILL", "TAP", "REAMER", "BORING", "CHAMFER", "THREAD", "ENGRAV", "SPOT")):
         return None
     if "BALL" in n or (cr > 0 and abs(cr - d / 2) <= 1e-6 * max(1.0, d)):
@@ -399,9 +401,11 @@ def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
         if shape is None:
             out.setdefault(t, f"T{t} is a {name.strip().lower()}: not a milling cutter the check simulates")
             continue
-        if taper and float(taper) > 0:
+        if shape == "tapered" or (taper and float(taper) > 0):
             out.setdefault(
-                t, f"T{t} ({name.strip()}, taper {taper}°): a tapered tool needs its flute length: give a tool table"
+                t,
+                f"T{t} ({name.strip()}{f', taper {taper}°' if taper else ''}): a tapered tool needs its flute length, "
+                "which no post's comment gives: give a tool table (or tool= for a program's only tool)",
             )
             continue
         try:

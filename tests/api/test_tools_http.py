@@ -45,11 +45,18 @@ def test_three_tool_changes_over_http(client, server):
     changes = [k + 1 for k, text in enumerate(lines) if text.startswith(("T2 M6", "T3 M6"))]
     tools_planned = {sum(q["toolpath_line"] > c for c in changes) for q in points}
     assert len(points) > 0 and len(tools_planned) >= 2, tools_planned
-    # a tapered tool has none yet: its program's plan is a 422 that names it, nothing stored
+    # a tapered tool has its drop-cutter too: its program gets a plan
     rep2 = _with_table(client, '{"1": "flat,10", "2": "tapered,1,5,30", "3": "ball,10"}', grid_step=0.5)
+    assert [t["reachability"] for t in rep2["tools"]] == [True, True, True]
+    assert client.post(f"/v1/reports/{rep2['id']}/probe-plans", json={}).status_code == 201
+    # a 118° drill's cone has the slope of the smooth feature's NURBS patch: the part has no
+    # drop-cutter for it, the report says so, and its program's plan is a 422 that names it,
+    # nothing stored
+    rep3 = _with_table(client, '{"1": "flat,10", "2": "drill,6,118", "3": "ball,10"}', grid_step=0.5)
+    assert [t["reachability"] for t in rep3["tools"]] == [True, False, True]
     before = set((server.data_dir / "plans").glob("*"))
-    body = assert_problem(client.post(f"/v1/reports/{rep2['id']}/probe-plans", json={}), 422)
-    assert "tapered" in body["detail"]
+    body = assert_problem(client.post(f"/v1/reports/{rep3['id']}/probe-plans", json={}), 422)
+    assert "drill D6 118°" in body["detail"]
     assert set((server.data_dir / "plans").glob("*")) == before
 
 

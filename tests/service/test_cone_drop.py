@@ -212,3 +212,53 @@ def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
         assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
     rest = np.delete(gap, differ)
     print(f"{tool.describe()}: {on.sum()} points, {len(differ)} apart, elsewhere max {rest.max():.1e} mm")
+
+
+def test_technique_a_with_a_tapered_ball_checks_clean_in_the_groove(part):
+    """Technique a with a tapered ball (tip radius 1, 5°, flutes 30) over the tangent groove,
+    written as G-code (its tool given with the request: no post's comment carries a flute
+    length) and checked back: no gouge, no excess — its passes include those where its tip is
+    at a wall's foot and its cone at the wall's top — and what it leaves unreachable is the
+    groove's foot along its walls, where the cone stands off them."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import EXCESS, GOUGE, IN_BAND, UNREACHABLE, run_check
+    from service.toolpath.formats.gcode import write_gcode
+    from service.toolpath.generate import GenerateParams, generate
+
+    window, region = (78.0, 150.0, 102.0, 200.0), "80,152,100,198"
+    gp = GenerateParams(tool_shape="tapered", tool_radius=1.0, taper_angle=5.0, flute_length=30.0, window=window,
+                        scallop=0.02)  # fmt: skip
+    tp = generate(part, gp)
+    assert tp.tools[0].describe() == TAPER_5.describe()
+    req = CheckRequest(grid_step=0.1, region=region, tool="tapered,1,5,30", scallop=0.02)
+    path, params = prepare(write_gcode(tp).encode(), req)
+    res = run_check(path, params, part)
+    assert not (res.status == GOUGE).any() and not (res.status == EXCESS).any()
+    assert np.mean(res.status == IN_BAND) > 0.9
+    face = part.face_ids[np.maximum(res.face, 0)].astype(str)
+    walls = np.char.startswith(face, "groove.tangent:wall") | np.char.startswith(face, "groove.tangent:end")
+    assert (res.status[walls] == UNREACHABLE).mean() > 0.85  # the cone cannot lie against a vertical wall
+    unreachable = set(face[res.status == UNREACHABLE])
+    assert unreachable <= {"block:top", "groove.tangent:bottom", "groove.tangent:end:+y", "groove.tangent:end:-y",
+                           "groove.tangent:wall:+x", "groove.tangent:wall:-x"}  # fmt: skip
+
+
+def test_technique_a_with_a_drill_leaves_its_cusp(part):
+    """Technique a with a 60° drill at a 1 mm step-over on the block top: no gouge, and the
+    cusp between passes is its cone's closed form, (s / 2) / tan 30°."""
+    from service.check.certify import prepare
+    from service.check.params import CheckRequest
+    from service.check.run import GOUGE, run_check
+    from service.toolpath.formats.gcode import write_gcode
+    from service.toolpath.generate import GenerateParams, generate
+
+    window = (5.0, 33.0, 21.0, 44.0)  # the block top, 4 mm or more from its edge and from features
+    gp = GenerateParams(tool_shape="drill", tool_radius=4.0, point_angle=60.0, step_over=1.0, window=window)
+    tp = generate(part, gp)
+    assert tp.tools[0].describe() == DRILL_60.describe()
+    path, params = prepare(write_gcode(tp).encode(), CheckRequest(grid_step=0.05, region="9,36,17,41"))
+    assert path.tools[0].describe() == DRILL_60.describe()  # read back from the Fusion-style comment
+    res = run_check(path, params, part)
+    assert not (res.status == GOUGE).any()
+    assert np.nanmax(res.e) == pytest.approx(0.5 / math.tan(math.radians(30.0)), abs=1e-6)

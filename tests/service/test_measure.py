@@ -166,17 +166,39 @@ def test_a_bull_nose_toolpath_gets_a_plan_and_its_e_s(part):
 
 
 def test_a_plan_of_a_tool_with_no_drop_cutter_is_refused_with_the_tool(part):
-    """A tapered ball's contact points are not found yet: its plan is a 422 that names it."""
+    """A 118° drill's drop-cutter refuses the smooth feature's NURBS patch (its slope is the
+    cone's somewhere): its plan is a 422 that names the tool and the face."""
     from service.errors import ParameterError
     from service.toolpath.model import Toolpath
     from service.toolpath.tools import Tool
 
-    tool = Tool("tapered", diameter=0.0, tip_radius=1.0, taper_angle=5.0, flute_length=20.0)
+    tool = Tool("drill", 6.0, point_angle=118.0)
     pts = np.array([[10.0, 10.0, 30.0], [20.0, 10.0, 30.0]])
     path = Toolpath(pts, np.zeros(2, bool), np.full(2, 500.0), np.arange(1, 3), np.zeros(2, bool),
                     tools=[tool], tool=np.zeros(2, np.int64))  # fmt: skip
-    with pytest.raises(ParameterError, match="tapered"):
+    with pytest.raises(ParameterError, match="drill D6 118°.*NURBS face"):
         probe_plan(part, path, 5.0)
+
+
+def test_a_tapered_toolpath_gets_a_plan_and_its_e_s(part):
+    """Technique a with a tapered ball (tip radius 1, 5°) over the tangent groove: a probe plan
+    from its CL points (contacts from the tapered drop-cutter: the tip ball's and the cone's),
+    its points on the exact faces, and e_s along their normals within what technique a leaves."""
+    window = (78.0, 150.0, 102.0, 200.0)
+    gp = GenerateParams(tool_shape="tapered", tool_radius=1.0, taper_angle=5.0, flute_length=30.0, window=window,
+                        scallop=0.02)  # fmt: skip
+    path = generate(part, gp)
+    assert path.tools[0].shape == "tapered"
+    plan = plan_json(probe_plan(part, path, 5.0, PlanParams(spacing=4.0)))
+    assert len(plan["points"]) >= 10
+    P = np.array([q["P"] for q in plan["points"]])
+    n = np.array([q["n"] for q in plan["points"]])
+    assert np.abs(part.projector.project(P).e).max() < 1e-6
+    assert {q["feature"] for q in plan["points"]} >= {"groove.tangent"}
+    e_s = simulated_for(path, P, n, 5.0)
+    ok = np.isfinite(e_s)
+    assert ok.mean() > 0.9
+    assert e_s[ok].max() < 0.03 + 1e-9 and e_s[ok].min() > -gp.chordal  # the scallop; the chords at the edges
 
 
 def test_the_segment_bins_keep_what_the_box_test_over_all_keeps():

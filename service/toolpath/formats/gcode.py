@@ -170,8 +170,12 @@ def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, fee
     out = ["%", "(millcert toolpath, reference " + path.reference + ")"]
     if path.tools and len(path.tools) == 1:  # the tool as Fusion/HSM's posts name it, read back
         t = path.tools[0]
-        kind = {"flat": "FLAT END MILL", "bull": "BULL NOSE END MILL", "ball": "BALL END MILL"}[t.shape]
-        out.append(f"(T1 D={t.diameter:g} CR={t.corner_radius if t.shape != 'ball' else t.diameter / 2:g} - {kind})")
+        # (a tapered mill's flute length is in no post's comment: its check needs the tool given)
+        kind = {"flat": "FLAT END MILL", "bull": "BULL NOSE END MILL", "ball": "BALL END MILL",
+                "tapered": "TAPERED MILL", "drill": "DRILL"}[t.shape]  # fmt: skip
+        cr = {"ball": t.diameter / 2, "tapered": t.tip_radius}.get(t.shape, t.corner_radius)
+        taper = {"tapered": t.taper_angle, "drill": t.point_angle}.get(t.shape)
+        out.append(f"(T1 D={t.diameter:g} CR={cr:g}{f' TAPER={taper:g}DEG' if taper else ''} - {kind})")
     out.append("G21 G90 G17 G40 G49 G54")
     if path.tools and len(path.tools) == 1:
         out.append("T1 M6")

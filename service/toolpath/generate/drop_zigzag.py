@@ -34,10 +34,13 @@ from service.toolpath.generate.params import (
     GenerateParams,
     flat_step_over,
     plane_scallop,
+    profile_radius,
+    profile_step_over,
     to_toolpath,
     tool_of,
 )
 from service.toolpath.model import Reference, Toolpath
+from service.toolpath.tools import Tool
 
 MIN_INTERVAL = 1e-3  # mm: a chord still failing at this length spans a jump of the height
 MAX_REFINE = 12  # halvings of BASE_SPACING at most
@@ -250,17 +253,21 @@ def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb, ca, cb) -> np.ndarray
     return h
 
 
-def _wall_offsets(part: NominalPart, R: float, axis: int) -> np.ndarray:
+def _wall_offsets(part: NominalPart, R: float, axis: int, tool: Tool | None = None) -> np.ndarray:
     """Where a ball touches a vertical wall facing along `axis` (0: x, 1: y): planes facing
     +-axis, and vertical cylinders at their extremes along it. A pass along such a wall at
     any other position leaves material at its foot however fine the step; across one, the
     drop-cutter jumps there; and between two walls 2R apart (the features' clearance) it is
     the only position where the ball gets down. The values are not rounded: a ball off by
-    5e-10 towards a wall would rest on its top edge (its rise sqrt(2 R 5e-10) is over GRAZE)."""
+    5e-10 towards a wall would rest on its top edge (its rise sqrt(2 R 5e-10) is over GRAZE).
+    A tapered ball or a drill (`tool`) gets nearest a wall of height H where its tip is at the
+    wall's foot and its cone at the wall's top, h⁻¹(H) from it (its rim, past the flutes)."""
     fs = part.projector.fs
     out = []
     for f in range(fs.n_faces):
         Z = fs.frame[f, 3]
+        if tool is not None:
+            R = profile_radius(tool, float(fs.box[f, 5] - fs.box[f, 2]))
         if fs.kind[f] == PLANE and abs(abs(Z[axis]) - 1) < 1e-9:
             out.append(fs.frame[f, 0, axis] + fs.sgn[f] * Z[axis] * R)
         elif fs.kind[f] == CYLINDER and abs(abs(Z[2]) - 1) < 1e-9:
@@ -273,6 +280,12 @@ def _wall_offsets(part: NominalPart, R: float, axis: int) -> np.ndarray:
     return v
 
 
+def _side_radius(p: GenerateParams) -> float:
+    """How far from its axis the tool touches a vertical wall: R, or a tapered ball's or a
+    drill's radius at the end of its flutes (its cylinder above flush with the wall)."""
+    return tool_of(p).rho_max if p.tool_shape in ("tapered", "drill") else p.tool_radius
+
+
 def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y0, y1):
     """The passes' y: every flat step-over, or fitted pass by pass (curvature-aware), and in
     both cases the passes along walls parallel to them."""
@@ -281,9 +294,12 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     # the fitted step-over reads the cusp between passes: a ball's from its circles, a
     # bull-nose's from the two swept tools. A flat end stays at the flat step-over: on a plane it
     # leaves no cusp, and on a slope a sawtooth that no practical step-over brings under hc
+    # a tapered ball or a drill: the flat step-over of its profile (its cone's cusp on steep
+    # ground is not fitted)
     fitted = p.step_over is None and p.curvature_aware and p.tool_shape in ("ball", "bull")
     r = {"ball": R, "flat": 0.0}.get(p.tool_shape, p.corner_radius)
-    s_flat = p.step_over or flat_step_over(R, hc, r)
+    conic = p.tool_shape in ("tapered", "drill")
+    s_flat = p.step_over or (profile_step_over(tool_of(p), hc) if conic else flat_step_over(R, hc, r))
     # the smallest step: a quarter of the flat one (a ball), of a ball of the corner radius (a
     # bull-nose: where its corner does the cutting, on a slope); the largest, four times the
     # flat one within the tool's diameter (where its neighbour's envelope still meets)
@@ -295,10 +311,11 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
             f"the window would need up to {passes:,.0f} passes (over {limits.max_passes:,}): a larger "
             f"{'step-over' if p.step_over else 'scallop height'} or a smaller window",
         )
-    critical = _wall_offsets(part, R, 1)
+    side, conic_tool = _side_radius(p), (tool_of(p) if conic else None)
+    critical = _wall_offsets(part, side, 1, conic_tool)
     critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
     xs = np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / BASE_SPACING)) + 1))
-    wx = _wall_offsets(part, R, 0)
+    wx = _wall_offsets(part, side, 0, conic_tool)
     xs = np.unique(
         np.concatenate(
             [
@@ -363,14 +380,15 @@ def drop_cutter_zigzag(
     """Technique a over the window (the part's extent by default); `progress(fraction, stage)`
     per pass."""
     R = p.tool_radius
-    # a ball's own drop-cutter, or a flat or bull-nose end's (the corner balls over its disc)
+    # a ball's own drop-cutter, or another tool's (kernels.tool_drop, kernels.cone_drop)
     dropper = part.dropper(R) if p.tool_shape == "ball" else part.tool_dropper(tool_of(p))
-    # by default the part's extent grown by 0.7 R: the ball rolls over the outer edges (and,
-    # within R of the corners, over the corner vertices) and reaches every point of the top
-    m = OVERRUN * R
+    # by default the part's extent grown by 0.7 of the tool's side radius: the ball rolls over
+    # the outer edges (and, within R of the corners, over the corner vertices) and reaches
+    # every point of the top
+    m = OVERRUN * _side_radius(p)
     x0, y0, x1, y1 = p.window or (part.box[0] - m, part.box[1] - m, part.box[3] + m, part.box[4] + m)
     ys = _pass_ys(part, p, limits, dropper, x0, x1, y0, y1)
-    wx = _wall_offsets(part, R, 0)
+    wx = _wall_offsets(part, _side_radius(p), 0, tool_of(p) if p.tool_shape in ("tapered", "drill") else None)
     tx = (wx[(wx > x0) & (wx < x1)] - x0) / (x1 - x0)
     chunks = []
     last = None

@@ -15,10 +15,10 @@ from service.errors import ParameterError
 from service.fields import check_fields, param
 from service.toolpath.formats.registry import FormatName
 from service.toolpath.model import REFERENCES, Reference, Toolpath
-from service.toolpath.tools import Tool
+from service.toolpath.tools import Tool, tool_from_json
 
 Technique = Literal["a", "b"]
-ToolShape = Literal["ball", "flat", "bull"]
+ToolShape = Literal["ball", "flat", "bull", "tapered", "drill"]
 TECHNIQUES: tuple[str, ...] = get_args(Technique)
 BASE_SPACING = 0.25  # mm: first sampling along a pass (technique a), or along a plane (b)
 MAX_WINDOW = 100_000.0  # mm: a window's coordinates within this (a machine's reach, and then some)
@@ -63,9 +63,17 @@ class GenerateParams:
         "a: drop-cutter zig-zag on the exact faces (inverse offset); "
         "b: offset surfaces CL = CC + R n, parametric normal, no interference check",
     )
-    tool_radius: float = param(5.0, "tool radius R (D/2), mm", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS)
-    tool_shape: ToolShape = param("ball", "the cutter: ball, flat or bull (bull-nose: give corner_radius)")
+    tool_radius: float = param(
+        5.0, "tool radius R (D/2), mm; a tapered ball's tip radius", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
+    )
+    tool_shape: ToolShape = param(
+        "ball",
+        "the cutter: ball, flat, bull (give corner_radius), tapered (taper_angle, flute_length) or drill (point_angle)",
+    )
     corner_radius: float = param(0.0, "bull-nose corner radius r, mm (0 < r < R)", ge=0.0, le=MAX_TOOL_RADIUS)
+    taper_angle: float = param(0.0, "tapered ball: the taper's half-angle, degrees (0 < a < 45)", ge=0.0, le=45.0)
+    flute_length: float = param(0.0, "tapered ball: the flutes' length from the tip, mm", ge=0.0, le=1000.0)
+    point_angle: float = param(0.0, "drill: the point's included angle, degrees (118, 90)", ge=0.0, le=180.0)
     chordal: float = param(0.01, "Mt: chordal deviation along a pass, mm", ge=0.0001, le=1)
     scallop: float = param(0.01, "hc: scallop height between passes, mm", ge=0.0001, le=1)
     reference: Reference = param("tip", "the CL point written out")
@@ -84,7 +92,9 @@ class GenerateParams:
         if self.reference not in REFERENCES:
             raise ParameterError("reference", f"must be one of {', '.join(REFERENCES)}, got {self.reference!r}")
         if self.tool_shape not in get_args(ToolShape):
-            raise ParameterError("tool_shape", f"must be one of ball, flat, bull, got {self.tool_shape!r}")
+            raise ParameterError(
+                "tool_shape", f"must be one of {', '.join(get_args(ToolShape))}, got {self.tool_shape!r}"
+            )
         check_fields(self)
         if self.tool_shape == "bull" and not 0 < self.corner_radius < self.tool_radius:
             raise ParameterError(
@@ -94,9 +104,12 @@ class GenerateParams:
             raise ParameterError("corner_radius", f"only a bull-nose tool has one (tool_shape is {self.tool_shape})")
         if self.tool_shape != "ball" and self.technique == "b":
             raise ParameterError(
-                "tool_shape",
-                "technique b offsets the surfaces by a ball's radius: a flat or bull-nose tool takes technique a",
+                "tool_shape", "technique b offsets the surfaces by a ball's radius: any other tool takes technique a"
             )
+        for name, shape in (("taper_angle", "tapered"), ("flute_length", "tapered"), ("point_angle", "drill")):
+            if getattr(self, name) and self.tool_shape != shape:
+                raise ParameterError(name, f"only a {shape} tool has one (tool_shape is {self.tool_shape})")
+        tool_of(self)  # the tool model's own checks (a tapered tool's angle and flutes, a drill's point)
         if self.scallop >= self.tool_radius:
             raise ParameterError("scallop", "must be below the tool radius")
         if self.step_over is not None and self.step_over > 2 * self.tool_radius:
@@ -128,7 +141,34 @@ def tool_of(p: GenerateParams) -> Tool:
     D = 2 * p.tool_radius
     if p.tool_shape == "bull":
         return Tool("bull", D, corner_radius=p.corner_radius, number=1)
+    if p.tool_shape == "tapered":
+        return tool_from_json({"shape": "tapered", "tip_radius": p.tool_radius, "taper_angle": p.taper_angle,
+                               "flute_length": p.flute_length, "number": 1})  # fmt: skip
+    if p.tool_shape == "drill":
+        return Tool("drill", D, point_angle=p.point_angle, number=1)
     return Tool(p.tool_shape, D, number=1)
+
+
+def profile_radius(tool: Tool, h: float) -> float:
+    """The radius at which the tool's underside stands h above its tip (ρ_max where it never
+    does): the profile inverted, by bisection (it is nondecreasing)."""
+    lo, hi = 0.0, tool.rho_max
+    if tool.height(hi) <= h:
+        return hi
+    for _ in range(200):
+        mid = (lo + hi) / 2
+        if tool.height(mid) <= h:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def profile_step_over(tool: Tool, scallop: float) -> float:
+    """The step-over leaving a cusp of hc between passes on a plane, for any profile: twice the
+    radius at which the tool's underside stands hc above its tip (the two passes' profiles
+    cross there) — flat_step_over's for a ball or a bull-nose, 2 hc tan α for a drill."""
+    return 2 * profile_radius(tool, scallop)
 
 
 def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
