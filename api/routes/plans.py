@@ -25,7 +25,7 @@ from api.uploads import read_body
 from api.views import record
 from service.cmm.measure import read_measurements
 from service.cmm.params import PlanParams
-from service.errors import ParameterError, ParseError, ParseIssue, StorageError
+from service.errors import ParseError, ParseIssue, StorageError
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.plans import ACTIVE, Plans
 from service.runtime.storage import Store
@@ -98,14 +98,6 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
     if rec.status != "done":
         raise StarletteHTTPException(409, f"report {report_id} is {rec.status}: a plan needs a done report")
     toolpath = (await run_in_threadpool(store.verified, rec, "toolpath.npz")).read_bytes()
-    report = json.loads((await run_in_threadpool(store.verified, rec, "report.json")).read_bytes())
-    refused = [t["description"] for t in report.get("tools", []) if not t["reachability"]]
-    if refused:  # 422 before anything is stored: no drop-cutter of the part finds that tool's contacts
-        raise ParameterError(
-            "report",
-            f"a probe plan is made from each tool's contacts, and the part has no drop-cutter for {', '.join(refused)} "
-            "(a face its cone cannot be solved on)",
-        )
     check = rec.request["check"]
     state = {
         "report_id": report_id,

@@ -17,11 +17,12 @@ from service.geometry.kernels.cone_drop import BOX, CM_ROW, MK_FACE, cone_drop_m
 from service.geometry.kernels.drop_faces import VERTICAL
 from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.tool_drop import MK_ARC, MK_CURVE, MK_LINE, MK_POINT, MK_ROW, MK_SEG
+from service.geometry.kernels.trim import in_face
 from service.geometry.projection import Projector
 from service.geometry.tool_drop import MARK_CELL, MAX_MARK_CELLS, _mark_boxes, marks_of
 
-NURBS_GRID = 64  # samples per side of a NURBS face's normals
-SLOPE_MARGIN = 0.02  # a curved NURBS face whose sampled n_z comes this near sin(alpha) is refused
+NURBS_GRID = 48  # points per side of a NURBS patch's grid
+SLOPE_MARGIN = 0.02  # a curved NURBS patch whose grid's n_z comes this near sin(alpha) is searched
 PLANAR = 1e-9  # a NURBS face whose normals differ less than this is planar
 
 
@@ -53,13 +54,16 @@ class ConeDropper:
         zcol = {MK_POINT: 3, MK_SEG: 5, MK_ARC: 10}
         keep = [i for i, m in enumerate(marks) if int(m[0]) in (MK_LINE, MK_CURVE) or np.isfinite(m[zcol[int(m[0])]])]
         edges = marks[keep]  # the solid's vertices and edges (not the ball's face summits)
-        faces = [f for f in range(fs.n_faces) if self._curved(f)]
+        grids = self._nurbs_grids()
+        faces = [f for f in range(fs.n_faces) if self._curved(f) or f in grids]
+        slot = {f: k for k, f in enumerate(grids)}
+        self.grids = np.ascontiguousarray(np.stack(list(grids.values())) if grids else np.zeros((1, 1, 1, 6)))
         rows = np.full((len(edges) + len(faces), CM_ROW), math.nan)
         rows[: len(edges), :MK_ROW] = edges
         box = np.zeros((len(rows), 6))
         box[: len(edges)] = _mark_boxes(edges) if len(edges) else box[:0]
         for i, f in enumerate(faces):
-            rows[len(edges) + i, :3] = [MK_FACE, f, fs.box[f, 5]]
+            rows[len(edges) + i, :4] = [MK_FACE, f, fs.box[f, 5], slot.get(f, -1)]
             box[len(edges) + i] = fs.box[f]
         rows[:, BOX : BOX + 4] = box[:, [0, 1, 3, 4]]
         self.marks = np.ascontiguousarray(rows)
@@ -69,8 +73,8 @@ class ConeDropper:
         self.rindex = xy_index(points.items.box, reach, reach + 1.0, MARK_CELL, MAX_MARK_CELLS)
 
     def _curved(self, f: int) -> bool:
-        """Whether face f can hold the cone inside (a plane, a vertical cylinder or a NURBS
-        patch kept by _refuse_faces cannot)."""
+        """Whether face f can hold the cone inside, in closed form (a plane or a vertical
+        cylinder cannot; a NURBS patch may, through its grid)."""
         fs = self.projector.fs
         k = fs.kind[f]
         if k == CYLINDER:
@@ -78,37 +82,45 @@ class ConeDropper:
         return k in (CONE, SPHERE, TORUS)
 
     def _refuse_faces(self) -> None:
-        """Faces whose contacts with the cone are not in kernels.cone_drop's list: a torus
-        with a tilted axis; a curved NURBS patch with normals near n_z = sin(alpha)."""
-        p, fs = self.projector, self.projector.fs
-        what = self.tool.describe()
+        """A torus with a tilted axis: its contacts with the cone are not in kernels.cone_drop's
+        list."""
+        fs = self.projector.fs
         for f in range(fs.n_faces):
-            k = fs.kind[f]
-            if k == TORUS and abs(fs.frame[f, 3, 2]) < VERTICAL:
-                raise ValueError(f"no drop-cutter yet for a {what} over a torus with a tilted axis (face {f})")
-            if k != NURBS:
-                continue
+            if fs.kind[f] == TORUS and abs(fs.frame[f, 3, 2]) < VERTICAL:
+                raise ValueError(
+                    f"no drop-cutter yet for a {self.tool.describe()} over a torus with a tilted axis (face {f})"
+                )
+
+    def _nurbs_grids(self) -> dict[int, np.ndarray]:
+        """Per curved NURBS patch whose normals come within SLOPE_MARGIN of the cone's slope
+        (n_z = sin α): its grid of points (NURBS_GRID × NURBS_GRID, u v x y z inside), where
+        the kernel looks for the cone's contacts inside it."""
+        p, fs = self.projector, self.projector.fs
+        out = {}
+        for f in np.nonzero(fs.kind == NURBS)[0]:
             sid, (u0, u1, v0, v1) = int(p.nurbs.surf_id[f]), fs.uv[f]
-            found = []
-            for u in np.linspace(u0, u1, NURBS_GRID):
-                for v in np.linspace(v0, v1, NURBS_GRID):
+            grid = np.zeros((NURBS_GRID, NURBS_GRID, 6))
+            normals = []
+            for i, u in enumerate(np.linspace(u0, u1, NURBS_GRID)):
+                for j, v in enumerate(np.linspace(v0, v1, NURBS_GRID)):
                     D = surface_derivs(sid, u, v, p.nurbs.s_int, p.nurbs.s_knots, p.nurbs.s_poles)
+                    inside = in_face(int(f), u, v, p.surf.uv, p.trim)
+                    grid[i, j] = [u, v, *D[0, 0], 1.0 if inside else 0.0]
                     n = np.cross(D[1, 0], D[0, 1])
                     length = np.linalg.norm(n)
                     if length > 1e-12:
-                        found.append(fs.sgn[f] * n / length)
-            ns = np.array(found)
+                        normals.append(fs.sgn[f] * n / length)
+            ns = np.array(normals)
             if not len(ns) or np.ptp(ns, axis=0).max() <= PLANAR:
                 continue  # planar: its maximum is on its edges, the rim or the ball
             if ns[:, 2].min() - SLOPE_MARGIN < self.sa < ns[:, 2].max() + SLOPE_MARGIN:
-                raise ValueError(
-                    f"no drop-cutter yet for a {what} over a NURBS face as steep as the tool's cone (face {f}: "
-                    f"n_z from {ns[:, 2].min():.3f} to {ns[:, 2].max():.3f}, the cone's {self.sa:.3f})"
-                )
+                out[int(f)] = grid
+        return out
 
     def _run(self, xs, ys, stops):
         b, z = self.balls, self.points
-        return cone_drop_many(xs, ys, stops, self.row, b._args, z._args, self.marks, self.mindex, self.rindex)
+        return cone_drop_many(xs, ys, stops, self.row, b._args, z._args, self.marks, self.mindex, self.rindex,
+                              self.grids)  # fmt: skip
 
     def contacts(self, xs, ys):
         """(z, P, n, C): the centre heights (NaN: nothing under the tool), the contact points,

@@ -49,15 +49,11 @@ def test_three_tool_changes_over_http(client, server):
     rep2 = _with_table(client, '{"1": "flat,10", "2": "tapered,1,5,30", "3": "ball,10"}', grid_step=0.5)
     assert [t["reachability"] for t in rep2["tools"]] == [True, True, True]
     assert client.post(f"/v1/reports/{rep2['id']}/probe-plans", json={}).status_code == 201
-    # a 118° drill's cone has the slope of the smooth feature's NURBS patch: the part has no
-    # drop-cutter for it, the report says so, and its program's plan is a 422 that names it,
-    # nothing stored
+    # a drill too (its 118° cone has the slope of the smooth feature's NURBS patch somewhere,
+    # where its drop-cutter looks for contacts inside the patch)
     rep3 = _with_table(client, '{"1": "flat,10", "2": "drill,6,118", "3": "ball,10"}', grid_step=0.5)
-    assert [t["reachability"] for t in rep3["tools"]] == [True, False, True]
-    before = set((server.data_dir / "plans").glob("*"))
-    body = assert_problem(client.post(f"/v1/reports/{rep3['id']}/probe-plans", json={}), 422)
-    assert "drill D6 118°" in body["detail"]
-    assert set((server.data_dir / "plans").glob("*")) == before
+    assert [t["reachability"] for t in rep3["tools"]] == [True, True, True]
+    assert client.post(f"/v1/reports/{rep3['id']}/probe-plans", json={}).status_code == 201
 
 
 def test_bad_tools_are_422(client):

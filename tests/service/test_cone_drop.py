@@ -123,12 +123,49 @@ def test_closed_forms_at_the_block_edge_and_on_the_cap(part):
     assert np.max(np.abs((z - d.r - want)[on_cap])) < 1e-9
 
 
-def test_refuses_what_it_cannot_solve(part):
-    """A 118° drill's cone has the slope of the smooth feature's NURBS patch somewhere on it:
-    the contacts inside such a patch are not in the kernel's list, and the tool is refused
-    with the face named, rather than dropped short."""
-    with pytest.raises(ValueError, match="NURBS face as steep as the tool's cone"):
-        part.tool_dropper(Tool("drill", 6.0, point_angle=118.0))
+def test_inside_a_nurbs_patch_as_steep_as_its_cone(part):
+    """A 150° point's cone (n_z = sin 75°) has the slope of the smooth feature's ruled NURBS
+    patch on a band of it: there its contacts are inside the patch, found on the patch's grid
+    and refined by Newton. Where the patch holds it, the contact is on the patch with the
+    cone's normal, on the tool's cone, and the twin finds the tool free 1e-8 mm above and
+    blocked 1e-8 mm below."""
+    from cad.kinds import FACE, NURBS
+
+    drill = Tool("drill", 6.0, point_angle=150.0)
+    d = part.tool_dropper(drill)
+    X, Y = np.meshgrid(np.arange(68.0, 132.0, 0.37), np.arange(104.0, 149.0, 0.37))  # over the ruled patch
+    xs, ys = X.ravel(), Y.ravel()
+    z, P, n, _ = d.contacts(xs, ys)
+    hit = np.nonzero(np.isfinite(z))[0]
+    proj = part.projector.project(P[hit])
+    inside = hit[(part.projector.fs.kind[proj.face] == NURBS) & (proj.support == FACE)]
+    rho = np.hypot(P[inside, 0] - xs[inside], P[inside, 1] - ys[inside])
+    inside = inside[(rho > 1e-6) & (rho < drill.rho_max - 1e-6)]  # the cone's: not the point's, nor the rim's
+    assert len(inside) > 30
+    a = math.radians(75.0)
+    assert np.allclose(n[inside, 2], math.sin(a), atol=1e-7)  # the patch's normal at the contact: the cone's
+    tips = z - d.r
+    assert np.max(np.abs(P[inside, 2] - tips[inside] - np.hypot(P[inside, 0] - xs[inside], P[inside, 1] - ys[inside])
+                         / math.tan(a))) < 1e-9  # fmt: skip
+    for i in np.random.default_rng(4).choice(inside, 8, replace=False):
+        assert tool_clearance(part.projector, drill, xs[i], ys[i], tips[i] + DELTA) >= -1e-11
+        assert tool_clearance(part.projector, drill, xs[i], ys[i], tips[i] - DELTA) < 0
+
+
+def test_refuses_a_tilted_torus():
+    """A torus whose axis is not vertical (a solid of the real kernel): its contacts with the
+    cone are not in the kernel's list, and the tool is refused with the face named, rather
+    than dropped short."""
+    import cadquery as cq
+
+    from service.geometry.cone_drop import ConeDropper
+    from service.geometry.dropcutter import DropCutter
+    from service.geometry.projection import Projector
+
+    s = cq.Solid.makeTorus(10.0, 2.0, pnt=cq.Vector(0, 0, 0), dir=cq.Vector(0, 0.5, 1))
+    pr = Projector([f.wrapped for f in s.Faces()], s.wrapped)
+    with pytest.raises(ValueError, match="torus with a tilted axis"):
+        ConeDropper(pr, SPOT_90, DropCutter(pr, 0.0), DropCutter(pr, 0.0))
 
 
 def test_reachability_of_the_tool_agrees_with_its_heights(part):

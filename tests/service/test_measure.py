@@ -165,21 +165,6 @@ def test_a_bull_nose_toolpath_gets_a_plan_and_its_e_s(part):
     assert e_s[ok].max() < 0.2 and e_s[ok].min() > -0.01  # touched, at most the scallop left
 
 
-def test_a_plan_of_a_tool_with_no_drop_cutter_is_refused_with_the_tool(part):
-    """A 118° drill's drop-cutter refuses the smooth feature's NURBS patch (its slope is the
-    cone's somewhere): its plan is a 422 that names the tool and the face."""
-    from service.errors import ParameterError
-    from service.toolpath.model import Toolpath
-    from service.toolpath.tools import Tool
-
-    tool = Tool("drill", 6.0, point_angle=118.0)
-    pts = np.array([[10.0, 10.0, 30.0], [20.0, 10.0, 30.0]])
-    path = Toolpath(pts, np.zeros(2, bool), np.full(2, 500.0), np.arange(1, 3), np.zeros(2, bool),
-                    tools=[tool], tool=np.zeros(2, np.int64))  # fmt: skip
-    with pytest.raises(ParameterError, match="drill D6 118°.*NURBS face"):
-        probe_plan(part, path, 5.0)
-
-
 def test_a_tapered_toolpath_gets_a_plan_and_its_e_s(part):
     """Technique a with a tapered ball (tip radius 1, 5°) over the tangent groove: a probe plan
     from its CL points (contacts from the tapered drop-cutter: the tip ball's and the cone's),

@@ -26,12 +26,17 @@ Where that maximum is reached, q is
   point whose normal points at the axis (a 2 × 2 linear solve); on a sphere, four points
   in the vertical plane through the axis and the centre; on a torus with a vertical axis,
   eight. A plane has none: where its slope is the cone's, its maximum reaches its edges,
-  the rim or the ball.
+  the rim or the ball. On a NURBS patch whose normals reach the cone's slope: the highest
+  local maxima of z - h(ρ) over a grid of the patch's points (kept with the tool), each
+  climbed (Newton where the Hessian is negative definite, the gradient elsewhere, never
+  down); a patch whose
+  normals stay away from it (more than SLOPE_MARGIN) has none.
 
 Every candidate is a point of the solid evaluated exactly, so each bounds the tip from
-below, and the list holds the maximiser: the highest is the answer. The faces the list
-cannot solve — a NURBS patch whose normal comes near n_z = sin α, a tilted torus — are
-refused when the tool is set up (service.geometry.cone_drop).
+below, and the list holds the maximiser: the highest is the answer. (On a NURBS patch, a
+maximum narrower than the grid's step could be missed, and the tool then stops lower;
+`tool_clearance` is the twin that would see it.) A tilted torus is refused when the tool is
+set up (service.geometry.cone_drop).
 """
 
 from __future__ import annotations
@@ -41,9 +46,10 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from cad.kinds import CONE, CYLINDER, SPHERE, TORUS
+from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, TORUS
 from service.geometry.kernels.drop import NEG, _edge_xyz
 from service.geometry.kernels.drop_faces import _accept, _canonical_contact
+from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.tool_drop import (
     GOLD,
     MK_ARC,
@@ -57,7 +63,9 @@ from service.geometry.kernels.tool_drop import (
     circle_max,
 )
 
-MK_FACE = 5  # mark row: kind, face index, the face's top z
+MK_FACE = 5  # mark row: kind, face index, the face's top z, a NURBS patch's grid (-1: none)
+NURBS_REFINE = 3  # a patch's grid maxima refined by Newton
+NEWTON_STEPS = 60
 BOX = 12  # a cone mark: a tool_drop mark (MK_ROW), then its XY box x0 y0 x1 y1
 CM_ROW = BOX + 4
 # the tool row's fields (service.toolpath.tools.Tool.row)
@@ -166,6 +174,132 @@ def _curve_best(mk, qx, qy, tool, edges, nurbs):
 
 
 @njit(cache=True)
+def _slopes(rho, tool):
+    """h'(ρ), h''(ρ) of the profile (the tip ball's, then the cone's)."""
+    rt, rho_t = tool[T_RT], tool[T_RHO_T]
+    if rho <= rho_t and rt > 0.0:
+        q = max(rt * rt - rho * rho, 1e-300)
+        return rho / math.sqrt(q), rt * rt / (q * math.sqrt(q))
+    return tool[T_K], 0.0
+
+
+@njit(cache=True)
+def _g(sid, u, v, qx, qy, tool, nurbs):
+    """z - h(ρ) at the patch's point (u, v) (NEG past the rim)."""
+    D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
+    return _value(D[0, 0, 2], math.hypot(D[0, 0, 0] - qx, D[0, 0, 1] - qy), tool)
+
+
+@njit(cache=True)
+def _nurbs_newton(sid, u, v, bounds, qx, qy, tool, nurbs):
+    """(u, v) from a grid maximum of g = S_z - h(|S_xy - q|) on the patch, by ascent: Newton's
+    step where the Hessian is negative definite, the gradient's elsewhere, each halved until g
+    rises (so g never falls, and the steps end at a maximum or on the patch's box)."""
+    u0, u1, v0, v1 = bounds
+    span = max(u1 - u0, v1 - v0)
+    for _ in range(NEWTON_STEPS):
+        D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
+        wx, wy = D[0, 0, 0] - qx, D[0, 0, 1] - qy
+        d = math.hypot(wx, wy)
+        if d < 1e-9 or d > tool[T_RHO_MAX]:
+            break
+        g0 = D[0, 0, 2] - profile(d, tool)
+        h1, h2 = _slopes(d, tool)
+        Su, Sv, Suu, Suv, Svv = D[1, 0], D[0, 1], D[2, 0], D[1, 1], D[0, 2]
+        au, av = (wx * Su[0] + wy * Su[1]) / d, (wx * Sv[0] + wy * Sv[1]) / d  # the distance's gradient
+        duu = (Su[0] * Su[0] + Su[1] * Su[1] + wx * Suu[0] + wy * Suu[1] - au * au) / d
+        duv = (Su[0] * Sv[0] + Su[1] * Sv[1] + wx * Suv[0] + wy * Suv[1] - au * av) / d
+        dvv = (Sv[0] * Sv[0] + Sv[1] * Sv[1] + wx * Svv[0] + wy * Svv[1] - av * av) / d
+        gu, gv = Su[2] - h1 * au, Sv[2] - h1 * av
+        guu = Suu[2] - h2 * au * au - h1 * duu
+        guv = Suv[2] - h2 * au * av - h1 * duv
+        gvv = Svv[2] - h2 * av * av - h1 * dvv
+        det = guu * gvv - guv * guv
+        if det > 0.0 and guu < 0.0:  # a maximum's neighbourhood: Newton
+            su = -(gvv * gu - guv * gv) / det
+            sv = -(guu * gv - guv * gu) / det
+        else:  # up the gradient, a twentieth of the patch at first
+            gn = math.hypot(gu, gv)
+            if gn < 1e-300:
+                break
+            su, sv = gu / gn * span / 20, gv / gn * span / 20
+        t = 1.0
+        moved = False
+        for _ in range(50):
+            nu_, nv_ = min(max(u + t * su, u0), u1), min(max(v + t * sv, v0), v1)
+            if _g(sid, nu_, nv_, qx, qy, tool, nurbs) > g0:
+                moved = True
+                break
+            t *= 0.5
+        if not moved:
+            break
+        step = abs(nu_ - u) + abs(nv_ - v)
+        u, v = nu_, nv_
+        if step < 1e-14:
+            break
+    return u, v
+
+
+@njit(cache=True)
+def _nurbs_best(f, slot, qx, qy, tool, best, grids, surf, trim, nurbs, out):
+    """The highest tip a NURBS patch holds (above best; else best), its point and normal in
+    out[:6]: the grid's points in the patch, and its highest local maxima refined."""
+    G = grids.shape[1]
+    reach = tool[T_RHO_MAX] - RIM_GRAZE
+    val = np.full((G, G), NEG)
+    for i in range(G):
+        for j in range(G):
+            p = grids[slot, i, j]
+            if p[5] > 0.0:
+                d = math.hypot(p[2] - qx, p[3] - qy)
+                if d <= reach:
+                    val[i, j] = p[4] - profile(d, tool)
+    picks = np.full(NURBS_REFINE, -1)
+    for i in range(G):
+        for j in range(G):
+            g = val[i, j]
+            if g <= NEG:
+                continue
+            top = True
+            for di in range(-1, 2):
+                for dj in range(-1, 2):
+                    a, b = i + di, j + dj
+                    if (di or dj) and 0 <= a < G and 0 <= b < G and val[a, b] > g:
+                        top = False
+            if not top:
+                continue
+            lo = 0
+            for s in range(1, NURBS_REFINE):
+                if picks[s] < 0 or (
+                    picks[lo] >= 0 and val[picks[s] // G, picks[s] % G] < val[picks[lo] // G, picks[lo] % G]
+                ):
+                    lo = s
+            if picks[lo] < 0 or val[picks[lo] // G, picks[lo] % G] < g:
+                picks[lo] = i * G + j
+    sid = int(nurbs.surf_id[f])
+    bounds = (surf.uv[f, 0], surf.uv[f, 1], surf.uv[f, 2], surf.uv[f, 3])
+    for s in range(NURBS_REFINE):
+        if picks[s] < 0:
+            continue
+        p = grids[slot, picks[s] // G, picks[s] % G]
+        for refine in range(2):  # the grid's point itself, then its refinement
+            u, v = (p[0], p[1]) if refine == 0 else _nurbs_newton(sid, p[0], p[1], bounds, qx, qy, tool, nurbs)
+            D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
+            x, y, z = D[0, 0, 0], D[0, 0, 1], D[0, 0, 2]
+            g = _value(z, math.hypot(x - qx, y - qy), tool)
+            if g <= best or (refine == 1 and not _accept(f, u, v, surf.uv, trim)):
+                continue
+            n = np.cross(D[1, 0], D[0, 1])
+            L = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            if L < 1e-300:
+                continue
+            sg = surf.sgn[f] / L
+            best = g
+            out[0], out[1], out[2], out[3], out[4], out[5] = x, y, z, sg * n[0], sg * n[1], sg * n[2]
+    return best
+
+
+@njit(cache=True)
 def _angles(A, B, c, out, n):
     """Append to out the u in [0, 2π) with A cos u + B sin u = c; the new count."""
     M = math.hypot(A, B)
@@ -231,7 +365,7 @@ def _face_points(f, qx, qy, sa, ca, surf, out):
 
 
 @njit(cache=True)
-def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, rindex, sa, ca):
+def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, rindex, grids, sa, ca):
     """The tip height of the tool over q (NEG: nothing under it); best_P[:3] the contact,
     best_P[3:6] the solid's outward normal there. With stop < 1e300 (reachability), returns as
     soon as a tip above stop is found."""
@@ -278,6 +412,11 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
             if kind == MK_FACE:
                 f = int(mk[1])
                 kf = surf.kind[f]
+                if kf == NURBS:
+                    best = _nurbs_best(f, int(mk[3]), qx, qy, tool, best, grids, surf, args_t[3], args_t[5], best_P)
+                    if best > stop:
+                        return best
+                    continue
                 np_ = _face_points(f, qx, qy, sa, ca, surf, pts)
                 for e in range(np_):
                     x, y, zq = pts[e, 0], pts[e, 1], pts[e, 2]
@@ -340,7 +479,7 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
 
 @njit(parallel=True, cache=True)
 def _cone_lines(xs, ys, stops, tool, index_t, items_t, index_0, items_0, surf, trim, edges, nurbs, marks, mindex,
-                rindex):  # fmt: skip
+                rindex, grids):  # fmt: skip
     n = len(xs)
     z = np.empty(n)
     P = np.full((n, 3), np.nan)
@@ -356,14 +495,16 @@ def _cone_lines(xs, ys, stops, tool, index_t, items_t, index_0, items_0, surf, t
         args_0 = (index_0, items_0, surf, trim, edges, nurbs)
         for q in range(ch * chunk, min(n, (ch + 1) * chunk)):
             B[:] = np.nan
-            z[q] = cone_drop_one(xs[q], ys[q], tool, stops[q], Pt, B, args_t, args_0, marks, mindex, rindex, sa, ca)
+            z[q] = cone_drop_one(
+                xs[q], ys[q], tool, stops[q], Pt, B, args_t, args_0, marks, mindex, rindex, grids, sa, ca
+            )
             P[q, 0], P[q, 1], P[q, 2] = B[0], B[1], B[2]
             N[q, 0], N[q, 1], N[q, 2] = B[3], B[4], B[5]
     return z, P, N
 
 
-def cone_drop_many(xs, ys, stops, tool, args_t, args_0, marks, mindex, rindex):
+def cone_drop_many(xs, ys, stops, tool, args_t, args_0, marks, mindex, rindex, grids):
     """Per line: the tip height (NaN: nothing under the tool), the contact point and the
     solid's outward normal there."""
-    z, P, N = _cone_lines(xs, ys, stops, tool, *args_t[:2], *args_0[:2], *args_t[2:], marks, mindex, rindex)
+    z, P, N = _cone_lines(xs, ys, stops, tool, *args_t[:2], *args_0[:2], *args_t[2:], marks, mindex, rindex, grids)
     return np.where(z > NEG, z, np.nan), P, N

@@ -84,8 +84,10 @@ def seed_blocks(seeds: np.ndarray) -> np.ndarray:
     for bu in range(nb):
         for bv in range(nb):
             blk = xyz[:, bu * SEED_BLOCK : (bu + 1) * SEED_BLOCK, bv * SEED_BLOCK : (bv + 1) * SEED_BLOCK].reshape(
-                ns, -1, 3
+                ns, SEED_BLOCK * SEED_BLOCK, 3
             )
+            if not ns:  # a solid without NURBS surfaces
+                continue
             c = 0.5 * (blk.min(axis=1) + blk.max(axis=1))
             r = np.sqrt(((blk - c[:, None, :]) ** 2).sum(axis=2)).max(axis=1)
             out[:, bu * nb + bv, :3] = c
