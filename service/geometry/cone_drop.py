@@ -19,7 +19,7 @@ from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.tool_drop import MK_ARC, MK_CURVE, MK_LINE, MK_POINT, MK_ROW, MK_SEG
 from service.geometry.kernels.trim import in_face
 from service.geometry.projection import Projector
-from service.geometry.tool_drop import MARK_CELL, MAX_MARK_CELLS, _mark_boxes, marks_of
+from service.geometry.tool_drop import MARK_CELL, MAX_MARK_CELLS, mark_boxes, marks_of
 
 NURBS_GRID = 48  # points per side of a NURBS patch's grid
 SLOPE_MARGIN = 0.02  # a curved NURBS patch whose grid's n_z comes this near sin(alpha) is searched
@@ -61,7 +61,7 @@ class ConeDropper:
         rows = np.full((len(edges) + len(faces), CM_ROW), math.nan)
         rows[: len(edges), :MK_ROW] = edges
         box = np.zeros((len(rows), 6))
-        box[: len(edges)] = _mark_boxes(edges) if len(edges) else box[:0]
+        box[: len(edges)] = mark_boxes(edges) if len(edges) else box[:0]
         for i, f in enumerate(faces):
             rows[len(edges) + i, :4] = [MK_FACE, f, fs.box[f, 5], slot.get(f, -1)]
             box[len(edges) + i] = fs.box[f]

@@ -203,7 +203,7 @@ def _summit(sid, u, v, n, bounds):
     return u, v
 
 
-def _mark_boxes(marks: np.ndarray) -> np.ndarray:
+def mark_boxes(marks: np.ndarray) -> np.ndarray:
     box = np.zeros((len(marks), 6))
     for i, m in enumerate(marks):
         k = int(m[0])
@@ -236,7 +236,7 @@ class ToolDropper:
         self.projector = projector
         if self.rho > 0:
             self.marks = marks_of(projector)
-            box = _mark_boxes(self.marks)
+            box = mark_boxes(self.marks)
             self.mindex = xy_index(box, self.rho + self.r, self.rho + self.r + 1.0, MARK_CELL, MAX_MARK_CELLS)
             # the ball drop-cutter's items within the tool's reach, highest first: their top
             # bounds what the disc can meet

@@ -4,17 +4,14 @@ cone), against closed forms at the block's edge and on the dome's spherical cap,
 reachability against its own heights, the faces it refuses, and against OpenCAMLib's
 ConeCutter and BallConeCutter on the part's STL."""
 
-import json
 import math
-import subprocess
-import sys
-import textwrap
 
 import numpy as np
 import pytest
 
 from service.geometry.tool_drop import tool_clearance, tool_drop_reference
 from service.toolpath.tools import Tool, tool_from_json
+from tests.service.opencamlib import agrees_with_opencamlib
 
 TAPER_5 = tool_from_json({"shape": "tapered", "tip_radius": 1.0, "taper_angle": 5.0, "flute_length": 30.0})
 TAPER_15 = tool_from_json({"shape": "tapered", "tip_radius": 0.5, "taper_angle": 15.0, "flute_length": 12.0})
@@ -187,68 +184,13 @@ def test_reachability_of_the_tool_agrees_with_its_heights(part):
         assert np.max(np.abs(stops[~blocked] - tips[~blocked, 2])) <= 1e-6
 
 
-OCL_SCRIPT = textwrap.dedent(
-    """
-    import json, math, sys
-    import numpy as np, opencamlib as ocl
-    tri = np.load(sys.argv[1]); xs = np.load(sys.argv[2]); ys = np.load(sys.argv[3])
-    kind, a, b, angle, z_min = sys.argv[4], float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7]), float(sys.argv[8])
-    s = ocl.STLSurf()
-    for t in tri:
-        s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
-    cut = ocl.ConeCutter(a, angle, 30.0) if kind == "cone" else ocl.BallConeCutter(a, b, angle)
-    d = ocl.BatchDropCutter(); d.setSTL(s); d.setCutter(cut); d.setThreads(1)
-    for x, y in zip(xs, ys):
-        d.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
-    d.run()
-    print(json.dumps([p.z for p in d.getCLPoints()]))
-    """
-)
-
-
 @pytest.mark.parametrize("tool", [DRILL_60, TAPER_15], ids=["ConeCutter", "BallConeCutter"])
 def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
-    """OpenCAMLib's BatchDropCutter (in a subprocess) with its ConeCutter (the drill) and
-    BallConeCutter (the tapered ball: ball diameter 2 rt, cone to D at the taper), on the
-    part's STL at 0.002 mm, over the grooves, the normal blend, the butterfly and the smooth
-    feature: the tip heights agree within the mesh's chordal error along the contact
-    normal; where they do not, the exact twin halfway between says which is right."""
-    from cad.export import mesh
-
-    m = mesh(part.part, 0.002, 2.0)
-    tri = m.vertices[m.triangles]
-    xs, ys = np.meshgrid(np.arange(20.0, 190.0, 2.5), np.arange(60.0, 195.0, 2.5))
-    xs, ys = xs.ravel(), ys.ravel()
-    files = []
-    for name, arr in (("tri", tri), ("xs", xs), ("ys", ys)):
-        files.append(tmp_path / f"{name}.npy")
-        np.save(files[-1], arr)
-    z_min = part.box[2] - 1.0
-    if tool.shape == "drill":
-        args = ["cone", tool.diameter, 0.0, math.radians(tool.point_angle / 2)]
-    else:
-        args = ["ballcone", 2 * tool.tip_radius, 2 * tool.rho_max, math.radians(tool.taper_angle)]
-    run = subprocess.run([sys.executable, "-c", OCL_SCRIPT, *map(str, files), *map(str, args), str(z_min)],
-                         capture_output=True, text=True, timeout=600)  # fmt: skip
-    if run.returncode < 0:
-        pytest.skip(f"OpenCAMLib's BatchDropCutter died (signal {-run.returncode}) on this mesh")
-    assert run.returncode == 0, run.stderr
-    theirs = np.array(json.loads(run.stdout))
-    d = part.tool_dropper(tool)
-    drop = d.drop(xs, ys)
-    ours = drop.z - d.r
-    on = theirs > z_min + 1e-6
-    assert np.array_equal(on, np.isfinite(ours))
-    nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
-    gap = np.where(on, np.abs(theirs - ours) * nz, 0.0)
-    differ = np.nonzero(gap > 0.002 * 1.5)[0]
-    assert len(differ) < 0.05 * on.sum()
-    for i in differ[np.argsort(-gap[differ])][:8]:
-        mid = (theirs[i] + ours[i]) / 2
-        clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
-        assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
-    rest = np.delete(gap, differ)
-    print(f"{tool.describe()}: {on.sum()} points, {len(differ)} apart, elsewhere max {rest.max():.1e} mm")
+    """OpenCAMLib's BatchDropCutter with its ConeCutter (the drill) and BallConeCutter (the
+    tapered ball) on the part's STL at 0.002 mm (tests/service/opencamlib.py): the tip heights
+    agree within the mesh's chordal error along the contact normal; where they do not, the
+    exact twin halfway between sides with ours."""
+    print(agrees_with_opencamlib(part, tool, 0.002, tmp_path))
 
 
 def test_technique_a_with_a_tapered_ball_checks_clean_in_the_groove(part):

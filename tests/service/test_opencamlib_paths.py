@@ -6,16 +6,11 @@ tool, golden section) to 1e-9 mm, and the report's deviations equal OpenCascade'
 distance of the machined points to 1e-9 mm. OpenCAMLib runs in a subprocess (its BullCutter
 is known to crash on some meshes: then the test skips and says so)."""
 
-import json
-import math
-import subprocess
-import sys
-import textwrap
-
 import numpy as np
 import pytest
 
 from service.toolpath.tools import Tool, tool_from_json
+from tests.service.opencamlib import ocl_drop
 
 CUTTERS = {
     "BallCutter": tool_from_json({"shape": "ball", "diameter": 10.0}),
@@ -28,34 +23,6 @@ CUTTERS = {
 }
 WINDOW = (38.0, 73.0, 64.0, 99.0)  # the passes' extent: a quarter of the dome and its blend
 REGION = (42.0, 77.0, 60.0, 95.0)  # what is checked, inside it
-
-OCL = textwrap.dedent(
-    """
-    import json, sys
-    import numpy as np, opencamlib as ocl
-    tri = np.load(sys.argv[1]); pts = np.load(sys.argv[2])
-    name, a, b, c = sys.argv[3], *map(float, sys.argv[4:7])
-    s = ocl.STLSurf()
-    for t in tri:
-        s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
-    cut = {"BallCutter": lambda: ocl.BallCutter(a, c), "CylCutter": lambda: ocl.CylCutter(a, c),
-           "BullCutter": lambda: ocl.BullCutter(a, b, c), "ConeCutter": lambda: ocl.ConeCutter(a, b, c),
-           "BallConeCutter": lambda: ocl.BallConeCutter(a, b, c)}[name]()
-    d = ocl.BatchDropCutter(); d.setSTL(s); d.setCutter(cut); d.setThreads(1)
-    for x, y in pts:
-        d.appendPoint(ocl.CLPoint(float(x), float(y), -50.0))
-    d.run()
-    print(json.dumps([p.z for p in d.getCLPoints()]))
-    """
-)
-
-
-def _ocl_args(tool: Tool) -> tuple[float, float, float]:
-    if tool.shape == "drill":
-        return tool.diameter, math.radians(tool.point_angle / 2), 30.0
-    if tool.shape == "tapered":
-        return 2 * tool.tip_radius, 2 * tool.rho_max, math.radians(tool.taper_angle)
-    return tool.diameter, tool.corner_radius, 30.0
 
 
 @pytest.fixture(scope="module")
@@ -88,13 +55,7 @@ def test_an_opencamlib_path_checks_to_the_twins(part, stl_triangles, tmp_path, n
         xs = np.arange(x0 + 0.137, x1, 0.5)
         xy += [(x, y) for x in (xs if k % 2 == 0 else xs[::-1])]
     xy = np.array(xy)
-    np.save(tmp_path / "xy.npy", xy)
-    run = subprocess.run([sys.executable, "-c", OCL, str(stl_triangles), str(tmp_path / "xy.npy"), name,
-                          *map(str, _ocl_args(tool))], capture_output=True, text=True, timeout=900)  # fmt: skip
-    if run.returncode < 0:
-        pytest.skip(f"OpenCAMLib's {name} died (signal {-run.returncode}) on the part's STL")
-    assert run.returncode == 0, run.stderr
-    pts = np.column_stack([xy, json.loads(run.stdout)])  # OpenCAMLib's CL points are the tips
+    pts = np.column_stack([xy, ocl_drop(stl_triangles, xy, tool, -50.0, tmp_path)])  # its CL points: the tips
     n = len(pts)
     path = Toolpath(pts, np.zeros(n, bool), np.full(n, 1000.0), np.arange(1, n + 1), np.zeros(n, bool),
                     reference="tip", tools=[tool], tool=np.zeros(n, np.int64))  # fmt: skip

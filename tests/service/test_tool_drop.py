@@ -3,17 +3,13 @@
 closed forms on a cylinder and a sphere, its reachability against its own heights, and
 against OpenCAMLib's CylCutter and BullCutter on the part's STL."""
 
-import json
-import subprocess
-import sys
-import textwrap
-
 import numpy as np
 import pytest
 
 from cad.layout import layout
 from service.geometry.tool_drop import tool_clearance, tool_drop_reference
 from service.toolpath.tools import Tool
+from tests.service.opencamlib import agrees_with_opencamlib
 
 FLAT = Tool(shape="flat", diameter=10.0)
 BULL = Tool(shape="bull", diameter=10.0, corner_radius=2.0)
@@ -146,68 +142,14 @@ def test_placed_on_a_convex_surface_the_tool_comes_down_to_its_place(part):
         assert not d.blocked(tips, 1e-6).any()
 
 
-OCL_SCRIPT = textwrap.dedent(
-    """
-    import json, sys
-    import numpy as np, opencamlib as ocl
-    tri = np.load(sys.argv[1]); xs = np.load(sys.argv[2]); ys = np.load(sys.argv[3])
-    shape, d, r, z_min = sys.argv[4], float(sys.argv[5]), float(sys.argv[6]), float(sys.argv[7])
-    s = ocl.STLSurf()
-    for t in tri:
-        s.addTriangle(ocl.Triangle(*(ocl.Point(*map(float, p)) for p in t)))
-    cut = ocl.CylCutter(d, 30.0) if shape == "flat" else ocl.BullCutter(d, r, 30.0)
-    b = ocl.BatchDropCutter(); b.setSTL(s); b.setCutter(cut); b.setThreads(1)
-    for x, y in zip(xs, ys):
-        b.appendPoint(ocl.CLPoint(float(x), float(y), z_min))
-    b.run()
-    print(json.dumps([p.z for p in b.getCLPoints()]))
-    """
-)
-
-
 @pytest.mark.parametrize("tool", [FLAT, BULL], ids=["CylCutter", "BullCutter"])
 def test_agrees_with_opencamlib_on_the_stl(part, tool, tmp_path):
-    """OpenCAMLib's BatchDropCutter (in a subprocess: its BullCutter is known to crash on
-    some meshes) on the part's STL at 0.002 mm, over the normal-blend, butterfly and smooth
-    features: the tip heights agree within the mesh's chordal error along the contact
-    normal, but where OpenCAMLib's tool stops on a wall it only grazes (a tool side exactly
-    R from a wall: the test part puts walls at multiples of R); there the exact twin says
-    the tool is free halfway between the two answers, so OpenCAMLib's is the wrong one."""
-    from cad.export import mesh
-
-    m = mesh(part.part, 0.002, 2.0)
-    tri = m.vertices[m.triangles]
-    xs, ys = np.meshgrid(np.arange(20.0, 190.0, 2.5), np.arange(60.0, 150.0, 2.5))
-    xs, ys = xs.ravel(), ys.ravel()
-    files = []
-    for name, arr in (("tri", tri), ("xs", xs), ("ys", ys)):
-        files.append(tmp_path / f"{name}.npy")
-        np.save(files[-1], arr)
-    z_min = part.box[2] - 1.0
-    run = subprocess.run(
-        [sys.executable, "-c", OCL_SCRIPT, *map(str, files), tool.shape, str(tool.diameter),
-         str(tool.corner_radius), str(z_min)],
-        capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
-    if run.returncode < 0:
-        pytest.skip(f"OpenCAMLib's BatchDropCutter died (signal {-run.returncode}) on this mesh")
-    assert run.returncode == 0, run.stderr
-    theirs = np.array(json.loads(run.stdout))
-    d = part.tool_dropper(tool)
-    drop = d.drop(xs, ys)
-    ours = drop.z - d.r
-    on = theirs > z_min + 1e-6
-    assert np.array_equal(on, np.isfinite(ours))
-    nz = np.clip(np.abs(drop.n[:, 2]), 0.05, 1.0)
-    gap = np.where(on, np.abs(theirs - ours) * nz, 0.0)  # the height difference along the contact normal
-    differ = np.nonzero(gap > 0.002 * 1.5)[0]
-    assert len(differ) < 0.05 * on.sum()
-    for i in differ[np.argsort(-gap[differ])][:8]:
-        mid = (theirs[i] + ours[i]) / 2
-        clear = tool_clearance(part.projector, tool, xs[i], ys[i], mid)
-        assert (clear >= -1e-11) if theirs[i] > ours[i] else (clear < 0), (xs[i], ys[i], theirs[i], ours[i])
-    print(f"{tool.shape}: {on.sum()} points, {len(differ)} apart (OpenCAMLib on a graze), "
-          f"elsewhere max {np.max(np.delete(gap, differ)):.1e} mm along the normal")  # fmt: skip
+    """OpenCAMLib's BatchDropCutter with its CylCutter and BullCutter on the part's STL at
+    0.002 mm (tests/service/opencamlib.py): the tip heights agree within the mesh's chordal
+    error along the contact normal, but where OpenCAMLib's tool stops on a wall it only grazes
+    (a tool side exactly R from a wall: the test part puts walls at multiples of R); there
+    the exact twin halfway between says the tool is free, so OpenCAMLib's is the wrong one."""
+    print(agrees_with_opencamlib(part, tool, 0.002, tmp_path))
 
 
 @pytest.mark.parametrize("tool", [FLAT, BULL], ids=["flat", "bull"])

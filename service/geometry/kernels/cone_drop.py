@@ -61,6 +61,7 @@ from service.geometry.kernels.tool_drop import (
     _ball,
     _mark_xy,
     circle_max,
+    highest_within,
 )
 
 MK_FACE = 5  # mark row: kind, face index, the face's top z, a NURBS patch's grid (-1: none)
@@ -451,22 +452,8 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
                 return best
     # the rim: only where something within ρ_max stands high enough (the 0-ball's items per
     # cell, highest box first)
-    rgrid, rstart, rmembers = rindex.grid, rindex.start, rindex.members
-    i = int(math.floor((qx - rgrid[0]) / rgrid[2]))
-    j = int(math.floor((qy - rgrid[1]) / rgrid[2]))
-    if i < 0 or j < 0 or i >= int(rgrid[3]) or j >= int(rgrid[4]):
-        return best
-    c = j * int(rgrid[3]) + i
-    box = args_0[1].box
-    top = NEG
-    for m in range(rstart[c], rstart[c + 1]):
-        it = rmembers[m]
-        dx = max(box[it, 0] - qx, 0.0, qx - box[it, 3])
-        dy = max(box[it, 1] - qy, 0.0, qy - box[it, 4])
-        if dx * dx + dy * dy <= rho_max * rho_max:
-            top = box[it, 5]
-            break
-    if top - L <= best:
+    indexed, top = highest_within(qx, qy, rindex, args_0[1].box, rho_max)
+    if not indexed or top - L <= best:
         return best
     B = np.full(9, np.nan)
     rim = circle_max(qx, qy, rho_max, 0.0, stop + L, best + L, P, B, args_0) - L

@@ -252,6 +252,25 @@ def _brent_max(qx, qy, rho, r, a, b, x, fx, P, args):
 
 
 @njit(cache=True)
+def highest_within(qx, qy, index, box, reach):
+    """(indexed, top): whether q is in the index's grid, and the highest box top (NEG: none)
+    among its cell's items within `reach` of q in XY (the items listed highest first)."""
+    grid, start, members = index.grid, index.start, index.members
+    i = int(math.floor((qx - grid[0]) / grid[2]))
+    j = int(math.floor((qy - grid[1]) / grid[2]))
+    if i < 0 or j < 0 or i >= int(grid[3]) or j >= int(grid[4]):
+        return False, NEG
+    c = j * int(grid[3]) + i
+    for m in range(start[c], start[c + 1]):
+        it = members[m]
+        dx = max(box[it, 0] - qx, 0.0, qx - box[it, 3])
+        dy = max(box[it, 1] - qy, 0.0, qy - box[it, 4])
+        if dx * dx + dy * dy <= reach * reach:
+            return True, box[it, 5]
+    return True, NEG
+
+
+@njit(cache=True)
 def circle_max(qx, qy, rho, r, stop, best, P, best_P, args):
     """The highest of best and f_r on the circle of radius rho about q (f_r: the drop of a
     ball of radius r, args its drop-cutter's), best_P[:7] its contact and best_P[7:9] the
@@ -327,23 +346,8 @@ def tool_drop_one(qx, qy, r, rho, stop, P, best_P, args, marks, mindex, bindex):
         return best
     # nothing within the tool's reach stands higher than the centre's contact: done (the
     # items of the ball's drop-cutter listed per cell, highest box first, within rho + r)
-    bgrid, bstart, bmembers = bindex.grid, bindex.start, bindex.members
-    i = int(math.floor((qx - bgrid[0]) / bgrid[2]))
-    j = int(math.floor((qy - bgrid[1]) / bgrid[2]))
-    if i < 0 or j < 0 or i >= int(bgrid[3]) or j >= int(bgrid[4]):
-        return best
-    c = j * int(bgrid[3]) + i
-    box = args[1].box
-    top = NEG
-    reach2 = (rho + r) ** 2
-    for m in range(bstart[c], bstart[c + 1]):
-        it = bmembers[m]
-        dx = max(box[it, 0] - qx, 0.0, qx - box[it, 3])
-        dy = max(box[it, 1] - qy, 0.0, qy - box[it, 4])
-        if dx * dx + dy * dy <= reach2:
-            top = box[it, 5] + r
-            break
-    if top <= best:
+    indexed, top = highest_within(qx, qy, bindex, args[1].box, rho + r)
+    if not indexed or top + r <= best:
         return best
     # the marks within the disc
     grid, start, members = mindex.grid, mindex.start, mindex.members
