@@ -13,11 +13,9 @@ import numpy as np
 from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, TORUS
 from service.geometry.dropcutter import Drop, DropCutter
 from service.geometry.grid import xy_index
-from service.geometry.kernels.cone_drop import BOX, CM_ROW, MK_FACE, cone_drop_many
+from service.geometry.kernels.cone_drop import BOX, CM_ROW, MK_FACE, cone_drop_many, nurbs_grid
 from service.geometry.kernels.drop_faces import VERTICAL
-from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.tool_drop import MK_ARC, MK_CURVE, MK_LINE, MK_POINT, MK_ROW, MK_SEG
-from service.geometry.kernels.trim import in_face
 from service.geometry.projection import Projector
 from service.geometry.tool_drop import MARK_CELL, MAX_MARK_CELLS, mark_boxes, marks_of
 
@@ -98,19 +96,10 @@ class ConeDropper:
         p, fs = self.projector, self.projector.fs
         out = {}
         for f in np.nonzero(fs.kind == NURBS)[0]:
-            sid, (u0, u1, v0, v1) = int(p.nurbs.surf_id[f]), fs.uv[f]
-            grid = np.zeros((NURBS_GRID, NURBS_GRID, 6))
-            normals = []
-            for i, u in enumerate(np.linspace(u0, u1, NURBS_GRID)):
-                for j, v in enumerate(np.linspace(v0, v1, NURBS_GRID)):
-                    D = surface_derivs(sid, u, v, p.nurbs.s_int, p.nurbs.s_knots, p.nurbs.s_poles)
-                    inside = in_face(int(f), u, v, p.surf.uv, p.trim)
-                    grid[i, j] = [u, v, *D[0, 0], 1.0 if inside else 0.0]
-                    n = np.cross(D[1, 0], D[0, 1])
-                    length = np.linalg.norm(n)
-                    if length > 1e-12:
-                        normals.append(fs.sgn[f] * n / length)
-            ns = np.array(normals)
+            sid = int(p.nurbs.surf_id[f])
+            grid, normals = nurbs_grid(int(f), sid, NURBS_GRID, p.surf.uv, p.surf.sgn, p.trim, p.nurbs)
+            ns = normals.reshape(-1, 3)
+            ns = ns[np.abs(ns).sum(axis=1) > 0]
             if not len(ns) or np.ptp(ns, axis=0).max() <= PLANAR:
                 continue  # planar: its maximum is on its edges, the rim or the ball
             if ns[:, 2].min() - SLOPE_MARGIN < self.sa < ns[:, 2].max() + SLOPE_MARGIN:

@@ -63,6 +63,7 @@ from service.geometry.kernels.tool_drop import (
     circle_max,
     highest_within,
 )
+from service.geometry.kernels.trim import in_face
 
 MK_FACE = 5  # mark row: kind, face index, the face's top z, a NURBS patch's grid (-1: none)
 NURBS_REFINE = 3  # a patch's grid maxima refined by Newton
@@ -298,6 +299,32 @@ def _nurbs_best(f, slot, qx, qy, tool, best, grids, surf, trim, nurbs, out):
             best = g
             out[0], out[1], out[2], out[3], out[4], out[5] = x, y, z, sg * n[0], sg * n[1], sg * n[2]
     return best
+
+
+@njit(cache=True)
+def nurbs_grid(f, sid, G, uv, sgn, trim, nurbs):
+    """(G, G, 6) u v x y z inside of face f's patch on a G × G grid of its UV box, and (G, G, 3)
+    its outward unit normals (0 where undefined)."""
+    grid = np.zeros((G, G, 6))
+    normals = np.zeros((G, G, 3))
+    u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
+    for i in range(G):
+        u = u0 + (u1 - u0) * i / (G - 1)
+        for j in range(G):
+            v = v0 + (v1 - v0) * j / (G - 1)
+            D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
+            grid[i, j, 0], grid[i, j, 1] = u, v
+            grid[i, j, 2], grid[i, j, 3], grid[i, j, 4] = D[0, 0, 0], D[0, 0, 1], D[0, 0, 2]
+            grid[i, j, 5] = 1.0 if in_face(f, u, v, uv, trim) else 0.0
+            n = np.cross(D[1, 0], D[0, 1])
+            L = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+            if L > 1e-12:
+                normals[i, j, 0], normals[i, j, 1], normals[i, j, 2] = (
+                    sgn[f] * n[0] / L,
+                    sgn[f] * n[1] / L,
+                    sgn[f] * n[2] / L,
+                )
+    return grid, normals
 
 
 @njit(cache=True)
