@@ -29,8 +29,8 @@ Where that maximum is reached, q is
   the rim or the ball. On a NURBS patch whose normals reach the cone's slope: the highest
   local maxima of z - h(ρ) over a grid of the patch's points (kept with the tool), each
   climbed (Newton where the Hessian is negative definite, the gradient elsewhere, never
-  down); a patch whose
-  normals stay away from it (more than SLOPE_MARGIN) has none.
+  down); a patch whose normals stay away from it (by more than cone_drop.SLOPE_MARGIN) has
+  none.
 
 Every candidate is a point of the solid evaluated exactly, so each bounds the tip from
 below, and the list holds the maximiser: the highest is the answer. (On a NURBS patch, a
