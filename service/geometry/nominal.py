@@ -55,23 +55,23 @@ class NominalPart:
         a tapered tool or a drill on its tip ball's and the solid's height field. ValueError
         where the part has a face it cannot solve for that tool (cone_drop.ConeDropper)."""
         key = tuple(np.round(tool.row(), 12))
-        kept = self._tool_droppers.get(key)
-        if isinstance(kept, ValueError):
-            raise kept
-        if kept is None:
+        if key not in self._tool_droppers:
+            balls = self.dropper(tool.centre_height)  # the ball of the corner (tapered: of the tip)
             try:
                 if tool.shape in ("tapered", "drill"):
-                    kept = ConeDropper(self.projector, tool, self.dropper(tool.centre_height), self.dropper(0.0))
+                    kept: ToolDropper | ConeDropper | ValueError = ConeDropper(
+                        self.projector, tool, balls, self.dropper(0.0)
+                    )
                 else:
-                    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
-                    kept = ToolDropper(self.projector, tool, self.dropper(r))
+                    kept = ToolDropper(self.projector, tool, balls)
             except ValueError as refused:
                 kept = refused
             if len(self._tool_droppers) >= 8:
                 self._tool_droppers.pop(next(iter(self._tool_droppers)))
             self._tool_droppers[key] = kept
-            if isinstance(kept, ValueError):
-                raise kept
+        kept = self._tool_droppers[key]
+        if isinstance(kept, ValueError):
+            raise kept
         return kept
 
     def reach_known(self, tool) -> bool:

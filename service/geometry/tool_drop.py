@@ -228,9 +228,9 @@ class ToolDropper:
 
     def __init__(self, projector: Projector, tool, balls: DropCutter | None = None):
         if tool.shape not in ("ball", "flat", "bull"):
-            raise ValueError(f"no drop-cutter for a {tool.shape} tool yet")
+            raise ValueError(f"a ToolDropper is for ball, flat and bull-nose tools (a {tool.shape} tool: ConeDropper)")
         self.tool = tool
-        self.r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius}[tool.shape]
+        self.r = tool.centre_height  # the corner radius: a ball's R, a flat end's 0
         self.rho = tool.R - self.r if tool.shape != "ball" else 0.0
         self.balls = balls if balls is not None else DropCutter(projector, self.r)
         self.projector = projector
@@ -305,11 +305,11 @@ def _lower_surface(tool):
     # the bounded parameters as sin^2 of free ones: a minimum on the boundary (the disc's
     # rim, the torus's bottom circle or its equator, the cone's ends) is then an interior one
     # of a smooth function, which Nelder-Mead finds
-    r = {"ball": tool.R, "flat": 0.0, "bull": tool.corner_radius, "tapered": tool.tip_radius, "drill": 0.0}[tool.shape]
+    r = tool.centre_height  # the corner's (a ball's R) or the tip ball's radius
     row = tool.row()
     rho_t, h_t, k, rho_max = row[4], row[5], row[6], row[7]
     conic = tool.shape in ("tapered", "drill")
-    rho = 0.0 if conic else tool.R - r if tool.shape != "ball" else 0.0
+    rho = 0.0 if conic else tool.R - r  # the flat disc
     top = math.atan(k) if conic else math.pi / 2  # the tip ball's cap ends at pi/2 - alpha, where the cone starts
 
     def torus(p):

@@ -253,21 +253,22 @@ def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb, ca, cb) -> np.ndarray
     return h
 
 
-def _wall_offsets(part: NominalPart, R: float, axis: int, tool: Tool | None = None) -> np.ndarray:
+def _wall_offsets(part: NominalPart, p: GenerateParams, axis: int) -> np.ndarray:
     """Where a ball touches a vertical wall facing along `axis` (0: x, 1: y): planes facing
     +-axis, and vertical cylinders at their extremes along it. A pass along such a wall at
     any other position leaves material at its foot however fine the step; across one, the
     drop-cutter jumps there; and between two walls 2R apart (the features' clearance) it is
     the only position where the ball gets down. The values are not rounded: a ball off by
     5e-10 towards a wall would rest on its top edge (its rise sqrt(2 R 5e-10) is over GRAZE).
-    A tapered ball or a drill (`tool`) gets nearest a wall of height H where its tip is at the
-    wall's foot and its cone at the wall's top, h⁻¹(H) from it (its rim, past the flutes)."""
+    A tapered ball or a drill gets nearest a wall of height H where its tip is at the wall's
+    foot and its cone at the wall's top, h⁻¹(H) from it (its rim, past the flutes)."""
     fs = part.projector.fs
     out = []
+    R, conic = p.tool_radius, _conic(p)
     for f in range(fs.n_faces):
         Z = fs.frame[f, 3]
-        if tool is not None:
-            R = profile_radius(tool, float(fs.box[f, 5] - fs.box[f, 2]))
+        if conic is not None:
+            R = profile_radius(conic, float(fs.box[f, 5] - fs.box[f, 2]))
         if fs.kind[f] == PLANE and abs(abs(Z[axis]) - 1) < 1e-9:
             out.append(fs.frame[f, 0, axis] + fs.sgn[f] * Z[axis] * R)
         elif fs.kind[f] == CYLINDER and abs(abs(Z[2]) - 1) < 1e-9:
@@ -280,10 +281,10 @@ def _wall_offsets(part: NominalPart, R: float, axis: int, tool: Tool | None = No
     return v
 
 
-def _side_radius(p: GenerateParams) -> float:
-    """How far from its axis the tool touches a vertical wall: R, or a tapered ball's or a
-    drill's radius at the end of its flutes (its cylinder above flush with the wall)."""
-    return tool_of(p).rho_max if p.tool_shape in ("tapered", "drill") else p.tool_radius
+def _conic(p: GenerateParams) -> Tool | None:
+    """The tool when it is a tapered ball or a drill (its profile sets its step-over and where
+    it meets walls), else None."""
+    return tool_of(p) if p.tool_shape in ("tapered", "drill") else None
 
 
 def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y0, y1):
@@ -298,8 +299,8 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
     # ground is not fitted)
     fitted = p.step_over is None and p.curvature_aware and p.tool_shape in ("ball", "bull")
     r = {"ball": R, "flat": 0.0}.get(p.tool_shape, p.corner_radius)
-    conic = p.tool_shape in ("tapered", "drill")
-    s_flat = p.step_over or (profile_step_over(tool_of(p), hc) if conic else flat_step_over(R, hc, r))
+    conic = _conic(p)
+    s_flat = p.step_over or (profile_step_over(conic, hc) if conic else flat_step_over(R, hc, r))
     # the smallest step: a quarter of the flat one (a ball), of a ball of the corner radius (a
     # bull-nose: where its corner does the cutting, on a slope); the largest, four times the
     # flat one within the tool's diameter (where its neighbour's envelope still meets)
@@ -311,11 +312,10 @@ def _pass_ys(part, p: GenerateParams, limits: GenerateLimits, dropper, x0, x1, y
             f"the window would need up to {passes:,.0f} passes (over {limits.max_passes:,}): a larger "
             f"{'step-over' if p.step_over else 'scallop height'} or a smaller window",
         )
-    side, conic_tool = _side_radius(p), (tool_of(p) if conic else None)
-    critical = _wall_offsets(part, side, 1, conic_tool)
+    critical = _wall_offsets(part, p, 1)
     critical = critical[(critical > y0 + 1e-6) & (critical < y1 - 1e-6)]
     xs = np.linspace(x0, x1, max(2, int(math.ceil((x1 - x0) / BASE_SPACING)) + 1))
-    wx = _wall_offsets(part, side, 0, conic_tool)
+    wx = _wall_offsets(part, p, 0)
     xs = np.unique(
         np.concatenate(
             [
@@ -382,13 +382,14 @@ def drop_cutter_zigzag(
     R = p.tool_radius
     # a ball's own drop-cutter, or another tool's (kernels.tool_drop, kernels.cone_drop)
     dropper = part.dropper(R) if p.tool_shape == "ball" else part.tool_dropper(tool_of(p))
-    # by default the part's extent grown by 0.7 of the tool's side radius: the ball rolls over
-    # the outer edges (and, within R of the corners, over the corner vertices) and reaches
-    # every point of the top
-    m = OVERRUN * _side_radius(p)
+    # by default the part's extent grown by 0.7 of the tool's radius (a tapered ball's or a
+    # drill's at the end of its flutes): the ball rolls over the outer edges (and, within R
+    # of the corners, over the corner vertices) and reaches every point of the top
+    conic = _conic(p)
+    m = OVERRUN * (conic.rho_max if conic else R)
     x0, y0, x1, y1 = p.window or (part.box[0] - m, part.box[1] - m, part.box[3] + m, part.box[4] + m)
     ys = _pass_ys(part, p, limits, dropper, x0, x1, y0, y1)
-    wx = _wall_offsets(part, _side_radius(p), 0, tool_of(p) if p.tool_shape in ("tapered", "drill") else None)
+    wx = _wall_offsets(part, p, 0)
     tx = (wx[(wx > x0) & (wx < x1)] - x0) / (x1 - x0)
     chunks = []
     last = None
