@@ -23,8 +23,10 @@ $(VIEWER): web/package.json web/package-lock.json web/src/viewer.js
 serve: $(STAMP) $(VIEWER)
 	$(VENV)/bin/millcert serve
 
+# on every core: one pytest worker per core, the tests of a shared server or baseline on the
+# same one (--dist loadgroup); `$(PY) -m pytest -m "not slow"` for a quick loop in one process
 test: $(STAMP) $(VIEWER)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist loadgroup
 
 # the habits written down: ruff (lint and format) and mypy, as CI runs them
 lint: $(STAMP)

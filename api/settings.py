@@ -20,6 +20,9 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="MILLCERT_", extra="ignore", frozen=True)
 
     data_dir: Path = Field(Path("millcert-data"), description="reports database and files")
+    cache_dir: Path | None = Field(
+        None, description="what the workers share and may recompute: the nominal heights (default: data_dir/cache)"
+    )
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
     workers: int = Field(2, ge=1, le=64, description="worker processes computing checks")

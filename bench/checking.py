@@ -27,8 +27,9 @@ from OCP.BRepExtrema import BRepExtrema_DistShapeShape
 from OCP.gp import gp_Pnt
 
 from service.check.certify import report_bytes
+from service.check.derived import ensure_file
 from service.check.params import CheckLimits, CheckParams
-from service.check.report import ensure_file, summarize
+from service.check.report import summarize
 from service.check.run import peak_rss, run_check
 from service.check.stream import stream_check
 from service.geometry.nominal import nominal_part

@@ -9,9 +9,10 @@ from functools import lru_cache
 from pathlib import Path
 
 from cad import export
+from cad.layout import MIN_TOOL_RADIUS, TestPartParams, max_tool_radius
 from cad.occ import CadError
 from cad.render import render
-from cad.testpart import MIN_TOOL_RADIUS, TestPart, TestPartParams, build_surface_model, build_testpart, max_tool_radius
+from cad.testpart import TestPart, build_surface_model, build_testpart
 
 __all__ = [
     "CadError",

@@ -3,7 +3,6 @@ and a rendered picture. STEP is read back by `read_step`, names included."""
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import tempfile
@@ -337,9 +336,3 @@ def feature_map(part: TestPart, m: Mesh | None = None) -> dict:
         "features": features,
         "faces": faces,
     }
-
-
-def write_feature_map(part: TestPart, path: str | os.PathLike, m: Mesh | None = None) -> dict:
-    fm = feature_map(part, m)
-    Path(path).write_text(json.dumps(fm, indent=2))
-    return fm

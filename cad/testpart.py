@@ -23,40 +23,16 @@ from OCP.TopTools import TopTools_IndexedMapOfShape, TopTools_ListOfShape
 
 from cad import occ
 from cad.layout import (
-    BLOCK,
     CROSSING_ANGLE,
     FEATURE_BY_ID,
     FEATURES,
-    FOOTPRINT,
-    MAX_TOOL_RADIUS,
-    MIN_TOOL_RADIUS,
     OVERLAP_RISE,
     Feature,
     TestPartParams,
     layout,
-    max_tool_radius,
 )
 from cad.occ import CadError
 from cad.pieces import Piece, _pad_geometry, pieces
-
-# the part's public face: its parameters and specification numbers come from cad.layout
-__all__ = [
-    "BLOCK",
-    "FEATURES",
-    "FEATURE_BY_ID",
-    "FOOTPRINT",
-    "MAX_TOOL_RADIUS",
-    "MIN_TOOL_RADIUS",
-    "FaceLabel",
-    "Feature",
-    "TestPart",
-    "TestPartParams",
-    "build_surface_model",
-    "build_testpart",
-    "layout",
-    "max_tool_radius",
-    "pieces",
-]
 
 
 @dataclass(frozen=True)

@@ -15,8 +15,9 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from cad.testpart import FEATURE_BY_ID, FEATURES
-from service.check.report import summarize, write_comparison
+from cad.layout import FEATURE_BY_ID, FEATURES
+from service.check.maps import write_comparison
+from service.check.report import summarize
 from service.check.run import EXCESS, GOUGE, STATUSES
 from service.check.validation import BULL_CORNER, experiment
 from service.geometry.nominal import nominal_part

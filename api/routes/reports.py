@@ -241,7 +241,7 @@ async def _result_file(store: Store, pool: WorkerPool, caller: Caller, report_id
     return await run_in_threadpool(store.verified, rec, name)
 
 
-# the files a worker derives from a report (service.check.report.DERIVED_FILES): one route each
+# the files a worker derives from a report (service.check.derived.DERIVED_FILES): one route each
 DERIVED = {
     "points.csv": ("text/csv", "Every grid point of the report"),
     "points.parquet": (

@@ -14,7 +14,7 @@ from starlette.concurrency import run_in_threadpool
 from api.schemas import PROBLEM
 from api.settings import Settings
 from api.tasks import made_by_worker
-from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
+from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service import __version__
 from service.runtime.jobs import Task, WorkerPool
 

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cad.layout import FEATURES
-from cad.testpart import TestPartParams
+from cad.layout import FEATURES, TestPartParams
+from service.check.derived import DERIVED_FILES, ensure_file
 from service.check.params import CheckParams, CheckRequest, skip_numbers
-from service.check.report import DERIVED_FILES, ensure_file, summarize
+from service.check.report import summarize
 from service.check.stream import StreamedCheck, stream_check
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part

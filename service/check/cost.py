@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cad.testpart import FOOTPRINT
+from cad.layout import FOOTPRINT
 from service.check.params import CheckLimits, CheckParams
 from service.check.run import TILE_POINTS
 from service.check.stream import RASTER_POINTS

@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import MISSING, dataclass, field
 
-from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
+from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
 from service.errors import ParameterError
 from service.fields import check_fields, param
 from service.toolpath.formats.dialects import DialectName

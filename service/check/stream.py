@@ -25,8 +25,8 @@ from typing import Unpack
 import numpy as np
 
 from service.check.params import TOLERANCES, CheckParams
-from service.check.report import PointsParquet, ResultWriter, StoredResult, load_result, point_arrays
 from service.check.run import Merge, RunOptions, _Setup, _Tile, no_points, run_tiles
+from service.check.stored import PointsParquet, ResultWriter, StoredResult, load_result, point_arrays
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
 from service.errors import EngineError
@@ -154,7 +154,7 @@ class StreamedCheck:
     toolpath_points: int
     toolpath_segments: int
     tools: list = field(default_factory=list)
-    raster_npz: bytes = b""  # result.npz of the raster (service.check.report.ResultWriter)
+    raster_npz: bytes = b""  # result.npz of the raster (service.check.stored.ResultWriter)
     raster_file: Path | None = None  # or the file it is in, when the merge ran elsewhere
 
     def stored_raster(self) -> StoredResult:

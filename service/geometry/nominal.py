@@ -7,7 +7,8 @@ from functools import lru_cache
 
 import numpy as np
 
-from cad.testpart import TestPart, TestPartParams, build_testpart
+from cad.layout import TestPartParams
+from cad.testpart import TestPart, build_testpart
 from service.errors import GeometryError
 from service.geometry.cone_drop import ConeDropper
 from service.geometry.dropcutter import DropCutter

@@ -9,8 +9,7 @@ import json
 import logging
 import sqlite3
 
-from cad.layout import layout
-from cad.testpart import TestPartParams
+from cad.layout import TestPartParams, layout
 from service.check.params import Band
 from service.cmm.dmis import write_program
 from service.cmm.maps import points_csv, write_split_maps

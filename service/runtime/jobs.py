@@ -31,10 +31,11 @@ from multiprocessing.context import SpawnContext
 from pathlib import Path
 from typing import Any
 
+from service.check.params import CheckLimits
 from service.errors import BusyError, StorageError
 from service.runtime.notify import Notifier
 from service.runtime.storage import DEAD_AFTER_S, INTERRUPTED, Store
-from service.runtime.work import run_task, warm_up
+from service.runtime.work import nominal_cache, run_task, warm_up
 
 log = logging.getLogger("millcert.jobs")
 RETENTION_SWEEP_S = 600.0  # how often expired reports are looked for
@@ -46,7 +47,7 @@ class PoolConfig:
     workers: int = 2
     queue_size: int = 16
     job_timeout_s: float = 900.0
-    job_memory_bytes: int = 8 << 30  # resident memory of a worker computing a task
+    job_memory_bytes: int = CheckLimits().max_memory_bytes  # resident memory of a worker computing a task
     tenant_jobs: int = 0  # queued + running jobs of one tenant (0: only the queue's bound)
     min_free_bytes: int = 64 << 20  # below this free space the store counts as full
     retention_s: float = 0.0  # ended jobs older than this are deleted (0: kept)
@@ -55,6 +56,7 @@ class PoolConfig:
     dask_scheduler: str | None = None  # tcp://host:port: checks' tiles on that Dask cluster
     database_url: str | None = None  # the store's database (None: the SQLite file in data_dir)
     dead_after_s: float = DEAD_AFTER_S  # another dispatcher silent this long: its jobs are ours
+    cache_dir: Path | None = None  # what the workers share (the nominal heights); None: data_dir/cache
 
 
 @dataclass(frozen=True)
@@ -91,7 +93,12 @@ WORKER_NICENESS = 5  # computing yields the CPU to the API process: /healthz ans
 
 
 def _worker_main(
-    data_dir: str, parent: int, conn: Connection, dask_scheduler: str | None = None, database_url: str | None = None
+    data_dir: str,
+    parent: int,
+    conn: Connection,
+    dask_scheduler: str | None = None,
+    database_url: str | None = None,
+    cache_dir: str | None = None,
 ) -> None:
     _die_with_parent(parent)
     try:
@@ -100,12 +107,13 @@ def _worker_main(
         pass
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir), database_url)
+    cache = nominal_cache(Path(cache_dir) if cache_dir else store.root / "cache")
     warm_up()
     engine = None
     if dask_scheduler:  # connected at the first check (a scheduler down now is that check's failure)
         from service.check.engines import DaskTiles
 
-        engine = DaskTiles(dask_scheduler, cache_dir=Path(data_dir) / "cache" / "nominal")
+        engine = DaskTiles(dask_scheduler, cache_dir=cache.folder)
     conn.send(("ready", None, None))
     while True:
         task = conn.recv()
@@ -116,7 +124,7 @@ def _worker_main(
             conn.send(("item", t.id, rid))
 
         try:
-            error = run_task(store, task, on_item, engine)
+            error = run_task(store, task, on_item, engine, cache)
         except Exception as exc:  # noqa: BLE001 — the worker lives on; the dispatcher records the failure
             log.error("task %s %s: its end could not be recorded", task.kind, task.id, exc_info=exc)
             error = {"title": "Storage fault", "status": 507, "detail": str(StorageError("io"))}
@@ -130,7 +138,14 @@ class _Worker:
         self.conn, child = ctx.Pipe()
         self.proc = ctx.Process(
             target=_worker_main,
-            args=(str(config.data_dir), os.getpid(), child, config.dask_scheduler, config.database_url),
+            args=(
+                str(config.data_dir),
+                os.getpid(),
+                child,
+                config.dask_scheduler,
+                config.database_url,
+                str(config.cache_dir) if config.cache_dir else None,
+            ),
             daemon=True,
         )
         self.proc.start()
@@ -417,8 +432,3 @@ class WorkerPool:
             w.proc.join(timeout=2)
             if w.proc.is_alive():
                 w.proc.kill()
-
-
-def task_payload(obj: Any) -> dict[str, Any]:
-    """A dataclass as a task's payload (plain values only: it crosses the process pipe)."""
-    return dataclasses.asdict(obj)

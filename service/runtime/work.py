@@ -17,11 +17,12 @@ from typing import Any
 import numpy as np
 
 from cad import catalog
-from cad.testpart import TestPartParams
+from cad.layout import TestPartParams
 from service.check.certify import report_bytes
+from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
 from service.check.params import Band, CheckParams
-from service.check.report import DERIVED_FILES, ON_REQUEST, make_file, summarize
+from service.check.report import summarize
 from service.check.run import run_check
 from service.check.stream import stream_check
 from service.errors import EngineError, MillcertError, ParameterError, StorageError, new_error_id
@@ -59,12 +60,19 @@ def params_from_json(d: dict) -> CheckParams:
     )
 
 
-def run_task(store: Store, task: Any, on_item: Callable[[str], None] | None = None, engine: Any = None) -> dict | None:
+def run_task(
+    store: Store,
+    task: Any,
+    on_item: Callable[[str], None] | None = None,
+    engine: Any = None,
+    cache: NominalCache | None = None,
+) -> dict | None:
     """Do one task (service.runtime.jobs.Task); None, or the problem it ended with. A batch
     calls `on_item(report id)` as each of its checks starts; checks compute their tiles on
-    `engine` (service.check.engines; None: here)."""
+    `engine` (service.check.engines; None: here) with the nominal heights of `cache` (None: the
+    data folder's)."""
     if task.kind == "check":
-        error = run_job(store, task.id, engine=engine)
+        error = run_job(store, task.id, engine=engine, cache=cache)
         if error is None:
             make_files(store, task.id, eager=True)
         return error
@@ -72,7 +80,7 @@ def run_task(store: Store, task: Any, on_item: Callable[[str], None] | None = No
         make_files(store, task.id)
         return None
     if task.kind == "batch":
-        run_batch(store, task.payload["items"], on_item, engine)
+        run_batch(store, task.payload["items"], on_item, engine, cache)
         return None
     if task.kind == "toolpath":
         p = task.payload
@@ -128,13 +136,18 @@ def _window(w: list | tuple | None) -> tuple | None:
 NOMINAL_CACHE_BYTES = 4 << 30  # the nominal heights kept for the workers, at most
 
 
-def nominal_cache(store: Store) -> NominalCache:
-    """The nominal heights every worker shares, in the data folder (cache/nominal)."""
-    return NominalCache(store.root / "cache" / "nominal", NOMINAL_CACHE_BYTES)
+def nominal_cache(cache_dir: Path) -> NominalCache:
+    """The nominal heights every worker shares (cache_dir/nominal; by default the data
+    folder's cache/)."""
+    return NominalCache(cache_dir / "nominal", NOMINAL_CACHE_BYTES)
 
 
 def run_job(
-    store: Store, report_id: str, progress: Callable[[float, str], None] | None = None, engine: Any = None
+    store: Store,
+    report_id: str,
+    progress: Callable[[float, str], None] | None = None,
+    engine: Any = None,
+    cache: NominalCache | None = None,
 ) -> dict | None:
     """Compute one stored job and save its results; None, or the problem it failed with. A job
     no longer queued (cancelled, or ended by a restarted service) is left as it is."""
@@ -163,7 +176,7 @@ def run_job(
         written = store.folder(report_id) / f".points.parquet.{os.getpid()}.check"
         result = stream_check(
             path, params, written, nominal_part(params.part), in_place=True, progress=report,
-            cache=nominal_cache(store), engine=engine,
+            cache=cache or nominal_cache(store.root / "cache"), engine=engine,
         )  # fmt: skip
         rep = summarize(result, report_id, rec.request.get("parameters"))
         rep["filename"] = rec.filename
@@ -204,7 +217,13 @@ def run_job(
                 left.unlink(missing_ok=True)
 
 
-def run_batch(store: Store, items: list[str], on_item: Callable[[str], None] | None = None, engine: Any = None) -> None:
+def run_batch(
+    store: Store,
+    items: list[str],
+    on_item: Callable[[str], None] | None = None,
+    engine: Any = None,
+    cache: NominalCache | None = None,
+) -> None:
     """A batch (service.runtime.batches): each of its checks still queued, in turn."""
     for rid in items:
         rec = store.get(rid)
@@ -212,7 +231,7 @@ def run_batch(store: Store, items: list[str], on_item: Callable[[str], None] | N
             continue  # done, cancelled, or failed by a worker that died on it
         if on_item is not None:
             on_item(rid)
-        if run_job(store, rid, engine=engine) is None:
+        if run_job(store, rid, engine=engine, cache=cache) is None:
             make_files(store, rid, eager=True)
 
 

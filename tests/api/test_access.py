@@ -9,42 +9,11 @@ import sys
 import time
 
 import httpx
-import pytest
 
-from tests.api.faults import long_job, status_of, wait_for
-from tests.api.test_http import assert_problem, flat_zigzag_gcode
-from tests.server import Server, free_port
-
-SMALL = {"tool_radius": 5, "grid_step": 1}
-
-
-def millcert(data, *args: str) -> subprocess.CompletedProcess:
-    env = {**os.environ, "MILLCERT_DATA_DIR": str(data)}
-    return subprocess.run(
-        [sys.executable, "-m", "api.cli", *args], env=env, capture_output=True, text=True, timeout=120
-    )
-
-
-def make_token(data, name: str, tenant: str, scopes: str = "read,submit") -> str:
-    out = millcert(data, "token", "create", "--name", name, "--tenant", tenant, "--scopes", scopes)
-    assert out.returncode == 0, out.stderr
-    secret = out.stdout.strip().splitlines()[-1]
-    assert secret.startswith("mct_")
-    return secret
-
-
-@pytest.fixture(scope="module")
-def secured(tmp_path_factory):
-    data = tmp_path_factory.mktemp("secured")
-    tokens = {
-        "a": make_token(data, "cam-a", "acme"),
-        "b": make_token(data, "cam-b", "bolt"),
-        "reader": make_token(data, "dash", "acme", "read"),
-        "admin": make_token(data, "ops", "ops", "admin"),
-    }
-    s = Server(data, workers=1, queue_size=6, tenant_jobs=2, rate_per_minute=30, sync_timeout_s=120).start()
-    yield s, tokens
-    s.stop()
+from tests.helpers.cli import make_token, millcert
+from tests.helpers.faults import long_job, status_of, wait_for
+from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
+from tests.helpers.server import free_port
 
 
 def client(s, token: str | None = None) -> httpx.Client:
@@ -126,25 +95,21 @@ def test_a_tenant_has_its_share_of_the_queue_and_of_the_rate(secured):
             assert b.delete(f"/v1/reports/{rid}").status_code == 204
 
 
-def test_the_rate_limit_answers_429_with_retry_after(tmp_path):
+def test_the_rate_limit_answers_429_with_retry_after(tmp_path, servers):
     data = tmp_path / "data"
     token = make_token(data, "burst", "t")
-    s = Server(data, workers=1, rate_per_minute=3).start()
-    try:
+    with servers.new(data, workers=1, rate_per_minute=3) as s:
         with client(s, token) as c:
             codes = [c.post("/v1/reports", params=SMALL, content=b"G21\n").status_code for _ in range(5)]
             assert codes[:3] == [422, 422, 422] and codes[3:] == [429, 429]
             r = c.post("/v1/reports", params=SMALL, content=b"G21\n")
             assert r.json()["scope"] == "rate" and int(r.headers["retry-after"]) >= 1
-    finally:
-        s.stop()
 
 
-def test_quota_and_retention(tmp_path):
+def test_quota_and_retention(tmp_path, servers):
     data = tmp_path / "data"
     token = make_token(data, "small", "t")
-    s = Server(data, workers=1, tenant_quota_bytes=3_000_000, retention_days=4 / 86400).start()
-    try:
+    with servers.new(data, workers=1, tenant_quota_bytes=3_000_000, retention_days=4 / 86400) as s:
         with client(s, token) as c:
             first = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
             assert first.status_code == 201
@@ -155,8 +120,6 @@ def test_quota_and_retention(tmp_path):
             # retention: an ended report older than 4 s is deleted by the dispatcher
             wait_for(lambda: c.get(f"/v1/reports/{first.json()['id']}").status_code == 404, timeout=30)
             assert c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).status_code == 201
-    finally:
-        s.stop()
 
 
 def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(secured):
@@ -215,20 +178,18 @@ def test_open_mode_is_for_loopback_only(tmp_path):
     assert out.returncode == 2 and "without API tokens" in out.stderr and "token create" in out.stderr
 
 
-def test_tokens_are_listed_without_their_secret_and_revoked(tmp_path):
-    data = tmp_path / "data"
-    secret = make_token(data, "temp", "t")
-    listing = millcert(data, "token", "list").stdout
-    assert "temp" in listing and secret not in listing and "active" in listing
-    token_id = listing.split()[0]
-    s = Server(data, workers=1).start()
-    try:
-        with client(s, secret) as c:
-            assert c.get("/v1/reports").status_code == 200
-            assert millcert(data, "token", "revoke", token_id).returncode == 0
-            assert_problem(c.get("/v1/reports"), 401)
-    finally:
-        s.stop()
-    assert "revoked" in millcert(data, "token", "list").stdout
-    bad = millcert(data, "token", "create", "--name", "x", "--tenant", "t", "--scopes", "root")
+def test_tokens_are_listed_without_their_secret_and_revoked(secured):
+    s, _ = secured
+    secret = make_token(s.data_dir, "temp", "t")
+    listing = millcert("token", "list", data=s.data_dir).stdout
+    (line,) = [row for row in listing.splitlines() if row.endswith(" temp")]
+    assert secret not in listing and "active" in line
+    token_id = line.split()[0]
+    with client(s, secret) as c:
+        assert c.get("/v1/reports").status_code == 200
+        assert millcert("token", "revoke", token_id, data=s.data_dir).returncode == 0
+        assert_problem(c.get("/v1/reports"), 401)
+    listing = millcert("token", "list", data=s.data_dir).stdout
+    assert "revoked" in next(row for row in listing.splitlines() if row.endswith(" temp"))
+    bad = millcert("token", "create", "--name", "x", "--tenant", "t", "--scopes", "root", data=s.data_dir)
     assert bad.returncode == 2 and "scopes" in bad.stderr

@@ -14,8 +14,7 @@ import pytest
 
 from api.cli import main
 from api.schemas import BatchOut
-from tests.api.test_http import assert_problem, flat_zigzag_gcode
-from tests.server import Server
+from tests.helpers.http import assert_problem, flat_zigzag_gcode
 
 PARAMS = {"tool_radius": 5, "grid_step": 0.5, "region": "4,3,10,5"}
 BROKEN = b"G21 G90\nG0 X0 Y0 Z5\nG1 X1 Y F100\n"  # line 3: Y without a value
@@ -136,11 +135,10 @@ def test_what_a_batch_refuses(client, body, ctype, status, what):
     assert what in assert_problem(r, status)["detail"]
 
 
-def test_junit_waits_for_the_batch_and_too_many_files_are_refused(tmp_path):
+def test_junit_waits_for_the_batch_and_too_many_files_are_refused(tmp_path, servers):
     data = tmp_path / "data"
     data.mkdir()
-    s = Server(data, workers=1, max_batch_files=2).start()
-    try:
+    with servers.new(data, workers=1, max_batch_files=2) as s:
         with s.client() as c:
             three = zipped({f"{k}.nc": flat_zigzag_gcode() for k in range(3)})
             r = c.post("/v1/batches", params=PARAMS, content=three, headers={"content-type": "application/zip"})
@@ -155,16 +153,13 @@ def test_junit_waits_for_the_batch_and_too_many_files_are_refused(tmp_path):
             assert r.status_code == 202
             early = c.get(r.json()["links"]["junit"])
             assert "still running" in assert_problem(early, 409)["detail"]
-    finally:
-        s.stop()
 
 
 @pytest.mark.slow
-def test_a_worker_killed_in_a_batch_fails_that_check_and_the_batch_goes_on(tmp_path):
+def test_a_worker_killed_in_a_batch_fails_that_check_and_the_batch_goes_on(tmp_path, servers):
     data = tmp_path / "data"
     data.mkdir()
-    s = Server(data, workers=1).start()
-    try:
+    with servers.new(data, workers=1) as s:
         with s.client() as c:
             # the first check is long (a fine grid over the whole part); the others are quick
             files = {"long.nc": flat_zigzag_gcode(), "b.nc": flat_zigzag_gcode(), "c.nc": flat_zigzag_gcode()}
@@ -188,8 +183,6 @@ def test_a_worker_killed_in_a_batch_fails_that_check_and_the_batch_goes_on(tmp_p
             assert "died" in c.get(first).json()["error"]["detail"]
             s_ = suites(c.get(batch["links"]["junit"]).text)
             assert s_["long.nc"].find("testcase/error") is not None
-    finally:
-        s.stop()
 
 
 def test_the_cli_checks_several_files_and_writes_junit(tmp_path, capsys):

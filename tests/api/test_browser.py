@@ -6,7 +6,7 @@ import shutil
 
 import pytest
 
-from tests.api.test_http import flat_zigzag_gcode
+from tests.helpers.http import flat_zigzag_gcode
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 FLAGS = [
@@ -94,38 +94,31 @@ def test_download_a_reference_toolpath_from_the_page(server, browser, tmp_path):
     assert text.startswith("PARTNO/") and "CUTTER/10.0000,5.0000" in text and text.count("GOTO/") > 10_000
 
 
-def test_sign_in_with_a_token_then_check_and_sign_out(browser, tmp_path):
-    from tests.api.test_access import make_token
-    from tests.server import Server
-
-    data = tmp_path / "data"
-    token = make_token(data, "browser", "shop")
-    s = Server(data, workers=1).start()
-    try:
-        page = browser.new_page()
-        page.goto(s.url + "/")
-        assert "Sign in" in page.content() and "Check a toolpath" not in page.content()
-        page.fill("#token", "mct_wrong")
-        page.click("#signin-form button[type=submit]")
-        assert "not valid" in page.inner_text("body")
-        page.fill("#token", token)
-        page.click("#signin-form button[type=submit]")
-        page.wait_for_selector("#check-form")
-        gcode = tmp_path / "p.nc"
-        gcode.write_bytes(flat_zigzag_gcode())
-        page.set_input_files("#file", str(gcode))
-        page.fill("#tool_radius", "5")
-        page.fill("#grid_step", "1")
-        page.fill("#region", "2,2,12,6")
-        page.click("#check-form button[type=submit]")
-        page.wait_for_selector("#verdict", timeout=240_000)
-        assert page.inner_text("#verdict") == "certified"
-        assert "the region x 2" in page.inner_text("#coverage")
-        page.goto(s.url + "/")
-        page.click("form.signout button")
-        page.wait_for_selector("#signin-form")
-    finally:
-        s.stop()
+def test_sign_in_with_a_token_then_check_and_sign_out(browser, tmp_path, secured):
+    s, tokens = secured
+    token = tokens["browser"]
+    page = browser.new_page()
+    page.goto(s.url + "/")
+    assert "Sign in" in page.content() and "Check a toolpath" not in page.content()
+    page.fill("#token", "mct_wrong")
+    page.click("#signin-form button[type=submit]")
+    assert "not valid" in page.inner_text("body")
+    page.fill("#token", token)
+    page.click("#signin-form button[type=submit]")
+    page.wait_for_selector("#check-form")
+    gcode = tmp_path / "p.nc"
+    gcode.write_bytes(flat_zigzag_gcode())
+    page.set_input_files("#file", str(gcode))
+    page.fill("#tool_radius", "5")
+    page.fill("#grid_step", "1")
+    page.fill("#region", "2,2,12,6")
+    page.click("#check-form button[type=submit]")
+    page.wait_for_selector("#verdict", timeout=240_000)
+    assert page.inner_text("#verdict") == "certified"
+    assert "the region x 2" in page.inner_text("#coverage")
+    page.goto(s.url + "/")
+    page.click("form.signout button")
+    page.wait_for_selector("#signin-form")
 
 
 def test_the_3d_view_orbits_and_a_click_shows_the_points_deviation(server, client, browser, tmp_path):

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.api.test_http import flat_zigzag_gcode
-from tests.server import Server, free_port, wait_done
+from tests.helpers.http import flat_zigzag_gcode
+from tests.helpers.server import end_with_parent, free_port, wait_done
 
 pytest.importorskip("distributed")
 DASK = str(Path(sys.executable).with_name("dask"))
@@ -22,7 +22,7 @@ PARAMS = {"tool_radius": 5, "grid_step": 0.5, "region": "0,0,40,30"}
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:
     with open(log, "ab") as out:  # the child has its own descriptor
-        return subprocess.Popen([DASK, *args], stdout=out, stderr=subprocess.STDOUT, start_new_session=True)
+        return subprocess.Popen([DASK, *args], stdout=out, stderr=subprocess.STDOUT, preexec_fn=end_with_parent)
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -37,14 +37,14 @@ def _report(rep: dict) -> str:
 
 
 @pytest.mark.slow
-def test_reports_through_a_dask_cluster_and_a_scheduler_that_dies(tmp_path, server):
+def test_reports_through_a_dask_cluster_and_a_scheduler_that_dies(tmp_path, server, servers):
     port = free_port()
     address = f"tcp://127.0.0.1:{port}"
     scheduler = _start(["scheduler", "--port", str(port), "--no-dashboard"], tmp_path / "scheduler.log")
     worker = None
     data = tmp_path / "data"
     data.mkdir()
-    s = Server(data, workers=1, dask_scheduler=address)
+    s = servers.new(data, workers=1, dask_scheduler=address)
     try:
         time.sleep(2)
         worker = _start(

@@ -12,7 +12,7 @@ from service.check.params import CheckParams
 from service.runtime.storage import Store
 from service.runtime.work import params_to_json, run_job
 from service.toolpath.model import Toolpath
-from tests.api.test_http import assert_problem, flat_zigzag_gcode
+from tests.helpers.http import assert_problem, flat_zigzag_gcode
 
 
 def test_an_internal_error_is_a_500_with_an_error_id_in_the_log(client, server):

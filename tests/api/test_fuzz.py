@@ -44,25 +44,23 @@ def fixed_part(case) -> None:
 
 
 @pytest.fixture(scope="module")
-def tenants(tmp_path_factory):
+def tenants(tmp_path_factory, servers):
     """A server with tokens: tenant a fuzzes it, tenant b owns a report a must never see."""
-    from tests.api.test_access import make_token
-    from tests.api.test_http import flat_zigzag_gcode
-    from tests.server import Server
+    from tests.helpers.cli import make_token
+    from tests.helpers.http import flat_zigzag_gcode
 
     data = tmp_path_factory.mktemp("fuzz-tenants")
     a, b = make_token(data, "fuzz", "a"), make_token(data, "other", "b")
-    s = Server(data, workers=1, max_upload_bytes=2_000_000, job_timeout_s=120).start()
-    with s.client() as c:
-        r = c.post(
-            "/v1/reports",
-            params={"tool_radius": 5, "grid_step": 1},
-            content=flat_zigzag_gcode(),
-            headers={"Authorization": f"Bearer {b}"},
-        )
-        assert r.status_code == 201
-    yield s, a, r.json()["id"]
-    s.stop()
+    with servers.new(data, workers=1, max_upload_bytes=2_000_000, job_timeout_s=120) as s:
+        with s.client() as c:
+            r = c.post(
+                "/v1/reports",
+                params={"tool_radius": 5, "grid_step": 1},
+                content=flat_zigzag_gcode(),
+                headers={"Authorization": f"Bearer {b}"},
+            )
+            assert r.status_code == 201
+        yield s, a, r.json()["id"]
 
 
 @SCHEMA.parametrize()

@@ -8,35 +8,12 @@ import os
 import signal
 import time
 
-import numpy as np
 import pytest
 import trimesh
 
 from api.schemas import JobOut, ReportList, ReportOut
-from service.toolpath.formats.gcode import write_gcode
-from service.toolpath.model import Toolpath
-from tests.server import Server, csrf_of, wait_done
-
-PROBLEM = "application/problem+json"
-
-
-def flat_zigzag_gcode(x0=2.0, x1=12.0, y0=2.0, y1=6.0, s=0.5, z=0.0) -> bytes:
-    pts = []
-    for k, y in enumerate(np.arange(y0, y1 + 1e-9, s)):
-        xs = np.arange(x0, x1 + 1e-9, 1.0)
-        pts += [[x, y, z] for x in (xs if k % 2 == 0 else xs[::-1])]
-    pts = np.array(pts)
-    n = len(pts)
-    tp = Toolpath(pts, np.zeros(n, bool), np.full(n, 1200.0), np.arange(1, n + 1), np.zeros(n, bool), reference="tip")
-    return write_gcode(tp).encode()
-
-
-def assert_problem(r, status: int):
-    assert r.status_code == status, r.text
-    assert r.headers["content-type"].startswith(PROBLEM)
-    body = r.json()
-    assert {"type", "title", "status", "detail"} <= set(body) and body["status"] == status
-    return body
+from tests.helpers.http import assert_problem, flat_zigzag_gcode
+from tests.helpers.server import csrf_of, wait_done
 
 
 def test_health_and_readiness(client):
@@ -266,7 +243,7 @@ def test_body_over_the_limit_is_413(client):
 
 
 def test_reference_toolpaths_download_and_read_back(client, server):
-    from cad.testpart import layout
+    from cad.layout import layout
     from service.toolpath.formats.apt import read_apt
     from service.toolpath.formats.gcode import read_gcode
 
@@ -331,7 +308,7 @@ def test_a_body_that_is_not_utf8_is_422(client):
 def test_a_reference_path_checks_in_band_where_it_machines(client):
     """Technique a over the dome and its surroundings, checked by the service: the dome's
     feature is certified (the block top outside the window is left uncut)."""
-    from cad.testpart import layout
+    from cad.layout import layout
 
     x0, y0, x1, y1 = layout(5.0)["normal.blend"]
     r = client.post(
@@ -383,11 +360,10 @@ def test_web_page(client):
 
 
 @pytest.mark.slow
-def test_restart_keeps_reports_and_a_killed_worker_fails_its_job(tmp_path):
+def test_restart_keeps_reports_and_a_killed_worker_fails_its_job(tmp_path, servers):
     data = tmp_path / "data"
     data.mkdir()
-    s = Server(data, workers=1, queue_size=2).start()
-    try:
+    with servers.new(data, workers=1, queue_size=2) as s:
         with s.client() as c:
             done = c.post("/v1/reports", params={"tool_radius": 5, "grid_step": 1}, content=flat_zigzag_gcode())
             assert done.status_code == 201
@@ -419,12 +395,9 @@ def test_restart_keeps_reports_and_a_killed_worker_fails_its_job(tmp_path):
                 assert time.time() - t0 < 120
                 time.sleep(0.2)
         s.stop(signal.SIGKILL)
-        s = Server(data, workers=1).start()
-        with s.client() as c:
-            kept = c.get(f"/v1/reports/{rid}")
-            assert kept.status_code == 200 and kept.json()["status"] == "done"
-            assert c.get(f"/v1/reports/{rid}/map.png").status_code == 200
-            interrupted = c.get(f"/v1/reports/{queued_id}").json()
-            assert interrupted["status"] == "failed" and "stopped" in interrupted["error"]["detail"]
-    finally:
-        s.stop()
+    with servers.new(data, workers=1) as s, s.client() as c:
+        kept = c.get(f"/v1/reports/{rid}")
+        assert kept.status_code == 200 and kept.json()["status"] == "done"
+        assert c.get(f"/v1/reports/{rid}/map.png").status_code == 200
+        interrupted = c.get(f"/v1/reports/{queued_id}").json()
+        assert interrupted["status"] == "failed" and "stopped" in interrupted["error"]["detail"]

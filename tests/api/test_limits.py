@@ -11,10 +11,9 @@ import time
 import httpx
 import pytest
 
-from tests.api.test_http import assert_problem, flat_zigzag_gcode
-from tests.server import Server, csrf_of
+from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
+from tests.helpers.server import csrf_of
 
-SMALL = {"tool_radius": 5, "grid_step": 1}
 MB = 1 << 20
 
 
@@ -70,9 +69,8 @@ def test_an_invalid_content_length_is_a_problem(server):
     assert '"status": 400' in body
 
 
-def test_slow_headers_and_a_silent_body_are_cut_off(tmp_path):
-    s = Server(tmp_path / "d", workers=1, header_timeout_s=1, idle_timeout_s=1).start()
-    try:
+def test_slow_headers_and_a_silent_body_are_cut_off(tmp_path, servers):
+    with servers.new(tmp_path / "d", workers=1, header_timeout_s=1, idle_timeout_s=1) as s:
         with socket.create_connection(("127.0.0.1", s.port), timeout=20) as c:
             t = time.time()
             try:
@@ -89,8 +87,6 @@ def test_slow_headers_and_a_silent_body_are_cut_off(tmp_path):
             answer = b"".join(iter(lambda: c.recv(4096), b"")).decode()  # ...and then nothing
         assert answer.startswith("HTTP/1.1 408") and "silent" in answer
         assert httpx.get(s.url + "/healthz").status_code == 200
-    finally:
-        s.stop()
 
 
 @pytest.mark.parametrize(
@@ -178,8 +174,8 @@ def test_the_web_form_takes_a_region(client):
     assert "the region x 2" in r.text and "0 left uncut" not in r.text
 
 
-def test_past_the_connection_cap_a_request_is_a_503_problem(tmp_path):
-    s = Server(tmp_path / "d", workers=1, max_connections=16).start()
+def test_past_the_connection_cap_a_request_is_a_503_problem(tmp_path, servers):
+    s = servers.new(tmp_path / "d", workers=1, max_connections=16).start()
     held = []
     try:
         for _ in range(20):  # idle connections, as slow or stuck clients hold them

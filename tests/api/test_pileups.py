@@ -20,11 +20,8 @@ from service.runtime.jobs import PoolConfig, Task, WorkerPool
 from service.runtime.storage import Store
 from service.runtime.work import params_to_json
 from service.toolpath.model import Toolpath
-from tests.api.faults import long_job, status_of, wait_for
-from tests.api.test_http import flat_zigzag_gcode
-from tests.server import Server
-
-SMALL = {"tool_radius": 5, "grid_step": 1}
+from tests.helpers.faults import long_job, status_of, wait_for
+from tests.helpers.http import SMALL, flat_zigzag_gcode
 
 
 class Pinger:
@@ -59,10 +56,9 @@ class Pinger:
 
 
 @pytest.fixture(scope="module")
-def busy_server(tmp_path_factory):
-    s = Server(tmp_path_factory.mktemp("busy"), workers=2, queue_size=8, sync_timeout_s=120).start()
-    yield s
-    s.stop()
+def busy_server(tmp_path_factory, servers):
+    with servers.new(tmp_path_factory.mktemp("busy"), workers=2, queue_size=8, sync_timeout_s=120) as s:
+        yield s
 
 
 def test_a_pile_up_of_small_posts_keeps_the_queue_bound_and_healthz(busy_server):
@@ -138,28 +134,24 @@ def test_concurrent_first_requests_of_a_derived_file_get_the_same_file(busy_serv
 
 
 @pytest.mark.slow
-def test_a_killed_server_leaves_no_worker_and_its_jobs_stay_failed(tmp_path):
+def test_a_killed_server_leaves_no_worker_and_its_jobs_stay_failed(tmp_path, servers):
     data = tmp_path / "data"
-    s = Server(data, workers=1).start()
-    with s.client() as c:
-        rid = long_job(c)
-        wait_for(lambda: status_of(c, rid) == "running")
-    workers = s.children()
-    assert workers
-    os.kill(s.proc.pid, signal.SIGKILL)  # the server only, as an OOM killer would
-    s.proc.wait()
-    s.log.close()
-    wait_for(lambda: not any(Path(f"/proc/{p}").exists() for p in workers), timeout=20)
-    s2 = Server(data, workers=1).start()
-    try:
+    with servers.new(data, workers=1) as s:
+        with s.client() as c:
+            rid = long_job(c)
+            wait_for(lambda: status_of(c, rid) == "running")
+        workers = s.children()
+        assert workers
+        os.kill(s.proc.pid, signal.SIGKILL)  # the server only, as an OOM killer would
+        s.proc.wait()
+        wait_for(lambda: not any(Path(f"/proc/{p}").exists() for p in workers), timeout=20)
+    with servers.new(data, workers=1) as s2:
         with s2.client() as c:
             job = c.get(f"/v1/reports/{rid}").json()
             assert job["status"] == "failed" and job["error"]["title"] == "Interrupted"
             time.sleep(3)  # an orphan, had it lived, would have written its end by now
             again = c.get(f"/v1/reports/{rid}").json()
             assert again["status"] == "failed" and again["error"] == job["error"]
-    finally:
-        s2.stop()
 
 
 def test_a_worker_over_its_memory_limit_is_stopped_and_its_job_fails_with_the_reason(tmp_path):

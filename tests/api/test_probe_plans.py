@@ -8,7 +8,7 @@ import numpy as np
 
 from service.cmm.dmis import read_program
 from service.cmm.measure import machine_error, virtual_cmm, write_results
-from tests.api.test_http import assert_problem
+from tests.helpers.http import assert_problem
 
 DOME = {"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
 BULL_DOME = {**DOME, "window": [40, 75, 62, 97], "tool_shape": "bull", "corner_radius": 2.0}
@@ -103,7 +103,7 @@ def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, serve
 
 
 def test_the_pages_make_a_plan_and_take_measured_results(client, part):
-    from tests.server import csrf_of
+    from tests.helpers.server import csrf_of
 
     rid, _ = _report_of_the_dome(client)
     csrf = csrf_of(client)

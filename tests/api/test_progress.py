@@ -5,7 +5,7 @@ import io
 
 from api.cli import main
 from api.progress import Progress
-from tests.api.test_http import flat_zigzag_gcode
+from tests.helpers.http import flat_zigzag_gcode
 
 
 class Terminal(io.StringIO):

@@ -10,11 +10,8 @@ from contextlib import ExitStack
 
 import pytest
 
-from tests.api.faults import full_disk, long_job, remount, status_of, stopped, tmpfs, wait_for
-from tests.api.test_http import assert_problem, flat_zigzag_gcode
-from tests.server import Server
-
-SMALL = {"tool_radius": 5, "grid_step": 1}
+from tests.helpers.faults import full_disk, long_job, remount, status_of, stopped, tmpfs, wait_for
+from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
 
 pytestmark = pytest.mark.slow
 
@@ -37,10 +34,9 @@ def rows_and_folders(data) -> tuple[set[str], set[str]]:
     return rows, {p.name for p in (data / "reports").iterdir()}
 
 
-def test_a_full_disk_fails_the_job_in_flight_with_its_reason_and_then_passes():
+def test_a_full_disk_fails_the_job_in_flight_with_its_reason_and_then_passes(servers):
     with tmpfs(96) as data:
-        s = Server(data, workers=1, queue_size=4, min_free_bytes=1_000_000).start()
-        try:
+        with servers.new(data, workers=1, queue_size=4, min_free_bytes=1_000_000) as s:
             with s.client() as c:
                 assert c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).status_code == 201
                 rid = long_job(c)
@@ -72,14 +68,11 @@ def test_a_full_disk_fails_the_job_in_flight_with_its_reason_and_then_passes():
                 assert c.get(f"/v1/reports/{r.json()['id']}/points.csv").status_code == 200
             rows, folders = rows_and_folders(data)
             assert folders <= rows, folders - rows  # no folder without its row
-        finally:
-            s.stop()
 
 
-def test_a_read_only_data_dir_answers_503_and_passes_when_writable_again():
+def test_a_read_only_data_dir_answers_503_and_passes_when_writable_again(servers):
     with tmpfs(64) as data:
-        s = Server(data, workers=1, queue_size=4, min_free_bytes=1_000_000).start()
-        try:
+        with servers.new(data, workers=1, queue_size=4, min_free_bytes=1_000_000) as s:
             with s.client() as c:
                 done = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
                 assert done.status_code == 201
@@ -99,19 +92,14 @@ def test_a_read_only_data_dir_answers_503_and_passes_when_writable_again():
                     r = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
                     assert r.status_code == 201, r.text
                 assert c.get(f"/v1/reports/{done.json()['id']}").json()["status"] == "done"
-        finally:
-            s.stop()
 
 
-def test_leftovers_of_interrupted_creations_are_swept_at_start(tmp_path):
+def test_leftovers_of_interrupted_creations_are_swept_at_start(tmp_path, servers):
     data = tmp_path / "data"
-    s = Server(data, workers=1).start()
-    try:
+    with servers.new(data, workers=1) as s:
         with s.client() as c:
             kept = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).json()["id"]
             lost = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()).json()["id"]
-    finally:
-        s.stop()
     reports = data / "reports"
     (reports / (".new-" + "a" * 32)).mkdir()  # a creation killed before its rename
     (reports / ("b" * 32)).mkdir()  # a folder whose row never came
@@ -130,8 +118,7 @@ def test_leftovers_of_interrupted_creations_are_swept_at_start(tmp_path):
     (reports / kept / ".points.parquet.998.check").write_bytes(b"PAR1")  # just written: kept
     (reports / (".new-" + "c" * 32)).mkdir()  # just made: maybe another API process's, now
     files_before = {p.name for p in (reports / kept).iterdir() if not p.name.startswith(".")}
-    s = Server(data, workers=1).start()
-    try:
+    with servers.new(data, workers=1) as s:
         with s.client() as c:
             names = {p.name for p in reports.iterdir()}
             assert names == {kept, ".new-" + "c" * 32}
@@ -140,5 +127,3 @@ def test_leftovers_of_interrupted_creations_are_swept_at_start(tmp_path):
             assert c.get(f"/v1/reports/{kept}").json()["status"] == "done"
             job = c.get(f"/v1/reports/{lost}").json()
             assert job["status"] == "damaged" and "missing" in job["error"]["detail"]
-    finally:
-        s.stop()

@@ -3,7 +3,7 @@ the post's tool comments, checked by a worker with each segment's tool; the same
 a tool table; bad tools and undefined T numbers are 422 problems naming the parameter or the
 line; a probe plan of a non-ball toolpath is refused before anything is stored."""
 
-from tests.api.test_http import assert_problem
+from tests.helpers.http import assert_problem
 from tests.service.test_tools import three_tool_gcode
 
 

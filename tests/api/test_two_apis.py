@@ -3,6 +3,7 @@ to one is read, followed (server-sent events) and deleted through the other; a j
 through the other stops; the jobs of one that is killed are taken over by the other and run
 once, and a pile-up of jobs that three dispatchers hold at once is run once."""
 
+import contextlib
 import os
 import re
 import signal
@@ -12,9 +13,9 @@ from concurrent.futures import ThreadPoolExecutor
 import httpx
 import pytest
 
-from tests.api.test_http import flat_zigzag_gcode
-from tests.server import Server, wait_done
-from tests.service.postgres import postgres_url
+from tests.helpers.http import flat_zigzag_gcode
+from tests.helpers.postgres import postgres_url
+from tests.helpers.server import Server, wait_done
 
 SMALL = {"tool_radius": 5, "grid_step": 0.5, "region": "4,3,10,5"}
 LONG = {"tool_radius": 5, "grid_step": 0.05}
@@ -32,20 +33,14 @@ def started(client: httpx.Client, params: dict) -> str:
 
 
 @pytest.fixture
-def two(tmp_path):
+def two(tmp_path, postgres):
     data = tmp_path / "shared"
     data.mkdir()
-    with postgres_url() as url:
+    with postgres_url(postgres) as url:
         # every job answered 202 (none waited for): what is queued when, is the test's to say
         env = {"database_url": url, "workers": 1, "dispatcher_dead_after_s": 4, "sync_max_grid_points": 0}
-        a, b = Server(data, **env), Server(data, **env)
-        a.start()
-        b.start()
-        try:
+        with Server(data, **env) as a, Server(data, **env) as b:
             yield a, b
-        finally:
-            for s in (a, b):
-                s.stop()
 
 
 @pytest.mark.slow
@@ -94,7 +89,7 @@ def test_the_jobs_of_a_killed_api_process_are_taken_over_and_run_once(two):
 
 
 @pytest.mark.slow
-def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path):
+def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path, postgres):
     """Three API processes, one worker each, on one PostgreSQL. A dozen jobs pile up at one of
     them (posted at the same moment, its worker busy), then that process freezes (SIGSTOP)
     past the time after which the others count it dead: the two others adopt its queue at
@@ -103,13 +98,11 @@ def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path):
     logs show each one claimed exactly once, the woken one having tried every job it held."""
     data = tmp_path / "shared"
     data.mkdir()
-    with postgres_url() as url:
+    with postgres_url(postgres) as url:
         env = {"database_url": url, "workers": 1, "dispatcher_dead_after_s": 3, "sync_max_grid_points": 0}
-        servers = [Server(data, **env) for _ in range(3)]
-        for s in servers:
-            s.start()
-        a, b, c = servers
-        try:
+        with contextlib.ExitStack() as running:
+            servers = [running.enter_context(Server(data, **env)) for _ in range(3)]
+            a, b, c = servers
             with a.client() as ca, b.client() as cb:
                 # a job of some seconds: when a wakes up its worker is soon free again, and
                 # takes its queue while the adopter still works through the pile
@@ -151,9 +144,6 @@ def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path):
                 while tried_at_a() < len(pile):
                     assert time.time() - t0 < 240, tried_at_a()
                     time.sleep(0.5)
-        finally:
-            for s in servers:
-                s.stop()
         logs = [(data.parent / f"server-{s.port}.log").read_text() for s in servers]
         for rid in pile:
             claims = sum(len(re.findall(rf"job {rid}: claimed by worker", log)) for log in logs)

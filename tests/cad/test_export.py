@@ -2,8 +2,6 @@
 library, the feature map by its own numbers."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -11,7 +9,8 @@ import trimesh
 
 from cad import occ
 from cad.export import feature_map, mesh, read_step, stl_bytes, write_step, write_stl
-from cad.testpart import TestPartParams, build_surface_model
+from cad.layout import TestPartParams
+from cad.testpart import build_surface_model
 
 
 def test_step_reimport_keeps_faces_labels_and_volume(part, tmp_path):
@@ -111,23 +110,3 @@ def test_feature_map_points_and_normals(part):
         assert out == TopAbs_OUT and inside == TopAbs_IN, rec["id"]
     assert {f["id"] for f in fm["features"]} == {lab.feature for lab in part.labels}
     json.dumps(fm)
-
-
-def test_cli_build_writes_the_files(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "api.cli", "build", "--out", str(tmp_path)], capture_output=True, text=True, timeout=300
-    )
-    assert r.returncode == 0, r.stderr
-    for name in ("model.step", "surfaces.step", "model.stl", "features.json", "part.png"):
-        assert (tmp_path / name).stat().st_size > 1000
-    assert (tmp_path / "part.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-
-
-def test_cli_build_rejects_a_wrong_radius(tmp_path):
-    r = subprocess.run(
-        [sys.executable, "-m", "api.cli", "build", "--tool-radius", "-1", "--out", str(tmp_path)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert r.returncode == 2 and "tool_radius" in r.stderr

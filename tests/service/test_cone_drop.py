@@ -11,7 +11,7 @@ import pytest
 
 from service.geometry.tool_drop import tool_clearance, tool_drop_reference
 from service.toolpath.tools import Tool, tool_from_json
-from tests.service.opencamlib import agrees_with_opencamlib
+from tests.helpers.opencamlib import agrees_with_opencamlib
 
 TAPER_5 = tool_from_json({"shape": "tapered", "tip_radius": 1.0, "taper_angle": 5.0, "flute_length": 30.0})
 TAPER_15 = tool_from_json({"shape": "tapered", "tip_radius": 0.5, "taper_angle": 15.0, "flute_length": 12.0})

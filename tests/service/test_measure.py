@@ -287,17 +287,16 @@ def test_a_plan_program_is_no_results_file(part, setup):
 
 def test_the_command_line_round_trip(part, tmp_path):
     import json
-    import subprocess
-    import sys
 
     from service.toolpath.formats.gcode import write_gcode
+    from tests.helpers.cli import millcert
 
     path = generate(part, GenerateParams(technique="a", window=(18.0, 53.0, 62.0, 97.0), scallop=0.05))
     nc = tmp_path / "dome.nc"
     nc.write_text(write_gcode(path))
 
     def run(*args):
-        out = subprocess.run([sys.executable, "-m", "api.cli", *args], capture_output=True, text=True, timeout=600)
+        out = millcert(*args)
         assert out.returncode == 0, out.stderr
         return out.stdout
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from service.toolpath.tools import Tool, tool_from_json
-from tests.service.opencamlib import ocl_drop
+from tests.helpers.opencamlib import ocl_drop
 
 CUTTERS = {
     "BallCutter": tool_from_json({"shape": "ball", "diameter": 10.0}),

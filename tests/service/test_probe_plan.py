@@ -3,9 +3,6 @@ path, each move of the stylus clear of the solid by OpenCascade's own distance, 
 stylus cannot reach left out with their reason, and the DMIS program valid by the strict
 reader (which refuses each broken form with its line)."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
@@ -18,6 +15,7 @@ from service.cmm.plan import plan_csv, probe_plan, routes
 from service.errors import ParameterError, ParseError
 from service.toolpath.formats.gcode import write_gcode
 from service.toolpath.generate import GenerateParams, generate
+from tests.helpers.cli import millcert
 
 DOME_AND_GROOVES = (15.0, 50.0, 125.0, 100.0)  # the dome, the butterfly, and the grooves' ends
 
@@ -129,13 +127,7 @@ def test_bad_plan_parameters_are_named():
 
 def test_the_command_line_writes_the_plan(part, path, tmp_path):
     (tmp_path / "p.nc").write_text(write_gcode(path))
-    out = subprocess.run(
-        [sys.executable, "-m", "api.cli", "probe-plan", str(tmp_path / "p.nc"), "--tool-radius", "5"]
-        + ["--spacing", "10", "--out", str(tmp_path / "plan")],
-        capture_output=True,
-        text=True,
-        timeout=600,
-    )
+    out = millcert("probe-plan", tmp_path / "p.nc", "--tool-radius", "5", "--spacing", "10", "--out", tmp_path / "plan")
     assert out.returncode == 0, out.stderr
     assert "points planned" in out.stdout
     assert read_program((tmp_path / "plan" / "program.dmi").read_text())

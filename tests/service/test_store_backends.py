@@ -12,7 +12,7 @@ import pytest
 from service.runtime import tokens
 from service.runtime.storage import Store
 from service.toolpath.model import Toolpath
-from tests.service.postgres import postgres_url
+from tests.helpers.postgres import postgres_url
 
 
 def toolpath() -> Toolpath:
@@ -25,7 +25,7 @@ def store(request, tmp_path):
     if request.param == "sqlite":
         yield Store(tmp_path)
         return
-    with postgres_url() as url:
+    with postgres_url(request.getfixturevalue("postgres")) as url:
         yield Store(tmp_path, url)
 
 

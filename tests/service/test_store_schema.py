@@ -60,19 +60,19 @@ def test_a_version_3_database_gains_owners_and_their_index(tmp_path):
     assert {"reports_status", "reports_created", "reports_tenant"} <= indexes
 
 
-def test_sqlite_and_postgresql_hold_the_same_tables_columns_and_indexes(tmp_path):
+def test_sqlite_and_postgresql_hold_the_same_tables_columns_and_indexes(tmp_path, postgres):
     """One schema (service.runtime.schema) for both: what each database says it holds agrees,
     table by table, column by column (name, nullability), index by index."""
     import psycopg
 
-    from tests.service.postgres import postgres_url
+    from tests.helpers.postgres import postgres_url
 
     store = Store(tmp_path)
     with sqlite3.connect(store.db_path) as db:
         tables = [r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")]
         lite = {t: {(r[1], bool(r[3] or r[5])) for r in db.execute(f"PRAGMA table_info({t})")} for t in tables}
         lite_ix = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'index' AND sql IS NOT NULL")}
-    with postgres_url() as url:
+    with postgres_url(postgres) as url:
         Store(tmp_path / "pg", url)
         with psycopg.connect(url) as c:
             schema = c.execute("SELECT current_schema()").fetchone()[0]

@@ -15,8 +15,9 @@ import pytest
 
 from service.check.certify import report_bytes
 from service.check.params import CheckParams
-from service.check.report import load_result, save_result, summarize, write_points_csv, write_points_parquet
+from service.check.report import summarize
 from service.check.run import run_check, tile_ranges
+from service.check.stored import load_result, save_result, write_points_csv, write_points_parquet
 from service.check.stream import stream_check
 from service.check.tally import Chunk, Tally, tally_reference
 from service.check.view import choose_reference

@@ -9,7 +9,7 @@ import pytest
 from cad.layout import layout
 from service.geometry.tool_drop import tool_clearance, tool_drop_reference
 from service.toolpath.tools import Tool
-from tests.service.opencamlib import agrees_with_opencamlib
+from tests.helpers.opencamlib import agrees_with_opencamlib
 
 FLAT = Tool(shape="flat", diameter=10.0)
 BULL = Tool(shape="bull", diameter=10.0, corner_radius=2.0)

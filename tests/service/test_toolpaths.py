@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cad.testpart import layout
+from cad.layout import layout
 from service.check.params import CheckParams
 from service.check.report import summarize
 from service.check.run import GOUGE, STATUSES, run_check

@@ -10,8 +10,8 @@ import pytest
 
 from cad.layout import layout
 from service.check.params import CheckParams
-from service.check.report import load_result, save_result
 from service.check.run import GOUGE, STATUSES, run_check
+from service.check.stored import load_result, save_result
 from service.check.view import OFF_PART, choose, choose_reference, stride_for, view_data
 from tests.service.test_checking import R, _path, plane_zigzag
 

@@ -255,16 +255,22 @@ def capsule_low_reference(x: float, y: float, A, B, R: float) -> float:
     """The slow twin of `capsule_low`: the lowest point of the swept sphere, minimised over
     the sphere's position s on the segment. On the part of the segment within R of the line
     (an interval, found by bisection on the distance) the height C(s)_z - sqrt(R^2 - d(s)^2)
-    is convex in s, so a golden-section search finds its minimum to round-off."""
-    A, B = np.asarray(A, float), np.asarray(B, float)
+    is convex in s, so a golden-section search finds its minimum to round-off. (Plain floats:
+    the same IEEE operations as numpy's on the arrays, ten times faster.)"""
+    ax, ay, az = (float(v) for v in A)
+    bx, by, bz = (float(v) for v in B)
+    x, y, R = float(x), float(y), float(R)
+    # a line farther than R from the segment's box in XY is farther than R from every centre
+    gx = max(min(ax, bx) - x, 0.0, x - max(ax, bx))
+    gy = max(min(ay, by) - y, 0.0, y - max(ay, by))
+    if gx * gx + gy * gy > R * R:
+        return math.inf
 
     def d2(s):
-        c = A + s * (B - A)
-        return (c[0] - x) ** 2 + (c[1] - y) ** 2
+        return (ax + s * (bx - ax) - x) ** 2 + (ay + s * (by - ay) - y) ** 2
 
     def height(s):
-        c = A + s * (B - A)
-        return c[2] - math.sqrt(max(0.0, R * R - d2(s)))
+        return az + s * (bz - az) - math.sqrt(max(0.0, R * R - d2(s)))
 
     # the parameter of the nearest sphere centre in XY, by ternary search on the convex d2
     lo, hi = 0.0, 1.0

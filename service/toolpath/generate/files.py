@@ -9,7 +9,7 @@ import json
 import threading
 from pathlib import Path
 
-from cad.testpart import TestPartParams
+from cad.layout import TestPartParams
 from service import __version__
 from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.formats import registry

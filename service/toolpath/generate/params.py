@@ -10,7 +10,7 @@ from typing import Literal, get_args
 
 import numpy as np
 
-from cad.testpart import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
+from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service.errors import ParameterError
 from service.fields import check_fields, param
 from service.toolpath.formats.registry import FormatName

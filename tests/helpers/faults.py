@@ -12,7 +12,7 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.api.test_http import flat_zigzag_gcode
+from tests.helpers.http import flat_zigzag_gcode
 
 
 def need_root() -> None:

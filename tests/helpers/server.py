@@ -1,0 +1,189 @@
+"""A real millcert server over HTTP: `millcert serve` started in a subprocess on a free port
+with its own data folder, stopped (or killed) by the tests and the load benchmark; and
+`Servers`, which shares one running server between the tests that ask for the same settings.
+
+A server ends with the process that started it, however that ends: it is a session of its own
+(a signal to the test's process group does not reach it half-way), it gets SIGTERM when its
+parent dies (PR_SET_PDEATHSIG), and its workers die with it (service.runtime.jobs)."""
+
+from __future__ import annotations
+
+import ctypes
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import httpx
+
+READY_S = 240.0  # a cold start compiles numba's kernels once per machine: minutes, then seconds
+PR_SET_PDEATHSIG = 1
+_prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl  # looked up here: a forked child only calls it
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def end_with_parent(sig: int = signal.SIGTERM) -> None:
+    """In a child before exec: a new session, and `sig` when the parent dies (Linux)."""
+    os.setsid()
+    _prctl(PR_SET_PDEATHSIG, sig)
+
+
+def log_tail(path: Path, lines: int = 25) -> str:
+    try:
+        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
+    except OSError:
+        return "(no log)"
+
+
+class Server:
+    def __init__(self, data_dir: Path, **env):
+        self.data_dir = Path(data_dir)
+        self.port = free_port()
+        self.env = {
+            **os.environ,
+            "MILLCERT_DATA_DIR": str(data_dir),
+            "MILLCERT_PORT": str(self.port),
+            **{f"MILLCERT_{k.upper()}": str(v) for k, v in env.items()},
+        }
+        self.proc: subprocess.Popen | None = None
+        self.url = f"http://127.0.0.1:{self.port}"
+        self.log_path = self.data_dir.parent / f"server-{self.port}.log"
+
+    def start(self, timeout: float = READY_S) -> Server:
+        """Started and ready (/readyz 200), or stopped and RuntimeError saying why, with the end
+        of its log."""
+        self.data_dir.mkdir(parents=True, exist_ok=True)
+        self.log = open(self.log_path, "ab")
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "api.cli", "serve"],
+            env=self.env,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            preexec_fn=end_with_parent,
+        )
+        deadline, wait = time.monotonic() + timeout, 0.05
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                self.log.close()
+                raise RuntimeError(
+                    f"server exited with {self.proc.returncode} before it was ready:\n{log_tail(self.log_path)}"
+                )
+            try:
+                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
+                    return self
+            except httpx.HTTPError:
+                pass
+            time.sleep(wait)
+            wait = min(wait * 1.5, 0.5)
+        self.stop()
+        raise RuntimeError(f"server not ready within {timeout:.0f} s:\n{log_tail(self.log_path)}")
+
+    def alive(self) -> bool:
+        return self.proc is not None and self.proc.poll() is None
+
+    def stop(self, sig: int = signal.SIGTERM) -> None:
+        """The server and everything of its session ended (a worker it left, too)."""
+        if self.proc is None:
+            return
+        if self.proc.poll() is None:
+            _signal_group(self.proc.pid, signal.SIGCONT)  # a test may have stopped it
+            _signal_group(self.proc.pid, sig)
+            try:
+                self.proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                _signal_group(self.proc.pid, signal.SIGKILL)
+                self.proc.wait()
+        _signal_group(self.proc.pid, signal.SIGKILL)  # a worker that outlived it
+        if not self.log.closed:
+            self.log.close()
+
+    def __enter__(self) -> Server:
+        return self.start()
+
+    def __exit__(self, *exc) -> None:
+        self.stop()
+
+    def children(self) -> list[int]:
+        """Worker processes (multiprocessing spawn children) of the server."""
+        out = []
+        for p in Path("/proc").iterdir():
+            if not p.name.isdigit():
+                continue
+            try:
+                stat = (p / "stat").read_text().rsplit(")", 1)[1].split()
+                cmd = (p / "cmdline").read_bytes()
+            except OSError:
+                continue
+            if self.proc is not None and int(stat[1]) == self.proc.pid and b"spawn_main" in cmd:
+                out.append(int(p.name))
+        return out
+
+    def client(self, **kwargs) -> httpx.Client:
+        return httpx.Client(base_url=self.url, timeout=120, **kwargs)
+
+
+def _signal_group(pgid: int, sig: int) -> None:
+    try:
+        os.killpg(pgid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+class Servers:
+    """One running server per settings, shared by the tests that ask for the same ones
+    (tests that do not change what the others see: no kill, no restart, no token), all stopped
+    at the end of the session. Every server shares one nominal-cache folder: a grid's nominal
+    heights are computed once for the whole suite."""
+
+    def __init__(self, root: Path, cache_dir: Path):
+        self.root, self.cache_dir = root, cache_dir
+        self.running: dict[tuple, Server] = {}
+
+    def get(self, **settings) -> Server:
+        key = tuple(sorted(settings.items()))
+        s = self.running.get(key)
+        if s is None or not s.alive():
+            if s is not None:
+                s.stop()
+            data = self.root / f"shared-{len(self.running)}-{time.monotonic_ns()}" / "data"
+            s = Server(data, cache_dir=self.cache_dir, **settings).start()
+            self.running[key] = s
+        return s
+
+    def new(self, data_dir: Path, **settings) -> Server:
+        """A server of the test's own (not started), with the shared cache."""
+        return Server(data_dir, cache_dir=self.cache_dir, **settings)
+
+    def close(self) -> None:
+        for s in self.running.values():
+            s.stop()
+        self.running.clear()
+
+
+def wait_done(client: httpx.Client, location: str, timeout: float = 300) -> dict:
+    """The job's body once it ended (done or failed)."""
+    deadline, wait = time.monotonic() + timeout, 0.05
+    while time.monotonic() < deadline:
+        r = client.get(location)
+        assert r.status_code == 200, r.text
+        body = r.json()
+        if body["status"] in ("done", "failed"):
+            return body
+        time.sleep(wait)
+        wait = min(wait * 1.5, 0.5)
+    raise AssertionError(f"job {location} did not end within {timeout:.0f} s")
+
+
+def csrf_of(client: httpx.Client) -> str:
+    """The CSRF token of the web page's forms (its cookie stays in the client)."""
+    page = client.get("/").text
+    at = page.index('name="csrf" value="') + len('name="csrf" value="')
+    return page[at : page.index('"', at)]
