@@ -20,12 +20,19 @@ $(VIEWER): web/package.json web/package-lock.json web/src/viewer.js
 	npm ci --prefix web --ignore-scripts --no-audit --no-fund --loglevel=error
 	npm run --prefix web --silent build
 
-serve: $(STAMP) $(VIEWER)
+# the numeric kernels compiled into numba's cache once per machine and kernel version (a few
+# minutes on a new machine): no server start and no test waits on a compiler
+KERNELS := $(VENV)/.kernels
+$(KERNELS): $(STAMP) $(wildcard service/geometry/kernels/*.py) cad/kinds.py
+	$(VENV)/bin/millcert prepare
+	touch $@
+
+serve: $(STAMP) $(VIEWER) $(KERNELS)
 	$(VENV)/bin/millcert serve
 
 # on every core: one pytest worker per core, the tests of a shared server or baseline on the
 # same one (--dist loadgroup); `$(PY) -m pytest -m "not slow"` for a quick loop in one process
-test: $(STAMP) $(VIEWER)
+test: $(STAMP) $(VIEWER) $(KERNELS)
 	$(PY) -m pytest -q -n auto --dist loadgroup
 
 # the habits written down: ruff (lint and format) and mypy, as CI runs them

@@ -225,6 +225,18 @@ def _serve(args: argparse.Namespace) -> int:
     return 0
 
 
+def _prepare(args: argparse.Namespace) -> int:
+    """Compile every kernel into numba's on-disk cache (what a first check would otherwise do)."""
+    import time
+
+    from service.runtime.work import compile_kernels
+
+    t0 = time.perf_counter()
+    compile_kernels(lambda stage: print(f"millcert prepare: {stage}", flush=True))
+    print(f"millcert prepare: every kernel compiled and cached ({time.perf_counter() - t0:.0f} s)")
+    return 0
+
+
 def _token(args: argparse.Namespace) -> int:
     from api.settings import get_settings
     from service.errors import MillcertError
@@ -301,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     add_options(pp, PlanParams)
     pp.set_defaults(func=_probe_plan)
     cmm_cli.add_commands(sub)
+    w = sub.add_parser(
+        "prepare", help="compile the numeric kernels into their cache (minutes, once per machine and version)"
+    )
+    w.set_defaults(func=_prepare)
     k = sub.add_parser("token", help="API tokens: create, list, revoke (in MILLCERT_DATA_DIR's database)")
     ks = k.add_subparsers(dest="token_command", required=True)
     kc = ks.add_parser("create", help="a new token, printed once")

@@ -16,3 +16,15 @@ E_LINE, E_CIRCLE, E_NURBS = range(3)
 # the drop-cutter's item): a face's interior, an edge's, or a vertex
 FACE, EDGE, VERTEX = range(3)
 CONTACT_KINDS = ("face", "edge", "vertex")
+
+# the cutters' shapes (service.toolpath.tools.Tool.shape), and the fields of the row of floats
+# a kernel takes for a tool (Tool.row()): its shape, its cutting radius R, the radius of its
+# flat end, its corner radius (bull-nose; a ball's R, a tapered tool's tip radius), where its
+# cone starts (ρ_t) and its height above the tip there (h_t), the cone's slope (1 / tan α:
+# the taper's half-angle, a drill's half point angle), and how far from the axis it cuts
+BALL, FLAT, BULL, TAPERED, DRILL = range(5)
+CUTTER_SHAPES = ("ball", "flat", "bull", "tapered", "drill")
+# and, for the kernels only, a ball whose moves are given by its centre (the paper's Z-buffer)
+CENTRED_BALL = 5
+T_SHAPE, T_R, T_FLAT, T_CORNER, T_RHO_T, T_H_T, T_SLOPE, T_REACH = range(8)
+TOOL_ROW = 8

@@ -21,8 +21,8 @@ from service.check.engines import Engine, LocalTiles
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
-from service.geometry.kernels.tools import assembly_collisions, block_max, zbuffer_tools
-from service.geometry.kernels.zbuffer import machined_surface, zbuffer
+from service.geometry.kernels.assembly import assembly_collisions, block_max
+from service.geometry.kernels.zbuffer import machined_surface, zbuffer, zbuffer_tools
 from service.geometry.nominal import NominalPart, nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.toolpath.model import Toolpath
@@ -121,7 +121,7 @@ MAX_COLLISIONS = 50
 @dataclass(frozen=True)
 class Assembly:
     """The shanks and holders of a check's tools, and every move in tool tips: what a tile
-    needs to find where they enter the part (service.geometry.kernels.tools.assembly_collisions)."""
+    needs to find where they enter the part (service.geometry.kernels.assembly.assembly_collisions)."""
 
     a: np.ndarray  # (m, 3) tip at each segment's start, mm
     b: np.ndarray  # (m, 3) at its end
@@ -594,7 +594,7 @@ def run_tiles(
         raise LimitError("max_segments", f"the toolpath has {len(a):,} segments, over {limits.max_segments:,}")
     tool_of_seg = tool_of_point[seg_end]
     rows = None if one_ball else np.array([t.row() for t in tools])
-    reach = np.full(len(a), R) if rows is None else rows[tool_of_seg, 7]
+    reach = np.full(len(a), R) if rows is None else np.array([t.rho_max for t in tools])[tool_of_seg]
     wanted = None if params.features is None else np.isin(part.face_features, params.features)
     setup = _Setup(
         xs, ys, params.grid_step, tools, tool_of_point, one_ball, a, b, rapid, seg_end, tool_of_seg, rows, reach, R,

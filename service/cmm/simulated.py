@@ -204,16 +204,16 @@ def simulated_deviation_tools(
     by tools[tool_of[k]] (service.toolpath.tools.Tool). What a move removes is the swept tool
     and its shank over it — the region on or above the swept tool's lower surface, the
     Z-buffer's model — and along each line that region is one interval per move, found by
-    service.geometry.kernels.tools.line_intervals (a ball's: its capsule, widened upwards by
+    service.geometry.kernels.probe_lines.line_intervals (a ball's: its capsule, widened upwards by
     the shank over it; the two agree wherever the line does not pass over a capsule)."""
-    from service.geometry.kernels.tools import line_intervals
+    from service.geometry.kernels.probe_lines import line_intervals
 
     P, n = np.asarray(P, np.float64).reshape(-1, 3), np.asarray(n, np.float64).reshape(-1, 3)
     rows = np.array([t.row() for t in tools])
     out = np.full(len(P), np.inf)
     if not len(a):
         return out
-    bins = SegmentBins(a, b, float(rows[:, 7].max()))
+    bins = SegmentBins(a, b, max(t.rho_max for t in tools))
     bins.hi[:, 2] = np.inf  # the shank over the tool: a move removes all that stands above it
     todo = np.arange(len(P))
     for r in (min(reach, SHORT_REACH), reach):
@@ -267,7 +267,7 @@ def simulated_deviation_tools_reference(
     of some move's swept tool, that surface's height by tool_low_reference (a golden section
     on the tool model's profile, not the kernels' primitives) — sampled along the line, the
     change of state found by bisection."""
-    from service.geometry.kernels.tools import tool_low_reference
+    from service.geometry.kernels.cutters import tool_low_reference
 
     def inside(x: np.ndarray) -> bool:
         return any(x[2] >= tool_low_reference(x[0], x[1], a[k], b[k], tools[tool_of[k]]) for k in range(len(a)))

@@ -306,8 +306,7 @@ def _lower_surface(tool):
     # rim, the torus's bottom circle or its equator, the cone's ends) is then an interior one
     # of a smooth function, which Nelder-Mead finds
     r = tool.centre_height  # the corner's (a ball's R) or the tip ball's radius
-    row = tool.row()
-    rho_t, h_t, k, rho_max = row[4], row[5], row[6], row[7]
+    (rho_t, h_t), k, rho_max = tool.cone_start, tool.slope, tool.rho_max
     conic = tool.shape in ("tapered", "drill")
     rho = 0.0 if conic else tool.R - r  # the flat disc
     top = math.atan(k) if conic else math.pi / 2  # the tip ball's cap ends at pi/2 - alpha, where the cone starts

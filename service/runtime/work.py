@@ -6,6 +6,7 @@ worker itself; a fault of the store while writing it propagates, for the dispatc
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import logging
 import os
@@ -258,6 +259,51 @@ def make_files(store: Store, report_id: str, eager: bool = False) -> None:
             tmp.unlink(missing_ok=True)
     if made:
         store.add_files(report_id, made)
+
+
+def compile_kernels(say: Callable[[str], None] | None = None) -> None:
+    """Every numba kernel compiled into its on-disk cache, so that no process compiles one
+    later (install time: `make`, `millcert prepare`): a check with each cutter (Z-buffer,
+    reach, the shank's collisions), technique a with each (drop-cutters, cusps) over a few mm,
+    a probe plan and its simulated deviations. A few minutes on a new machine; seconds
+    when the cache is there."""
+    from service.cmm.params import PlanParams
+    from service.cmm.plan import probe_plan
+    from service.cmm.simulated import simulated_for
+    from service.toolpath.generate import generate
+    from service.toolpath.generate.params import GenerateParams, tool_of
+
+    tell = say or (lambda _: None)
+    tell("the part and the ball's kernels")
+    warm_up()
+    part = nominal_part()
+    window = (20.0, 60.0, 30.0, 70.0)  # the dome's blend: planes, a torus, a sphere
+    cutters = {
+        "flat": GenerateParams(tool_shape="flat", window=window, scallop=0.2),
+        "bull": GenerateParams(tool_shape="bull", corner_radius=2.0, window=window, scallop=0.2),
+        "tapered": GenerateParams(
+            tool_shape="tapered", tool_radius=1.0, taper_angle=5.0, flute_length=20.0, window=window, scallop=0.2
+        ),
+        "drill": GenerateParams(tool_shape="drill", tool_radius=3.0, point_angle=118.0, window=window, scallop=0.5),
+        "ball": GenerateParams(window=window, scallop=0.2),
+    }
+    paths = {}
+    for name, gp in cutters.items():
+        tell(f"the {name} end's drop-cutter, cusps and Z-buffer")
+        path = generate(part, gp)
+        tool = tool_of(gp)
+        with_shank = dataclasses.replace(tool, flute_length=max(tool.flute_length, 15.0))
+        path.tools, path.tool = [with_shank], np.zeros(len(path), np.int64)
+        run_check(path, CheckParams(5.0, grid_step=1.0, window=window), part)
+        paths[name] = path
+    tell("technique b, a probe plan and its simulated deviations, the slow twins' kernels")
+    generate(part, GenerateParams(technique="b", window=window, scallop=0.2))
+    plan = probe_plan(part, paths["ball"], 5.0, PlanParams(spacing=8.0))
+    P = np.array([q.P for q in plan.points], float).reshape(-1, 3)
+    n = np.array([q.n for q in plan.points], float).reshape(-1, 3)
+    simulated_for(paths["ball"], P, n, 5.0)
+    simulated_for(paths["bull"], P, n, 5.0)  # a cutter that is not one ball: the lines' kernels
+    part.nominal_reference(np.linspace(20.0, 30.0, 3), np.linspace(60.0, 70.0, 3))
 
 
 def warm_up() -> None:

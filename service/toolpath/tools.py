@@ -30,12 +30,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cad.kinds import CUTTER_SHAPES, T_CORNER, T_FLAT, T_H_T, T_R, T_REACH, T_RHO_T, T_SHAPE, T_SLOPE, TOOL_ROW
 from service.errors import ParameterError
 
-SHAPES = ("ball", "flat", "bull", "tapered", "drill")
-BALL, FLAT, BULL, TAPERED, DRILL = range(5)
+SHAPES = CUTTER_SHAPES  # cad.kinds names them once, for this model and the kernels
 MAX_SIZE = 1000.0  # mm: no length of a milling tool or holder is above it
-ROW = 8  # the kernels' row of a tool: shape, R, r0 (flat radius), r (corner / tip radius), rho_t, h_t, k, rho_max
 
 
 @dataclass(frozen=True)
@@ -153,24 +152,44 @@ class Tool:
         return rt * (1 - math.sin(a)) + (rho - rho_t) / math.tan(a)
 
     def row(self) -> np.ndarray:
-        """The kernels' description (ROW floats): shape, R, flat radius r0, corner or tip
-        radius r, the cone's start ρ_t and height h_t there, its slope k = 1/tan α, ρ_max."""
+        """The kernels' description (TOOL_ROW floats, fields named in cad.kinds): shape, R,
+        flat radius, corner or tip radius, the cone's start ρ_t and height h_t there, its slope
+        1/tan α, the reach ρ_max."""
         R = self.rho_max
-        out = np.zeros(ROW)
-        out[0], out[1], out[7] = SHAPES.index(self.shape), R, R
+        out = np.zeros(TOOL_ROW)
+        out[T_SHAPE], out[T_R], out[T_REACH] = SHAPES.index(self.shape), R, R
         if self.shape == "flat":
-            out[2] = R
+            out[T_FLAT] = R
         elif self.shape == "bull":
-            out[2], out[3] = R - self.corner_radius, self.corner_radius
+            out[T_FLAT], out[T_CORNER] = R - self.corner_radius, self.corner_radius
         elif self.shape == "ball":
-            out[3] = R
+            out[T_CORNER] = R
         elif self.shape == "drill":  # the tapered tool's cone from the axis, with no tip ball
-            out[6] = 1 / math.tan(math.radians(self.point_angle / 2))
+            out[T_SLOPE] = 1 / math.tan(math.radians(self.point_angle / 2))
         else:
             a = math.radians(self.taper_angle)
-            out[3] = self.tip_radius
-            out[4], out[5], out[6] = self.tip_radius * math.cos(a), self.tip_radius * (1 - math.sin(a)), 1 / math.tan(a)
+            out[T_CORNER] = self.tip_radius
+            out[T_RHO_T], out[T_H_T] = self.cone_start
+            out[T_SLOPE] = 1 / math.tan(a)
         return out
+
+    @property
+    def cone_start(self) -> tuple[float, float]:
+        """(ρ_t, h_t): where a tapered tool's cone leaves its tip ball, from the axis and above
+        the tip (a drill's cone starts at its point: 0, 0)."""
+        if self.shape != "tapered":
+            return 0.0, 0.0
+        a = math.radians(self.taper_angle)
+        return self.tip_radius * math.cos(a), self.tip_radius * (1 - math.sin(a))
+
+    @property
+    def slope(self) -> float:
+        """The cone's rise per mm from the axis (1 / tan α); 0 for a tool without one."""
+        if self.shape == "drill":
+            return 1 / math.tan(math.radians(self.point_angle / 2))
+        if self.shape == "tapered":
+            return 1 / math.tan(math.radians(self.taper_angle))
+        return 0.0
 
     def assembly(self) -> list[tuple[str, float, float, float, float]]:
         """What stands above the flutes, as the collision check's primitives: (name, height

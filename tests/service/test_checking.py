@@ -17,8 +17,9 @@ from service.check.report import summarize
 from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
 from service.errors import ParameterError
 from service.geometry.grid import grid_axes
+from service.geometry.kernels.capsule import capsule_low, shadow_on_row
 from service.geometry.kernels.project import nearest_seed, nearest_seed_reference
-from service.geometry.kernels.zbuffer import capsule_low, shadow_on_row, zbuffer, zbuffer_reference
+from service.geometry.kernels.zbuffer import zbuffer, zbuffer_reference
 from service.geometry.nominal import nominal_part
 from service.geometry.projection import project_reference
 from service.toolpath.generate import zigzag

@@ -11,7 +11,7 @@ from service.geometry.kernels import drop, project, trim, cells, zbuffer
 from service.runtime.jobs import warm_up
 warm_up()
 kernels = {"project_many": project.project_many, "drop_many": drop.drop_many, "build_raster": trim.build_raster,
-           "cell_lists": cells.cell_lists, "zbuffer": zbuffer.zbuffer}
+           "cell_lists": cells.cell_lists, "zbuffer_tools": zbuffer.zbuffer_tools}
 print(json.dumps({k: [sum(f.stats.cache_hits.values()), sum(f.stats.cache_misses.values())]
                   for k, f in kernels.items()}))
 """

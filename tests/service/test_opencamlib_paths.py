@@ -42,7 +42,7 @@ def stl_triangles(part, tmp_path_factory):
 def test_an_opencamlib_path_checks_to_the_twins(part, stl_triangles, tmp_path, name):
     from service.check.params import CheckParams
     from service.check.run import run_check
-    from service.geometry.kernels.tools import tool_low_reference
+    from service.geometry.kernels.cutters import tool_low_reference
     from service.geometry.projection import project_reference
     from service.toolpath.model import Toolpath
 

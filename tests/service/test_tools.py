@@ -9,17 +9,10 @@ import numpy as np
 import pytest
 
 from service.errors import ParameterError
-from service.geometry.kernels.tools import (
-    cusps,
-    cusps_reference,
-    envelope_between,
-    profile_at,
-    tool_low,
-    tool_low_reference,
-    tool_low_sampled,
-    zbuffer_tools,
-)
-from service.geometry.kernels.zbuffer import capsule_low, zbuffer
+from service.geometry.kernels.capsule import capsule_low
+from service.geometry.kernels.cusps import cusps, cusps_reference, envelope_between
+from service.geometry.kernels.cutters import profile_at, tool_low, tool_low_reference, tool_low_sampled
+from service.geometry.kernels.zbuffer import zbuffer, zbuffer_tools
 from service.toolpath.tools import Tool, ball, tool_from_apt, tool_from_json
 
 TOOLS = {
@@ -438,7 +431,7 @@ def test_assembly_collisions_against_the_twin():
     """The shank, a cylinder and a widening cone of a holder swept along random moves over a
     random terrain: every segment's deepest intrusion equals the twin's (sampling + golden
     section over the model's profile), and the block maxima skip nothing that collides."""
-    from service.geometry.kernels.tools import assembly_collisions, assembly_collisions_reference, block_max
+    from service.geometry.kernels.assembly import assembly_collisions, assembly_collisions_reference, block_max
 
     tools = [
         tool_from_json(

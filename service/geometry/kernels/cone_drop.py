@@ -46,7 +46,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, TORUS
+from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, T_CORNER, T_H_T, T_REACH, T_RHO_T, T_SLOPE, TORUS
 from service.geometry.kernels.drop import NEG, _edge_xyz
 from service.geometry.kernels.drop_faces import _accept, _canonical_contact
 from service.geometry.kernels.nurbs import surface_derivs
@@ -71,13 +71,12 @@ NEWTON_STEPS = 60
 BOX = 12  # a cone mark: a tool_drop mark (MK_ROW), then its XY box x0 y0 x1 y1
 CM_ROW = BOX + 4
 # the tool row's fields (service.toolpath.tools.Tool.row)
-T_RT, T_RHO_T, T_H_T, T_K, T_RHO_MAX = 3, 4, 5, 6, 7
 
 
 @njit(cache=True)
 def profile(rho, tool):
     """h(ρ): the lower surface above the tip; inf past ρ_max."""
-    rt, rho_t, h_t, k, rho_max = tool[T_RT], tool[T_RHO_T], tool[T_H_T], tool[T_K], tool[T_RHO_MAX]
+    rt, rho_t, h_t, k, rho_max = tool[T_CORNER], tool[T_RHO_T], tool[T_H_T], tool[T_SLOPE], tool[T_REACH]
     if rho > rho_max:
         return math.inf
     if rho <= rho_t:
@@ -90,7 +89,7 @@ def _value(z, d, tool):
     """The tip a point of the solid at height z, d from the axis, holds the tool at (NEG out of
     reach: past the rim, or within RIM_GRAZE of it — a wall flush with the tool's side lets it
     slide, as a flat end's)."""
-    if d > tool[T_RHO_MAX] - RIM_GRAZE:
+    if d > tool[T_REACH] - RIM_GRAZE:
         return NEG
     return z - profile(d, tool)
 
@@ -98,7 +97,7 @@ def _value(z, d, tool):
 @njit(cache=True)
 def _value_ext(z, d, tool):
     """_value continued past the rim by a steep fall (one continuous function to search)."""
-    rho_max = tool[T_RHO_MAX] - RIM_GRAZE
+    rho_max = tool[T_REACH] - RIM_GRAZE
     if d > rho_max:
         return z - profile(rho_max, tool) - STEEP * (d - rho_max)
     return z - profile(d, tool)
@@ -111,7 +110,7 @@ def _line_best(mk, qx, qy, tool):
     dx, dy = bx - ax, by - ay
     fx, fy = ax - qx, ay - qy
     A = dx * dx + dy * dy
-    reach = tool[T_RHO_MAX] - RIM_GRAZE
+    reach = tool[T_REACH] - RIM_GRAZE
     C = fx * fx + fy * fy - reach * reach
     if A <= 1e-300:
         return _value(max(az, bz), math.sqrt(fx * fx + fy * fy), tool), 0.0
@@ -178,11 +177,11 @@ def _curve_best(mk, qx, qy, tool, edges, nurbs):
 @njit(cache=True)
 def _slopes(rho, tool):
     """h'(ρ), h''(ρ) of the profile (the tip ball's, then the cone's)."""
-    rt, rho_t = tool[T_RT], tool[T_RHO_T]
+    rt, rho_t = tool[T_CORNER], tool[T_RHO_T]
     if rho <= rho_t and rt > 0.0:
         q = max(rt * rt - rho * rho, 1e-300)
         return rho / math.sqrt(q), rt * rt / (q * math.sqrt(q))
-    return tool[T_K], 0.0
+    return tool[T_SLOPE], 0.0
 
 
 @njit(cache=True)
@@ -203,7 +202,7 @@ def _nurbs_newton(sid, u, v, bounds, qx, qy, tool, nurbs):
         D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
         wx, wy = D[0, 0, 0] - qx, D[0, 0, 1] - qy
         d = math.hypot(wx, wy)
-        if d < 1e-9 or d > tool[T_RHO_MAX]:
+        if d < 1e-9 or d > tool[T_REACH]:
             break
         g0 = D[0, 0, 2] - profile(d, tool)
         h1, h2 = _slopes(d, tool)
@@ -247,7 +246,7 @@ def _nurbs_best(f, slot, qx, qy, tool, best, grids, surf, trim, nurbs, out):
     """The highest tip a NURBS patch holds (above best; else best), its point and normal in
     out[:6]: the grid's points in the patch, and its highest local maxima refined."""
     G = grids.shape[1]
-    reach = tool[T_RHO_MAX] - RIM_GRAZE
+    reach = tool[T_REACH] - RIM_GRAZE
     val = np.full((G, G), NEG)
     for i in range(G):
         for j in range(G):
@@ -397,7 +396,7 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
     """The tip height of the tool over q (NEG: nothing under it); best_P[:3] the contact,
     best_P[3:6] the solid's outward normal there. With stop < 1e300 (reachability), returns as
     soon as a tip above stop is found."""
-    rt, rho_max = tool[T_RT], tool[T_RHO_MAX]
+    rt, rho_max = tool[T_CORNER], tool[T_REACH]
     L = profile(rho_max, tool)
     surf = args_t[2]
     # the tip ball (a drill: its point)
@@ -498,7 +497,7 @@ def _cone_lines(xs, ys, stops, tool, index_t, items_t, index_0, items_0, surf, t
     z = np.empty(n)
     P = np.full((n, 3), np.nan)
     N = np.full((n, 3), np.nan)
-    k = tool[T_K]
+    k = tool[T_SLOPE]
     ca = k / math.sqrt(1.0 + k * k)  # cos α, k = 1 / tan α
     sa = 1.0 / math.sqrt(1.0 + k * k)
     chunk = min(256, max(1, n // 8))

@@ -24,9 +24,9 @@ import numpy as np
 
 from cad.kinds import CYLINDER, FACE, PLANE
 from service.errors import ParameterError
+from service.geometry.kernels.cusps import cusps, envelope_between
 from service.geometry.kernels.drop_faces import EXACT_FIT
 from service.geometry.kernels.paths import decimate
-from service.geometry.kernels.tools import cusps, envelope_between
 from service.geometry.nominal import NominalPart
 from service.toolpath.generate.params import (
     BASE_SPACING,
