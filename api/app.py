@@ -50,7 +50,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         dask_scheduler=settings.dask_scheduler,
         database_url=settings.database_url,
         dead_after_s=settings.dispatcher_dead_after_s,
-        cache_dir=settings.cache_dir,
+        nominal_cache_dir=settings.nominal_cache_dir,
     )
     pool = WorkerPool(config, store)
     pool.start()

@@ -152,7 +152,7 @@ class WorstPoint(Strict):
 
 
 class ToolOut(BaseModel):
-    """A cutter of the check (service.toolpath.tools): its shape and sizes, mm."""
+    """A cutter of the check (service.toolpath.cutters): its shape and sizes, mm."""
 
     model_config = ConfigDict(extra="allow")
     index: int

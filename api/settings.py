@@ -20,8 +20,10 @@ class Settings(BaseSettings):
     model_config = SettingsConfigDict(env_prefix="MILLCERT_", extra="ignore", frozen=True)
 
     data_dir: Path = Field(Path("millcert-data"), description="reports database and files")
-    cache_dir: Path | None = Field(
-        None, description="what the workers share and may recompute: the nominal heights (default: data_dir/cache)"
+    nominal_cache_dir: Path | None = Field(
+        None,
+        description="the nominal heights the workers share and may recompute (default: data_dir/cache/nominal; "
+        "the compiled kernels are under MILLCERT_CACHE_DIR, default ~/.cache/millcert)",
     )
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)

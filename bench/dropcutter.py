@@ -23,7 +23,7 @@ import numpy as np
 import opencamlib as ocl
 
 from cad.export import mesh
-from service.geometry.dropcutter import drop_cutter_reference
+from service.geometry.ball_drop import drop_cutter_reference
 from service.geometry.nominal import nominal_part
 
 R = 5.0

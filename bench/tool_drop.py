@@ -25,9 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 
 from cad.export import mesh
+from service.geometry.flat_drop import tool_clearance
 from service.geometry.nominal import nominal_part
-from service.geometry.tool_drop import tool_clearance
-from service.toolpath.tools import Tool, tool_from_json
+from service.toolpath.cutters import Tool, tool_from_json
 
 MESHES = (("STL at download defaults", 0.01, 5.0), ("fine STL", 0.001, 2.0))
 if "--fine-flat" in sys.argv:  # a look at one case

@@ -29,8 +29,8 @@ from bench.checking import R, finishing_path
 from service.check.params import CheckParams
 from service.check.run import run_check
 from service.geometry.nominal import nominal_part
+from service.toolpath.cutters import Tool, tool_from_json
 from service.toolpath.generate import GenerateParams, generate
-from service.toolpath.tools import Tool, tool_from_json
 
 TOOLS = {
     "flat D10": Tool("flat", 2 * R),

@@ -113,7 +113,7 @@ def _natural_normal_sign(face: TopoDS_Face, kind: int, frame) -> float:
     return s * float(np.sign(np.dot(np.cross(x, y), z)))
 
 
-def _bspline_surface(face: TopoDS_Face) -> Geom_BSplineSurface:
+def bspline_surface(face: TopoDS_Face) -> Geom_BSplineSurface:
     surf = BRep_Tool.Surface_s(face)
     if not isinstance(surf, Geom_BSplineSurface):
         surf = GeomConvert.SurfaceToBSplineSurface_s(surf)
@@ -193,7 +193,7 @@ def describe(faces: list[TopoDS_Face]) -> FaceSet:
             frame[i], prm[i] = _ax3(c.Position()), (c.MajorRadius(), c.MinorRadius())
         else:
             surf_id[i] = len(ns_int)
-            _pack_surface(_bspline_surface(face), face, ns_int, ns_knots, ns_poles, ns_seed)
+            pack_surface(bspline_surface(face), face, ns_int, ns_knots, ns_poles, ns_seed)
         sgn[i] = _natural_normal_sign(face, k, frame[i])
         b = Bnd_Box()
         BRepBndLib.AddOptimal_s(face, b, False, False)
@@ -229,7 +229,7 @@ def describe(faces: list[TopoDS_Face]) -> FaceSet:
     )
 
 
-def _pack_surface(s: Geom_BSplineSurface, face, ns_int, ns_knots, ns_poles, ns_seed) -> None:
+def pack_surface(s: Geom_BSplineSurface, face, ns_int, ns_knots, ns_poles, ns_seed) -> None:
     nu, nv = s.NbUPoles(), s.NbVPoles()
     ku = [s.UKnotSequence().Value(j) for j in range(1, s.UKnotSequence().Length() + 1)]
     kv = [s.VKnotSequence().Value(j) for j in range(1, s.VKnotSequence().Length() + 1)]

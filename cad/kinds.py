@@ -17,7 +17,7 @@ E_LINE, E_CIRCLE, E_NURBS = range(3)
 FACE, EDGE, VERTEX = range(3)
 CONTACT_KINDS = ("face", "edge", "vertex")
 
-# the cutters' shapes (service.toolpath.tools.Tool.shape), and the fields of the row of floats
+# the cutters' shapes (service.toolpath.cutters.Tool.shape), and the fields of the row of floats
 # a kernel takes for a tool (Tool.row()): its shape, its cutting radius R, the radius of its
 # flat end, its corner radius (bull-nose; a ball's R, a tapered tool's tip radius), where its
 # cone starts (ρ_t) and its height above the tip there (h_t), the cone's slope (1 / tan α:

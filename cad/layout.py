@@ -119,7 +119,7 @@ ROWS: tuple[tuple[str, ...], ...] = (
 )
 
 
-def _blend_radii(r: float) -> tuple[float, float, float]:
+def blend_radii(r: float) -> tuple[float, float, float]:
     """(sphere radius, torus tube radius, torus major radius) of normal.blend."""
     rs, rt, ztop = 4 * r, 1.5 * r, 2 * r
     zc = ztop - rs  # sphere centre height
@@ -129,7 +129,7 @@ def _blend_radii(r: float) -> tuple[float, float, float]:
 
 def _footprint(fid: str, r: float) -> tuple[float, float]:
     if fid == "normal.blend":
-        d = 2 * _blend_radii(r)[2]
+        d = 2 * blend_radii(r)[2]
         return d, d
     if fid == "undercut":
         return 6 * r + 3 * r * math.tan(math.radians(UNDERCUT_ANGLE)), 6 * r

@@ -24,7 +24,7 @@ from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
 
 from cad import occ
-from cad.layout import BLOCK, CROSSING_ANGLE, CUBE_EDGES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, _blend_radii, layout
+from cad.layout import BLOCK, CROSSING_ANGLE, CUBE_EDGES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, blend_radii, layout
 from cad.occ import CadError
 
 # ---------------------------------------------------------------------------- pieces
@@ -271,7 +271,7 @@ def _smooth(r, x0, y0, x1, y1) -> list[Piece]:
 
 
 def _blend(r, x0, y0, x1, y1) -> list[Piece]:
-    rs, rt, rho = _blend_radii(r)
+    rs, rt, rho = blend_radii(r)
     ztop = 2 * r
     zc = ztop - rs
     k = rs / (rs + rt)  # tangent point between sphere and torus, on the line of centres
@@ -341,7 +341,7 @@ def _butterfly(r, x0, y0, x1, y1) -> list[Piece]:
     return [Piece("normal.butterfly", solid, roles, "add")]
 
 
-def _pad_geometry(r, x0, y0):
+def pad_geometry(r, x0, y0):
     """Pad-local positions of the type-2 defects (mm, absolute)."""
     return {
         "top": 2 * r,
@@ -356,7 +356,7 @@ def _pad_geometry(r, x0, y0):
 
 
 def _discontinuities(r, x0, y0, x1, y1) -> list[Piece]:
-    g = _pad_geometry(r, x0, y0)
+    g = pad_geometry(r, x0, y0)
     top = g["top"]
     out = [_piece("discontinuity.pad", occ.box(x0, y0, 0, x1, y1, top), "add", BOX_ROLES)]
     roof = occ.prism(

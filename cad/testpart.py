@@ -32,7 +32,7 @@ from cad.layout import (
     layout,
 )
 from cad.occ import CadError
-from cad.pieces import Piece, _pad_geometry, pieces
+from cad.pieces import Piece, pad_geometry, pieces
 
 
 @dataclass(frozen=True)
@@ -191,7 +191,7 @@ def build_surface_model(params: TestPartParams = TestPartParams()) -> TestPart:
     part = build_testpart(params)
     r = params.tool_radius
     x0, y0, x1, y1 = layout(r)["discontinuity.pad"]
-    g = _pad_geometry(r, x0, y0)
+    g = pad_geometry(r, x0, y0)
     top = g["top"]
     drop = {"discontinuity.crossing", "discontinuity.hole", "discontinuity.gap", "discontinuity.overlap"}
     kept = [

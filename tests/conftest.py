@@ -38,7 +38,7 @@ def servers(tmp_path_factory):
     settings, `servers.new(data_dir, **settings)` one of the test's own; all with one
     nominal-cache folder, all stopped at the end."""
     root = tmp_path_factory.mktemp("servers")
-    pool = Servers(root, root / "cache")
+    pool = Servers(root, root / "nominal-cache")
     yield pool
     pool.close()
 

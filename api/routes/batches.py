@@ -15,7 +15,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
 from api.problems import problem_of
-from api.routes.reports import UPLOAD_PROBLEMS, _prepare, admit, validated_query
+from api.routes.reports import UPLOAD_PROBLEMS, admit, prepare_upload, validated_query
 from api.schemas import PROBLEM, BatchList, BatchOut, BatchQuery
 from api.settings import Settings
 from api.uploads import read_body, read_files
@@ -44,7 +44,7 @@ def _items(
                     raise LimitError(
                         "max_upload_bytes", f"the file has {len(data):,} bytes, over {settings.max_upload_bytes:,}"
                     )
-                path, request_doc, _ = _prepare(data, req, settings, limits)
+                path, request_doc, _ = prepare_upload(data, req, settings, limits)
             except (StorageError, BusyError):
                 raise
             except MillcertError as exc:

@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api import problems
 from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
-from api.pages import VIEWER, problem_page, render, report_page
+from api.rendering import VIEWER, problem_page, render, report_page
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import submit, validated_query
 from api.routes.testpart import part_file

@@ -23,6 +23,7 @@ from api.schemas import PROBLEM
 from api.settings import Settings
 from api.uploads import read_body
 from api.views import record
+from service.check.params import CheckParams
 from service.cmm.measure import read_measurements
 from service.cmm.params import PlanParams
 from service.errors import ParseError, ParseIssue, StorageError
@@ -98,13 +99,13 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
     if rec.status != "done":
         raise StarletteHTTPException(409, f"report {report_id} is {rec.status}: a plan needs a done report")
     toolpath = (await run_in_threadpool(store.verified, rec, "toolpath.npz")).read_bytes()
-    check = rec.request["check"]
+    check = CheckParams.from_json(rec.request["check"])
     state = {
         "report_id": report_id,
         "tenant": rec.tenant,
         "parameters": {k: getattr(params, k) for k in PlanParams.__dataclass_fields__},
-        "tool_radius": check["tool_radius"],
-        "part_tool_radius": check["part_tool_radius"],
+        "tool_radius": check.tool_radius,
+        "part_tool_radius": check.part.tool_radius,
     }
     plans = _plans(request)
     slot = pool.reserve(caller.tenant)

@@ -21,7 +21,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
-from api.pages import report_page
+from api.rendering import report_page
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
 from api.uploads import read_body, read_form
@@ -32,7 +32,6 @@ from service.check.params import CheckRequest
 from service.errors import BusyError, StorageError
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.storage import JobRecord, Store
-from service.runtime.work import params_to_json
 from service.toolpath.model import Toolpath
 
 FILE_WAIT_S = 120.0  # a derived file is waited for this long, then 503 Retry-After
@@ -43,13 +42,13 @@ REPORT_ID = PathParam(pattern="^[0-9a-f]{32}$", description="report id")
 ReportId = Annotated[str, REPORT_ID]
 
 
-def _prepare(
+def prepare_upload(
     data: bytes, req: CheckRequest, settings: Settings, limits: AllLimits
 ) -> tuple[Toolpath, dict[str, Any], bool]:
     path, params = prepare(data, req, limits.toolpath)
     n_grid = check_cost(path, params, limits.check)  # known before the part is built
     request_doc = {
-        "check": params_to_json(params),
+        "check": params.as_json(),
         "parameters": parameters_of(req, path, params),
         "warnings": path.warnings[:50],
     }
@@ -107,7 +106,7 @@ async def submit(
     await admit(store, pool, settings, caller, len(data))
     slot = pool.reserve(caller.tenant)
     try:
-        path, request_doc, small = await run_in_threadpool(_prepare, data, req, settings, limits)
+        path, request_doc, small = await run_in_threadpool(prepare_upload, data, req, settings, limits)
         rid = await run_in_threadpool(store.create, request_doc, filename, data, path, caller.tenant, pool.instance)
     except BaseException:
         pool.release(slot)

@@ -19,9 +19,9 @@ from service.check.report import summarize
 from service.check.stream import StreamedCheck, stream_check
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.geometry.nominal import nominal_part
+from service.toolpath.cutters import ball, parse_tool, parse_tool_table, tools_from_comments
 from service.toolpath.formats import read_toolpath
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indices
-from service.toolpath.tools import ball, parse_tool, parse_tool_table, tools_from_comments
 
 
 def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
@@ -229,11 +229,7 @@ def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dic
         "reference": path.reference,
         "dialect": path.dialect,
         "program": path.program,
-        "tool_radius": params.tool_radius,
-        "grid_step": params.grid_step,
-        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
-        "part": {"tool_radius": params.part.tool_radius},
-        "stock_allowance": params.stock_allowance,
+        **{k: v for k, v in params.as_json().items() if k not in ("window", "features")},  # coverage has those
     }
 
 

@@ -113,6 +113,32 @@ class CheckParams:
     def __post_init__(self) -> None:
         check_fields(self)
 
+    def as_json(self) -> dict:
+        """The parameters as a report shows them and a stored job keeps them (from_json reads
+        them back): plain values only."""
+        return {
+            "tool_radius": self.tool_radius,
+            "grid_step": self.grid_step,
+            "band": {"lower": self.band.lower, "upper": self.band.upper, "source": self.band.source},
+            "part": {"tool_radius": self.part.tool_radius},
+            "stock_allowance": self.stock_allowance,
+            "window": list(self.window) if self.window else None,
+            "features": list(self.features) if self.features else None,
+        }
+
+    @classmethod
+    def from_json(cls, d: dict) -> CheckParams:
+        return cls(
+            tool_radius=d["tool_radius"],
+            grid_step=d["grid_step"],
+            band=Band(**d["band"]),
+            stock_allowance=d["stock_allowance"],
+            # (a job stored before the parameters had one form kept the part's R beside them)
+            part=TestPartParams(d["part"]["tool_radius"] if "part" in d else d["part_tool_radius"]),
+            window=tuple(d["window"]) if d.get("window") else None,
+            features=tuple(d["features"]) if d.get("features") else None,
+        )
+
 
 @dataclass(frozen=True)
 class CheckRequest:

@@ -82,12 +82,7 @@ def summarize(res, report_id: str | None = None, parameters: dict | None = None)
         "e > 0 is excess (material left), e < 0 is a gouge",
         "parameters": parameters
         if parameters is not None
-        else {
-            "tool_radius": res.params.tool_radius,
-            "grid_step": res.params.grid_step,
-            "stock_allowance": res.params.stock_allowance,
-            "part": {"tool_radius": res.params.part.tool_radius},
-        },
+        else {k: v for k, v in res.params.as_json().items() if k not in ("window", "features")},
         "software": {"name": "millcert", "version": __version__},
         "grid": {
             "x0": float(res.xs[0]),

@@ -25,8 +25,8 @@ from service.geometry.kernels.assembly import assembly_collisions, block_max
 from service.geometry.kernels.zbuffer import machined_surface, zbuffer, zbuffer_tools
 from service.geometry.nominal import NominalPart, nominal_part
 from service.geometry.nominal_cache import NominalCache
+from service.toolpath.cutters import Tool, ball
 from service.toolpath.model import Toolpath
-from service.toolpath.tools import Tool, ball
 
 STATUSES = ("in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable")
 IN_BAND, EXCESS, GOUGE, UNREACHABLE, UNCUT, NOT_CHECKABLE = range(6)
@@ -53,7 +53,7 @@ class CheckResult:
     counters: dict[str, float]
     toolpath_points: int
     toolpath_segments: int
-    tools: list = field(default_factory=list)  # service.toolpath.tools.Tool each
+    tools: list = field(default_factory=list)  # service.toolpath.cutters.Tool each
     tool: np.ndarray | None = None  # (k,) index into tools of the segment that made the point, -1
     collisions: list = field(default_factory=list)  # the shank or holder in the part, per line
 
@@ -193,7 +193,7 @@ def tile_ranges(ny: int, nx: int, tile_points: int, rows_multiple: int = 1) -> l
 
 
 @dataclass
-class _Setup:
+class Setup:
     """What every tile of a check shares: the grid, the tools, the segments and their reach."""
 
     xs: np.ndarray
@@ -216,7 +216,7 @@ class _Setup:
 
 
 @dataclass
-class _Tile:
+class Tile:
     """A tile's share of a check: its grids, its points (global row, column) and their values,
     the rapids through material it saw per segment (count, depth)."""
 
@@ -277,7 +277,7 @@ def _meets(a: np.ndarray, b: np.ndarray, reach: np.ndarray, box: tuple[float, fl
     return np.nonzero((hi[:, 0] >= x0) & (lo[:, 0] <= x1) & (hi[:, 1] >= y0) & (lo[:, 1] <= y1))[0]
 
 
-def tile_input(s: _Setup, path: Toolpath, box: tuple[int, int, int, int]) -> TileInput:
+def tile_input(s: Setup, path: Toolpath, box: tuple[int, int, int, int]) -> TileInput:
     """The tile's input: the segments whose reach meets it (a grid step of margin: the kernel
     clips exactly), in the toolpath's order (the lowest number wins a tie, as untiled)."""
     j0, j1, i0, i1 = box
@@ -300,7 +300,7 @@ def tile_input(s: _Setup, path: Toolpath, box: tuple[int, int, int, int]) -> Til
 def check_tile(
     s: TileInput, params: CheckParams, part: NominalPart, tol: Tolerances, clock, counters: dict[str, float],
     cache: NominalCache | None = None,
-) -> _Tile:  # fmt: skip
+) -> Tile:  # fmt: skip
     """One tile, stage by stage (`clock(stage)` after each): the Z-buffer of the segments that
     reach it, the nominal heights, the projection of its machined points, the reach of their
     excess. Every value is the one the untiled check computes (the grid's own coordinates)."""
@@ -401,7 +401,7 @@ def check_tile(
     seg_k = seg.ravel()[flat]
     line = _of_segment(s.lines, seg_k, 0)
     tool_k = _of_segment(s.tool_of_seg, seg_k, -1)
-    return _Tile(j0, i0, z_m, jj + j0, ii + i0, zn.ravel()[flat], e, face, status, line, tool_k, cuts, hits)
+    return Tile(j0, i0, z_m, jj + j0, ii + i0, zn.ravel()[flat], e, face, status, line, tool_k, cuts, hits)
 
 
 def _assembly_hits(s: TileInput, zn: np.ndarray) -> dict[int, tuple]:
@@ -472,7 +472,7 @@ class _Events:
         self.cuts: dict[int, list] = {}
         self.hits: dict[int, tuple] = {}
 
-    def add(self, t: _Tile) -> None:
+    def add(self, t: Tile) -> None:
         for seg, (count, depth) in t.rapid_cuts.items():
             c = self.cuts.setdefault(seg, [0, 0.0])
             c[0] += count
@@ -490,7 +490,7 @@ class _Events:
             for seg, c in sorted(sorted(self.cuts.items()), key=lambda kv: -kv[1][0])[:50]
         ]
 
-    def collisions(self, path: Toolpath, s: _Setup, tol: Tolerances) -> list[dict]:
+    def collisions(self, path: Toolpath, s: Setup, tol: Tolerances) -> list[dict]:
         if s.assembly is None:
             return []
         return collisions_of(self.hits, path, s.seg_end, s.tool_of_seg, s.assembly.names, s.xs, s.ys, tol)
@@ -501,7 +501,7 @@ class Sink(Protocol):
 
     rows_multiple: int  # the tiles' heights are a multiple of it
 
-    def take(self, tile: _Tile) -> None: ...
+    def take(self, tile: Tile) -> None: ...
 
 
 class Merge:
@@ -512,17 +512,17 @@ class Merge:
 
     rows_multiple = 1  # the tiles' heights are a multiple of it
 
-    def __call__(self, tiles: Iterator[_Tile]) -> tuple[_Events, Any]:
+    def __call__(self, tiles: Iterator[Tile]) -> tuple[_Events, Any]:
         events = _Events()
 
-        def seen() -> Iterator[_Tile]:
+        def seen() -> Iterator[Tile]:
             for tile in tiles:
                 events.add(tile)
                 yield tile
 
         return events, self.merge(seen())
 
-    def merge(self, tiles: Iterator[_Tile]) -> Any:
+    def merge(self, tiles: Iterator[Tile]) -> Any:
         raise NotImplementedError
 
 
@@ -531,7 +531,7 @@ class TileRun:
     """A check whose tiles went to a sink: its setup, what the tiles said of whole moves, each
     stage's time and counters, and what a Merge made of the tiles."""
 
-    setup: _Setup
+    setup: Setup
     events: _Events
     timings: dict[str, float]
     counters: dict[str, float]
@@ -554,7 +554,7 @@ class RunOptions(TypedDict, total=False):
 def run_tiles(
     path: Toolpath,
     params: CheckParams,
-    sink_for: Callable[[_Setup], Sink | Merge],
+    sink_for: Callable[[Setup], Sink | Merge],
     part: NominalPart | None = None,
     **how: Unpack[RunOptions],
 ) -> tuple[TileRun, NominalPart]:
@@ -596,7 +596,7 @@ def run_tiles(
     rows = None if one_ball else np.array([t.row() for t in tools])
     reach = np.full(len(a), R) if rows is None else np.array([t.rho_max for t in tools])[tool_of_seg]
     wanted = None if params.features is None else np.isin(part.face_features, params.features)
-    setup = _Setup(
+    setup = Setup(
         xs, ys, params.grid_step, tools, tool_of_point, one_ball, a, b, rapid, seg_end, tool_of_seg, rows, reach, R,
         part.box[5] + params.stock_allowance, wanted, assembly_of(path, tools, tool_of_point),
     )  # fmt: skip
@@ -617,7 +617,7 @@ def run_tiles(
         return TileRun(setup, events, timings, counters, merged), part
     events = _Events()
 
-    def take(tile: _Tile) -> None:
+    def take(tile: Tile) -> None:
         events.add(tile)
         sink.take(tile)
 
@@ -631,9 +631,9 @@ class _Collect:
     rows_multiple = 1
 
     def __init__(self) -> None:
-        self.tiles: list[_Tile] = []
+        self.tiles: list[Tile] = []
 
-    def take(self, tile: _Tile) -> None:
+    def take(self, tile: Tile) -> None:
         self.tiles.append(tile)
 
 
@@ -657,7 +657,7 @@ def no_points() -> ParameterError:
     return ParameterError("features", "no grid point of these features lies in the checked region")
 
 
-def _merge(run: TileRun, tiles: list[_Tile], path: Toolpath, params: CheckParams, part: NominalPart,
+def _merge(run: TileRun, tiles: list[Tile], path: Toolpath, params: CheckParams, part: NominalPart,
            tol: Tolerances) -> CheckResult:  # fmt: skip
     """The tiles as one check: grids put together, points tile after tile (whole rows: the
     grid's row order)."""

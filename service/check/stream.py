@@ -25,7 +25,7 @@ from typing import Unpack
 import numpy as np
 
 from service.check.params import TOLERANCES, CheckParams
-from service.check.run import Merge, RunOptions, _Setup, _Tile, no_points, run_tiles
+from service.check.run import Merge, RunOptions, Setup, Tile, no_points, run_tiles
 from service.check.stored import PointsParquet, ResultWriter, StoredResult, load_result, point_arrays
 from service.check.tally import Chunk, Tally
 from service.check.view import badness, choose_blocks
@@ -37,7 +37,7 @@ from service.toolpath.model import Toolpath
 RASTER_POINTS = 1 << 22  # cells of the maps' raster at most (2048 × 2048): the whole grid up to 0.1 mm
 
 
-def chunk_of(t: _Tile, xs: np.ndarray, ys: np.ndarray) -> Chunk:
+def chunk_of(t: Tile, xs: np.ndarray, ys: np.ndarray) -> Chunk:
     """A tile's points as a Chunk (their machined heights read off its grid)."""
     z = t.z_m[t.jj - t.j0, t.ii - t.i0]
     return Chunk(t.jj, t.ii, xs[t.ii], ys[t.jj], z, t.z_nominal, t.e, t.face, t.status, t.line, t.tool)
@@ -58,7 +58,7 @@ class Raster:
         part = SimpleNamespace(face_ids=face_ids, face_features=face_features)
         self.out = ResultWriter(self.xs, self.ys, grid, part)
 
-    def add(self, t: _Tile, c: Chunk) -> None:
+    def add(self, t: Tile, c: Chunk) -> None:
         f = self.f
         self.out.rows(t.z_m[::f, ::f])
         if f == 1:
@@ -102,14 +102,14 @@ class ReportMerge(Merge):
     a Dask worker (service.check.engines), where `npz_file` (on the shared folder) takes the
     raster instead of the bytes sent back."""
 
-    def __init__(self, s: _Setup, params: CheckParams, part: NominalPart, parquet: Path, raster_points: int,
+    def __init__(self, s: Setup, params: CheckParams, part: NominalPart, parquet: Path, raster_points: int,
                  npz_file: Path | None = None):  # fmt: skip
         self.xs, self.ys, self.params = s.xs, s.ys, params
         self.face_ids, self.face_features = np.asarray(part.face_ids), np.asarray(part.face_features)
         self.parquet, self.npz_file = str(parquet), None if npz_file is None else str(npz_file)
         self.rows_multiple = stride_for(len(s.xs), len(s.ys), raster_points)
 
-    def merge(self, tiles: Iterator[_Tile]) -> Written:
+    def merge(self, tiles: Iterator[Tile]) -> Written:
         band = self.params.band
         tally = Tally(self.face_features, band.lower, band.upper)
         raster = Raster(self.xs, self.ys, self.params, self.face_ids, self.face_features, self.rows_multiple)

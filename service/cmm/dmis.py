@@ -26,15 +26,15 @@ from service.errors import ParseError, ParseIssue
 
 LINE = 80
 STYLUS = "STY1"
-_LABEL = r"[A-Za-z0-9_]{1,20}"
+LABEL_PATTERN = r"[A-Za-z0-9_]{1,20}"
 
 
-def _num(v: float) -> str:
+def format_number(v: float) -> str:
     s = f"{v:.6f}".rstrip("0").rstrip(".")
     return "0" if s in ("-0", "") else s
 
 
-def _wrap(statement: str) -> list[str]:
+def wrap_statement(statement: str) -> list[str]:
     """A statement as lines of at most 80 characters, `$` ending each continued line; breaks
     after a comma."""
     lines, rest = [], statement
@@ -54,28 +54,30 @@ def write_program(plan: Plan, title: str) -> str:
     out: list[str] = []
 
     def st(s: str) -> None:
-        out.extend([s[:LINE]] if s.startswith("$$") else _wrap(s))  # a comment is cut, not continued
+        out.extend([s[:LINE]] if s.startswith("$$") else wrap_statement(s))  # a comment is cut, not continued
 
     st(f"DMISMN/'{safe_title}',05.2")
     st(f"$$ probe plan by millcert {__version__}: {len(plan.points)} points, {len(plan.left_out)} left out")
     st("UNITS/MM,ANGDEC")
     st("MODE/PROG,MAN")
-    st(f"S({STYLUS})=SNSDEF/PROBE,FIXED,CART,0,0,{_num(p.stylus_length)},0,0,-1,{_num(p.tip_diameter)}")
+    st(
+        f"S({STYLUS})=SNSDEF/PROBE,FIXED,CART,0,0,{format_number(p.stylus_length)},0,0,-1,{format_number(p.tip_diameter)}"
+    )
     st(f"SNSLCT/S({STYLUS})")
-    st(f"SNSET/APPRCH,{_num(p.approach)}")
-    st(f"SNSET/RETRCT,{_num(p.retract)}")
-    st(f"SNSET/CLRSRF,{_num(plan.z_clear)}")
+    st(f"SNSET/APPRCH,{format_number(p.approach)}")
+    st(f"SNSET/RETRCT,{format_number(p.retract)}")
+    st(f"SNSET/CLRSRF,{format_number(plan.z_clear)}")
     for q in plan.points:
         stations = route(np.array(q.P), np.array(q.n), plan.z_clear, p)
-        xyz_ijk = ",".join(_num(v) for v in (*q.P, *q.n))
+        xyz_ijk = ",".join(format_number(v) for v in (*q.P, *q.n))
         st(f"$$ {q.label}: feature {q.feature}, face {q.face}, toolpath line {q.toolpath_line}")
         st(f"F({q.label})=FEAT/POINT,CART,{xyz_ijk}")
         for name in ("above_approach", "approach"):
-            st("GOTO/" + ",".join(_num(v) for v in stations[name]))
+            st("GOTO/" + ",".join(format_number(v) for v in stations[name]))
         st(f"MEAS/POINT,F({q.label}),1")
         st(f"PTMEAS/CART,{xyz_ijk}")
         st("ENDMES")
-        st("GOTO/" + ",".join(_num(v) for v in stations["above_retract"]))
+        st("GOTO/" + ",".join(format_number(v) for v in stations["above_retract"]))
     for q in plan.points:
         st(f"OUTPUT/FA({q.label})")
     st("ENDFIL")
@@ -116,12 +118,12 @@ def statements(text: str, fmt: str = "dmis") -> list[tuple[int, str]]:
     return out
 
 
-_NUM = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
-_SIX = rf"({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM}),({_NUM})"
-_FEAT = re.compile(rf"F\(({_LABEL})\)=FEAT/POINT,CART,{_SIX}$", re.I)
-_MEAS = re.compile(rf"MEAS/POINT,F\(({_LABEL})\),(\d+)$", re.I)
+NUMBER_PATTERN = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_SIX = ",".join([f"({NUMBER_PATTERN})"] * 6)
+_FEAT = re.compile(rf"F\(({LABEL_PATTERN})\)=FEAT/POINT,CART,{_SIX}$", re.I)
+_MEAS = re.compile(rf"MEAS/POINT,F\(({LABEL_PATTERN})\),(\d+)$", re.I)
 _PTMEAS = re.compile(rf"PTMEAS/CART,{_SIX}$", re.I)
-_OUTPUT = re.compile(rf"OUTPUT/FA\(({_LABEL})\)$", re.I)
+_OUTPUT = re.compile(rf"OUTPUT/FA\(({LABEL_PATTERN})\)$", re.I)
 _KNOWN = ("UNITS/", "MODE/", "SNSDEF", "SNSLCT/", "SNSET/", "GOTO/", "S(")
 
 

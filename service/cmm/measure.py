@@ -20,11 +20,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from service.cmm.dmis import _LABEL, _NUM, statements
+from service.cmm.dmis import LABEL_PATTERN, NUMBER_PATTERN, statements
 from service.errors import ParameterError, ParseError, ParseIssue
 
 INCH = 25.4
-_FA = re.compile(rf"FA\(({_LABEL})\)=FEAT/POINT,CART,({_NUM}),({_NUM}),({_NUM})(?:,({_NUM}),({_NUM}),({_NUM}))?$", re.I)
+_N = NUMBER_PATTERN
+_FA = re.compile(rf"FA\(({LABEL_PATTERN})\)=FEAT/POINT,CART,({_N}),({_N}),({_N})(?:,({_N}),({_N}),({_N}))?$", re.I)
 _UNITS = re.compile(r"UNITS/(MM|INCH)(?:,ANGDEC|,ANGRAD)?$", re.I)
 
 
@@ -158,11 +159,11 @@ def virtual_cmm(P: np.ndarray, n: np.ndarray, e_s: np.ndarray, error: np.ndarray
 
 def write_results(labels: list[str], M: np.ndarray, n: np.ndarray, title: str) -> str:
     """A DMIS results file: FA(label)=FEAT/POINT,CART,x,y,z,i,j,k per point (mm)."""
-    from service.cmm.dmis import _num, _wrap
+    from service.cmm.dmis import format_number, wrap_statement
 
     out = [f"DMISMN/'{re.sub(r'[^A-Za-z0-9 _.:-]', '_', title)[:60]}',05.2", "UNITS/MM,ANGDEC"]
     for label, m, v in zip(labels, M, n, strict=True):
-        out += _wrap(f"FA({label})=FEAT/POINT,CART," + ",".join(_num(x) for x in (*m, *v)))
+        out += wrap_statement(f"FA({label})=FEAT/POINT,CART," + ",".join(format_number(x) for x in (*m, *v)))
     out.append("ENDFIL")
     return "\n".join(out) + "\n"
 

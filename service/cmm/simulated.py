@@ -201,7 +201,7 @@ def simulated_deviation_tools(
     reach: float = REACH,
 ) -> np.ndarray:  # fmt: skip
     """e_s (k,) as simulated_deviation, for any cutter: tips a → b (m, 3) per segment, each cut
-    by tools[tool_of[k]] (service.toolpath.tools.Tool). What a move removes is the swept tool
+    by tools[tool_of[k]] (service.toolpath.cutters.Tool). What a move removes is the swept tool
     and its shank over it — the region on or above the swept tool's lower surface, the
     Z-buffer's model — and along each line that region is one interval per move, found by
     service.geometry.kernels.probe_lines.line_intervals (a ball's: its capsule, widened upwards by

@@ -1,6 +1,6 @@
 """Drop-cutter of a tapered ball mill or a drill on the exact faces: `ConeDropper`, with the
-same answers as `tool_drop.ToolDropper` (kernels.cone_drop says why its candidates hold the
-maximum). Its slow twin is tool_drop's: `tool_clearance` and `tool_drop_reference` on the
+same answers as `flat_drop.FlatDropper` (kernels.cone_drop says why its candidates hold the
+maximum). Its slow twin is flat_drop's: `tool_clearance` and `tool_drop_reference` on the
 tool's own lower surface (tip ball and cone).
 """
 
@@ -11,13 +11,13 @@ import math
 import numpy as np
 
 from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, TORUS
-from service.geometry.dropcutter import Drop, DropCutter
+from service.geometry.ball_drop import Drop, DropCutter
+from service.geometry.flat_drop import MARK_CELL, MAX_MARK_CELLS, mark_boxes, marks_of
 from service.geometry.grid import xy_index
+from service.geometry.kernels.ball_drop_faces import VERTICAL
 from service.geometry.kernels.cone_drop import BOX, CM_ROW, MK_FACE, cone_drop_many, nurbs_grid
-from service.geometry.kernels.drop_faces import VERTICAL
-from service.geometry.kernels.tool_drop import MK_ARC, MK_CURVE, MK_LINE, MK_POINT, MK_ROW, MK_SEG
+from service.geometry.kernels.flat_drop import MK_ARC, MK_CURVE, MK_LINE, MK_POINT, MK_ROW, MK_SEG
 from service.geometry.projection import Projector
-from service.geometry.tool_drop import MARK_CELL, MAX_MARK_CELLS, mark_boxes, marks_of
 
 NURBS_GRID = 48  # points per side of a NURBS patch's grid
 SLOPE_MARGIN = 0.02  # a curved NURBS patch whose grid's n_z comes this near sin(alpha) is searched

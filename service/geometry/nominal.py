@@ -10,12 +10,12 @@ import numpy as np
 from cad.layout import TestPartParams
 from cad.testpart import TestPart, build_testpart
 from service.errors import GeometryError
+from service.geometry.ball_drop import DropCutter
 from service.geometry.cone_drop import ConeDropper
-from service.geometry.dropcutter import DropCutter
+from service.geometry.flat_drop import FlatDropper
 from service.geometry.kernels.heights import nominal_heights
 from service.geometry.nominal_cache import NominalCache, part_fingerprint
 from service.geometry.projection import Projector
-from service.geometry.tool_drop import ToolDropper
 
 ROOT_STEP = 0.1  # mm: sampling step of nominal_reference's root bracketing on curved faces
 
@@ -38,7 +38,7 @@ class NominalPart:
         self.face_ids = np.array([lab.id for lab in part.labels])
         self.face_features = np.array([lab.feature for lab in part.labels])
         self._droppers: dict[float, DropCutter] = {}
-        self._tool_droppers: dict[tuple, ToolDropper | ConeDropper | ValueError] = {}
+        self._tool_droppers: dict[tuple, FlatDropper | ConeDropper | ValueError] = {}
         self._key: str | None = None  # the exact faces' fingerprint, for the nominal cache
 
     def dropper(self, tool_radius: float) -> DropCutter:
@@ -50,8 +50,8 @@ class NominalPart:
             self._droppers[key] = DropCutter(self.projector, key)
         return self._droppers[key]
 
-    def tool_dropper(self, tool) -> ToolDropper | ConeDropper:
-        """The drop-cutter of a tool (service.toolpath.tools.Tool), built once per cutting
+    def tool_dropper(self, tool) -> FlatDropper | ConeDropper:
+        """The drop-cutter of a tool (service.toolpath.cutters.Tool), built once per cutting
         profile: a ball, flat or bull-nose end on the ball drop-cutter of its corner radius;
         a tapered tool or a drill on its tip ball's and the solid's height field. ValueError
         where the part has a face it cannot solve for that tool (cone_drop.ConeDropper)."""
@@ -60,11 +60,11 @@ class NominalPart:
             balls = self.dropper(tool.centre_height)  # the ball of the corner (tapered: of the tip)
             try:
                 if tool.shape in ("tapered", "drill"):
-                    kept: ToolDropper | ConeDropper | ValueError = ConeDropper(
+                    kept: FlatDropper | ConeDropper | ValueError = ConeDropper(
                         self.projector, tool, balls, self.dropper(0.0)
                     )
                 else:
-                    kept = ToolDropper(self.projector, tool, balls)
+                    kept = FlatDropper(self.projector, tool, balls)
             except ValueError as refused:
                 kept = refused
             if len(self._tool_droppers) >= 8:
@@ -111,7 +111,7 @@ class NominalPart:
     def reaches_nominal(self, tool, xs, ys, jj, ii, N, n, slack: float, cache: NominalCache | None = None):
         """Whether `tool`, touching the nominal points N (k, 3) of grid lines (jj, ii) of the
         grid xs × ys with its surface's normal n (k, 3), comes down there from above
-        (service.geometry.tool_drop); with a cache, each grid point's answer is kept and read
+        (service.geometry.flat_drop); with a cache, each grid point's answer is kept and read
         again by later checks of the grid with the same tool."""
         dropper = self.tool_dropper(tool)
         if cache is None:

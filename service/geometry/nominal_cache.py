@@ -26,7 +26,7 @@ import numpy as np
 log = logging.getLogger("millcert.cache")
 VERSION = 1  # of the file's layout
 # the code whose output is kept: a change to any of it is another key
-SOURCES = ("nominal.py", "dropcutter.py", "projection.py", "kernels")
+SOURCES = ("nominal.py", "ball_drop.py", "projection.py", "kernels")
 
 
 @lru_cache(maxsize=1)
@@ -43,9 +43,10 @@ def code_fingerprint() -> str:
 
 @lru_cache(maxsize=1)
 def reach_fingerprint() -> str:
-    """The heights' code and the tool drop-cutter's, whose answers the reach grids keep."""
+    """The heights' code and the other cutters' drop-cutters', whose answers the reach grids keep."""
     here = Path(__file__).parent
-    return hashlib.sha256((code_fingerprint() + (here / "tool_drop.py").read_text()).encode()).hexdigest()
+    sources = "".join((here / name).read_text() for name in ("flat_drop.py", "cone_drop.py"))
+    return hashlib.sha256((code_fingerprint() + sources).encode()).hexdigest()
 
 
 def part_fingerprint(projector) -> str:

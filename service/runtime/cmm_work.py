@@ -18,8 +18,10 @@ from service.cmm.params import PlanParams
 from service.cmm.plan import plan_csv, plan_json, probe_plan
 from service.errors import MillcertError, StorageError, new_error_id
 from service.geometry.nominal import nominal_part
+from service.runtime.database import fault
 from service.runtime.plans import Plans
-from service.runtime.storage import Store, fault, load_toolpath
+from service.runtime.storage import Store
+from service.runtime.stored_toolpath import load_toolpath
 
 log = logging.getLogger("millcert.jobs")
 

@@ -33,8 +33,9 @@ from typing import Any
 
 from service.check.params import CheckLimits
 from service.errors import BusyError, StorageError
+from service.runtime.dispatchers import DEAD_AFTER_S, INTERRUPTED
 from service.runtime.notify import Notifier
-from service.runtime.storage import DEAD_AFTER_S, INTERRUPTED, Store
+from service.runtime.storage import Store
 from service.runtime.work import nominal_cache, run_task, warm_up
 
 log = logging.getLogger("millcert.jobs")
@@ -56,7 +57,7 @@ class PoolConfig:
     dask_scheduler: str | None = None  # tcp://host:port: checks' tiles on that Dask cluster
     database_url: str | None = None  # the store's database (None: the SQLite file in data_dir)
     dead_after_s: float = DEAD_AFTER_S  # another dispatcher silent this long: its jobs are ours
-    cache_dir: Path | None = None  # what the workers share (the nominal heights); None: data_dir/cache
+    nominal_cache_dir: Path | None = None  # the nominal heights the workers share; None: data_dir/cache/nominal
 
 
 @dataclass(frozen=True)
@@ -98,7 +99,7 @@ def _worker_main(
     conn: Connection,
     dask_scheduler: str | None = None,
     database_url: str | None = None,
-    cache_dir: str | None = None,
+    nominal_cache_dir: str | None = None,
 ) -> None:
     _die_with_parent(parent)
     try:
@@ -107,7 +108,7 @@ def _worker_main(
         pass
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir), database_url)
-    cache = nominal_cache(Path(cache_dir) if cache_dir else store.root / "cache")
+    cache = nominal_cache(Path(nominal_cache_dir) if nominal_cache_dir else store.root / "cache" / "nominal")
     warm_up()
     engine = None
     if dask_scheduler:  # connected at the first check (a scheduler down now is that check's failure)
@@ -144,7 +145,7 @@ class _Worker:
                 child,
                 config.dask_scheduler,
                 config.database_url,
-                str(config.cache_dir) if config.cache_dir else None,
+                str(config.nominal_cache_dir) if config.nominal_cache_dir else None,
             ),
             daemon=True,
         )

@@ -17,7 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from service.errors import StorageError
-from service.runtime.storage import Store, fault, write_atomic
+from service.runtime.database import fault
+from service.runtime.files import write_atomic
+from service.runtime.storage import Store
 
 ACTIVE = ("queued", "running")
 

@@ -41,7 +41,7 @@ def create_token(store: Store, name: str, tenant: str, scopes: tuple[str, ...]) 
         raise ParameterError("name" if not name.strip() else "tenant", "must not be empty")
     secret = PREFIX + secrets.token_urlsafe(32)
     token = Token(secrets.token_hex(4), name.strip()[:100], tenant.strip()[:100], tuple(scopes), time.time())
-    with store._db() as db:
+    with store.connect() as db:
         db.execute(
             "INSERT INTO tokens (id, name, tenant, scopes, hash, created) VALUES (?, ?, ?, ?, ?, ?)",
             (token.id, token.name, token.tenant, ",".join(token.scopes), _hash(secret), token.created),
@@ -50,13 +50,13 @@ def create_token(store: Store, name: str, tenant: str, scopes: tuple[str, ...]) 
 
 
 def list_tokens(store: Store) -> list[Token]:
-    with store._db() as db:
+    with store.connect() as db:
         rows = db.execute("SELECT id, name, tenant, scopes, created, revoked FROM tokens ORDER BY created").fetchall()
     return [Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]) for r in rows]
 
 
 def revoke_token(store: Store, token_id: str) -> bool:
-    with store._db() as db:
+    with store.connect() as db:
         cur = db.execute("UPDATE tokens SET revoked = ? WHERE id = ? AND revoked IS NULL", (time.time(), token_id))
         return bool(cur.rowcount == 1)
 
@@ -64,7 +64,7 @@ def revoke_token(store: Store, token_id: str) -> bool:
 def closed(store: Store) -> bool:
     """Whether calls need a token: once one was made. Revoking every token does not open the
     service again (it locks it)."""
-    with store._db() as db:
+    with store.connect() as db:
         return db.execute("SELECT 1 FROM tokens LIMIT 1").fetchone() is not None
 
 
@@ -72,7 +72,7 @@ def token_of(store: Store, secret: str) -> Token | None:
     """The active token with this secret, or None."""
     if not secret.startswith(PREFIX) or len(secret) > 200:
         return None
-    with store._db() as db:
+    with store.connect() as db:
         r = db.execute(
             "SELECT id, name, tenant, scopes, created, revoked FROM tokens WHERE hash = ? AND revoked IS NULL",
             (_hash(secret),),

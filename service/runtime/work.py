@@ -18,11 +18,10 @@ from typing import Any
 import numpy as np
 
 from cad import catalog
-from cad.layout import TestPartParams
 from service.check.certify import report_bytes
 from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
-from service.check.params import Band, CheckParams
+from service.check.params import CheckParams
 from service.check.report import summarize
 from service.check.run import run_check
 from service.check.stream import stream_check
@@ -30,35 +29,14 @@ from service.errors import EngineError, MillcertError, ParameterError, StorageEr
 from service.geometry.nominal import nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.runtime.cmm_work import run_measurement, run_plan
-from service.runtime.storage import Store, fault, load_toolpath, write_atomic
+from service.runtime.database import fault
+from service.runtime.files import write_atomic
+from service.runtime.storage import Store
+from service.runtime.stored_toolpath import load_toolpath
 from service.toolpath.generate import GenerateLimits, GenerateParams, toolpath_file
 from service.toolpath.model import Toolpath
 
 log = logging.getLogger("millcert.jobs")
-
-
-def params_to_json(params: CheckParams) -> dict:
-    return {
-        "tool_radius": params.tool_radius,
-        "grid_step": params.grid_step,
-        "band": {"lower": params.band.lower, "upper": params.band.upper, "source": params.band.source},
-        "part_tool_radius": params.part.tool_radius,
-        "stock_allowance": params.stock_allowance,
-        "window": list(params.window) if params.window else None,
-        "features": list(params.features) if params.features else None,
-    }
-
-
-def params_from_json(d: dict) -> CheckParams:
-    return CheckParams(
-        tool_radius=d["tool_radius"],
-        grid_step=d["grid_step"],
-        band=Band(**d["band"]),
-        stock_allowance=d["stock_allowance"],
-        part=TestPartParams(d["part_tool_radius"]),
-        window=tuple(d["window"]) if d.get("window") else None,
-        features=tuple(d["features"]) if d.get("features") else None,
-    )
 
 
 def run_task(
@@ -137,10 +115,10 @@ def _window(w: list | tuple | None) -> tuple | None:
 NOMINAL_CACHE_BYTES = 4 << 30  # the nominal heights kept for the workers, at most
 
 
-def nominal_cache(cache_dir: Path) -> NominalCache:
-    """The nominal heights every worker shares (cache_dir/nominal; by default the data
-    folder's cache/)."""
-    return NominalCache(cache_dir / "nominal", NOMINAL_CACHE_BYTES)
+def nominal_cache(folder: Path) -> NominalCache:
+    """The nominal heights every worker shares, in `folder` (by default the data folder's
+    cache/nominal: MILLCERT_NOMINAL_CACHE_DIR)."""
+    return NominalCache(folder, NOMINAL_CACHE_BYTES)
 
 
 def run_job(
@@ -163,7 +141,7 @@ def run_job(
     written: Path | None = None
     raster_file: Path | None = None
     try:
-        params = params_from_json(rec.request["check"])
+        params = CheckParams.from_json(rec.request["check"])
         path = load_toolpath(store.verified(rec, "toolpath.npz"))
 
         def report(frac: float, stage: str) -> None:
@@ -177,7 +155,7 @@ def run_job(
         written = store.folder(report_id) / f".points.parquet.{os.getpid()}.check"
         result = stream_check(
             path, params, written, nominal_part(params.part), in_place=True, progress=report,
-            cache=cache or nominal_cache(store.root / "cache"), engine=engine,
+            cache=cache or nominal_cache(store.root / "cache" / "nominal"), engine=engine,
         )  # fmt: skip
         rep = summarize(result, report_id, rec.request.get("parameters"))
         rep["filename"] = rec.filename

@@ -52,7 +52,7 @@ class Toolpath:
     program: str | None = None  # the program number or name the file gives (O1001, :1234)
     dialect: str | None = None  # the G-code dialect the file was read as
     # the cutters, where the file names them (APT CUTTER, a G-code program's tool changes) and
-    # they are not one ball: service.toolpath.tools.Tool each; tool[i] the one that makes the
+    # they are not one ball: service.toolpath.cutters.Tool each; tool[i] the one that makes the
     # move ending at point i
     tools: list[Any] | None = None
     tool: np.ndarray | None = None

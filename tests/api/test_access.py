@@ -4,7 +4,6 @@ hold, the web page signs in with a cookie and its forms carry a CSRF token; dele
 retention, quota, rate and concurrency limits; the open mode refuses a public address."""
 
 import os
-import subprocess
 import sys
 import time
 
@@ -13,6 +12,7 @@ import httpx
 from tests.helpers.cli import make_token, millcert
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
+from tests.helpers.processes import run
 from tests.helpers.server import free_port
 
 
@@ -168,11 +168,9 @@ def test_security_headers_and_no_internals(secured):
 
 
 def test_open_mode_is_for_loopback_only(tmp_path):
-    out = subprocess.run(
+    out = run(
         [sys.executable, "-m", "api.cli", "serve", "--host", "0.0.0.0", "--port", str(free_port())],
         env={**os.environ, "MILLCERT_DATA_DIR": str(tmp_path / "d")},
-        capture_output=True,
-        text=True,
         timeout=120,
     )
     assert out.returncode == 2 and "without API tokens" in out.stderr and "token create" in out.stderr

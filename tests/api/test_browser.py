@@ -177,7 +177,7 @@ def test_the_3d_view_orbits_and_a_click_shows_the_points_deviation(server, clien
 def test_the_measurement_page_shows_the_three_deviations_side_by_side_and_in_3d(server, client, browser):
     """The measurement page: the maps of e_m, e_s and m, and the 3D view with every measured
     point on the part, recoloured by each of the three."""
-    from tests.api.test_probe_plans import measured_dome
+    from tests.helpers.cmm import measured_dome
 
     _, plan, _, m, _ = measured_dome(client, field="servo")
     page = browser.new_page(viewport={"width": 1300, "height": 1000})

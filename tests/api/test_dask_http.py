@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 
 from tests.helpers.http import flat_zigzag_gcode
-from tests.helpers.server import end_with_parent, free_port, wait_done
+from tests.helpers.processes import end_with_parent
+from tests.helpers.server import free_port, wait_done
 
 pytest.importorskip("distributed")
 DASK = str(Path(sys.executable).with_name("dask"))

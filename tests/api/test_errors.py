@@ -10,7 +10,7 @@ import numpy as np
 from api.schemas import JobOut
 from service.check.params import CheckParams
 from service.runtime.storage import Store
-from service.runtime.work import params_to_json, run_job
+from service.runtime.work import run_job
 from service.toolpath.model import Toolpath
 from tests.helpers.http import assert_problem, flat_zigzag_gcode
 
@@ -38,7 +38,7 @@ def test_a_job_that_fails_inside_stores_an_error_id_not_a_traceback(tmp_path, ca
     store = Store(tmp_path)
     pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0]])
     path = Toolpath(pts, np.zeros(2, bool), np.full(2, np.nan), np.arange(1, 3), np.zeros(2, bool))
-    params = params_to_json(CheckParams(5.0))
+    params = CheckParams(5.0).as_json()
     del params["grid_step"]  # a request the service itself stored wrong: a bug, not the user's error
     rid = store.create({"check": params}, "a.nc", b"", path)
     with caplog.at_level(logging.ERROR, logger="millcert.jobs"):

@@ -18,7 +18,6 @@ import pytest
 from service.check.params import CheckParams
 from service.runtime.jobs import PoolConfig, Task, WorkerPool
 from service.runtime.storage import Store
-from service.runtime.work import params_to_json
 from service.toolpath.model import Toolpath
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, flat_zigzag_gcode
@@ -162,7 +161,7 @@ def test_a_worker_over_its_memory_limit_is_stopped_and_its_job_fails_with_the_re
     try:
         pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0]])
         path = Toolpath(pts, np.zeros(2, bool), np.full(2, np.nan), np.arange(1, 3), np.zeros(2, bool))
-        rid = store.create({"check": params_to_json(CheckParams(5.0, grid_step=0.2))}, "a.nc", b"", path)
+        rid = store.create({"check": CheckParams(5.0, grid_step=0.2).as_json()}, "a.nc", b"", path)
         error = pool.submit(Task("check", rid)).result(timeout=300)
         assert error is not None and "memory limit" in error["detail"]
         rec = store.get(rid)

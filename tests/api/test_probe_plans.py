@@ -7,47 +7,9 @@ tokens)."""
 import numpy as np
 
 from service.cmm.dmis import read_program
-from service.cmm.measure import machine_error, virtual_cmm, write_results
+from service.cmm.measure import write_results
+from tests.helpers.cmm import BULL_DOME, measured_dome, report_of_the_dome
 from tests.helpers.http import assert_problem
-
-DOME = {"technique": "a", "format": "gcode", "window": [18, 53, 62, 97], "scallop": 0.05}
-BULL_DOME = {**DOME, "window": [40, 75, 62, 97], "tool_shape": "bull", "corner_radius": 2.0}
-
-
-def _report_of_the_dome(client, asked=DOME):
-    r = client.post("/v1/toolpaths", json=asked)
-    assert r.status_code == 200
-    region = ",".join(str(v) for v in asked["window"])
-    rep = client.post("/v1/reports", params={"tool_radius": 5, "grid_step": 0.5, "region": region}, content=r.content)
-    assert rep.status_code == 201, rep.text
-    return rep.json()["id"], r.content
-
-
-def measured_dome(client, field="thermal", tolerance=0.005, asked=DOME):
-    """A report of the dome, its plan, and the virtual CMM's results of the part as milled (the
-    simulated surface plus a machine error field, 2 µm noise) posted against it: (report id,
-    plan, plan body, the measurement's answer, the field where measured)."""
-    rid, program = _report_of_the_dome(client, asked)
-    r = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 6.0})
-    assert r.status_code == 201, r.text
-    plan = r.json()
-    body = client.get(plan["links"]["plan"]).json()
-    P = np.array([q["P"] for q in body["points"]])
-    n = np.array([q["n"] for q in body["points"]])
-    from service.check.certify import prepare
-    from service.check.params import CheckRequest
-    from service.cmm.simulated import simulated_for
-
-    path, _ = prepare(program, CheckRequest(tool_radius=5.0))  # with the cutter its comments name
-    e_s = simulated_for(path, P, n, 5.0)
-    ok = np.isfinite(e_s)
-    truth = machine_error(field, 0.02, P, n)
-    M = virtual_cmm(P, n, np.where(ok, e_s, 0), truth, 0.002, seed=3)
-    labels = [q["label"] for q in body["points"]]
-    results = write_results([lab for lab, k in zip(labels, ok, strict=True) if k], M[ok], n[ok], "virtual")
-    m = client.post(plan["links"]["measurements"], content=results.encode(), params={"machine_tolerance": tolerance})
-    assert m.status_code == 201, m.text
-    return rid, plan, body, m.json(), truth[ok]
 
 
 def test_plan_measure_and_split_over_http(client, part):
@@ -88,7 +50,7 @@ def test_a_bull_nose_program_is_planned_measured_and_split_over_http(client, par
 
 
 def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, server):
-    rid, _ = _report_of_the_dome(client)
+    rid, _ = report_of_the_dome(client)
     plan = client.post(f"/v1/reports/{rid}/probe-plans", json={"spacing": 10.0}).json()
     before = set((server.data_dir / "plans" / plan["id"]).glob("measurements/*"))
     bad = "DMISMN/'x',05.2\nUNITS/MM,ANGDEC\nFA(NOPE)=FEAT/POINT,CART,1,2,3\nENDFIL\n"
@@ -105,7 +67,7 @@ def test_bad_results_are_422_with_their_line_and_nothing_is_stored(client, serve
 def test_the_pages_make_a_plan_and_take_measured_results(client, part):
     from tests.helpers.server import csrf_of
 
-    rid, _ = _report_of_the_dome(client)
+    rid, _ = report_of_the_dome(client)
     csrf = csrf_of(client)
     page = client.get(f"/reports/{rid}")
     assert 'id="plan-form"' in page.text

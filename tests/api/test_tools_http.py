@@ -4,7 +4,7 @@ a tool table; bad tools and undefined T numbers are 422 problems naming the para
 line; a probe plan of a non-ball toolpath is refused before anything is stored."""
 
 from tests.helpers.http import assert_problem
-from tests.service.test_tools import three_tool_gcode
+from tests.helpers.toolpaths import three_tool_gcode
 
 
 def _with_table(client, table: str, grid_step: float = 0.2) -> dict:

@@ -13,7 +13,7 @@ from OCP.Geom import Geom_BSplineSurface
 from OCP.gp import gp_Pnt, gp_Vec
 
 from cad import occ
-from cad.layout import FEATURES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, _blend_radii, layout
+from cad.layout import FEATURES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, blend_radii, layout
 from cad.occ import CadError
 from cad.pieces import pieces
 from cad.testpart import build_surface_model, build_testpart
@@ -148,7 +148,7 @@ def test_blend_is_tangent_continuous_with_a_curvature_jump(part):
     cap, fillet = part.face("normal.blend:cap"), part.face("normal.blend:fillet")
     assert occ.surface_kind(cap) == "sphere" and _radius(cap) == pytest.approx(4 * R)
     torus = BRepAdaptor_Surface(fillet, True).Torus()
-    rs, rt, rho = _blend_radii(R)
+    rs, rt, rho = blend_radii(R)
     assert torus.MinorRadius() == pytest.approx(1.5 * R) and torus.MajorRadius() == pytest.approx(rho)
     sphere = BRepAdaptor_Surface(cap, True).Sphere()
     assert sphere.Location().Z() + 4 * R == pytest.approx(2 * R)  # top at z = 2R

@@ -4,14 +4,14 @@ and the comparison of its heights with our drop-cutter's."""
 
 import json
 import math
-import subprocess
 import sys
 import textwrap
 
 import numpy as np
 import pytest
 
-from service.geometry.tool_drop import tool_clearance
+from service.geometry.flat_drop import tool_clearance
+from tests.helpers.processes import run
 
 SCRIPT = textwrap.dedent(
     """
@@ -51,12 +51,12 @@ def ocl_drop(tri_file, xy: np.ndarray, tool, z_min: float, tmp_path) -> np.ndarr
     xy_file = tmp_path / "xy.npy"
     np.save(xy_file, np.asarray(xy, float))
     name, *numbers = cutter_of(tool)
-    run = subprocess.run([sys.executable, "-c", SCRIPT, str(tri_file), str(xy_file), name, *map(str, numbers),
-                          str(z_min)], capture_output=True, text=True, timeout=900)  # fmt: skip
-    if run.returncode < 0:
-        pytest.skip(f"OpenCAMLib's {name} died (signal {-run.returncode}) on this mesh")
-    assert run.returncode == 0, run.stderr
-    return np.array(json.loads(run.stdout))
+    out = run([sys.executable, "-c", SCRIPT, str(tri_file), str(xy_file), name, *map(str, numbers), str(z_min)],
+              timeout=900)  # fmt: skip
+    if out.returncode < 0:
+        pytest.skip(f"OpenCAMLib's {name} died (signal {-out.returncode}) on this mesh")
+    assert out.returncode == 0, out.stderr
+    return np.array(json.loads(out.stdout))
 
 
 def agrees_with_opencamlib(part, tool, tolerance: float, tmp_path) -> str:

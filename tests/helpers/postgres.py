@@ -24,7 +24,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
-from tests.helpers.server import end_with_parent, free_port, log_tail
+from tests.helpers.processes import end_with_parent, log_tail
+from tests.helpers.server import free_port
 
 DEFAULT = "postgresql://postgres@127.0.0.1:5432/test"
 READY_S = 60.0

@@ -8,7 +8,6 @@ parent dies (PR_SET_PDEATHSIG), and its workers die with it (service.runtime.job
 
 from __future__ import annotations
 
-import ctypes
 import os
 import signal
 import socket
@@ -19,28 +18,15 @@ from pathlib import Path
 
 import httpx
 
+from tests.helpers.processes import end_with_parent, log_tail
+
 READY_S = 240.0  # a cold start compiles numba's kernels once per machine: minutes, then seconds
-PR_SET_PDEATHSIG = 1
-_prctl = ctypes.CDLL("libc.so.6", use_errno=True).prctl  # looked up here: a forked child only calls it
 
 
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
-
-
-def end_with_parent(sig: int = signal.SIGTERM) -> None:
-    """In a child before exec: a new session, and `sig` when the parent dies (Linux)."""
-    os.setsid()
-    _prctl(PR_SET_PDEATHSIG, sig)
-
-
-def log_tail(path: Path, lines: int = 25) -> str:
-    try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-lines:])
-    except OSError:
-        return "(no log)"
 
 
 class Server:
@@ -154,13 +140,13 @@ class Servers:
             if s is not None:
                 s.stop()
             data = self.root / f"shared-{len(self.running)}-{time.monotonic_ns()}" / "data"
-            s = Server(data, cache_dir=self.cache_dir, **settings).start()
+            s = Server(data, nominal_cache_dir=self.cache_dir, **settings).start()
             self.running[key] = s
         return s
 
     def new(self, data_dir: Path, **settings) -> Server:
         """A server of the test's own (not started), with the shared cache."""
-        return Server(data_dir, cache_dir=self.cache_dir, **settings)
+        return Server(data_dir, nominal_cache_dir=self.cache_dir, **settings)
 
     def close(self) -> None:
         for s in self.running.values():

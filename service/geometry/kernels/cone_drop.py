@@ -1,7 +1,7 @@
 """Drop-cutter of a tapered ball mill or a drill on the exact faces (numba), built on the
-ball's (`kernels.drop.drop_one`) and on the flat end's circle search (`kernels.tool_drop`).
+ball's (`kernels.ball_drop.drop_one`) and on the flat end's circle search (`kernels.flat_drop`).
 
-The tool's lower surface above its tip, at ρ from the axis (service.toolpath.tools): the
+The tool's lower surface above its tip, at ρ from the axis (service.toolpath.cutters): the
 tip ball's, radius rt, up to ρ_t = rt cos α; then the cone of half-angle α, h = h_t +
 k (ρ - ρ_t), k = 1 / tan α, up to the end of the flutes (ρ_max, L = h(ρ_max)). A drill is
 the cone from the axis (rt = 0). Lowered from above, the tool and what stands above it
@@ -19,7 +19,7 @@ Where that maximum is reached, q is
 - at a vertex, or on an edge: along a straight edge z - h(ρ) is concave (linear, minus h —
   convex and nondecreasing — of the convex distance), one golden-section search; a
   horizontal segment or circle at its point nearest the axis; a curved edge by short
-  pieces, as the bull-nose's (`kernels.tool_drop`);
+  pieces, as the bull-nose's (`kernels.flat_drop`);
 - inside a face, under the cone: a critical point of z - kρ on the face, where its outward
   normal is (-cos α u, sin α), u the unit vector from the axis to q. On a cylinder or a
   cone these are on the generators whose normal has n_z = ±sin α (at most four), at the
@@ -47,10 +47,9 @@ import numpy as np
 from numba import njit, prange
 
 from cad.kinds import CONE, CYLINDER, NURBS, SPHERE, T_CORNER, T_H_T, T_REACH, T_RHO_T, T_SLOPE, TORUS
-from service.geometry.kernels.drop import NEG, _edge_xyz
-from service.geometry.kernels.drop_faces import _accept, _canonical_contact
-from service.geometry.kernels.nurbs import surface_derivs
-from service.geometry.kernels.tool_drop import (
+from service.geometry.kernels.ball_drop import NEG, edge_xyz
+from service.geometry.kernels.ball_drop_faces import accept, canonical_contact
+from service.geometry.kernels.flat_drop import (
     GOLD,
     MK_ARC,
     MK_CURVE,
@@ -58,19 +57,20 @@ from service.geometry.kernels.tool_drop import (
     MK_SEG,
     RIM_GRAZE,
     STEEP,
-    _ball,
-    _mark_xy,
     circle_max,
+    corner_ball,
     highest_within,
+    mark_xy,
 )
+from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.trim import in_face
 
 MK_FACE = 5  # mark row: kind, face index, the face's top z, a NURBS patch's grid (-1: none)
 NURBS_REFINE = 3  # a patch's grid maxima refined by Newton
 NEWTON_STEPS = 60
-BOX = 12  # a cone mark: a tool_drop mark (MK_ROW), then its XY box x0 y0 x1 y1
+BOX = 12  # a cone mark: a flat_drop mark (MK_ROW), then its XY box x0 y0 x1 y1
 CM_ROW = BOX + 4
-# the tool row's fields (service.toolpath.tools.Tool.row)
+# the tool row's fields (service.toolpath.cutters.Tool.row)
 
 
 @njit(cache=True)
@@ -147,9 +147,9 @@ def _curve_best(mk, qx, qy, tool, edges, nurbs):
     on its parameter, and its ends)."""
     ei, lo, hi = int(mk[1]), mk[2], mk[3]
     m1, m2 = hi - (1 - GOLD) * (hi - lo), lo + (1 - GOLD) * (hi - lo)
-    x, y, z = _edge_xyz(ei, m1, edges, nurbs)
+    x, y, z = edge_xyz(ei, m1, edges, nurbs)
     f1 = _value_ext(z, math.hypot(x - qx, y - qy), tool)
-    x, y, z = _edge_xyz(ei, m2, edges, nurbs)
+    x, y, z = edge_xyz(ei, m2, edges, nurbs)
     f2 = _value_ext(z, math.hypot(x - qx, y - qy), tool)
     tol = 1e-12 * max(1.0, abs(lo) + abs(hi))
     for _ in range(100):
@@ -158,16 +158,16 @@ def _curve_best(mk, qx, qy, tool, edges, nurbs):
         if f1 >= f2:
             hi, m2, f2 = m2, m1, f1
             m1 = hi - (1 - GOLD) * (hi - lo)
-            x, y, z = _edge_xyz(ei, m1, edges, nurbs)
+            x, y, z = edge_xyz(ei, m1, edges, nurbs)
             f1 = _value_ext(z, math.hypot(x - qx, y - qy), tool)
         else:
             lo, m1, f1 = m1, m2, f2
             m2 = lo + (1 - GOLD) * (hi - lo)
-            x, y, z = _edge_xyz(ei, m2, edges, nurbs)
+            x, y, z = edge_xyz(ei, m2, edges, nurbs)
             f2 = _value_ext(z, math.hypot(x - qx, y - qy), tool)
     best, bx, by, bz = NEG, 0.0, 0.0, 0.0
     for t in (mk[2], mk[3], 0.5 * (lo + hi)):
-        x, y, z = _edge_xyz(ei, t, edges, nurbs)
+        x, y, z = edge_xyz(ei, t, edges, nurbs)
         v = _value(z, math.hypot(x - qx, y - qy), tool)
         if v > best:
             best, bx, by, bz = v, x, y, z
@@ -288,7 +288,7 @@ def _nurbs_best(f, slot, qx, qy, tool, best, grids, surf, trim, nurbs, out):
             D = surface_derivs(sid, u, v, nurbs.s_int, nurbs.s_knots, nurbs.s_poles)
             x, y, z = D[0, 0, 0], D[0, 0, 1], D[0, 0, 2]
             g = _value(z, math.hypot(x - qx, y - qy), tool)
-            if g <= best or (refine == 1 and not _accept(f, u, v, surf.uv, trim)):
+            if g <= best or (refine == 1 and not accept(f, u, v, surf.uv, trim)):
                 continue
             n = np.cross(D[1, 0], D[0, 1])
             L = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
@@ -400,7 +400,7 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
     L = profile(rho_max, tool)
     surf = args_t[2]
     # the tip ball (a drill: its point)
-    z, it = _ball(qx, qy, rt, NEG, 1e300, P, args_t)
+    z, it = corner_ball(qx, qy, rt, NEG, 1e300, P, args_t)
     best = NEG
     if z > NEG:
         best = z - rt
@@ -450,8 +450,8 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
                     v = _value(zq, math.hypot(x - qx, y - qy), tool)
                     if v <= best:
                         continue
-                    ok, _, _, _, u, w, nx, ny, nz = _canonical_contact(f, kf, x, y, zq, 0.0, surf)
-                    if ok and _accept(f, u, w, surf.uv, args_t[3]):
+                    ok, _, _, _, u, w, nx, ny, nz = canonical_contact(f, kf, x, y, zq, 0.0, surf)
+                    if ok and accept(f, u, w, surf.uv, args_t[3]):
                         best = v
                         best_P[0], best_P[1], best_P[2] = x, y, zq
                         best_P[3], best_P[4], best_P[5] = nx, ny, nz
@@ -462,7 +462,7 @@ def cone_drop_one(qx, qy, tool, stop, P, best_P, args_t, args_0, marks, mindex, 
             elif kind == MK_CURVE:
                 v, x, y, zq = _curve_best(mk, qx, qy, tool, args_t[4], args_t[5])
             else:
-                x, y, zq = _mark_xy(mk, qx, qy)
+                x, y, zq = mark_xy(mk, qx, qy)
                 v = _value(zq, math.hypot(x - qx, y - qy), tool)
             if v > best:
                 best = v

@@ -122,7 +122,7 @@ def envelope_between(xs, ya, za, yb, zb, tool, X, Y):
 
 
 def cusps_reference(xs, ya, za, yb, zb, tool, X, lo, hi, samples: int = 61) -> np.ndarray:
-    """The slow twin of `cusps` for a service.toolpath.tools.Tool: each envelope from
+    """The slow twin of `cusps` for a service.toolpath.cutters.Tool: each envelope from
     `tool_low_reference` on every segment of its pass (no order, no pruning); on each plane
     x = X[k], the first of `samples` points of [lo, hi] where a's envelope is no longer below
     b's, then bisection between it and the point before (no regula falsi)."""

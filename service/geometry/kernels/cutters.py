@@ -1,4 +1,4 @@
-"""The cutters of service.toolpath.tools (ball, flat, bull-nose, tapered ball, drill) swept
+"""The cutters of service.toolpath.cutters (ball, flat, bull-nose, tapered ball, drill) swept
 along a move, numba kernels: the lowest point, over a vertical line, of the tool swept along a
 segment of tip positions A → B (its axis vertical), and its profile — what the Z-buffer
 (kernels.zbuffer), the CMM's lines (kernels.probe_lines) and the cusps (kernels.cusps) take.
@@ -246,7 +246,7 @@ def profile_at(rho, tool):
 
 
 def tool_low_reference(x: float, y: float, A, B, tool) -> float:
-    """The slow twin of `tool_low` for a service.toolpath.tools.Tool: f(t) = A_z + t dz +
+    """The slow twin of `tool_low` for a service.toolpath.cutters.Tool: f(t) = A_z + t dz +
     h(ρ(t)) on the one interval where ρ(t) ≤ ρ_max (found by bisection on the convex ρ²),
     minimised by a golden-section search (f is convex there: h convex and nondecreasing, ρ
     convex). (Plain floats: numpy's operations on the arrays, ten times faster.)"""

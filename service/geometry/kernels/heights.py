@@ -14,7 +14,7 @@ import numpy as np
 from numba import njit, prange
 
 from cad.kinds import NURBS, PLANE
-from service.geometry.kernels.drop_faces import ON_BOUNDARY
+from service.geometry.kernels.ball_drop_faces import ON_BOUNDARY
 from service.geometry.kernels.nurbs import surface_derivs
 from service.geometry.kernels.project import canonical_foot
 from service.geometry.kernels.trim import in_face_tol

@@ -40,7 +40,7 @@ def _dot(a, b):
 
 
 @njit(cache=True, _nrt=False)
-def _wrap(x, lo, per):
+def wrap_period(x, lo, per):
     if per <= 0.0:
         return x
     return lo + ((x - lo) % per)
@@ -73,7 +73,7 @@ def canonical_foot(f, q, surf, P, n):
     if rho < 1e-12 and k != SPHERE:
         return False, 0.0, 0.0, 0.0  # on the axis: every direction is nearest
     u = math.atan2(wy, wx)
-    u = _wrap(u, uv[f, 0] - 1e-12, uper[f])
+    u = wrap_period(u, uv[f, 0] - 1e-12, uper[f])
     cu, su = (wx / rho, wy / rho) if rho > 0 else (1.0, 0.0)
     rx0 = cu * X[0] + su * Y[0]
     rx1 = cu * X[1] + su * Y[1]
@@ -112,7 +112,7 @@ def canonical_foot(f, q, surf, P, n):
     t = math.sqrt(a * a + b * b)
     if t < 1e-12:
         return False, u, 0.0, 0.0
-    v = _wrap(math.atan2(b, a), uv[f, 2] - 1e-12, vper[f])
+    v = wrap_period(math.atan2(b, a), uv[f, 2] - 1e-12, vper[f])
     ca, sb = a / t, b / t
     n[0], n[1], n[2] = s * (ca * rx0 + sb * Z[0]), s * (ca * rx1 + sb * Z[1]), s * (ca * rx2 + sb * Z[2])
     P[0] = o[0] + (R + r * ca) * rx0 + r * sb * Z[0]

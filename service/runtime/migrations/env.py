@@ -9,7 +9,7 @@ LOCK = 0x6D696C6C  # "mill": the advisory lock the migrations are run under
 
 url = context.config.get_main_option("sqlalchemy.url")
 if not url:
-    raise RuntimeError("the migrations need sqlalchemy.url (service.runtime.storage.migrate_postgres sets it)")
+    raise RuntimeError("the migrations need sqlalchemy.url (service.runtime.database.migrate_postgres sets it)")
 engine = create_engine(url, future=True)
 with engine.connect() as connection:
     connection.execute(text("SELECT pg_advisory_lock(:k)"), {"k": LOCK})

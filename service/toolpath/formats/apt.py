@@ -17,13 +17,13 @@ import math
 import re
 
 from service.errors import LimitError, ParameterError, ParseError, ParseIssue
+from service.toolpath.cutters import Tool, tool_from_apt, tool_from_tldata
 from service.toolpath.formats.apt_cycles import AptCycle, CycleError, parse_cycle
 from service.toolpath.formats.arcs import arc_chords
 from service.toolpath.formats.cycles import hole_moves
 from service.toolpath.formats.splines import clamped_knots, spline_chords
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath, tool_indices
-from service.toolpath.tools import Tool, tool_from_apt, tool_from_tldata
 
 IGNORED = frozenset(
     {

@@ -23,8 +23,8 @@ from __future__ import annotations
 
 from service.errors import LimitError
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
-from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, _strip_comments
-from service.toolpath.formats.interpreter import _Reader
+from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, strip_comments
+from service.toolpath.formats.interpreter import Reader
 from service.toolpath.formats.sinumerik import prepare
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
@@ -43,7 +43,7 @@ def read_gcode(
     units : "mm" or "inch" when the caller knows them; the file's G20/G21 must agree.
     dialect : one of DIALECTS, or None to detect it from the file.
     """
-    r = _Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits)
+    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits)
     lines = split_lines(text, limits, "gcode")
     issues = r.issues
     percent_open = percent_closed = False
@@ -141,7 +141,7 @@ def read_gcode(
                 continue
             body = prepared.body
         elif "(" in raw or ";" in raw or ")" in raw:
-            stripped_body = _strip_comments(raw, ln, issues)
+            stripped_body = strip_comments(raw, ln, issues)
             if stripped_body is None:
                 continue
             body = stripped_body

@@ -21,7 +21,7 @@ FAST = re.compile(
 PROGRAM_NUMBER = re.compile(r"\s*(?:[Oo]\s*|:\s*)(\d+)\s*(\(.*\))?\s*$")
 
 
-class _Issues:
+class Issues:
     def __init__(self, limits: Limits):
         self.items: list[ParseIssue] = []
         self.limits = limits
@@ -32,7 +32,7 @@ class _Issues:
             raise ParseError(self.items, "gcode")
 
 
-def _strip_comments(raw: str, ln: int, issues: _Issues) -> str | None:
+def strip_comments(raw: str, ln: int, issues: Issues) -> str | None:
     """The line without ( ) and ; comments, or None after an issue was recorded."""
     out = []
     i, n = 0, len(raw)
@@ -60,7 +60,7 @@ def _strip_comments(raw: str, ln: int, issues: _Issues) -> str | None:
     return "".join(out)
 
 
-class _Block:
+class Block:
     """One block's words, G and M codes, with their columns."""
 
     __slots__ = ("ln", "body", "words", "widx", "gcodes", "mcodes", "per_word", "machine", "cip", "turns")
@@ -78,20 +78,20 @@ class _Block:
 
     def col(self, letters: str) -> int:
         ts = [self.widx[k] for k in letters if k in self.widx]
-        return _tok_col(self.body, min(ts)) if ts else 1
+        return token_column(self.body, min(ts)) if ts else 1
 
     def gcol(self, code: int) -> int:
-        return next((_tok_col(self.body, t) for c, t in self.gcodes if c == code), 1)
+        return next((token_column(self.body, t) for c, t in self.gcodes if c == code), 1)
 
     def has(self, letters: str) -> bool:
         return any(k in self.words for k in letters)
 
 
-def _fmt_code(code: int) -> str:
+def fmt_code(code: int) -> str:
     return str(code // 10) if code % 10 == 0 else f"{code // 10}.{code % 10}"
 
 
-def _tok_col(body: str, ordinal: int) -> int:
+def token_column(body: str, ordinal: int) -> int:
     """1-based column of the token with this ordinal (computed only when reporting)."""
     for k, m in enumerate(TOKEN.finditer(body)):
         if k == ordinal:

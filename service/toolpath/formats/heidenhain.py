@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 from service.errors import LimitError, ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_chords
 from service.toolpath.formats.cycles import heidenhain_drilling
-from service.toolpath.formats.klartext import _blocks
+from service.toolpath.formats.heidenhain_text import klartext_blocks
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, Toolpath
 
@@ -551,7 +551,7 @@ def read_heidenhain(
 ) -> Toolpath:
     """Read a Heidenhain conversational program into a Toolpath (mm)."""
     r = _Reader(units, chord_tolerance, limits)
-    blocks = _blocks(split_lines(text, limits, "heidenhain"))
+    blocks = klartext_blocks(split_lines(text, limits, "heidenhain"))
     # local subprograms: LBL n … LBL 0 (a label body is run where it stands too, unless after the end)
     has_labels = any(t[:3].upper() == "LBL" for _, t, _ in blocks)
     if has_labels:

@@ -24,10 +24,10 @@ from service.toolpath.formats.dialects import (
 from service.toolpath.formats.gcode_words import (
     MAX_NUMBER,
     TOKEN,
-    _Block,
-    _fmt_code,
-    _Issues,
-    _tok_col,
+    Block,
+    Issues,
+    fmt_code,
+    token_column,
 )
 from service.toolpath.formats.sinumerik import Prepared
 from service.toolpath.formats.sinumerik_cycles import SinumerikCycle, SinumerikCycleError
@@ -37,12 +37,12 @@ AXES = "XYZ"
 CIP = 99990  # the motion code of Sinumerik's CIP, beyond every G code
 
 
-class _Reader:
+class Reader:
     """The interpreter's state, and the general path for every block the fast path does not take."""
 
     def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits):
         self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
-        self.issues = _Issues(limits)
+        self.issues = Issues(limits)
         self.path = PathBuilder()
         self.pos = [0.0, 0.0, 0.0]
         self.known = [False, False, False]
@@ -75,13 +75,13 @@ class _Reader:
 
     # -------------------------------------------------------------------- blocks
 
-    def tokens(self, ln: int, body: str) -> _Block | None:
+    def tokens(self, ln: int, body: str) -> Block | None:
         """The block's words, or None (an issue recorded) when a token cannot be read."""
-        b = _Block(ln, body)
+        b = Block(ln, body)
         toks = TOKEN.findall(body)
         for t, (letter, num, junk) in enumerate(toks):
             if junk or not num:
-                col = _tok_col(body, t)
+                col = token_column(body, t)
                 if junk:
                     why, msg = CHAR_REJECT.get(junk, ("unexpected-character", f"unexpected character {junk!r}"))
                     self.issues.add(ln, col, why, msg)
@@ -96,22 +96,22 @@ class _Reader:
                 up == "E"
                 and t
                 and toks[t - 1][1]
-                and body[_tok_col(body, t) - 2 : _tok_col(body, t) - 1] in "0123456789."
+                and body[token_column(body, t) - 2 : token_column(body, t) - 1] in "0123456789."
             ):
                 self.issues.add(
                     ln,
-                    _tok_col(body, t),
+                    token_column(body, t),
                     "bad-number",
                     f"{toks[t - 1][0]}{toks[t - 1][1]}{letter}{num}: G-code numbers have no exponent",
                 )
                 return None
             if up in VALUE_WORDS:
                 if up in b.words:
-                    self.issues.add(ln, _tok_col(body, t), "repeated-word", f"word {up} appears twice in the block")
+                    self.issues.add(ln, token_column(body, t), "repeated-word", f"word {up} appears twice in the block")
                     return None
                 v = float(num)
                 if abs(v) > MAX_NUMBER:
-                    self.issues.add(ln, _tok_col(body, t), "number-range", f"{up}{num} is out of range")
+                    self.issues.add(ln, token_column(body, t), "number-range", f"{up}{num} is out of range")
                     return None
                 b.words[up] = v
                 b.widx[up] = t
@@ -122,24 +122,26 @@ class _Reader:
                 b.mcodes.append((int(round(float(num) * 10)), t))
             elif up == "N":
                 if "." in num or num[0] in "+-":
-                    self.issues.add(ln, _tok_col(body, t), "bad-number", f"line number N{num} is not a whole number")
+                    self.issues.add(
+                        ln, token_column(body, t), "bad-number", f"line number N{num} is not a whole number"
+                    )
                     return None
             elif up in LETTER_REJECT:
-                self.issues.add(ln, _tok_col(body, t), *LETTER_REJECT[up])
+                self.issues.add(ln, token_column(body, t), *LETTER_REJECT[up])
                 return None
             else:
-                self.issues.add(ln, _tok_col(body, t), "unsupported-word", f"word {up} is not supported")
+                self.issues.add(ln, token_column(body, t), "unsupported-word", f"word {up} is not supported")
                 return None
         return b
 
-    def codes(self, b: _Block) -> tuple[dict[str, int], dict[str, int]]:
+    def codes(self, b: Block) -> tuple[dict[str, int], dict[str, int]]:
         """The block's accepted G codes by modal group, and M codes by group. A refused code is
         an issue and is left out: the block's other words still apply."""
         ln = b.ln
         groups: dict[str, int] = {}
         mgroups: dict[str, int] = {}
         for code, t in b.gcodes:
-            col = _tok_col(b.body, t)
+            col = token_column(b.body, t)
             if code in G_REJECT:
                 self.issues.add(ln, col, *G_REJECT[code])
                 continue
@@ -148,35 +150,35 @@ class _Reader:
                     ln,
                     col,
                     "unsupported-code",
-                    f"G{_fmt_code(code)} is not a code of {self.dialect.title} (give the dialect if it is another)",
+                    f"G{fmt_code(code)} is not a code of {self.dialect.title} (give the dialect if it is another)",
                 )
                 continue
             grp = self.dialect.g80_group if code == 800 else G_GROUP.get(code)
             if grp is None or (code in SETTINGS_ONLY and code not in self.dialect.extra_g):
                 extra = f" on {self.dialect.title}" if code in SETTINGS_ONLY else ""
-                self.issues.add(ln, col, "unsupported-code", f"G{_fmt_code(code)} is not supported{extra}")
+                self.issues.add(ln, col, "unsupported-code", f"G{fmt_code(code)} is not supported{extra}")
                 continue
             if grp in groups and grp != "non_modal":
                 self.issues.add(
                     ln,
                     col,
                     "modal-group",
-                    f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} are in the same modal group ({grp})",
+                    f"G{fmt_code(groups[grp])} and G{fmt_code(code)} are in the same modal group ({grp})",
                 )
                 continue
             if grp == "non_modal" and "non_modal" in groups:
                 self.issues.add(
-                    ln, col, "modal-group", f"G{_fmt_code(groups[grp])} and G{_fmt_code(code)} cannot share a block"
+                    ln, col, "modal-group", f"G{fmt_code(groups[grp])} and G{fmt_code(code)} cannot share a block"
                 )
                 continue
             groups[grp] = code
         for code, t in b.mcodes:
-            col = _tok_col(b.body, t)
+            col = token_column(b.body, t)
             mc = code // 10 if code % 10 == 0 else None
             if mc in M_REJECT:
                 self.issues.add(ln, col, *M_REJECT[mc])
             elif mc is None:
-                self.issues.add(ln, col, "unsupported-code", f"M{_fmt_code(code)} is not supported")
+                self.issues.add(ln, col, "unsupported-code", f"M{fmt_code(code)} is not supported")
             elif mc not in M_GROUP:
                 self.settings_seen.setdefault(f"M{mc}", ln)
             elif M_GROUP[mc] in mgroups:
@@ -187,7 +189,7 @@ class _Reader:
                 mgroups[M_GROUP[mc]] = mc
         return groups, mgroups
 
-    def block(self, b: _Block) -> None:
+    def block(self, b: Block) -> None:
         issues, ln, words = self.issues, b.ln, b.words
         groups, mgroups = self.codes(b)
         for axis in "ABC":  # a rotary axis held at its zero is the setup of a 3-axis job
@@ -218,14 +220,14 @@ class _Reader:
                     self.t_words.append((len(self.path), int(t), ln))
         if "tool_change" in mgroups:
             if self.t_selected is None:
-                col = next((_tok_col(b.body, t) for c, t in b.mcodes if c == 60), 1)
+                col = next((token_column(b.body, t) for c, t in b.mcodes if c == 60), 1)
                 issues.add(ln, col, "tool-change-without-t", "M6 changes to no tool: no T was given before it")
             elif self.t_selected != self.t_active:
                 self.t_active = self.t_selected
                 self.tool_calls.append((len(self.path), self.t_active, ln))
         for code in groups.values():
             if code in SETTINGS_ONLY:
-                self.settings_seen.setdefault(f"G{_fmt_code(code)}", ln)
+                self.settings_seen.setdefault(f"G{fmt_code(code)}", ln)
         nonmodal = groups.get("non_modal")
         if b.machine:
             nonmodal = 530  # SUPA
@@ -351,7 +353,7 @@ class _Reader:
             self._add((mx, my, mz), rapid, ln)
         self.pos = [hole.x, hole.y, hole.clear]
 
-    def _units(self, b: _Block, code: int) -> bool:
+    def _units(self, b: Block, code: int) -> bool:
         u = "inch" if code == 200 else "mm"
         if self.units is not None and u != self.units:
             self.issues.add(b.ln, b.gcol(code), "units-conflict", f"the file says {u}, the request says {self.units}")
@@ -362,7 +364,7 @@ class _Reader:
         self.file_units, self.scale = u, (INCH if u == "inch" else 1.0)
         return True
 
-    def _tool_length(self, b: _Block, code: int) -> None:
+    def _tool_length(self, b: Block, code: int) -> None:
         if code == 490:
             self.tlo = False
             return
@@ -371,14 +373,14 @@ class _Reader:
             return
         self.tlo = self.uses_tlo = True
 
-    def _g10(self, b: _Block) -> None:
+    def _g10(self, b: Block) -> None:
         # G10 L2/L20 set a work offset: the frame the file's coordinates are in would move
         if b.words.get("L") in (2.0, 20.0):
             self.issues.add(b.ln, b.gcol(100), "transform", "G10 L2/L20 changes a work offset: not supported")
         else:
             self.settings_seen.setdefault("G10 (tool data)", b.ln)
 
-    def _units_known(self, b: _Block) -> None:
+    def _units_known(self, b: Block) -> None:
         """The units of the first move: the file's, else the request's, else the end (every issue so far)."""
         if self.scale is None:
             if self.units is None:
@@ -391,7 +393,7 @@ class _Reader:
                 raise ParseError(self.issues.items, "gcode")
             self.scale, self.file_units = (INCH if self.units == "inch" else 1.0), self.units
 
-    def _target(self, b: _Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
+    def _target(self, b: Block, incremental: bool | None = None) -> tuple[list[float], list[bool]] | None:
         """The position the block's X Y Z name, mm, and which axes are known there (absolute
         coordinates through the programmable frame, Sinumerik's TRANS)."""
         self._units_known(b)
@@ -450,7 +452,7 @@ class _Reader:
             self.path.add(target[0], target[1], target[2], rapid, self.feed * (self.scale or 1.0), ln, True)
         return True
 
-    def _move(self, b: _Block) -> None:
+    def _move(self, b: Block) -> None:
         ln, motion = b.ln, self.motion
         if self.ended:
             self.issues.add(ln, 1, "after-end", "motion after the end of the program (M2/M30)")
@@ -491,7 +493,7 @@ class _Reader:
                 self._add(p, False, ln)
         self.pos = target
 
-    def _cip(self, b: _Block) -> None:
+    def _cip(self, b: Block) -> None:
         """Sinumerik's arc through an intermediate point."""
         if b.cip is None:
             self.issues.add(b.ln, 1, "arc-centre-missing", "CIP needs its intermediate point I1= J1= K1= in each block")
@@ -513,7 +515,7 @@ class _Reader:
             self._add(p, False, b.ln)
         self.pos = target
 
-    def _machine_move(self, b: _Block, code: int) -> None:
+    def _machine_move(self, b: Block, code: int) -> None:
         """G28/G30: through the intermediate point the axis words give (in the current distance
         mode) to a home position the file does not know; G53: to machine coordinates. The axes
         named (all of them for a bare G28/G30) are unknown afterwards."""
@@ -534,7 +536,7 @@ class _Reader:
             self.lost_at = b.ln
         self.all_known = False
 
-    def _cycle(self, b: _Block) -> None:
+    def _cycle(self, b: Block) -> None:
         """One block of a canned cycle: its holes (the repeats) expanded into moves."""
         ln, code, words = b.ln, self.motion, b.words
         assert code is not None
@@ -610,7 +612,7 @@ class _Reader:
                 self._add((mx, my, mz), rapid, ln)
             self.pos = [x, y, clear]
 
-    def _arc(self, b: _Block, end: list[float], ccw: bool) -> list[list[float]] | None:
+    def _arc(self, b: Block, end: list[float], ccw: bool) -> list[list[float]] | None:
         words, scale = b.words, self.scale or 1.0
         centre_words = {k: v for k, v in b.per_word.items() if k in "IJK"}
         if centre_words:  # Sinumerik I=AC(…) / I=IC(…): this coordinate of the centre in the other mode

@@ -13,7 +13,7 @@ from service.toolpath.formats.apt import read_apt, write_apt
 from service.toolpath.formats.dialects import DialectName
 from service.toolpath.formats.gcode import read_gcode, write_gcode
 from service.toolpath.formats.heidenhain import read_heidenhain
-from service.toolpath.formats.klartext import write_heidenhain
+from service.toolpath.formats.heidenhain_text import write_heidenhain
 from service.toolpath.formats.points import read_csv, read_json, write_csv, write_json
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
 

@@ -28,7 +28,7 @@ def clamped_knots(listed: list[float], n_ctrl: int) -> tuple[list[float], int]:
     return knots, degree
 
 
-def _point(t: float, ctrl: list[list[float]], knots: list[float], p: int) -> list[float]:
+def curve_point(t: float, ctrl: list[list[float]], knots: list[float], p: int) -> list[float]:
     """de Boor's algorithm at t."""
     n = len(ctrl) - 1
     k = p
@@ -52,13 +52,13 @@ def spline_chords(ctrl: list[list[float]], knots: list[float], degree: int, tol:
     ts = sorted({t0, t1, *(k for k in knots if t0 < k < t1)})
     base = [a + (b - a) * i / MIN_SPANS for a, b in zip(ts, ts[1:], strict=False) for i in range(MIN_SPANS)] + [t1]
     out: list[list[float]] = []
-    prev_t, prev_p = base[0], _point(base[0], ctrl, knots, degree)
+    prev_t, prev_p = base[0], curve_point(base[0], ctrl, knots, degree)
     for t in base[1:]:
-        stack = [(prev_t, prev_p, t, _point(t, ctrl, knots, degree) if t < t1 else list(ctrl[-1]), 0)]
+        stack = [(prev_t, prev_p, t, curve_point(t, ctrl, knots, degree) if t < t1 else list(ctrl[-1]), 0)]
         while stack:
             a, pa, b, pb, depth = stack.pop()
             m = 0.5 * (a + b)
-            pm = _point(m, ctrl, knots, degree)
+            pm = curve_point(m, ctrl, knots, degree)
             chord_mid = [(pa[c] + pb[c]) / 2 for c in range(3)]
             if depth < MAX_DEPTH and math.dist(pm, chord_mid) > tol:
                 stack.append((m, pm, b, pb, depth + 1))

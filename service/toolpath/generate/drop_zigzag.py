@@ -24,10 +24,11 @@ import numpy as np
 
 from cad.kinds import CYLINDER, FACE, PLANE
 from service.errors import ParameterError
+from service.geometry.kernels.ball_drop_faces import EXACT_FIT
 from service.geometry.kernels.cusps import cusps, envelope_between
-from service.geometry.kernels.drop_faces import EXACT_FIT
 from service.geometry.kernels.paths import decimate
 from service.geometry.nominal import NominalPart
+from service.toolpath.cutters import Tool
 from service.toolpath.generate.params import (
     BASE_SPACING,
     GenerateLimits,
@@ -40,7 +41,6 @@ from service.toolpath.generate.params import (
     tool_of,
 )
 from service.toolpath.model import Reference, Toolpath
-from service.toolpath.tools import Tool
 
 MIN_INTERVAL = 1e-3  # mm: a chord still failing at this length spans a jump of the height
 MAX_REFINE = 12  # halvings of BASE_SPACING at most
@@ -187,7 +187,7 @@ def _contacts(projector, P) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _tool_scallop(projector, tool, Ca, Cb, Pa, Pb, na, nb, ca, cb) -> np.ndarray:
-    """The most material two passes of a bull-nose (or any tool of service.toolpath.tools)
+    """The most material two passes of a bull-nose (or any tool of service.toolpath.cutters)
     leave between them, at each contact of pass a: on the vertical plane through that contact
     across the passes, the exact distance to the part of the point between the two contacts
     where the passes' swept envelopes cross (the cusp) and of ENVELOPE_SAMPLES points of

@@ -13,9 +13,9 @@ import numpy as np
 from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service.errors import ParameterError
 from service.fields import check_fields, param
+from service.toolpath.cutters import Tool, tool_from_json
 from service.toolpath.formats.registry import FormatName
 from service.toolpath.model import REFERENCES, Reference, Toolpath
-from service.toolpath.tools import Tool, tool_from_json
 
 Technique = Literal["a", "b"]
 ToolShape = Literal["ball", "flat", "bull", "tapered", "drill"]

@@ -1,0 +1,63 @@
+"""Files written whole or not at all: a temporary name beside the file, synced, renamed over
+it; their SHA-256; the temporary files a killed writer left behind."""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import uuid
+from pathlib import Path
+
+
+def sha256_of(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for chunk in iter(lambda: f.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def remove_stale_temps(folder: Path, settled: float) -> int:
+    """The hidden files of a report's folder older than `settled` (its writers' temporary
+    names all start with a dot: nothing kept does); how many were removed."""
+    n = 0
+    for f in folder.iterdir():
+        try:
+            if f.name.startswith(".") and f.is_file() and f.stat().st_mtime <= settled:
+                f.unlink()
+                n += 1
+        except FileNotFoundError:
+            continue
+    return n
+
+
+def sync_folder(folder: Path) -> None:
+    fd = os.open(folder, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def write_atomic(path: Path, data: bytes, fsync_dir: bool = True) -> None:
+    """The whole file or none: a temporary file beside it, synced, renamed over it."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    try:
+        with open(tmp, "wb") as f:
+            f.write(data)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    if fsync_dir:
+        sync_folder(path.parent)
+
+
+def report_folder_name(report_id: str) -> str:
+    """A job's (or a batch's) id as the name of its folder: ids are made here (uuid4 hex),
+    never a path from a request; KeyError for anything else."""
+    if not (len(report_id) == 32 and all(c in "0123456789abcdef" for c in report_id)):
+        raise KeyError(report_id)
+    return report_id
