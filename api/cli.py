@@ -11,15 +11,16 @@ from api import cmm_cli
 from api.params import add_options, from_options
 from service.check.params import CheckRequest
 from service.cmm.params import PlanParams
-from service.toolpath.generate import ToolpathRequest
+from service.toolpath.generate.params import ToolpathRequest
 
 
 def _build(args: argparse.Namespace) -> int:
     from cad import catalog as parts
+    from cad.errors import CadError
 
     try:
         files = parts.export_bundle(Path(args.out), args.tool_radius, args.tolerance, args.angle)
-    except parts.CadError as exc:
+    except CadError as exc:
         print(f"millcert build: {exc}", file=sys.stderr)
         return 2
     for f in files:
@@ -96,7 +97,7 @@ def _check(args: argparse.Namespace) -> int:
 def _told(name: str, exc: Exception) -> dict:
     """A file that could not be checked, told on stderr (its lines, for a bad file); its problem
     for the JUnit file."""
-    from service.errors import ParseError
+    from service.errors import LimitError, ParseError
 
     if isinstance(exc, ParseError):
         print(f"millcert check: {name}: {exc.format} is not valid:", file=sys.stderr)
@@ -110,6 +111,9 @@ def _told(name: str, exc: Exception) -> dict:
     if isinstance(exc, OSError):
         print(f"millcert check: {exc}", file=sys.stderr)
         return {"title": "Unreadable", "detail": str(exc)}
+    if isinstance(exc, LimitError) and exc.line is not None:
+        print(f"millcert check: {name}:{exc.line}:{exc.column or 1}: {exc} [{exc.limit}]", file=sys.stderr)
+        return {"title": "Over a limit", "detail": str(exc), "limit": exc.limit, "line": exc.line}
     print(f"millcert check: {name}: {exc}", file=sys.stderr)
     return {"title": "Check failed", "detail": str(exc)}
 
@@ -118,7 +122,8 @@ def _toolpath(args: argparse.Namespace) -> int:
     from api.progress import Progress
     from service.errors import MillcertError
     from service.toolpath.formats import registry
-    from service.toolpath.generate import ToolpathRequest, toolpath_file
+    from service.toolpath.generate.files import toolpath_file
+    from service.toolpath.generate.params import ToolpathRequest
 
     bar = Progress(f"technique {getattr(args, 'technique', '')}".strip(), enabled=not args.quiet)
     try:

@@ -13,7 +13,7 @@ from api.settings import Settings, get_settings
 from service.check.params import CheckLimits
 from service.runtime.jobs import WorkerPool
 from service.runtime.storage import Store
-from service.toolpath.generate import GenerateLimits
+from service.toolpath.generate.params import GenerateLimits
 from service.toolpath.model import Limits
 
 

@@ -54,7 +54,8 @@ def from_error(exc: MillcertError) -> JSONResponse:
         )
     if isinstance(exc, LimitError):
         status = 413 if exc.limit in ("max_bytes", "max_upload_bytes") else 422
-        return problem(status, "Over a limit", str(exc), "limit", limit=exc.limit)
+        where: dict[str, Any] = {} if exc.line is None else {"line": exc.line, "column": exc.column or 1}
+        return problem(status, "Over a limit", str(exc), "limit", limit=exc.limit, **where)
     if isinstance(exc, ParameterError):
         return problem(422, "Invalid parameter", str(exc), "invalid-parameter", parameter=exc.param)
     if isinstance(exc, GeometryError):

@@ -10,8 +10,8 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from api.params import model_of
 from service.check.params import CheckRequest
-from service.check.run import STATUSES
-from service.toolpath.generate import ToolpathRequest
+from service.check.statuses import STATUSES
+from service.toolpath.generate.params import ToolpathRequest
 
 # ---------------------------------------------------------------------------- requests
 

@@ -9,7 +9,7 @@ from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.check.params import CheckLimits
-from service.toolpath.generate import GenerateLimits
+from service.toolpath.generate.params import GenerateLimits
 from service.toolpath.model import Limits
 
 # the limits' defaults are the service's own (each documented where it is defined)

@@ -33,7 +33,8 @@ from service.check.report import summarize
 from service.check.run import peak_rss, run_check
 from service.check.stream import stream_check
 from service.geometry.nominal import nominal_part
-from service.toolpath.generate import GenerateParams, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams
 from service.toolpath.model import Toolpath
 
 R = 5.0

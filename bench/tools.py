@@ -30,7 +30,8 @@ from service.check.params import CheckParams
 from service.check.run import run_check
 from service.geometry.nominal import nominal_part
 from service.toolpath.cutters import Tool, tool_from_json
-from service.toolpath.generate import GenerateParams, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams
 
 TOOLS = {
     "flat D10": Tool("flat", 2 * R),

@@ -9,16 +9,11 @@ from functools import lru_cache
 from pathlib import Path
 
 from cad import export
-from cad.layout import MIN_TOOL_RADIUS, TestPartParams, max_tool_radius
-from cad.occ import CadError
+from cad.layout import TestPartParams
 from cad.render import render
 from cad.testpart import TestPart, build_surface_model, build_testpart
 
 __all__ = [
-    "CadError",
-    "MIN_TOOL_RADIUS",
-    "max_tool_radius",
-    "TestPartParams",
     "part",
     "surface_model",
     "step",

@@ -33,7 +33,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from cad import occ
-from cad.occ import CadError
+from cad.errors import CadError
 from cad.testpart import TestPart
 
 STEP_SCHEMA = "AP214IS"

@@ -29,8 +29,9 @@ from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face
 from OCP.TopTools import TopTools_IndexedMapOfShape
 
+from cad.errors import CadError
 from cad.kinds import CONE, CYLINDER, E_CIRCLE, E_LINE, E_NURBS, NURBS, PLANE, SPHERE, TORUS
-from cad.occ import CadError, outward_normal
+from cad.occ import outward_normal
 
 UV_SAMPLES_PER_CURVE = 512  # pcurve sampling of non-straight trimming curves (in-face test)
 NURBS_SEEDS = 24  # seed grid per direction for Newton on NURBS surfaces

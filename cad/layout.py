@@ -8,7 +8,7 @@ import math
 from dataclasses import dataclass
 from functools import lru_cache
 
-from cad.occ import CadError
+from cad.errors import CadError
 
 BLOCK = (200.0, 200.0, 40.0)  # x, y, depth below the datum z = 0 (spec: frame and block)
 FOOTPRINT = (0.0, 0.0, BLOCK[0], BLOCK[1])  # the part's XY extent, mm: every feature stands on the block

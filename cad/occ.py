@@ -29,11 +29,9 @@ from OCP.TopAbs import TopAbs_FACE, TopAbs_REVERSED, TopAbs_SHELL
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
 
+from cad.errors import CadError
+
 Point = Sequence[float]
-
-
-class CadError(ValueError):
-    """A geometric construction failed or a parameter makes the part impossible."""
 
 
 SURFACE_KINDS = {

@@ -24,8 +24,8 @@ from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
 
 from cad import occ
+from cad.errors import CadError
 from cad.layout import BLOCK, CROSSING_ANGLE, CUBE_EDGES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, blend_radii, layout
-from cad.occ import CadError
 
 # ---------------------------------------------------------------------------- pieces
 

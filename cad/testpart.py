@@ -22,6 +22,7 @@ from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape, TopoDS_Shell
 from OCP.TopTools import TopTools_IndexedMapOfShape, TopTools_ListOfShape
 
 from cad import occ
+from cad.errors import CadError
 from cad.layout import (
     CROSSING_ANGLE,
     FEATURE_BY_ID,
@@ -31,7 +32,6 @@ from cad.layout import (
     TestPartParams,
     layout,
 )
-from cad.occ import CadError
 from cad.pieces import Piece, pad_geometry, pieces
 
 

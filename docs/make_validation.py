@@ -18,7 +18,7 @@ sys.path.insert(0, str(ROOT))
 from cad.layout import FEATURE_BY_ID, FEATURES
 from service.check.maps import write_comparison
 from service.check.report import summarize
-from service.check.run import EXCESS, GOUGE, STATUSES
+from service.check.statuses import EXCESS, GOUGE, STATUSES
 from service.check.validation import BULL_CORNER, experiment
 from service.geometry.nominal import nominal_part
 

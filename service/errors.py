@@ -5,7 +5,7 @@
     │                                  (line, column, code, message), 1-based
     ├── ParameterError                 a parameter has a wrong value: .param names it
     ├── LimitError                     an input is over a limit (size, points, grid): .limit
-    ├── GeometryError                  the part cannot be built (wraps cad.occ.CadError)
+    ├── GeometryError                  the part cannot be built (wraps cad.errors.CadError)
     ├── StorageError                   the data store cannot be written or read (disk full,
     │                                  read-only, I/O error): .kind is full | read-only | io
     └── BusyError                      no room for more work now (the queue, a tenant's share,
@@ -67,12 +67,15 @@ class ParameterError(MillcertError, ValueError):
 
 
 class LimitError(MillcertError, ValueError):
-    def __init__(self, limit: str, message: str):
+    """.limit names the limit; .line and .column, where a file meets it (None: the whole input)."""
+
+    def __init__(self, limit: str, message: str, line: int | None = None, column: int | None = None):
         self.limit = limit
+        self.line, self.column = line, column
         super().__init__(message)
 
     def __reduce__(self) -> tuple[type, tuple]:
-        return (type(self), (self.limit, str(self)))
+        return (type(self), (self.limit, str(self), self.line, self.column))
 
 
 class GeometryError(MillcertError, ValueError):

@@ -32,7 +32,7 @@ from service.errors import MillcertError, ParameterError
 from service.runtime import tokens
 from service.runtime.plans import Plans
 from service.runtime.storage import Store
-from service.toolpath.generate import ToolpathRequest
+from service.toolpath.generate.params import ToolpathRequest
 
 router = APIRouter(include_in_schema=False)
 

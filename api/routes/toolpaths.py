@@ -18,7 +18,8 @@ from api.tasks import made_by_worker
 from service.errors import BusyError
 from service.runtime.jobs import Task, WorkerPool
 from service.toolpath.formats import registry
-from service.toolpath.generate import ToolpathRequest, cache_key, cached_file
+from service.toolpath.generate.files import cache_key, cached_file
+from service.toolpath.generate.params import ToolpathRequest
 
 router = APIRouter(prefix="/v1/toolpaths", tags=["toolpaths"])
 

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from service.check.maps import write_maps
 from service.check.render import write_feature_renders, write_render
-from service.check.run import STATUSES
+from service.check.statuses import STATUSES
 from service.check.stored import load_result, write_points_csv, write_points_parquet
 from service.check.view import view_data
 

@@ -7,7 +7,7 @@ import os
 
 import numpy as np
 
-from service.check.run import STATUSES
+from service.check.statuses import STATUSES
 from service.check.stored import Result
 
 STATUS_COLOURS = {

@@ -9,6 +9,7 @@ from dataclasses import MISSING, dataclass, field
 from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
 from service.errors import ParameterError
 from service.fields import check_fields, param
+from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
 from service.toolpath.formats.dialects import DialectName
 from service.toolpath.formats.registry import FormatName, Units
 from service.toolpath.model import Reference
@@ -158,7 +159,9 @@ class CheckRequest:
     part_tool_radius: float | None = param(
         None, "R of the test part (default: the tool radius)", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
     )
-    chord_tolerance: float = param(0.001, "the file's arcs are cut into chords within this, mm", gt=0, le=1)
+    chord_tolerance: float = param(
+        0.001, "the file's arcs are cut into chords within this, mm", ge=MIN_CHORD_TOLERANCE, le=1
+    )
     dialect: DialectName | None = param(
         None, "G-code dialect (fanuc, haas, mach3, linuxcnc, grbl); detected when absent"
     )

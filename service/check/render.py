@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from service.check.run import UNCUT
+from service.check.statuses import UNCUT
 
 # light from the north-west (the usual shaded-relief convention), 25 degrees above the
 # horizon: low enough that a 10-micron scallop throws a visible shade at a 0.1 mm grid

@@ -6,7 +6,7 @@ service.check.maps."""
 from __future__ import annotations
 
 from service import __version__
-from service.check.run import STATUSES
+from service.check.statuses import STATUSES
 from service.check.tally import Chunk, Tally
 
 

@@ -19,6 +19,7 @@ from numba import parallel_chunksize
 
 from service.check.engines import Engine, LocalTiles
 from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
+from service.check.statuses import EXCESS, GOUGE, IN_BAND, NOT_CHECKABLE, UNCUT, UNREACHABLE
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
 from service.geometry.kernels.assembly import assembly_collisions, block_max
@@ -27,9 +28,6 @@ from service.geometry.nominal import NominalPart, nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.toolpath.cutters import Tool, ball
 from service.toolpath.model import Toolpath
-
-STATUSES = ("in_band", "excess", "gouge", "unreachable", "uncut", "not_checkable")
-IN_BAND, EXCESS, GOUGE, UNREACHABLE, UNCUT, NOT_CHECKABLE = range(6)
 
 
 @dataclass

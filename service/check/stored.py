@@ -17,7 +17,8 @@ from typing import Any, BinaryIO, TextIO
 
 import numpy as np
 
-from service.check.run import STATUSES, CheckResult
+from service.check.run import CheckResult
+from service.check.statuses import STATUSES
 from service.check.tally import Chunk
 
 CSV_HEADER = ["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"]

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE
+from service.check.statuses import EXCESS, GOUGE, IN_BAND, STATUSES, UNCUT, UNREACHABLE
 
 EVALUATED = (IN_BAND, EXCESS, GOUGE, UNREACHABLE)
 WORST_POINTS = 25

@@ -32,9 +32,11 @@ from scipy.spatial import cKDTree
 from cad.kinds import CONE, CYLINDER, SPHERE, TORUS
 from cad.occ import outward_normal
 from service.check.params import Band, CheckParams
-from service.check.run import EXCESS, GOUGE, UNREACHABLE, CheckResult, run_check
+from service.check.run import CheckResult, run_check
+from service.check.statuses import EXCESS, GOUGE, UNREACHABLE
 from service.geometry.nominal import NominalPart
-from service.toolpath.generate import GenerateParams, flat_step_over, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams, flat_step_over
 
 EDGE_STEP = 0.05  # mm: sampling of the concave edges
 CLASSES = ("unreachable", "concave", "toolpath")

@@ -15,7 +15,7 @@ import math
 
 import numpy as np
 
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE
+from service.check.statuses import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE
 from service.geometry.grid import stride_for
 
 MAX_VERTICES = 250_000

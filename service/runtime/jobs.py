@@ -36,7 +36,6 @@ from service.errors import BusyError, StorageError
 from service.runtime.dispatchers import DEAD_AFTER_S, INTERRUPTED
 from service.runtime.notify import Notifier
 from service.runtime.storage import Store
-from service.runtime.work import nominal_cache, run_task, warm_up
 
 log = logging.getLogger("millcert.jobs")
 RETENTION_SWEEP_S = 600.0  # how often expired reports are looked for
@@ -106,6 +105,9 @@ def _worker_main(
         os.nice(WORKER_NICENESS)
     except OSError:
         pass
+    # what a worker computes with, imported here: the API process never loads the part's kernels
+    from service.runtime.work import nominal_cache, run_task, warm_up
+
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir), database_url)
     cache = nominal_cache(Path(nominal_cache_dir) if nominal_cache_dir else store.root / "cache" / "nominal")

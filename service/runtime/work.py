@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from cad import catalog
+from cad.errors import CadError
 from service.check.certify import report_bytes
 from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
@@ -33,7 +34,8 @@ from service.runtime.database import fault
 from service.runtime.files import write_atomic
 from service.runtime.storage import Store
 from service.runtime.stored_toolpath import load_toolpath
-from service.toolpath.generate import GenerateLimits, GenerateParams, toolpath_file
+from service.toolpath.generate.files import toolpath_file
+from service.toolpath.generate.params import GenerateLimits, GenerateParams
 from service.toolpath.model import Toolpath
 
 log = logging.getLogger("millcert.jobs")
@@ -81,7 +83,7 @@ def run_task(
     if task.kind == "part":
         try:
             data = part_file(**task.payload)
-        except catalog.CadError as exc:
+        except CadError as exc:
             return {"title": "Invalid parameter", "status": 422, "error": ParameterError("tool_radius", str(exc))}
         folder = store.root / "parts"
         folder.mkdir(exist_ok=True)
@@ -248,7 +250,7 @@ def compile_kernels(say: Callable[[str], None] | None = None) -> None:
     from service.cmm.params import PlanParams
     from service.cmm.plan import probe_plan
     from service.cmm.simulated import simulated_for
-    from service.toolpath.generate import generate
+    from service.toolpath.generate.files import generate
     from service.toolpath.generate.params import GenerateParams, tool_of
 
     tell = say or (lambda _: None)

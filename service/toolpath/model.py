@@ -8,6 +8,8 @@ from typing import Any, Literal, get_args
 
 import numpy as np
 
+from service.errors import LimitError
+
 Reference = Literal["center", "tip"]  # the CL point: the ball's centre or the tool's tip
 REFERENCES: tuple[str, ...] = get_args(Reference)
 INCH = 25.4
@@ -20,10 +22,18 @@ class Limits:
     max_bytes: int = 64 * 1024 * 1024  # a 1-million-line G-code file is ~30 MB
     max_line_length: int = 256  # characters (spec)
     max_points: int = 5_000_000
+    # and at most this many per byte of the file (never fewer than MIN_POINTS): a few bytes
+    # cannot expand into millions of points (pecks of a nanometre, a million turns, repeats)
+    points_per_byte: int = 100
     max_abs_coordinate: float = 100_000.0  # mm: 100 m, far outside any milling machine
     max_errors: int = 50  # stop collecting parse issues after this many
 
+    def points_for(self, size: int) -> int:
+        """The points a file of `size` bytes may make, expanded (arcs, cycles, splines)."""
+        return min(self.max_points, max(MIN_POINTS, self.points_per_byte * size))
 
+
+MIN_POINTS = 100_000  # what any file may make, however short (a helix of a hundred turns at 1 µm)
 DEFAULT_LIMITS = Limits()
 
 
@@ -98,11 +108,18 @@ def tool_indices(changes: list[tuple[int, int]], n: int) -> np.ndarray:
 
 
 class PathBuilder:
-    """Accumulates points while a reader walks a file (plain lists: fast appends)."""
+    """Accumulates points while a reader walks a file (plain lists: fast appends), never more
+    than `cap`: what expands (an arc, a cycle's pecks, a spline) asks for its count first
+    (`reserve`), before it makes any of them."""
 
-    __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk")
+    __slots__ = ("x", "y", "z", "rapid", "feed", "line", "brk", "cap", "size", "max_points")
 
-    def __init__(self) -> None:
+    def __init__(self, limits: Limits | None = None, size: int = 0) -> None:
+        """limits : the reader's (DEFAULT_LIMITS); size : the file's, in bytes (0: unknown, and
+        then only max_points holds)."""
+        limits = limits or DEFAULT_LIMITS
+        self.cap = limits.points_for(size) if size else limits.max_points
+        self.size, self.max_points = size, limits.max_points
         self.x: list[float] = []
         self.y: list[float] = []
         self.z: list[float] = []
@@ -119,9 +136,30 @@ class PathBuilder:
         self.feed.append(feed)
         self.line.append(line)
         self.brk.append(brk)
+        if len(self.x) > self.cap:
+            raise self.over(0, line)
 
     def __len__(self) -> int:
         return len(self.x)
+
+    def reserve(self, n: int, line: int, column: int = 1, what: str = "this block") -> None:
+        """Room for `n` more points, or LimitError at the block that asks (line, column): what
+        it would have made and the limit it meets."""
+        if len(self.x) + n > self.cap:
+            raise self.over(n, line, column, what)
+
+    def over(self, n: int, line: int, column: int = 1, what: str = "this block") -> LimitError:
+        made = len(self.x)
+        if self.cap < self.max_points:
+            cap = f"{self.cap:,} points, what a file of {self.size:,} bytes may make (points_per_byte)"
+            limit = "points_per_byte"
+        else:
+            cap, limit = f"{self.cap:,} points (max_points)", "max_points"
+        if n <= 0:  # one point more, of a plain move
+            told = "the toolpath goes on"
+        else:
+            told = f"{what} would make {n:,} points" + (f" (and {made:,} before it)" if made else "")
+        return LimitError(limit, f"line {line}: {told}, over the limit of {cap}", line=line, column=column)
 
     def build(self, **kw: Any) -> Toolpath:
         pts = (

@@ -8,12 +8,16 @@ import sys
 import time
 
 import httpx
+import pytest
 
 from tests.helpers.cli import make_token, millcert
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
 from tests.helpers.processes import run
 from tests.helpers.server import free_port
+
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("secured")
 
 
 def client(s, token: str | None = None) -> httpx.Client:

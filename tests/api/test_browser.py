@@ -8,6 +8,9 @@ import pytest
 
 from tests.helpers.http import flat_zigzag_gcode
 
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("secured")
+
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 FLAGS = [
     "--headless",

@@ -22,6 +22,9 @@ from service.toolpath.model import Toolpath
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, flat_zigzag_gcode
 
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("busy-server")
+
 
 class Pinger:
     """/healthz asked every 50 ms from a thread while the block runs: every answer and the

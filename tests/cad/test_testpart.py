@@ -13,8 +13,8 @@ from OCP.Geom import Geom_BSplineSurface
 from OCP.gp import gp_Pnt, gp_Vec
 
 from cad import occ
+from cad.errors import CadError
 from cad.layout import FEATURES, GAP_WIDTHS, OVERLAP_RISE, TestPartParams, blend_radii, layout
-from cad.occ import CadError
 from cad.pieces import pieces
 from cad.testpart import build_surface_model, build_testpart
 

@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import re
 
-from service.errors import LimitError, ParameterError, ParseError, ParseIssue
+from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.cutters import Tool, tool_from_apt, tool_from_tldata
 from service.toolpath.formats.apt_cycles import AptCycle, CycleError, parse_cycle
 from service.toolpath.formats.arcs import arc_chords
@@ -173,7 +173,12 @@ def read_apt(
 ) -> Toolpath:
     issues: list[ParseIssue] = []
     lines = split_lines(text, limits, "apt")
-    path = PathBuilder()
+    path = PathBuilder(limits, len(text))
+
+    def room(rec, what: str):
+        """What an expansion at this record asks before it makes its points (PathBuilder.reserve)."""
+        return lambda n: path.reserve(n, rec.line, rec.col, what)
+
     scale = None if units is None else (INCH if units == "inch" else 1.0)
     file_units = None
     radius = None
@@ -266,10 +271,8 @@ def read_apt(
         except ValueError as exc:
             err(nurbs["rec"], "apt-nurbs", f"NURBS: {exc}")
             return pos
-        for p in spline_chords(ctrl, knots, degree, chord_tolerance):
+        for p in spline_chords(ctrl, knots, degree, chord_tolerance, room(nurbs["rec"], "this NURBS")):
             path.add(p[0], p[1], p[2], False, feed, nurbs["rec"].line)
-        if len(path) > limits.max_points:
-            raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
         return ctrl[-1]
 
     def drill(rec, t):
@@ -281,10 +284,8 @@ def read_apt(
             start = [hole.x, hole.y, hole.clear]
             path.add(start[0], start[1], start[2], True, feed, rec.line, True)
         f = feed if cycle.feed is None else cycle.feed
-        for x, y, z, rapid in hole_moves(cycle.code, hole, (start[0], start[1], start[2])):
+        for x, y, z, rapid in hole_moves(cycle.code, hole, (start[0], start[1], start[2]), reserve=room(rec, "CYCLE")):
             path.add(x, y, z, rapid, f, rec.line)
-        if len(path) > limits.max_points:
-            raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
         return [hole.x, hole.y, hole.clear]
 
     for line, col, text in _records(lines, issues):
@@ -486,7 +487,7 @@ def read_apt(
             if pos is None:
                 path.add(t[0], t[1], t[2], rapid_next, feed, rec.line, True)
             elif circle is not None:
-                pts = _circle(circle, pos, t, chord_tolerance, err, scale)
+                pts = _circle(circle, pos, t, chord_tolerance, err, scale, room(rec, "this CIRCLE"))
                 if pts is not None:
                     for p in pts:
                         path.add(p[0], p[1], p[2], False, feed, rec.line)
@@ -495,8 +496,6 @@ def read_apt(
             circle = None
             rapid_next = False
             pos = t
-            if len(path) > limits.max_points:
-                raise LimitError("max_points", f"the toolpath has more than {limits.max_points} points")
         elif major == "CIRCLE":
             vals = numbers(rec, 6, 16)  # six numbers: the radius is the start point's (CAMWorks)
             if vals is None or not ready(rec):
@@ -550,7 +549,7 @@ def read_apt(
     )
 
 
-def _circle(circle, start, end, tol, err, scale):
+def _circle(circle, start, end, tol, err, scale, reserve=None):
     rec, centre, big, positive, r = circle
     axes = {2: (0, 1, 2), 1: (2, 0, 1), 0: (1, 2, 0)}[big]
     a, b, _ = axes
@@ -567,7 +566,7 @@ def _circle(circle, start, end, tol, err, scale):
             )
             return None
     full = math.hypot(end[a] - start[a], end[b] - start[b]) < 1e-9
-    return arc_chords(start, end, c2, axes, positive, full, tol)
+    return arc_chords(start, end, c2, axes, positive, full, tol, reserve=reserve)
 
 
 def write_apt(path: Toolpath, digits: int = 4, partno: str = "MILLCERT") -> str:

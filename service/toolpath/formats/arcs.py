@@ -4,15 +4,28 @@ readers; and a G-code arc's centre from its words (I J K or R), with what is wro
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+
+MIN_CHORD_TOLERANCE = 1e-6  # mm (a nanometre): below it no machine moves, and the chords divide by it
+Reserve = Callable[[int], None]  # asked for the points an expansion will make, before it makes them
 
 
-def arc_chords(start, end, centre, axes, ccw: bool, full: bool, tol: float, turns: int = 0):
+def chord_step(r: float, tol: float) -> float:
+    """The angle of a chord of a circle of radius r that stays within tol of it (tol floored
+    at MIN_CHORD_TOLERANCE)."""
+    tol = max(tol, MIN_CHORD_TOLERANCE)
+    return 2 * math.acos(1 - tol / r) if r > tol else math.pi
+
+
+def arc_chords(start, end, centre, axes, ccw: bool, full: bool, tol: float, turns: int = 0,
+               reserve: Reserve | None = None):  # fmt: skip
     """Chord end points of a (possibly helical) arc, `end` last; radius blends linearly.
 
     start, end : (3,) mm; centre : (2,) in the plane's axes; axes : (first, second, normal)
     indices into (x, y, z); ccw : counter-clockwise seen from the normal axis; full : a whole
     turn (start == end); tol : chordal tolerance, mm; turns : full turns before the arc
-    (Sinumerik's TURN=), the motion along the normal spread over them and the arc alike."""
+    (Sinumerik's TURN=), the motion along the normal spread over them and the arc alike;
+    reserve : told the number of chords before any is made (it raises when there is no room)."""
     a, b, nrm = axes
     sa, sb = start[a] - centre[0], start[b] - centre[1]
     ea, eb = end[a] - centre[0], end[b] - centre[1]
@@ -27,9 +40,9 @@ def arc_chords(start, end, centre, axes, ccw: bool, full: bool, tol: float, turn
     if full:
         sweep = 2 * math.pi if ccw else -2 * math.pi
     sweep += turns * (2 * math.pi if ccw else -2 * math.pi)
-    r = max(r0, r1)
-    step = 2 * math.acos(1 - tol / r) if r > tol else math.pi
-    n = max(1, math.ceil(abs(sweep) / step - 1e-12))
+    n = max(1, math.ceil(abs(sweep) / chord_step(max(r0, r1), tol) - 1e-12))
+    if reserve is not None:
+        reserve(n)
     out = []
     for k in range(1, n):
         f = k / n
@@ -69,9 +82,11 @@ def arc_points(
     scale: float,
     tol: float,
     turns: int = 0,
+    reserve: Reserve | None = None,
 ) -> tuple[list[list[float]] | None, tuple[str, str, str] | None]:
     """The chord points of a G2/G3 block (words in file units, start and end in mm; `turns` full
-    turns first), or None and the problem: (code, the letters it is about, message)."""
+    turns first; `reserve` told their number first), or None and the problem: (code, the letters
+    it is about, message)."""
     axes = PLANES[plane]
     a, bb, _ = axes
     name = {170: "G17", 180: "G18", 190: "G19"}[plane]
@@ -103,7 +118,7 @@ def arc_points(
         # left of the chord for a counter-clockwise arc under 180 deg; R < 0 takes the other side
         side = (1 if ccw else -1) * (1 if r > 0 else -1)
         centre = (ma - side * h * db / d, mb + side * h * da / d)
-        return arc_chords(start, end, centre, axes, ccw, False, tol, turns), None
+        return arc_chords(start, end, centre, axes, ccw, False, tol, turns, reserve), None
     oa = words.get(OFFSET_LETTER[a], 0.0) * scale
     ob = words.get(OFFSET_LETTER[bb], 0.0) * scale
     centre = (oa, ob) if arc_absolute else (start[a] + oa, start[bb] + ob)
@@ -125,12 +140,12 @@ def arc_points(
             "IJK",
             f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm{hint}",
         )
-    return arc_chords(start, end, centre, axes, ccw, same, tol, turns), None
+    return arc_chords(start, end, centre, axes, ccw, same, tol, turns, reserve), None
 
 
-def circle_through(p0, p1, p2, tol: float) -> list[list[float]] | None:
+def circle_through(p0, p1, p2, tol: float, reserve: Reserve | None = None) -> list[list[float]] | None:
     """Chord end points (p2 last) of the arc from p0 through p1 to p2, in whatever plane the
-    three points span (Sinumerik's CIP); None when they are collinear."""
+    three points span (Sinumerik's CIP); None when they are collinear. `reserve`: as arc_chords."""
     a = [p1[k] - p0[k] for k in range(3)]
     b = [p2[k] - p0[k] for k in range(3)]
     n = [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
@@ -153,8 +168,9 @@ def circle_through(p0, p1, p2, tol: float) -> list[list[float]] | None:
         return math.atan2(sum(d[k] * v[k] for k in range(3)), sum(d[k] * u[k] for k in range(3))) % (2 * math.pi)
 
     sweep = angle(p2) or 2 * math.pi  # n = a x b orients the turn from p0 through p1 to p2 positively
-    step = 2 * math.acos(1 - tol / r) if r > tol else math.pi
-    k = max(1, math.ceil(sweep / step - 1e-12))
+    k = max(1, math.ceil(sweep / chord_step(r, tol) - 1e-12))
+    if reserve is not None:
+        reserve(k)
     out = []
     for i in range(1, k):
         t = sweep * i / k

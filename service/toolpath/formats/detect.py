@@ -7,6 +7,7 @@ from typing import get_args
 
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.formats import registry
+from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
 from service.toolpath.formats.dialects import DIALECTS, DialectName
 from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
@@ -79,8 +80,8 @@ def read_toolpath(
         raise ParameterError("reference", f"must be tip or center, got {reference!r}")
     if dialect is not None and dialect not in DIALECTS:
         raise ParameterError("dialect", f"must be one of {', '.join(DIALECTS)}, got {dialect!r}")
-    if not (chord_tolerance > 0 and chord_tolerance <= 1):
-        raise ParameterError("chord_tolerance", f"must be in (0, 1] mm, got {chord_tolerance}")
+    if not (MIN_CHORD_TOLERANCE <= chord_tolerance <= 1):
+        raise ParameterError("chord_tolerance", f"must be in [{MIN_CHORD_TOLERANCE:g}, 1] mm, got {chord_tolerance}")
     fmt_hint = format or "toolpath"
     text = decode(data, limits, fmt_hint)
     if not text.strip():

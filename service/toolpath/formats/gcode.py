@@ -21,7 +21,6 @@ The programmed point is the tool tip unless the caller says it is the ball centr
 
 from __future__ import annotations
 
-from service.errors import LimitError
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
 from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, strip_comments
 from service.toolpath.formats.interpreter import Reader
@@ -43,13 +42,13 @@ def read_gcode(
     units : "mm" or "inch" when the caller knows them; the file's G20/G21 must agree.
     dialect : one of DIALECTS, or None to detect it from the file.
     """
-    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits)
+    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text))
     lines = split_lines(text, limits, "gcode")
     issues = r.issues
     percent_open = percent_closed = False
     first_content = True
     max_abs = limits.max_abs_coordinate
-    max_points = limits.max_points
+    cap = r.path.cap
     fast = FAST.fullmatch
     path = r.path
     ax, ay, az = path.x.append, path.y.append, path.z.append
@@ -108,8 +107,8 @@ def read_gcode(
                     abrk(False)
                     if mode == 10 and not r.tlo and r.uncompensated is None:
                         r.uncompensated = (ln, 1)
-                    if len(path.x) > max_points:
-                        raise LimitError("max_points", f"the toolpath has more than {max_points} points")
+                    if len(path.x) > cap:
+                        raise path.over(0, ln)
                     continue
         stripped = raw.strip()
         if not stripped:

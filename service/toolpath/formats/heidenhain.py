@@ -32,9 +32,10 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from service.errors import LimitError, ParseError, ParseIssue
+from service.errors import ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_chords
 from service.toolpath.formats.cycles import heidenhain_drilling
 from service.toolpath.formats.heidenhain_text import klartext_blocks
@@ -61,10 +62,10 @@ class _Cycle:
 
 
 class _Reader:
-    def __init__(self, units: str | None, chord_tolerance: float, limits: Limits):
+    def __init__(self, units: str | None, chord_tolerance: float, limits: Limits, size: int = 0):
         self.units, self.tol, self.limits = units, chord_tolerance, limits
         self.issues: list[ParseIssue] = []
-        self.path = PathBuilder()
+        self.path = PathBuilder(limits, size)
         self.pos = [0.0, 0.0, 0.0]
         self.known = [False, False, False]
         self.scale: float | None = None
@@ -108,8 +109,6 @@ class _Reader:
             )
             self.lost_at = None
         self.path.add(target[0], target[1], target[2], rapid, self.feed * (self.scale or 1.0), ln, brk)
-        if len(self.path) > self.limits.max_points:
-            raise LimitError("max_points", f"the toolpath has more than {self.limits.max_points} points")
 
     def _coords(self, ln: int, text: str, col0: int) -> tuple[list[float], list[bool]] | None:
         target, tknown = list(self.pos), list(self.known)
@@ -159,6 +158,10 @@ class _Reader:
         self.feed = float(m.group(3))
         return False
 
+    def _reserve(self, ln: int, col: int, what: str) -> Callable[[int], None]:
+        """What an expansion at this block asks before it makes its points (PathBuilder.reserve)."""
+        return lambda n: self.path.reserve(n, ln, col, what)
+
     def _arc(self, ln: int, target: list[float], centre: tuple[float, float], ccw: bool, col: int) -> bool:
         r0 = math.hypot(self.pos[0] - centre[0], self.pos[1] - centre[1])
         r1 = math.hypot(target[0] - centre[0], target[1] - centre[1])
@@ -173,7 +176,8 @@ class _Reader:
             self.corner = None
             return False
         full = math.hypot(target[0] - self.pos[0], target[1] - self.pos[1]) < 1e-9
-        for p in arc_chords(self.pos, target, centre, (0, 1, 2), ccw, full, self.tol):
+        room = self._reserve(ln, col, "this arc")
+        for p in arc_chords(self.pos, target, centre, (0, 1, 2), ccw, full, self.tol, reserve=room):
             self.path.add(p[0], p[1], p[2], False, self.feed * (self.scale or 1.0), ln)
         self.prev, self.last_arc = self.pos, (centre, ccw)
         self.pos = target
@@ -227,7 +231,8 @@ class _Reader:
         else:
             side = 1.0 if turn > 0 else -1.0  # the centre on the inside of the turn
             centre = (a[0] - side * size * t1[1], a[1] + side * size * t1[0])
-            for p in arc_chords(a, b, centre, (0, 1, 2), turn > 0, False, self.tol):
+            room = self._reserve(cl, cc, "this RND")
+            for p in arc_chords(a, b, centre, (0, 1, 2), turn > 0, False, self.tol, reserve=room):
                 self.path.add(p[0], p[1], p[2], False, feed, cl)
         self.pos = b
 
@@ -254,8 +259,6 @@ class _Reader:
         self.path.add(target[0], target[1], target[2], rapid, self.feed * scale, ln, False)
         self.prev, self.last_arc = self.pos, None
         self.pos = target
-        if len(self.path) > self.limits.max_points:
-            raise LimitError("max_points", f"the toolpath has more than {self.limits.max_points} points")
         return True
 
     def block(self, ln: int, text: str, col0: int) -> None:
@@ -454,7 +457,8 @@ class _Reader:
         if abs(turn) > 360.0 + 1e-9:
             self.add_issue(ln, col0, "arc-angle", "CP turns more than 360 deg in one block")
             return
-        for p in arc_chords(self.pos, target, (cx, cy), (0, 1, 2), ccw, full, self.tol):
+        room = self._reserve(ln, col0, "this CP")
+        for p in arc_chords(self.pos, target, (cx, cy), (0, 1, 2), ccw, full, self.tol, reserve=room):
             self.path.add(p[0], p[1], p[2], False, self.feed * scale, ln)
         self.pos = target
 
@@ -491,9 +495,16 @@ class _Reader:
                     self.cycle.q[int(q)] = self.q[int(ref)]
                 else:
                     self.cycle.q[int(q)] = float(num)
-            missing = [q for q in (200, 201, 203, 204) if q not in self.cycle.q]
-            if missing or self.cycle.q[201] >= 0:
+            q = self.cycle.q
+            missing = [k for k in (200, 201, 203, 204) if k not in q]
+            if missing or q[201] >= 0:
                 self.add_issue(ln, col0, "canned-cycle", f"CYCL DEF {n} needs Q200, Q201 < 0, Q203 and Q204")
+                self.cycle = None
+            elif q.get(202, 1.0) <= 0 or q.get(212, 0.0) < 0 or q.get(205, 0.0) < 0 or q.get(256, 0.2) < 0:
+                self.add_issue(ln, col0, "canned-cycle", f"CYCL DEF {n}: Q202 must be > 0, Q205, Q212 and Q256 >= 0")
+                self.cycle = None
+            elif q.get(213, 0.0) != int(q.get(213, 0.0)) or q.get(213, 0.0) < 0:
+                self.add_issue(ln, col0, "canned-cycle", f"CYCL DEF {n}: Q213 (chip breaks) is a whole number >= 0")
                 self.cycle = None
             return
         self.add_issue(
@@ -512,7 +523,10 @@ class _Reader:
             self.add_issue(ln, col0, "position-unknown", "a cycle call from an unknown position")
             return
         q = self.cycle.q
-        moves = heidenhain_drilling(self.cycle.number, q, self.scale or 1.0, self.shift[2])
+        moves = heidenhain_drilling(
+            self.cycle.number, q, self.scale or 1.0, self.shift[2],
+            self._reserve(ln, col0, f"this call of CYCL DEF {self.cycle.number}"),
+        )  # fmt: skip
         x, y = self.pos[0], self.pos[1]
         feed = q.get(206, self.feed)
         keep = self.feed
@@ -550,7 +564,7 @@ def read_heidenhain(
     limits: Limits = DEFAULT_LIMITS,
 ) -> Toolpath:
     """Read a Heidenhain conversational program into a Toolpath (mm)."""
-    r = _Reader(units, chord_tolerance, limits)
+    r = _Reader(units, chord_tolerance, limits, len(text))
     blocks = klartext_blocks(split_lines(text, limits, "heidenhain"))
     # local subprograms: LBL n … LBL 0 (a label body is run where it stands too, unless after the end)
     has_labels = any(t[:3].upper() == "LBL" for _, t, _ in blocks)

@@ -6,8 +6,9 @@ problem with its line and column). See gcode.py for what a program is taken to m
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
-from service.errors import LimitError, ParseError, ParseIssue
+from service.errors import ParseError, ParseIssue
 from service.toolpath.formats.arcs import arc_points, circle_through
 from service.toolpath.formats.cycles import CYCLES, Hole, hole_moves
 from service.toolpath.formats.dialects import (
@@ -40,10 +41,10 @@ CIP = 99990  # the motion code of Sinumerik's CIP, beyond every G code
 class Reader:
     """The interpreter's state, and the general path for every block the fast path does not take."""
 
-    def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits):
+    def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits, size: int = 0):
         self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
         self.issues = Issues(limits)
-        self.path = PathBuilder()
+        self.path = PathBuilder(limits, size)
         self.pos = [0.0, 0.0, 0.0]
         self.known = [False, False, False]
         self.all_known = False
@@ -349,7 +350,8 @@ class Reader:
         except SinumerikCycleError as exc:
             self.issues.add(ln, call.col, "canned-cycle", str(exc))
             return
-        for mx, my, mz, rapid in hole_moves(call.code, hole, (self.pos[0], self.pos[1], self.pos[2])):
+        room = self._reserve(ln, call.col, call.name)
+        for mx, my, mz, rapid in hole_moves(call.code, hole, (self.pos[0], self.pos[1], self.pos[2]), reserve=room):
             self._add((mx, my, mz), rapid, ln)
         self.pos = [hole.x, hole.y, hole.clear]
 
@@ -424,13 +426,15 @@ class Reader:
                     return None
         return target, tknown
 
+    def _reserve(self, ln: int, col: int, what: str) -> Callable[[int], None]:
+        """What an expansion at this block asks before it makes its points (PathBuilder.reserve)."""
+        return lambda n: self.path.reserve(n, ln, col, what)
+
     def _add(self, p, rapid: bool, ln: int, brk: bool = False) -> None:
         fmm = self.feed * (self.scale or 1.0)
         self.path.add(p[0], p[1], p[2], rapid, fmm, ln, brk)
         if not rapid and not self.tlo and self.uncompensated is None:
             self.uncompensated = (ln, 1)
-        if len(self.path) > self.limits.max_points:
-            raise LimitError("max_points", f"the toolpath has more than {self.limits.max_points} points")
 
     def _arrive(self, target: list[float], tknown: list[bool], rapid: bool, ln: int) -> bool:
         """Moves whose start is unknown: the first fully known position starts a pass (with a
@@ -507,7 +511,7 @@ class Reader:
             return
         scale = self.scale or 1.0
         mid = [b.cip[a] * scale + self.frame[k] for k, a in enumerate("IJK")]
-        pts = circle_through(self.pos, mid, target, self.tol)
+        pts = circle_through(self.pos, mid, target, self.tol, self._reserve(b.ln, 1, "this CIP"))
         if pts is None:
             self.issues.add(b.ln, 1, "arc-radius", "CIP: the start, intermediate and end points are on one line")
             return
@@ -607,6 +611,7 @@ class Reader:
                 Hole(x, y, r, bottom, clear, cw.get("Q", 0.0) * scale),
                 (self.pos[0], self.pos[1], self.pos[2]),
                 self.dialect.feed_out_to_clear,
+                self._reserve(ln, b.col("XYZRQ"), f"this G{code // 10} hole"),
             )
             for mx, my, mz, rapid in moves:
                 self._add((mx, my, mz), rapid, ln)
@@ -623,7 +628,10 @@ class Reader:
                     words[letter] = (words[letter] * scale + self.frame[k] - self.pos[k]) / scale
                 elif mode == "inc" and self.arc_absolute:
                     words[letter] = (self.pos[k] + words[letter] * scale) / scale
-        pts, problem = arc_points(words, self.pos, end, self.plane, ccw, self.arc_absolute, scale, self.tol, b.turns)
+        room = self._reserve(b.ln, b.col("IJKR"), "this arc")
+        pts, problem = arc_points(
+            words, self.pos, end, self.plane, ccw, self.arc_absolute, scale, self.tol, b.turns, room
+        )
         if problem is not None:
             code, letters, msg = problem
             self.issues.add(b.ln, b.col(letters), code, msg)

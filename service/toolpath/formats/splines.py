@@ -9,6 +9,9 @@ without its leading zeros and with its end value once, so the degree follows fro
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
+
+from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
 
 MIN_SPANS = 8  # samples per knot span before refinement: a span's chord test then sees its bends
 MAX_DEPTH = 20  # halvings of a sample interval at most
@@ -44,10 +47,13 @@ def curve_point(t: float, ctrl: list[list[float]], knots: list[float], p: int) -
     return d[p]
 
 
-def spline_chords(ctrl: list[list[float]], knots: list[float], degree: int, tol: float) -> list[list[float]]:
+def spline_chords(ctrl: list[list[float]], knots: list[float], degree: int, tol: float,
+                  reserve: Callable[[int], None] | None = None) -> list[list[float]]:  # fmt: skip
     """Points along the curve (the first control point excluded, the last included) whose chords
-    stay within `tol` of the curve at their mid-parameters, each knot span sampled MIN_SPANS
-    times first."""
+    stay within `tol` (floored at MIN_CHORD_TOLERANCE) of the curve at their mid-parameters, each
+    knot span sampled MIN_SPANS times first; `reserve` told of them as they come, a thousand at a
+    time (it raises when there is no room)."""
+    tol = max(tol, MIN_CHORD_TOLERANCE)
     t0, t1 = knots[degree], knots[-degree - 1]
     ts = sorted({t0, t1, *(k for k in knots if t0 < k < t1)})
     base = [a + (b - a) * i / MIN_SPANS for a, b in zip(ts, ts[1:], strict=False) for i in range(MIN_SPANS)] + [t1]
@@ -65,5 +71,9 @@ def spline_chords(ctrl: list[list[float]], knots: list[float], degree: int, tol:
                 stack.append((a, pa, m, pm, depth + 1))
                 continue
             out.append(pb)
+            if reserve is not None and len(out) % 1000 == 0:
+                reserve(len(out))
         prev_t, prev_p = t, out[-1]
+    if reserve is not None:
+        reserve(len(out))
     return out

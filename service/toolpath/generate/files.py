@@ -8,15 +8,16 @@ import hashlib
 import json
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from cad.layout import TestPartParams
 from service import __version__
-from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.formats import registry
-from service.toolpath.generate.drop_zigzag import drop_cutter_zigzag
-from service.toolpath.generate.offset import offset_surfaces
 from service.toolpath.generate.params import GenerateLimits, GenerateParams
 from service.toolpath.model import Toolpath
+
+if TYPE_CHECKING:
+    from service.geometry.nominal import NominalPart
 
 CACHE_FILES = 200  # toolpath files kept by toolpath_file
 _GENERATING = threading.Lock()  # numba's parallel kernels are not to be entered from two threads at once
@@ -26,6 +27,10 @@ def generate(
     part: NominalPart, params: GenerateParams, limits: GenerateLimits = GenerateLimits(), progress=None
 ) -> Toolpath:
     """The reference toolpath of params.technique on the part; `progress(fraction, stage)`."""
+    # the generators need the exact faces' kernels: imported where a part is, never by the API
+    from service.toolpath.generate.drop_zigzag import drop_cutter_zigzag
+    from service.toolpath.generate.offset import offset_surfaces
+
     if params.technique == "a":
         return drop_cutter_zigzag(part, params, limits, progress)
     return offset_surfaces(part, params, limits, progress)
@@ -62,6 +67,8 @@ def toolpath_file(
     key = cache_key(params, fmt, part_r)
     if cache_dir and (hit := cached_file(cache_dir, key, fmt)):
         return hit
+    from service.geometry.nominal import nominal_part  # the part is built in a worker, never by the API
+
     with _GENERATING:
         path = generate(nominal_part(TestPartParams(part_r)), params, limits, progress)
     data = writer.write(path).encode()

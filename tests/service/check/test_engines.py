@@ -24,36 +24,30 @@ from tests.helpers.toolpaths import part_paths
 
 distributed = pytest.importorskip("distributed")
 
+pytestmark = pytest.mark.xdist_group("whole-part")
+
 
 @pytest.fixture(scope="module")
 def cluster():
-    c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None)
+    c = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
     yield c
     c.close()
 
 
-@pytest.fixture(scope="module")
-def local(part):
-    return {
-        name: run_check(p, CheckParams(5.0, grid_step=1.0), part, tile_points=40 * 40)
-        for name, p in part_paths().items()
-    }
-
-
 @pytest.mark.parametrize("name", ["ball", "tool changes"])
-def test_a_check_on_dask_is_the_local_one_bit_for_bit(part, cluster, local, name, tmp_path):
+def test_a_check_on_dask_is_the_local_one_bit_for_bit(part, cluster, untiled, name, tmp_path):
     engine = DaskTiles(cluster.scheduler_address, cache_dir=tmp_path / "nominal")
     try:
         res = run_check(part_paths()[name], CheckParams(5.0, grid_step=1.0), part, tile_points=40 * 40, engine=engine)
     finally:
         engine.close()
-    assert_same_check(res, local[name])
+    assert_same_check(res, untiled[name])
     assert (
-        res.timings["projection"] > 0 and res.counters["projected_points"] == local[name].counters["projected_points"]
+        res.timings["projection"] > 0 and res.counters["projected_points"] == untiled[name].counters["projected_points"]
     )
 
 
-def test_a_worker_killed_mid_check_and_the_check_completes(part, cluster, local):
+def test_a_worker_killed_mid_check_and_the_check_completes(part, cluster, untiled):
     engine = DaskTiles(cluster.scheduler_address)
     pids = [w.process.pid for w in cluster.workers.values()]
     seen = []
@@ -81,7 +75,7 @@ def test_a_worker_killed_mid_check_and_the_check_completes(part, cluster, local)
         os.kill(pids[0], 0)  # it did die
     ref = run_check(part_paths()["ball"], CheckParams(5.0, grid_step=1.0), part, tile_points=20 * 20)
     assert_same_check(res, ref)
-    assert_same_check(res, local["ball"])
+    assert_same_check(res, untiled["ball"])
 
 
 def test_a_scheduler_that_cannot_be_reached_is_an_engine_error(part):

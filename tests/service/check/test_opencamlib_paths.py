@@ -12,6 +12,9 @@ import pytest
 from service.toolpath.cutters import Tool, tool_from_json
 from tests.helpers.opencamlib import ocl_drop
 
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("opencamlib-paths")
+
 CUTTERS = {
     "BallCutter": tool_from_json({"shape": "ball", "diameter": 10.0}),
     "CylCutter": Tool("flat", 10.0),

@@ -10,10 +10,11 @@ import pytest
 from cad.layout import blend_radii, layout
 from service.check.params import Band, CheckParams
 from service.check.report import summarize
-from service.check.run import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE, run_check
+from service.check.run import run_check
+from service.check.statuses import EXCESS, GOUGE, IN_BAND, STATUSES, UNREACHABLE
 from service.errors import ParameterError
 from service.geometry.grid import grid_axes
-from service.toolpath.generate import zigzag
+from service.toolpath.generate.drop_zigzag import zigzag
 from tests.helpers.toolpaths import path_of, plane_zigzag
 
 R = 5.0

@@ -25,7 +25,7 @@ from service.toolpath.cutters import tool_from_json
 from service.toolpath.model import Toolpath
 from tests.helpers.toolpaths import part_paths, part_zigzag
 
-PARAMS = CheckParams(5.0, grid_step=1.0)
+PARAMS = CheckParams(5.0, grid_step=1.0)  # the shared baselines' (conftest.WHOLE)
 HOLDER = [{"diameter": 30, "length": 20}]
 
 
@@ -49,9 +49,13 @@ def all_paths() -> dict[str, Toolpath]:
     return {**part_paths(), "holders": with_holders()}
 
 
+pytestmark = pytest.mark.xdist_group("whole-part")
+
+
 @pytest.fixture(scope="module")
-def whole(part):
-    return {name: run_check(p, PARAMS, part, tile_points=10**9) for name, p in all_paths().items()}
+def whole(part, untiled):
+    """The untiled checks of every path: the shared ones (conftest), and the holders' here."""
+    return {**untiled, "holders": run_check(with_holders(), PARAMS, part, tile_points=10**9)}
 
 
 def decoded(file) -> pa.Table:

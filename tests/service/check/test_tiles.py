@@ -11,14 +11,7 @@ from service.toolpath.model import Toolpath
 from tests.helpers.checks import assert_same_check
 from tests.helpers.toolpaths import part_paths
 
-
-@pytest.fixture(scope="module")
-def untiled(part):
-    out = {}
-    for name, path in part_paths().items():
-        res = run_check(path, CheckParams(5.0, grid_step=1.0), part, tile_points=10**9)
-        out[name] = res
-    return out
+pytestmark = pytest.mark.xdist_group("whole-part")
 
 
 @pytest.mark.parametrize("name", ["ball", "tool changes"])

@@ -10,10 +10,14 @@ import pytest
 
 from cad.layout import layout
 from service.check.params import CheckParams
-from service.check.run import GOUGE, STATUSES, run_check
+from service.check.run import run_check
+from service.check.statuses import GOUGE, STATUSES
 from service.check.stored import load_result, save_result
 from service.check.view import OFF_PART, choose, choose_reference, stride_for, view_data
 from tests.helpers.toolpaths import path_of, plane_zigzag
+
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("view")
 
 R = 5.0
 

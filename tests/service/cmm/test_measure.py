@@ -28,7 +28,11 @@ from service.cmm.simulated import (
 )
 from service.errors import ParseError
 from service.geometry.projection import project_reference
-from service.toolpath.generate import GenerateParams, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams
+
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("cmm-measure")
 
 SIGMA = 0.002
 WINDOW = (15.0, 50.0, 125.0, 100.0)

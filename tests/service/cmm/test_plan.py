@@ -14,8 +14,12 @@ from service.cmm.params import PlanParams
 from service.cmm.plan import plan_csv, probe_plan, routes
 from service.errors import ParameterError, ParseError
 from service.toolpath.formats.gcode import write_gcode
-from service.toolpath.generate import GenerateParams, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams
 from tests.helpers.cli import millcert
+
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("cmm-plan")
 
 DOME_AND_GROOVES = (15.0, 50.0, 125.0, 100.0)  # the dome, the butterfly, and the grooves' ends
 

@@ -201,9 +201,11 @@ def test_technique_a_with_a_tapered_ball_checks_clean_in_the_groove(part):
     groove's foot along its walls, where the cone stands off them."""
     from service.check.certify import prepare
     from service.check.params import CheckRequest
-    from service.check.run import EXCESS, GOUGE, IN_BAND, UNREACHABLE, run_check
+    from service.check.run import run_check
+    from service.check.statuses import EXCESS, GOUGE, IN_BAND, UNREACHABLE
     from service.toolpath.formats.gcode import write_gcode
-    from service.toolpath.generate import GenerateParams, generate
+    from service.toolpath.generate.files import generate
+    from service.toolpath.generate.params import GenerateParams
 
     window, region = (78.0, 150.0, 102.0, 200.0), "80,152,100,198"
     gp = GenerateParams(tool_shape="tapered", tool_radius=1.0, taper_angle=5.0, flute_length=30.0, window=window,
@@ -228,9 +230,11 @@ def test_technique_a_with_a_drill_leaves_its_cusp(part):
     cusp between passes is its cone's closed form, (s / 2) / tan 30°."""
     from service.check.certify import prepare
     from service.check.params import CheckRequest
-    from service.check.run import GOUGE, run_check
+    from service.check.run import run_check
+    from service.check.statuses import GOUGE
     from service.toolpath.formats.gcode import write_gcode
-    from service.toolpath.generate import GenerateParams, generate
+    from service.toolpath.generate.files import generate
+    from service.toolpath.generate.params import GenerateParams
 
     window = (5.0, 33.0, 21.0, 44.0)  # the block top, 4 mm or more from its edge and from features
     gp = GenerateParams(tool_shape="drill", tool_radius=4.0, point_angle=60.0, step_over=1.0, window=window)

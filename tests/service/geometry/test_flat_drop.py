@@ -161,9 +161,11 @@ def test_technique_a_with_the_tool_checks_clean(part, tool):
     path is in the band."""
     from service.check.certify import prepare
     from service.check.params import CheckRequest
-    from service.check.run import GOUGE, IN_BAND, UNREACHABLE, run_check
+    from service.check.run import run_check
+    from service.check.statuses import GOUGE, IN_BAND, UNREACHABLE
     from service.toolpath.formats.gcode import write_gcode
-    from service.toolpath.generate import GenerateParams, generate
+    from service.toolpath.generate.files import generate
+    from service.toolpath.generate.params import GenerateParams
 
     window, region = (78.0, 150.0, 102.0, 200.0), "80,152,100,198"
     gp = GenerateParams(tool_shape=tool.shape, corner_radius=tool.corner_radius, window=window)
@@ -198,9 +200,11 @@ def test_technique_a_with_a_bull_nose_fits_its_step_over_to_the_dome(part):
     slopes."""
     from service.check.certify import prepare
     from service.check.params import CheckRequest
-    from service.check.run import EXCESS, GOUGE, IN_BAND, run_check
+    from service.check.run import run_check
+    from service.check.statuses import EXCESS, GOUGE, IN_BAND
     from service.toolpath.formats.gcode import write_gcode
-    from service.toolpath.generate import GenerateParams, generate
+    from service.toolpath.generate.files import generate
+    from service.toolpath.generate.params import GenerateParams
 
     window, region = (40.0, 75.0, 62.0, 97.0), "42,77,58,93"
     gp = GenerateParams(tool_shape="bull", corner_radius=2.0, window=window)

@@ -286,7 +286,8 @@ def test_three_tools_check_end_to_end(part):
     tools and the tool of each worst point; each tool's excess is judged for reach by its own shape."""
     from service.check.params import CheckParams
     from service.check.report import summarize
-    from service.check.run import EXCESS, IN_BAND, run_check
+    from service.check.run import run_check
+    from service.check.statuses import EXCESS, IN_BAND
     from service.toolpath.formats import read_toolpath
 
     path = read_toolpath(three_tool_apt())
@@ -483,7 +484,8 @@ def test_skip_tools_leaves_a_taps_moves_out(part):
     deviations are those of the program without the tap."""
     from service.check.certify import prepare
     from service.check.params import CheckRequest
-    from service.check.run import GOUGE, run_check
+    from service.check.run import run_check
+    from service.check.statuses import GOUGE
     from service.errors import ParameterError, ParseError
 
     lines = three_tool_gcode().decode().splitlines()

@@ -10,12 +10,17 @@ import pytest
 from cad.layout import layout
 from service.check.params import CheckParams
 from service.check.report import summarize
-from service.check.run import GOUGE, STATUSES, run_check
+from service.check.run import run_check
+from service.check.statuses import GOUGE, STATUSES
 from service.check.validation import CLASSES, experiment
 from service.errors import ParameterError
 from service.toolpath.formats.apt import read_apt, write_apt
 from service.toolpath.formats.gcode import read_gcode, write_gcode
-from service.toolpath.generate import GenerateParams, flat_step_over, generate
+from service.toolpath.generate.files import generate
+from service.toolpath.generate.params import GenerateParams, flat_step_over
+
+# its module-scoped fixtures are built once: every test of the module on one xdist worker
+pytestmark = pytest.mark.xdist_group("generate")
 
 R = 5.0
 MT = HC = 0.01
