@@ -25,6 +25,7 @@ from service import __version__
 from service.errors import MillcertError
 from service.runtime import tokens
 from service.runtime.jobs import PoolConfig, WorkerPool
+from service.runtime.readers import ReaderConfig, ReaderPool, ReadFailed
 from service.runtime.storage import Store
 
 
@@ -53,11 +54,16 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         nominal_cache_dir=settings.nominal_cache_dir,
     )
     pool = WorkerPool(config, store)
+    readers = ReaderPool(
+        ReaderConfig(settings.readers, settings.read_memory_bytes, settings.read_timeout_s, 4 * settings.queue_size)
+    )
+    readers.start()
     pool.start()
-    app.state.store, app.state.pool, app.state.settings = store, pool, settings
+    app.state.store, app.state.pool, app.state.readers, app.state.settings = store, pool, readers, settings
     try:
         yield
     finally:
+        readers.stop()
         pool.stop()
 
 
@@ -87,6 +93,7 @@ def create_app() -> FastAPI:
     app.add_exception_handler(RequestValidationError, problems.validation_handler)
     app.add_exception_handler(StarletteHTTPException, problems.http_handler)
     app.add_exception_handler(TaskFailed, problems.task_failed_handler)
+    app.add_exception_handler(ReadFailed, problems.read_failed_handler)
     app.add_exception_handler(Exception, problems.unhandled_handler)
     for module in (ops, testpart, toolpaths, reports, batches, plans, pages):
         app.include_router(module.router)

@@ -148,7 +148,7 @@ def _toolpath(args: argparse.Namespace) -> int:
 def _probe_plan(args: argparse.Namespace) -> int:
     import json
 
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.cmm.dmis import write_program
     from service.cmm.plan import plan_csv, plan_json, probe_plan
     from service.errors import MillcertError

@@ -16,7 +16,7 @@ PLAN_SKIP = ("grid_step", "chordal", "scallop", "lower", "upper", "iso_t", "regi
 
 def _load(args: argparse.Namespace) -> tuple:
     """(nominal part, plan dict, toolpath, tool radius) from a plan folder and its toolpath."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.geometry.nominal import nominal_part
 
     plan = json.loads((Path(args.plan) / "plan.json").read_text())

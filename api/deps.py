@@ -12,6 +12,7 @@ from fastapi import Depends, Request
 from api.settings import Settings, get_settings
 from service.check.params import CheckLimits
 from service.runtime.jobs import WorkerPool
+from service.runtime.readers import ReaderPool
 from service.runtime.storage import Store
 from service.toolpath.generate.params import GenerateLimits
 from service.toolpath.model import Limits
@@ -62,6 +63,11 @@ async def get_pool(request: Request) -> WorkerPool:
     return pool
 
 
+async def get_readers(request: Request) -> ReaderPool:
+    readers: ReaderPool = request.app.state.readers
+    return readers
+
+
 async def get_limits(settings: Annotated[Settings, Depends(settings_of)]) -> AllLimits:
     return limits_of(settings)
 
@@ -69,4 +75,5 @@ async def get_limits(settings: Annotated[Settings, Depends(settings_of)]) -> All
 SettingsDep = Annotated[Settings, Depends(settings_of)]
 StoreDep = Annotated[Store, Depends(get_store)]
 PoolDep = Annotated[WorkerPool, Depends(get_pool)]
+ReadersDep = Annotated[ReaderPool, Depends(get_readers)]
 LimitsDep = Annotated[AllLimits, Depends(get_limits)]

@@ -35,14 +35,14 @@ class _TooLarge(Exception):
     pass
 
 
-async def _send_413(send: Send, limit: int) -> None:
+async def _send_413(send: Send, limit: int, what: str) -> None:
     body = json.dumps(
         {
             "type": "urn:millcert:problem:limit",
             "title": "Payload too large",
             "status": 413,
-            "detail": f"the body is over the limit of {limit:,} bytes",
-            "limit": "max_upload_bytes" if limit > 2 * FORM_OVERHEAD else "max_body_bytes",
+            "detail": f"the body is over the limit of {limit:,} bytes ({what})",
+            "limit": what,
         }
     ).encode()
     await send(
@@ -71,12 +71,17 @@ class BodyLimit:
             await self.app(scope, receive, send)
             return
         path = scope["path"].rstrip("/")
-        limit = (
-            self.upload_bytes if path in UPLOAD_PATHS else self.batch_bytes if path in BATCH_PATHS else self.body_bytes
+        limit, what = (
+            (self.upload_bytes, "max_upload_bytes")
+            if path in UPLOAD_PATHS or path.endswith("/measurements") or path.endswith("/measure")
+            else (self.batch_bytes, "max_batch_bytes")
+            if path in BATCH_PATHS
+            else (self.body_bytes, "max_body_bytes")
         )
+        scope["millcert.limit_name"] = what
         declared = dict(scope["headers"]).get(b"content-length")
         if declared is not None and declared.isdigit() and int(declared) > limit:
-            await _send_413(send, limit)
+            await _send_413(send, limit, what)
             return
         seen = 0
         started = False
@@ -101,7 +106,7 @@ class BodyLimit:
             await self.app(scope, limited_receive, tracking_send)
         except _TooLarge:
             if not started:
-                await _send_413(send, limit)
+                await _send_413(send, limit, what)
 
 
 class SecurityHeaders:

@@ -143,8 +143,10 @@ async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
     # a bug: the traceback goes to the log under an id, the client gets the id, never the
     # exception's text (it may carry paths and internals)
     if request.scope.get("millcert.too_large"):  # the body limit, met inside a parser
-        limit = request.scope["millcert.too_large"]
-        return problem(413, "Payload too large", f"the body is over the limit of {limit:,} bytes", "limit")
+        limit, what = request.scope["millcert.too_large"], request.scope.get("millcert.limit_name", "max_body_bytes")
+        return problem(
+            413, "Payload too large", f"the body is over the limit of {limit:,} bytes ({what})", "limit", limit=what
+        )
     eid = new_error_id()
     log.error("error %s: %s %s", eid, request.method, request.url.path, exc_info=exc)
     return problem(
@@ -161,3 +163,12 @@ def task_failed(error: dict) -> JSONResponse:
 
 async def task_failed_handler(request: Request, exc: Exception) -> JSONResponse:
     return task_failed(getattr(exc, "problem", {}))
+
+
+async def read_failed_handler(request: Request, exc: Exception) -> JSONResponse:
+    """A reader process failed on a file (a bug there): its log has the traceback under the id."""
+    eid = getattr(exc, "error_id", new_error_id())
+    return problem(
+        500, "Internal error", f"the file could not be read; the server's log has the details under error id {eid}",
+        error_id=eid,
+    )  # fmt: skip

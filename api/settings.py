@@ -9,11 +9,12 @@ from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 from service.check.params import CheckLimits
+from service.runtime.readers import ReaderConfig
 from service.toolpath.generate.params import GenerateLimits
 from service.toolpath.model import Limits
 
 # the limits' defaults are the service's own (each documented where it is defined)
-_READ, _CHECK, _GENERATE = Limits(), CheckLimits(), GenerateLimits()
+_READ, _CHECK, _GENERATE, _READER = Limits(), CheckLimits(), GenerateLimits(), ReaderConfig()
 
 
 class Settings(BaseSettings):
@@ -28,6 +29,11 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
     workers: int = Field(2, ge=1, le=64, description="worker processes computing checks")
+    readers: int = Field(2, ge=1, le=64, description="reader processes reading uploaded files off the API process")
+    read_memory_bytes: int = Field(
+        _READER.memory_bytes, ge=256 << 20, description="address space of a reader process (a file needing more: 422)"
+    )
+    read_timeout_s: float = Field(_READER.timeout_s, gt=0, description="one file's reading (longer: 422)")
     queue_size: int = Field(16, ge=1, le=10_000, description="queued + running jobs before 503")
     max_upload_bytes: int = Field(_READ.max_bytes, ge=1024)
     max_toolpath_points: int = Field(_READ.max_points, ge=10)

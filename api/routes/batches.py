@@ -4,6 +4,9 @@ one report each, a summary table and a JUnit XML result for a CI gate
 
 from __future__ import annotations
 
+import asyncio
+import shutil
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
@@ -13,16 +16,16 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.auth import Caller, Reader, Submission, Submitter
-from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
+from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.problems import problem_of
-from api.routes.reports import UPLOAD_PROBLEMS, admit, prepare_upload, validated_query
+from api.routes.reports import UPLOAD_PROBLEMS, admit, read_staged, read_task, validated_query
 from api.schemas import PROBLEM, BatchList, BatchOut, BatchQuery
-from api.settings import Settings
-from api.uploads import read_body, read_files
+from api.uploads import body_to_file, form_files_to
 from service.check.params import CheckRequest
-from service.errors import BusyError, LimitError, MillcertError, StorageError
-from service.runtime.batches import ARCHIVE_TYPES, batch_junit, batch_view, summary_csv, unpack_zip
+from service.errors import BusyError, MillcertError, StorageError
+from service.runtime.batches import ARCHIVE_TYPES, batch_junit, batch_view, summary_csv
 from service.runtime.jobs import Task, WorkerPool
+from service.runtime.readers import ReaderPool, ReadTask
 from service.runtime.schema import ACTIVE
 from service.runtime.storage import Store
 
@@ -30,33 +33,37 @@ router = APIRouter(prefix="/v1/batches", tags=["batches"])
 BatchId = Annotated[str, PathParam(pattern="^[0-9a-f]{32}$", description="batch id")]
 
 
-def _items(
-    store: Store, files: list[tuple[str, bytes]], req: CheckRequest, settings: Settings, limits: AllLimits, tenant: str,
-    owner: str,
-) -> list[dict]:  # fmt: skip
-    """Each file read and stored as a queued report, or its problem; a store fault undoes the
-    reports made so far (nothing half-made)."""
+def _items(store: Store, reads: list[dict], tenant: str, owner: str) -> list[dict]:
+    """Each file read as a queued report made of its stage, or its problem; a store fault undoes
+    the reports made so far (nothing half-made)."""
     items: list[dict] = []
     try:
-        for name, data in files:
-            try:
-                if len(data) > settings.max_upload_bytes:
-                    raise LimitError(
-                        "max_upload_bytes", f"the file has {len(data):,} bytes, over {settings.max_upload_bytes:,}"
-                    )
-                path, request_doc, _ = prepare_upload(data, req, settings, limits)
-            except (StorageError, BusyError):
-                raise
-            except MillcertError as exc:
-                items.append({"name": name, "problem": problem_of(exc)})
+        for r in reads:
+            if "error" in r:
+                items.append({"name": r["name"], "problem": problem_of(r["error"])})
                 continue
-            items.append({"name": name, "report": store.create(request_doc, name, data, path, tenant, owner)})
+            rid = store.create_staged(r["request"], r["name"], Path(r["folder"]), tenant, owner)
+            items.append({"name": r["name"], "report": rid})
     except BaseException:
         for it in items:
             if "report" in it:
                 store.delete(it["report"])
         raise
     return items
+
+
+async def _read_each(readers: ReaderPool, staged: list[tuple[str, Path]], tasks: list[ReadTask]) -> list[dict]:
+    """The form's files read by the reader processes at once: each one's read, or its refusal."""
+
+    async def one(name: str, folder: Path, task: ReadTask) -> dict:
+        try:
+            return {"name": name, "folder": str(folder), **(await read_staged(readers, task))}
+        except (StorageError, BusyError):
+            raise
+        except MillcertError as exc:
+            return {"name": name, "error": exc}
+
+    return list(await asyncio.gather(*(one(n, f, t) for (n, f), t in zip(staged, tasks, strict=True))))
 
 
 @router.post(
@@ -91,33 +98,46 @@ async def create_batch(
     limits: LimitsDep,
     store: StoreDep,
     pool: PoolDep,
+    readers: ReadersDep,
     caller: Submission,
 ) -> JSONResponse:
     shared = q.model_dump(exclude_none=True, exclude={"name"})
     req, name = CheckRequest(**q.model_dump(exclude={"name"})), str(q.model_dump()["name"])
     kind = request.headers.get("content-type", "").split(";")[0].strip().lower()
-    if kind == "multipart/form-data":
-        files, fields = await read_files(request, settings.max_batch_bytes, settings.max_batch_files)
-        name = fields.pop("name", name)[:200]
-        if fields:
-            shared = {**shared, **fields}
-            req = validated_query(shared)
-    elif kind in ARCHIVE_TYPES or kind == "application/octet-stream":
-        data = await read_body(request, settings.max_batch_bytes, "max_batch_bytes")
-        files = await run_in_threadpool(
-            unpack_zip, data, settings.max_batch_files, settings.max_batch_bytes, settings.max_upload_bytes
-        )
-    else:
-        raise StarletteHTTPException(415, "a batch is a zip archive (application/zip) or a multipart form")
-    await admit(store, pool, settings, caller, sum(len(d) for _, d in files))
-    slot = pool.reserve(caller.tenant)  # one slot: the batch's checks run one after the other
+    folders: list[Path] = []  # what was staged: gone after, whatever happens
     try:
-        items = await run_in_threadpool(_items, store, files, req, settings, limits, caller.tenant, pool.instance)
-        request_doc = {"parameters": shared}
-        bid = await run_in_threadpool(store.create_batch, name, request_doc, items, caller.tenant)
-    except BaseException:
-        pool.release(slot)
-        raise
+        if kind == "multipart/form-data":
+            staged, fields = await form_files_to(
+                request, store.stage, settings.max_batch_bytes, settings.max_upload_bytes, settings.max_batch_files
+            )
+            folders += [f for _, f in staged]
+            name = fields.pop("name", name)[:200]
+            if fields:
+                shared = {**shared, **fields}
+                req = validated_query(shared)
+            tasks = [read_task("toolpath", f, req, limits, settings) for _, f in staged]
+            reads = await _read_each(readers, staged, tasks)
+        elif kind in ARCHIVE_TYPES or kind == "application/octet-stream":
+            archive = await run_in_threadpool(store.stage)
+            folders.append(archive)
+            await body_to_file(request, archive / "upload.bin", settings.max_batch_bytes, "max_batch_bytes")
+            # the archive unpacked, counted, sized and every file read by a reader process
+            reads = (await read_staged(readers, read_task("archive", archive, req, limits, settings)))["items"]
+        else:
+            raise StarletteHTTPException(415, "a batch is a zip archive (application/zip) or a multipart form")
+        size = sum((Path(r["folder"]) / "upload.bin").stat().st_size for r in reads if "folder" in r)
+        await admit(store, pool, settings, caller, size)
+        slot = pool.reserve(caller.tenant)  # one slot: the batch's checks run one after the other
+        try:
+            items = await run_in_threadpool(_items, store, reads, caller.tenant, pool.instance)
+            request_doc = {"parameters": shared}
+            bid = await run_in_threadpool(store.create_batch, name, request_doc, items, caller.tenant)
+        except BaseException:
+            pool.release(slot)
+            raise
+    finally:
+        for f in folders:
+            await run_in_threadpool(shutil.rmtree, f, True)
     reports = [it["report"] for it in items if "report" in it]
     if reports:
         pool.submit(Task("batch", bid, caller.tenant, {"items": reports}), slot)

@@ -5,6 +5,7 @@ the page's CSRF token, and answer with pages, not problem+json."""
 from __future__ import annotations
 
 import json
+import shutil
 from typing import Annotated
 
 from fastapi import APIRouter, Request
@@ -17,10 +18,10 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
 from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
-from api.deps import LimitsDep, PoolDep, SettingsDep, StoreDep
+from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
-from api.routes.reports import submit, validated_query
+from api.routes.reports import staged_upload, submit, validated_query
 from api.routes.testpart import part_file
 from api.routes.toolpaths import generate_file, toolpath_response
 from api.schemas import ToolpathBody
@@ -99,16 +100,21 @@ async def signout(request: Request, settings: SettingsDep) -> Response:
 
 @router.post("/form")
 async def form_submit(
-    request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep
+    request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep, readers: ReadersDep
 ) -> Response:
     try:
-        data, filename, fields = await read_form(request, settings.max_upload_bytes)
-        check_csrf(request, fields)
+        # the CSRF token (in the form's address) and the caller, before a byte of the body is read
+        check_csrf(request, dict(request.query_params))
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
-        fields.pop("csrf", None)
-        req = validated_query(fields)
-        rec = await submit(store, pool, (data, filename), req, settings, limits, caller)
-    except (MillcertError, RequestValidationError, StarletteHTTPException) as exc:
+        folder, filename, fields = await staged_upload(request, store, pool, settings)
+        try:
+            fields.pop("csrf", None)
+            req = validated_query(fields)
+        except BaseException:
+            await run_in_threadpool(shutil.rmtree, folder, True)
+            raise
+        rec = await submit(store, pool, readers, (folder, filename), req, settings, limits, caller)
+    except (MillcertError, RequestValidationError, StarletteHTTPException, TaskFailed) as exc:
         return await _error_page(request, exc)
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
 

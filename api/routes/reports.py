@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import asyncio
 import concurrent.futures as cf
+import dataclasses
 import json
+import shutil
 import time
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -20,19 +22,18 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.auth import Caller, Reader, Submission, Submitter
-from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
+from api.deps import AllLimits, LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import report_page
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
-from api.uploads import read_body, read_form
+from api.uploads import body_to_file, form_to_file
 from api.views import full_report, job_json, record
-from service.check.certify import parameters_of, prepare
-from service.check.cost import check_cost
 from service.check.params import CheckRequest
 from service.errors import BusyError, StorageError
+from service.runtime.database import fault
 from service.runtime.jobs import Task, WorkerPool
+from service.runtime.readers import ReaderPool, ReadTask
 from service.runtime.storage import JobRecord, Store
-from service.toolpath.model import Toolpath
 
 FILE_WAIT_S = 120.0  # a derived file is waited for this long, then 503 Retry-After
 HEARTBEAT_S = 15.0  # a followed job quiet this long gets a comment line
@@ -40,20 +41,6 @@ HEARTBEAT_S = 15.0  # a followed job quiet this long gets a comment line
 router = APIRouter(prefix="/v1/reports", tags=["reports"])
 REPORT_ID = PathParam(pattern="^[0-9a-f]{32}$", description="report id")
 ReportId = Annotated[str, REPORT_ID]
-
-
-def prepare_upload(
-    data: bytes, req: CheckRequest, settings: Settings, limits: AllLimits
-) -> tuple[Toolpath, dict[str, Any], bool]:
-    path, params = prepare(data, req, limits.toolpath)
-    n_grid = check_cost(path, params, limits.check)  # known before the part is built
-    request_doc = {
-        "check": params.as_json(),
-        "parameters": parameters_of(req, path, params),
-        "warnings": path.warnings[:50],
-    }
-    small = n_grid <= settings.sync_max_grid_points and len(path) <= settings.sync_max_toolpath_points
-    return path, request_doc, small
 
 
 def validated_query(fields: dict) -> CheckRequest:
@@ -91,28 +78,82 @@ async def admit(store: Store, pool: WorkerPool, settings: Settings, caller: Call
             )
 
 
+async def staged_upload(
+    request: Request, store: Store, pool: WorkerPool, settings: Settings
+) -> tuple[Path, str, dict[str, str]]:
+    """The request's upload streamed into a new staged folder (upload.bin): the raw body, or the
+    `file` part of a multipart form; (the folder, the file's name, the form's other fields). A
+    store that cannot be written is said before a byte is read (StorageError)."""
+    if pool.storage_error is not None:
+        raise pool.storage_error
+    folder = await run_in_threadpool(store.stage)
+    try:
+        if request.headers.get("content-type", "").startswith("multipart/form-data"):
+            filename, fields, _ = await form_to_file(request, folder / "upload.bin", settings.max_upload_bytes)
+            return folder, filename, fields
+        await body_to_file(request, folder / "upload.bin", settings.max_upload_bytes)
+        return folder, "", {}
+    except BaseException as exc:
+        await run_in_threadpool(shutil.rmtree, folder, True)
+        if isinstance(exc, OSError):
+            raise fault(exc, store.root) from exc
+        raise
+
+
+def read_task(kind: str, folder: Path, req: CheckRequest, limits: AllLimits, settings: Settings) -> ReadTask:
+    """What a reader process is to read in a staged folder, with the service's limits."""
+    archive = {
+        "max_files": settings.max_batch_files,
+        "max_bytes": settings.max_batch_bytes,
+        "max_file_bytes": settings.max_upload_bytes,
+    }
+    doc = {"toolpath": dataclasses.asdict(limits.toolpath), "check": dataclasses.asdict(limits.check)}
+    return ReadTask(kind, str(folder), dataclasses.asdict(req), doc, archive)
+
+
+async def read_staged(readers: ReaderPool, task: ReadTask) -> dict[str, Any]:
+    """The read of a staged upload by a reader process: its result, or the error that refuses
+    the file (raised here)."""
+    return await asyncio.wrap_future(readers.submit(task))
+
+
+def is_small(read: dict[str, Any], settings: Settings) -> bool:
+    """A job answered with its report at once (201), not followed (202)."""
+    return bool(
+        read["grid_points"] <= settings.sync_max_grid_points and read["points"] <= settings.sync_max_toolpath_points
+    )
+
+
 async def submit(
     store: Store,
     pool: WorkerPool,
-    upload: tuple[bytes, str],
+    readers: ReaderPool,
+    staged: tuple[Path, str],
     req: CheckRequest,
     settings: Settings,
     limits: AllLimits,
     caller: Caller,
 ) -> JobRecord:
-    """The stored job (done already when it was small). Raises BusyError when there is no
-    room (the queue's slot is taken before any work), StorageError when the store is full."""
-    data, filename = upload
-    await admit(store, pool, settings, caller, len(data))
-    slot = pool.reserve(caller.tenant)
+    """The stored job of a staged upload (folder, file name): read by a reader process, then
+    made a job whole (done already when it was small). Raises BusyError when there is no room
+    (the queue's slot is taken before any reading), StorageError when the store is full, and the
+    reader's refusal of the file. The stage is gone after, whatever happened."""
+    folder, filename = staged
     try:
-        path, request_doc, small = await run_in_threadpool(prepare_upload, data, req, settings, limits)
-        rid = await run_in_threadpool(store.create, request_doc, filename, data, path, caller.tenant, pool.instance)
-    except BaseException:
-        pool.release(slot)
-        raise
+        await admit(store, pool, settings, caller, (folder / "upload.bin").stat().st_size)
+        slot = pool.reserve(caller.tenant)
+        try:
+            read = await read_staged(readers, read_task("toolpath", folder, req, limits, settings))
+            rid = await run_in_threadpool(
+                store.create_staged, read["request"], filename, folder, caller.tenant, pool.instance
+            )
+        except BaseException:
+            pool.release(slot)
+            raise
+    finally:
+        await run_in_threadpool(shutil.rmtree, folder, True)  # (renamed away when it became a job)
     fut = pool.submit(Task("check", rid, caller.tenant), slot)
-    if small:
+    if is_small(read, settings):
         await finished(fut, settings.sync_timeout_s)
     return await run_in_threadpool(record, store, rid, caller.sees)
 
@@ -154,16 +195,18 @@ async def create_report(
     limits: LimitsDep,
     store: StoreDep,
     pool: PoolDep,
+    readers: ReadersDep,
     caller: Submission,
 ) -> JSONResponse:
     req = CheckRequest(**q.model_dump())
-    if request.headers.get("content-type", "").startswith("multipart/form-data"):
-        data, filename, fields = await read_form(request, settings.max_upload_bytes)
+    folder, filename, fields = await staged_upload(request, store, pool, settings)
+    try:
         if fields:
             req = validated_query({**q.model_dump(exclude_none=True), **fields})
-    else:
-        data, filename = await read_body(request, settings.max_upload_bytes), ""
-    rec = await submit(store, pool, (data, filename), req, settings, limits, caller)
+    except BaseException:
+        await run_in_threadpool(shutil.rmtree, folder, True)
+        raise
+    rec = await submit(store, pool, readers, (folder, filename), req, settings, limits, caller)
     headers = {"Location": f"/v1/reports/{rec.id}"}
     if rec.status == "done":
         return JSONResponse(await run_in_threadpool(full_report, store, rec), status_code=201, headers=headers)

@@ -8,9 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from cad.layout import FOOTPRINT
-from service.check.params import CheckLimits, CheckParams
-from service.check.run import TILE_POINTS
-from service.check.stream import RASTER_POINTS
+from service.check.params import RASTER_POINTS, TILE_POINTS, CheckLimits, CheckParams
 from service.errors import LimitError
 from service.geometry.grid import grid_axes
 from service.toolpath.model import Toolpath

@@ -32,6 +32,10 @@ class Tolerances:
 
 TOLERANCES = Tolerances()
 
+# how a check is cut up (and so what its memory is: service.check.cost)
+TILE_POINTS = 1 << 21  # grid points of a tile by default (2 million: rows of 1,000 to 10,000 points)
+RASTER_POINTS = 1 << 22  # cells of the maps' raster at most (2048 × 2048): the whole grid up to 0.1 mm
+
 
 @dataclass(frozen=True)
 class Band:

@@ -18,7 +18,7 @@ import numpy as np
 from numba import parallel_chunksize
 
 from service.check.engines import Engine, LocalTiles
-from service.check.params import TOLERANCES, CheckLimits, CheckParams, Tolerances
+from service.check.params import TILE_POINTS, TOLERANCES, CheckLimits, CheckParams, Tolerances
 from service.check.statuses import EXCESS, GOUGE, IN_BAND, NOT_CHECKABLE, UNCUT, UNREACHABLE
 from service.errors import LimitError, ParameterError
 from service.geometry.grid import grid_axes
@@ -175,7 +175,6 @@ def collisions_of(hits: dict[int, tuple], path: Toolpath, seg_end: np.ndarray, t
     return sorted(by_line.values(), key=lambda c: -c["depth"])[:MAX_COLLISIONS]
 
 
-TILE_POINTS = 1 << 21  # grid points of a tile by default (2 million: rows of 1,000 to 10,000 points)
 # each stage of a tile: its share of the tile's time (for progress) and the stage after it
 STAGES = {"z-buffer": 0.3, "nominal heights": 0.15, "projection": 0.3, "reachability": 0.25}
 

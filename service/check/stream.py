@@ -24,7 +24,7 @@ from typing import Unpack
 
 import numpy as np
 
-from service.check.params import TOLERANCES, CheckParams
+from service.check.params import RASTER_POINTS, TOLERANCES, CheckParams
 from service.check.run import Merge, RunOptions, Setup, Tile, no_points, run_tiles
 from service.check.stored import PointsParquet, ResultWriter, StoredResult, load_result, point_arrays
 from service.check.tally import Chunk, Tally
@@ -33,8 +33,6 @@ from service.errors import EngineError
 from service.geometry.grid import stride_for
 from service.geometry.nominal import NominalPart, nominal_part
 from service.toolpath.model import Toolpath
-
-RASTER_POINTS = 1 << 22  # cells of the maps' raster at most (2048 × 2048): the whole grid up to 0.1 mm
 
 
 def chunk_of(t: Tile, xs: np.ndarray, ys: np.ndarray) -> Chunk:

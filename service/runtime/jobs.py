@@ -75,7 +75,9 @@ def _die_with_parent(parent: int) -> None:
     """A worker must not outlive the service: it would write to jobs that a restarted
     service has already failed. SIGKILL on the parent's death (Linux), and a watchdog."""
     try:
-        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        libc = ctypes.CDLL("libc.so.6", use_errno=True)
+        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG
+        libc.prctl(15, b"millcert-worker")  # PR_SET_NAME: what top and ps -o comm show
     except (OSError, AttributeError):
         pass
 

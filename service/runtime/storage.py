@@ -137,39 +137,52 @@ class Store(Dispatchers, BatchRows):
 
     # --- rows --------------------------------------------------------------------------------
 
+    def stage(self) -> Path:
+        """A new folder for an upload and what is read of it (upload.bin, toolpath.npz), under a
+        hidden name beside the reports: `create_staged` makes it a job's; the start-up sweep
+        removes one that a killed process left."""
+        folder = self.reports / f".new-{uuid.uuid4().hex}"
+        try:
+            folder.mkdir()
+        except OSError as exc:
+            raise fault(exc, self.root) from exc
+        return folder
+
     def create(
         self, request: dict, filename: str, upload: bytes, path: Toolpath, tenant: str = "", owner: str = ""
     ) -> str:
-        """A queued job: its folder (upload and parsed toolpath) and its row, or neither."""
-        rid = uuid.uuid4().hex
-        folder, tmp = self.folder(rid), self.reports / f".new-{rid}"
+        """A queued job of these bytes and their toolpath: its folder and its row, or neither."""
+        staged = self.stage()
         try:
-            tmp.mkdir()
-            files = {"upload.bin": upload, "toolpath.npz": toolpath_bytes(path)}
-            for name, data in files.items():
-                write_atomic(tmp / name, data, fsync_dir=False)
-            sync_folder(tmp)
-            os.rename(tmp, folder)
-            digests = {n: hashlib.sha256(d).hexdigest() for n, d in files.items()}
+            write_atomic(staged / "upload.bin", upload, fsync_dir=False)
+            write_atomic(staged / "toolpath.npz", toolpath_bytes(path), fsync_dir=False)
+        except BaseException as exc:
+            shutil.rmtree(staged, ignore_errors=True)
+            if isinstance(exc, OSError):
+                raise fault(exc, self.root) from exc
+            raise
+        return self.create_staged(request, filename, staged, tenant, owner)
+
+    def create_staged(self, request: dict, filename: str, staged: Path, tenant: str = "", owner: str = "") -> str:
+        """A queued job of a staged folder (`stage`: its upload.bin and toolpath.npz, written
+        elsewhere — a reader process): the folder renamed into place, then its row, or neither."""
+        rid = uuid.uuid4().hex
+        folder = self.folder(rid)
+        try:
+            names = ("upload.bin", "toolpath.npz")
+            digests = {n: sha256_of(staged / n) for n in names}
+            size = sum((staged / n).stat().st_size for n in names)
+            sync_folder(staged)
+            os.rename(staged, folder)
             now = time.time()
             with self.connect() as db:
                 db.execute(
                     "INSERT INTO reports (id, tenant, created, updated, status, filename, request, files, bytes, "
                     "owner) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?)",
-                    (
-                        rid,
-                        tenant,
-                        now,
-                        now,
-                        filename[:200],
-                        json.dumps(request),
-                        json.dumps(digests),
-                        sum(map(len, files.values())),
-                        owner,
-                    ),
+                    (rid, tenant, now, now, filename[:200], json.dumps(request), json.dumps(digests), size, owner),
                 )
         except BaseException as exc:
-            shutil.rmtree(tmp, ignore_errors=True)
+            shutil.rmtree(staged, ignore_errors=True)
             shutil.rmtree(folder, ignore_errors=True)
             if isinstance(exc, OSError | sqlite3.Error):
                 raise fault(exc, self.root) from exc

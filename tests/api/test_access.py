@@ -145,6 +145,7 @@ def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(s
         assert "Check a toolpath" in page.text
         r = web.post(
             "/form",
+            params={"csrf": csrf},
             files={"file": ("p.nc", flat_zigzag_gcode())},
             data={**{k: str(v) for k, v in SMALL.items()}, "csrf": csrf},
             follow_redirects=False,

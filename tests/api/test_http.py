@@ -332,7 +332,7 @@ def test_unknown_report_is_404(client):
 
 def test_web_page(client):
     r = client.get("/")
-    assert r.status_code == 200 and '<form action="/form"' in r.text and "groove.tangent" in r.text
+    assert r.status_code == 200 and '<form action="/form?csrf=' in r.text and "groove.tangent" in r.text
     assert '<form action="/toolpath-form"' in r.text
     csrf = csrf_of(client)
     r = client.post(
@@ -345,6 +345,7 @@ def test_web_page(client):
     assert r.status_code == 422 and "scallop" in r.text
     r = client.post(
         "/form",
+        params={"csrf": csrf},
         files={"file": ("path.nc", flat_zigzag_gcode())},
         data={"tool_radius": "5", "grid_step": "1", "csrf": csrf},
         follow_redirects=False,
@@ -352,7 +353,12 @@ def test_web_page(client):
     assert r.status_code == 303 and r.headers["location"].startswith("/reports/")
     page = client.get(r.headers["location"]).text
     assert "Verdict" in page or "refresh" in page
-    r = client.post("/form", files={"file": ("bad.nc", b"G21\nG41 X1\n")}, data={"tool_radius": "5", "csrf": csrf})
+    r = client.post(
+        "/form",
+        params={"csrf": csrf},
+        files={"file": ("bad.nc", b"G21\nG41 X1\n")},
+        data={"tool_radius": "5", "csrf": csrf},
+    )
     assert r.status_code == 422 and "cutter" in r.text
     # without the page's token, a form post is refused (another site cannot post it)
     r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5"})

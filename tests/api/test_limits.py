@@ -40,7 +40,6 @@ def multipart_chunks(total: int):
     [
         ("/v1/reports", {}, lambda: chunks(60 * MB)),
         ("/v1/reports", {"content-type": "multipart/form-data; boundary=xx"}, lambda: multipart_chunks(60 * MB)),
-        ("/form", {"content-type": "multipart/form-data; boundary=xx"}, lambda: multipart_chunks(60 * MB)),
         ("/toolpath-form", {"content-type": "application/x-www-form-urlencoded"}, lambda: chunks(20 * MB)),
         ("/v1/toolpaths", {"content-type": "application/json"}, lambda: chunks(20 * MB)),
         ("/signin", {"content-type": "application/x-www-form-urlencoded"}, lambda: chunks(20 * MB)),
@@ -52,6 +51,23 @@ def test_a_chunked_body_stops_at_its_limit(server, path, headers, body):
     assert r.status_code == 413, (r.status_code, r.text[:300])
     assert r.headers["content-type"].startswith("application/problem+json") and "limit" in r.json()["detail"]
     assert rss(server.proc.pid) - before < 40 * MB  # the body was not read whole
+
+
+def test_a_form_post_without_its_csrf_token_is_refused_before_its_body_is_read(server):
+    """Eight anonymous 60 MiB posts of the web form: each a 403 at once, none of them read (the
+    CSRF token is in the form's address, checked before the body); with the page's token, the
+    same post meets the upload limit."""
+    before = rss(server.proc.pid)
+    multipart = {"content-type": "multipart/form-data; boundary=xx"}
+    for _ in range(8):
+        r = httpx.post(server.url + "/form", headers=multipart, content=multipart_chunks(60 * MB), timeout=120)
+        assert r.status_code == 403 and "CSRF" in r.text
+    assert rss(server.proc.pid) - before < 40 * MB
+    with server.client() as web:
+        csrf = csrf_of(web)
+        r = web.post("/form", params={"csrf": csrf}, headers=multipart, content=multipart_chunks(60 * MB))
+        assert r.status_code == 413 and "max_upload_bytes" in r.text
+    assert rss(server.proc.pid) - before < 40 * MB
 
 
 @pytest.mark.parametrize("path", ["/v1/toolpaths", "/toolpath-form", "/signin"])
@@ -166,6 +182,7 @@ def test_the_web_form_takes_a_region(client):
     csrf = csrf_of(client)
     r = client.post(
         "/form",
+        params={"csrf": csrf},
         files={"file": ("p.nc", flat_zigzag_gcode(x0=0, x1=8, y0=0, y1=8))},
         data={**{k: str(v) for k, v in SMALL.items()}, "region": "2,2,6,6", "csrf": csrf},
         follow_redirects=True,

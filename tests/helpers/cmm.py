@@ -30,7 +30,7 @@ def measured_dome(client, field="thermal", tolerance=0.005, asked=DOME):
     body = client.get(plan["links"]["plan"]).json()
     P = np.array([q["P"] for q in body["points"]])
     n = np.array([q["n"] for q in body["points"]])
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.cmm.simulated import simulated_for
 

@@ -97,18 +97,18 @@ class Server:
     def __exit__(self, *exc) -> None:
         self.stop()
 
-    def children(self) -> list[int]:
-        """Worker processes (multiprocessing spawn children) of the server."""
+    def children(self, name: str = "millcert-worker") -> list[int]:
+        """The server's worker processes (or, by name, its millcert-reader processes)."""
         out = []
         for p in Path("/proc").iterdir():
             if not p.name.isdigit():
                 continue
             try:
                 stat = (p / "stat").read_text().rsplit(")", 1)[1].split()
-                cmd = (p / "cmdline").read_bytes()
+                comm = (p / "comm").read_text().strip()
             except OSError:
                 continue
-            if self.proc is not None and int(stat[1]) == self.proc.pid and b"spawn_main" in cmd:
+            if self.proc is not None and int(stat[1]) == self.proc.pid and comm == name:
                 out.append(int(p.name))
         return out
 

@@ -199,7 +199,7 @@ def test_technique_a_with_a_tapered_ball_checks_clean_in_the_groove(part):
     length) and checked back: no gouge, no excess — its passes include those where its tip is
     at a wall's foot and its cone at the wall's top — and what it leaves unreachable is the
     groove's foot along its walls, where the cone stands off them."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.check.statuses import EXCESS, GOUGE, IN_BAND, UNREACHABLE
@@ -228,7 +228,7 @@ def test_technique_a_with_a_tapered_ball_checks_clean_in_the_groove(part):
 def test_technique_a_with_a_drill_leaves_its_cusp(part):
     """Technique a with a 60° drill at a 1 mm step-over on the block top: no gouge, and the
     cusp between passes is its cone's closed form, (s / 2) / tan 30°."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.check.statuses import GOUGE

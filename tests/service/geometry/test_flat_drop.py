@@ -159,7 +159,7 @@ def test_technique_a_with_the_tool_checks_clean(part, tool):
     flat step-over of the tool's own profile), and the inside of the tangent groove (radius
     R: a ball of R fits it exactly) unreachable for the tool's flat bottom, where the ball's
     path is in the band."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.check.statuses import GOUGE, IN_BAND, UNREACHABLE
@@ -198,7 +198,7 @@ def test_technique_a_with_a_bull_nose_fits_its_step_over_to_the_dome(part):
     finds no excess (what is above the band is only what the tool cannot reach) and no gouge,
     where the flat step-over of the tool's plane (6.4 mm) leaves millimetre cusps on the
     slopes."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.check.statuses import EXCESS, GOUGE, IN_BAND

@@ -322,7 +322,7 @@ def test_three_tools_check_end_to_end(part):
 def test_gcode_tool_changes_resolve_through_the_posts_comments_or_a_table(part):
     """T… M6 with Fusion's tool comments: the same deviations as the APT program's CUTTERs;
     with a table instead, the table's tools; a T number nothing defines: 422 with its line."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.errors import ParseError
@@ -349,7 +349,7 @@ def test_gcode_tool_changes_resolve_through_the_posts_comments_or_a_table(part):
 
 
 def test_a_drill_in_the_posts_list_is_its_point_and_a_tap_is_refused_with_its_line():
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.errors import ParseError
 
@@ -385,7 +385,7 @@ def test_tool_specs():
 def test_heidenhain_tool_calls_take_the_table():
     """TOOL CALL n changes to T number n: a table gives each its cutter; one TOOL CALL and a
     tool_radius stand for the program's only ball, as before."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.errors import ParseError
 
@@ -482,7 +482,7 @@ def test_skip_tools_leaves_a_taps_moves_out(part):
     tap's line and the hint; with skip_tools=2 its moves are left out (no segment joins
     across them: no gouge), the warning names T2 and its lines, and the other two tools'
     deviations are those of the program without the tap."""
-    from service.check.certify import prepare
+    from service.check.admission import prepare
     from service.check.params import CheckRequest
     from service.check.run import run_check
     from service.check.statuses import GOUGE

@@ -1,0 +1,240 @@
+"""A check's request made checkable without the part, so that it can run where the upload is
+read (a reader process, the command line): the toolpath read strictly, its tools resolved,
+the parameters validated and the check's cost estimated (refused before it is queued)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import asdict
+
+import numpy as np
+
+from cad.layout import FEATURES, TestPartParams
+from service.check.cost import check_cost
+from service.check.params import CheckLimits, CheckParams, CheckRequest, skip_numbers
+from service.errors import ParameterError, ParseError, ParseIssue
+from service.toolpath.cutters import ball, parse_tool, parse_tool_table, tools_from_comments
+from service.toolpath.formats import read_toolpath
+from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indices
+
+
+def admit(
+    data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS, check_limits: CheckLimits = CheckLimits()
+) -> tuple[Toolpath, dict, int]:
+    """(the toolpath, the job's stored request, its grid points) of a file and a request, or the
+    error that refuses them (ParseError, ParameterError, LimitError)."""
+    path, params = prepare(data, req, limits)
+    n_grid = check_cost(path, params, check_limits)  # known before the part is built
+    request_doc = {"check": params.as_json(), "parameters": parameters_of(req, path, params),
+                   "warnings": path.warnings[:50]}  # fmt: skip
+    return path, request_doc, n_grid
+
+
+def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
+    """Read and validate (the request's own bounds were checked when it was made): raises
+    ParseError, ParameterError, LimitError, GeometryError."""
+    band = req.band()
+    path = read_toolpath(
+        data,
+        format=req.format,
+        units=req.units,
+        reference=req.reference,
+        tool_radius=req.tool_radius,
+        chord_tolerance=req.chord_tolerance,
+        limits=limits,
+        dialect=req.dialect,
+    )
+    resolve_tools(path, req, data)
+    if path.tools:
+        first = path.tools[0]
+        if req.tool_radius is not None and abs(first.rho_max - req.tool_radius) > 1e-6:
+            raise ParameterError(
+                "tool_radius", f"the tool is {first.describe()} (radius {first.rho_max:g} mm): give no other"
+            )
+        path.tool_radius = first.rho_max
+    radius = req.tool_radius if req.tool_radius is not None and not path.tools else path.tool_radius
+    if radius is None:
+        raise ParameterError("tool_radius", "required: the file does not give its tool (no CUTTER/TLDATA record)")
+    if req.tool_radius is None:  # the file's value is held to the bounds of the parameter
+        try:
+            dataclasses.replace(req, tool_radius=radius)
+        except ParameterError as exc:
+            raise ParameterError("tool_radius", f"the file's tool: {exc.message}") from None
+    try:
+        part_params = TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
+    except ValueError as exc:
+        raise ParameterError(
+            "part_tool_radius", f"{exc} (give part_tool_radius to check against another part)"
+        ) from None
+    params = CheckParams(
+        tool_radius=float(radius),
+        grid_step=float(req.grid_step),
+        band=band,
+        part=part_params,
+        window=region_of(req.region),
+        features=features_of(req.features),
+    )
+    return path, params
+
+
+def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
+    """The cutter of every point: the file's own (APT CUTTER), a G-code program's T numbers
+    through the request's tool table or else the post's tool comments, or the request's one
+    tool; sets path.tools and path.tool (none of them: one ball of tool_radius, as before).
+    A T number nothing defines is a 422 with its line."""
+    tool = parse_tool(req.tool) if req.tool else None
+    table = parse_tool_table(req.tools) if req.tools else None
+    if path.tools:
+        if tool is not None or table is not None:
+            raise ParameterError("tool" if tool else "tools", "the file defines its cutters (CUTTER/TLDATA): give none")
+        return
+    calls = path.tool_calls or []
+    if not calls:
+        if table is not None:
+            raise ParameterError("tools", "the program changes no tool (no T… M6): give one tool with tool=")
+        if tool is not None:
+            path.tools, path.tool = [tool], np.zeros(len(path), np.int64)
+        return
+    scale = 25.4 if path.source_units == "inch" else 1.0
+    comments = tools_from_comments(data.decode("utf-8", "replace"), scale) if table is None else {}
+    numbers = {n for _, n, _ in calls}
+    skip = skip_numbers(req.skip_tools)
+    if skip - numbers:
+        listed = ", ".join(f"T{n}" for n in sorted(numbers))
+        raise ParameterError(
+            "skip_tools", f"{', '.join(f'T{n}' for n in sorted(skip - numbers))}: not in the program ({listed})"
+        )
+    tools: list = []
+    changes: list[tuple[int, int]] = []
+    issues = []
+    for first, number, line in calls:
+        if number in skip:
+            changes.append((first, SKIPPED))
+            continue
+        found = table.get(number) if table is not None else comments.get(number)
+        if isinstance(found, str) and len(numbers) == 1 and tool is not None:
+            found = None  # a comment that cannot define the only tool: the request's tool is it
+        if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
+            # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
+            found = tool if tool is not None else ball(float(req.tool_radius))  # type: ignore[arg-type]
+        if found is None and len(numbers) == 1 and table is None:
+            # the program's only tool, undescribed: as for a file without any tool
+            raise ParameterError(
+                "tool_radius",
+                f"required: the program's only tool, T{number} (line {line}), has no definition and no tool "
+                "comment of the post names it: give tool_radius for a ball, or tool= for another cutter",
+            )
+        if isinstance(found, str) or found is None:
+            why = found or f"T{number} has no definition: give it in the tools table"
+            if found is None and table is None:
+                why += " (no tool comment of the post names it"
+                why += "; tool and tool_radius stand for a program's only tool)"
+            why += f"; or skip_tools={number} leaves its moves out of the check"
+            issues.append(ParseIssue(line, 1, "tool-undefined" if found is None else "tool-unsupported", why))
+            continue
+        if found not in tools:
+            tools.append(found)
+        changes.append((first, tools.index(found)))
+    if issues:
+        raise ParseError(issues, path.source_format or "gcode")
+    if changes[0][0] > 0:  # moves before the first change: the tool already in the spindle
+        before = np.nonzero(~path.rapid[: changes[0][0]])[0]
+        if len(before):
+            line = int(path.line[before[0]])
+            if tool is None:
+                raise ParseError(
+                    [
+                        ParseIssue(
+                            line,
+                            1,
+                            "tool-unknown",
+                            "a feed move before the first tool change (T… M6): give the tool in the spindle with tool=",
+                        )
+                    ],  # fmt: skip
+                    path.source_format or "gcode",
+                )
+            tools.insert(0, tool)
+            changes = [(0, 0)] + [(f, i + 1 if i != SKIPPED else i) for f, i in changes]
+    path.tools, path.tool = tools, tool_indices(changes, len(path))
+    if skip:
+        _leave_out(path, skip, calls)
+
+
+SKIPPED = -1  # the tool index of the moves of a skipped tool
+
+
+def _leave_out(path: Toolpath, skip: set[int], calls: list[tuple[int, int, int]]) -> None:
+    """Remove the moves of the skipped tools (a kept move after them starts a new pass: no
+    segment joins across them), with one warning per tool saying what was left out."""
+    assert path.tool is not None
+    keep = path.tool != SKIPPED
+    if not keep.any():
+        raise ParameterError("skip_tools", "every move of the program is of a skipped tool: nothing left to check")
+    said: list[str] = []
+    for number in sorted(skip):
+        firsts = [f for f, n, _ in calls if n == number]
+        mine = np.zeros(len(path), bool)
+        for f in firsts:
+            nxt = [g for g, _, _ in calls if g > f]
+            mine[f : min(nxt) if nxt else len(path)] = True
+        mine &= ~keep
+        lines = path.line[mine]
+        if len(lines):
+            said.append(
+                f"T{number} left out as asked (skip_tools): {int(mine.sum()):,} moves, lines "
+                f"{int(lines.min())}-{int(lines.max())}, not checked"
+            )
+    path.warnings[:0] = said  # first: the report keeps the first 50 warnings
+    after = np.zeros(len(path), bool)
+    after[1:] = ~keep[:-1]
+    path.breaks = (path.breaks | after)[keep]
+    path.points, path.rapid, path.feed, path.line = (
+        path.points[keep],
+        path.rapid[keep],
+        path.feed[keep],
+        path.line[keep],
+    )
+    path.tool = path.tool[keep]
+    path.tool_calls = None
+    if len(path.breaks):
+        path.breaks[0] = True
+
+
+def region_of(text: str | None) -> tuple[float, float, float, float] | None:
+    """`x0,y0,x1,y1` (mm) as a window, checked: four finite numbers, x0 < x1, y0 < y1."""
+    if text is None:
+        return None
+    try:
+        x0, y0, x1, y1 = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ParameterError("region", f"give four numbers x0,y0,x1,y1 in mm, got {text[:60]!r}") from None
+    if not all(math.isfinite(v) and abs(v) <= 1e5 for v in (x0, y0, x1, y1)):
+        raise ParameterError("region", "the numbers must be finite and within 100 m")
+    if not (x0 < x1 and y0 < y1):
+        raise ParameterError("region", f"needs x0 < x1 and y0 < y1, got {text[:60]!r}")
+    return x0, y0, x1, y1
+
+
+def features_of(text: str | None) -> tuple[str, ...] | None:
+    """Comma-separated feature ids, each one of the test part's."""
+    if text is None:
+        return None
+    known = [f.id for f in FEATURES]
+    wanted = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
+    bad = [f for f in wanted if f not in known]
+    if bad or not wanted:
+        raise ParameterError("features", f"unknown feature {bad[0] if bad else '(none)'!r}: one of {', '.join(known)}")
+    return wanted
+
+
+def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dict:
+    return {
+        **{k: v for k, v in asdict(req).items()},
+        "format": path.source_format,
+        "units": path.source_units,
+        "reference": path.reference,
+        "dialect": path.dialect,
+        "program": path.program,
+        **{k: v for k, v in params.as_json().items() if k not in ("window", "features")},  # coverage has those
+    }
