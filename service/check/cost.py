@@ -23,6 +23,20 @@ BYTES_PER_TILE_POINT = 220
 BYTES_PER_RASTER_CELL = 80
 
 
+# what a report's files take, measured (whole-part reports at 1, 0.5 and 0.25 mm: 40,401 to
+# 641,601 points): points.csv 78 bytes a point, points.parquet 1.5, result.npz 0.1; the 3D view
+# 31 a point up to its 4.9 MB; report.json, maps and renders some 400 KB
+FILE_BYTES_PER_POINT = 80
+VIEW_BYTES_PER_POINT, VIEW_BYTES_MAX = 32, 5 << 20
+FILE_BYTES_FIXED = 512 << 10
+
+
+def files_estimate(n_grid: int) -> int:
+    """The bytes a report of n_grid points will write, a little over (reserved of its tenant's
+    quota at admission, given back as they are written)."""
+    return FILE_BYTES_PER_POINT * n_grid + min(VIEW_BYTES_PER_POINT * n_grid, VIEW_BYTES_MAX) + FILE_BYTES_FIXED
+
+
 def grid_size(params: CheckParams) -> int:
     """Grid points of the check: the block's footprint, or the window, at the grid step."""
     x0, y0, x1, y1 = FOOTPRINT

@@ -17,11 +17,11 @@ from pathlib import Path
 from typing import Any
 
 from service.errors import StorageError
-from service.runtime.schema import version_4
+from service.runtime.schema import version_4, version_5
 
 log = logging.getLogger("millcert.storage")
 
-SCHEMA_VERSION = 4  # SQLite's PRAGMA user_version; PostgreSQL's is Alembic's revision
+SCHEMA_VERSION = 5  # SQLite's PRAGMA user_version; PostgreSQL's is Alembic's revision
 
 
 def fault(exc: BaseException, root: Path | None = None) -> StorageError:
@@ -121,10 +121,28 @@ class Database:
         finally:
             conn.close()
 
+    @contextmanager
+    def locked(self, key: str) -> Iterator[Any]:
+        """One connection in a transaction holding the lock of `key` (a tenant's) to its end:
+        what it reads and writes under the key is never interleaved with another process's
+        (PostgreSQL: an advisory lock of the transaction; SQLite: its write lock, BEGIN IMMEDIATE)."""
+        with self.connect() as db:
+            if self.postgres:
+                db.execute("BEGIN")
+                db.execute("SELECT pg_advisory_xact_lock(hashtext(?))", (key,))
+            else:
+                db.execute("BEGIN IMMEDIATE")
+            try:
+                yield db
+                db.execute("COMMIT")
+            except BaseException:
+                db.execute("ROLLBACK")
+                raise
+
 
 def make_schema(db: sqlite3.Connection) -> None:
-    """The SQLite schema made on a new database (one process makes it; the others wait, then
-    see it made). A database of an older schema, which no release of the store wrote, is refused."""
+    """The SQLite schema made on a new database, or a version-4 one brought to version 5 (one
+    process does it; the others wait, then see it done). A database of another schema is refused."""
     version = db.execute("PRAGMA user_version").fetchone()[0]
     if version == SCHEMA_VERSION:
         return
@@ -135,14 +153,15 @@ def make_schema(db: sqlite3.Connection) -> None:
         version = db.execute("PRAGMA user_version").fetchone()[0]
         if version == 0 and db.execute("SELECT name FROM sqlite_master WHERE name = 'reports'").fetchone():
             version = -1  # a reports table of no version: not made by this store
-        if version not in (0, SCHEMA_VERSION):
+        if version not in (0, 4, SCHEMA_VERSION):
             raise StorageError(
                 "io", f"the store's schema is version {version}, not {SCHEMA_VERSION}: make a new data folder"
             )
-        if version == 0:
-            for statement in version_4("sqlite"):  # one by one: executescript would commit
+        steps = {0: (version_4, version_5), 4: (version_5,), SCHEMA_VERSION: ()}[version]
+        for step in steps:
+            for statement in step("sqlite"):  # one by one: executescript would commit
                 db.execute(statement)
-            db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
+        db.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
         db.execute("COMMIT")
     except BaseException:
         db.execute("ROLLBACK")

@@ -74,5 +74,33 @@ def version_4(dialect: str) -> list[str]:
     ]
 
 
-# the tables in the reverse of their creation (version_4's order), as a downgrade drops them
+def version_5(dialect: str) -> list[str]:
+    """What version 5 adds to version 4: the web page's sessions (a cookie's secret, stored
+    hashed, made from a token, with its CSRF token and its end), each job's bytes reserved of its
+    tenant's quota for the files it has still to write (reports.reserved), and the tenants' rates
+    (a token bucket each: shared by every API process of the store)."""
+    if dialect not in DIALECTS:
+        raise ValueError(f"unknown dialect {dialect!r}: one of {', '.join(DIALECTS)}")
+    time = "REAL" if dialect == "sqlite" else "DOUBLE PRECISION"
+    big = "INTEGER" if dialect == "sqlite" else "BIGINT"
+    return [
+        f"""CREATE TABLE IF NOT EXISTS sessions (
+    id TEXT PRIMARY KEY,
+    token TEXT NOT NULL,
+    csrf TEXT NOT NULL,
+    created {time} NOT NULL,
+    expires {time} NOT NULL
+)""",
+        "CREATE INDEX IF NOT EXISTS sessions_token ON sessions (token)",
+        f"ALTER TABLE reports ADD COLUMN reserved {big} NOT NULL DEFAULT 0",
+        f"""CREATE TABLE IF NOT EXISTS rates (
+    tenant TEXT PRIMARY KEY,
+    level {time} NOT NULL,
+    at {time} NOT NULL
+)""",
+    ]
+
+
+# the tables in the reverse of their creation (versions 4 and 5), as a downgrade drops them
+TABLES_5 = ("rates", "sessions")  # and reports.reserved
 TABLES = ("dispatchers", "batches", "meta", "tokens", "reports")

@@ -39,7 +39,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from service.errors import StorageError
+from service.errors import BusyError, StorageError
 from service.runtime.batch_rows import BatchRows
 from service.runtime.database import fault
 from service.runtime.dispatchers import Dispatchers
@@ -73,6 +73,36 @@ class JobRecord:
     bytes: int = 0
 
 
+def usage_of(db: Any, tenant: str) -> tuple[int, int]:
+    """(bytes stored and reserved, jobs queued or running) of a tenant, on a connection."""
+    size, active = db.execute(
+        "SELECT COALESCE(SUM(bytes + reserved), 0), COALESCE(SUM(CASE WHEN status IN ('queued', 'running') "
+        "THEN 1 ELSE 0 END), 0) FROM reports WHERE tenant = ?",
+        (tenant,),
+    ).fetchone()
+    return int(size), int(active)
+
+
+@dataclass(frozen=True)
+class Admission:
+    """What a job is admitted under: `reserve` bytes held of its tenant's quota for the files it
+    will write (its report, maps, points), the tenant's `quota` (0: none) and share of the
+    queue, `tenant_jobs` (0: none)."""
+
+    reserve: int = 0
+    quota: int = 0
+    tenant_jobs: int = 0
+
+    def check(self, db: Any, tenant: str, size: int) -> None:
+        if not (self.quota or self.tenant_jobs):
+            return
+        used, active = usage_of(db, tenant)
+        if self.quota and used + size + self.reserve > self.quota:
+            raise StorageError("full", f"your storage quota of {self.quota:,} bytes is used: delete reports")
+        if self.tenant_jobs and active >= self.tenant_jobs:
+            raise BusyError("tenant", f"{self.tenant_jobs} jobs of yours are queued or running already", retry_after=10)
+
+
 class Store(Dispatchers, BatchRows):
     """The jobs and their reports: a row each in the database, a folder each for their files."""
 
@@ -104,19 +134,21 @@ class Store(Dispatchers, BatchRows):
         sync_folder(target.parent)
         return sha256_of(target)
 
-    def add_files(self, report_id: str, digests: dict[str, str]) -> None:
+    def add_files(self, report_id: str, digests: dict[str, str], complete: bool = False) -> None:
         """Record the checksums of files written to a report's folder (any state); its
-        retention counts from then (a report is not deleted while its files are made)."""
+        retention counts from then (a report is not deleted while its files are made). What they
+        add to its bytes comes off its reservation (all of it once the report is `complete`)."""
         folder = self.folder(report_id)
         with self.connect() as db:
-            row = db.execute("SELECT files FROM reports WHERE id = ?", (report_id,)).fetchone()
+            row = db.execute("SELECT files, bytes, reserved FROM reports WHERE id = ?", (report_id,)).fetchone()
             if row is None:
                 return
             files = {**json.loads(row[0]), **digests}
             size = sum((folder / n).stat().st_size for n in files if (folder / n).exists())
+            reserved = 0 if complete else max(0, int(row[2]) - max(0, size - int(row[1])))
             db.execute(
-                "UPDATE reports SET files = ?, bytes = ?, updated = ? WHERE id = ?",
-                (json.dumps(files), size, time.time(), report_id),
+                "UPDATE reports SET files = ?, bytes = ?, reserved = ?, updated = ? WHERE id = ?",
+                (json.dumps(files), size, reserved, time.time(), report_id),
             )
 
     def verified(self, rec: JobRecord, name: str) -> Path:
@@ -163,24 +195,39 @@ class Store(Dispatchers, BatchRows):
             raise
         return self.create_staged(request, filename, staged, tenant, owner)
 
-    def create_staged(self, request: dict, filename: str, staged: Path, tenant: str = "", owner: str = "") -> str:
+    def create_staged(
+        self,
+        request: dict,
+        filename: str,
+        staged: Path,
+        tenant: str = "",
+        owner: str = "",
+        admission: Admission | None = None,
+    ) -> str:
         """A queued job of a staged folder (`stage`: its upload.bin and toolpath.npz, written
-        elsewhere — a reader process): the folder renamed into place, then its row, or neither."""
+        elsewhere — a reader process): the folder renamed into place, then its row, or neither.
+        With an `admission`, the job is admitted under its tenant's lock: its bytes and those it
+        reserves for its files within the tenant's quota (else StorageError "full"), its tenant's
+        jobs within their share (else BusyError): concurrent posts, through any API process,
+        cannot overshoot."""
         rid = uuid.uuid4().hex
         folder = self.folder(rid)
+        adm = admission or Admission()
         try:
             names = ("upload.bin", "toolpath.npz")
             digests = {n: sha256_of(staged / n) for n in names}
             size = sum((staged / n).stat().st_size for n in names)
             sync_folder(staged)
-            os.rename(staged, folder)
             now = time.time()
-            with self.connect() as db:
+            with self.locked(f"tenant:{tenant}") as db:
+                adm.check(db, tenant, size)
+                os.rename(staged, folder)
                 db.execute(
                     "INSERT INTO reports (id, tenant, created, updated, status, filename, request, files, bytes, "
-                    "owner) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?)",
-                    (rid, tenant, now, now, filename[:200], json.dumps(request), json.dumps(digests), size, owner),
-                )
+                    "owner, reserved) VALUES (?, ?, ?, ?, 'queued', ?, ?, ?, ?, ?, ?)",
+                    (rid, tenant, now, now, filename[:200], json.dumps(request), json.dumps(digests), size, owner,
+                     adm.reserve),
+                )  # fmt: skip
         except BaseException as exc:
             shutil.rmtree(staged, ignore_errors=True)
             shutil.rmtree(folder, ignore_errors=True)
@@ -211,7 +258,10 @@ class Store(Dispatchers, BatchRows):
         return {r[0]: r[1] for r in rows}
 
     def update(self, report_id: str, **fields: Any) -> bool:
-        """Change a queued or running job; False (and nothing written) once it has ended."""
+        """Change a queued or running job; False (and nothing written) once it has ended. A job
+        that ends other than done gives back what it reserved of its tenant's quota."""
+        if fields.get("status") not in (None, "queued", "running", "done"):
+            fields = {**fields, "reserved": 0}
         cols, vals = [], []
         for k, v in fields.items():
             if k in ("summary", "error", "request"):
@@ -281,14 +331,26 @@ class Store(Dispatchers, BatchRows):
         return [_record(r) for r in rows]
 
     def usage(self, tenant: str) -> tuple[int, int]:
-        """(bytes stored, jobs queued or running) of a tenant."""
+        """(bytes stored and reserved, jobs queued or running) of a tenant."""
         with self.connect() as db:
-            size, active = db.execute(
-                "SELECT COALESCE(SUM(bytes), 0), COALESCE(SUM(CASE WHEN status IN ('queued', 'running') THEN 1 "
-                "ELSE 0 END), 0) FROM reports WHERE tenant = ?",
-                (tenant,),
-            ).fetchone()
-        return int(size), int(active)
+            return usage_of(db, tenant)
+
+    def take_rate(self, tenant: str, per_minute: int) -> float:
+        """One submission of the tenant's token bucket (`per_minute`, bursts of as many), kept
+        in the store for every API process of it: 0, or the seconds to wait for the next one."""
+        rate = per_minute / 60.0
+        with self.locked(f"rate:{tenant}") as db:
+            row = db.execute("SELECT level, at FROM rates WHERE tenant = ?", (tenant,)).fetchone()
+            now = time.time()
+            level = float(per_minute) if row is None else min(float(per_minute), row[0] + (now - row[1]) * rate)
+            wait = 0.0 if level >= 1.0 else (1.0 - level) / rate
+            level = level - 1.0 if level >= 1.0 else level
+            db.execute(
+                "INSERT INTO rates (tenant, level, at) VALUES (?, ?, ?) "
+                "ON CONFLICT (tenant) DO UPDATE SET level = excluded.level, at = excluded.at",
+                (tenant, level, now),
+            )
+        return wait
 
     def delete(self, report_id: str) -> None:
         """The row, then the folder (renamed first, so that a half-deleted folder is swept)."""

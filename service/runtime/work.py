@@ -237,8 +237,8 @@ def make_files(store: Store, report_id: str, eager: bool = False) -> None:
             made[name] = store.keep_file(report_id, name, tmp)
         finally:
             tmp.unlink(missing_ok=True)
-    if made:
-        store.add_files(report_id, made)
+    if made or not eager:  # every file made: what the report reserved of its quota is given back
+        store.add_files(report_id, made, complete=not eager)
 
 
 def compile_kernels(say: Callable[[str], None] | None = None) -> None:

@@ -8,6 +8,7 @@ import pytest
 
 from service.errors import StorageError
 from service.runtime.database import SCHEMA_VERSION
+from service.runtime.schema import version_4
 from service.runtime.storage import Store
 
 
@@ -32,6 +33,30 @@ def test_a_new_store_has_every_table_and_keeps_reports_and_batches(tmp_path):
     bid = store.create_batch("b", {"parameters": {}}, [{"name": "a.nc", "report": rid}], "acme")
     assert store.get_batch(bid, "acme")["items"] == [{"name": "a.nc", "report": rid}]
     assert store.get_batch(bid, "other") is None
+
+
+def test_a_version_4_store_is_brought_to_version_5_keeping_its_reports(tmp_path):
+    """Version 5 adds sign-in sessions, the shared rate buckets and a report's reserved bytes:
+    a store of version 4 (the previous release) is upgraded in place, nothing of it lost."""
+    db_path = tmp_path / "millcert.sqlite3"
+    with sqlite3.connect(db_path) as db:
+        for statement in version_4("sqlite"):
+            db.execute(statement)
+        db.execute(
+            "INSERT INTO reports (id, tenant, created, updated, status, request, files, bytes) "
+            "VALUES ('" + "ab" * 16 + "', 'acme', 1, 1, 'done', '{}', '{}', 123)"
+        )
+        db.execute("PRAGMA user_version = 4")
+    store = Store(tmp_path)
+    rec = store.get("ab" * 16)
+    assert rec is not None and (rec.tenant, rec.bytes) == ("acme", 123)
+    assert store.usage("acme") == (123, 0)
+    with sqlite3.connect(db_path) as db:
+        assert db.execute("PRAGMA user_version").fetchone()[0] == SCHEMA_VERSION == 5
+        tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        assert db.execute("SELECT reserved FROM reports WHERE tenant = 'acme'").fetchone() == (0,)
+    assert {"sessions", "rates"} <= tables
+    assert store.take_rate("acme", 2) == 0.0 and store.take_rate("acme", 2) == 0.0 and store.take_rate("acme", 2) > 0
 
 
 @pytest.mark.parametrize("version", [1, 3, SCHEMA_VERSION + 1])
@@ -89,4 +114,4 @@ def test_sqlite_and_postgresql_hold_the_same_tables_columns_and_indexes(tmp_path
         pg.setdefault(table, set()).add((column, required))
     assert lite == pg
     assert lite_ix == pg_ix
-    assert {"reports", "tokens", "meta", "batches", "dispatchers"} == set(pg)
+    assert {"reports", "tokens", "meta", "batches", "dispatchers", "sessions", "rates"} == set(pg)
