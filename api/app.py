@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
+from api.auth import OpenModeGuard
 from api.middleware import BodyLimit, SecurityHeaders
 from api.routes import batches, ops, pages, plans, reports, testpart, toolpaths
 from api.schemas import COMPONENTS, PROBLEM
@@ -104,6 +105,7 @@ def create_app() -> FastAPI:
         body_bytes=settings.max_body_bytes,
         batch_bytes=settings.max_batch_bytes,
     )
+    app.add_middleware(OpenModeGuard)  # inside SecurityHeaders: its refusal carries them too
     app.add_middleware(SecurityHeaders)
     app.openapi = lambda: _openapi(app)  # type: ignore[method-assign]
     return app

@@ -10,7 +10,7 @@ from fastapi import Request
 from fastapi.responses import HTMLResponse
 from fastapi.templating import Jinja2Templates
 
-from api.auth import CSRF_COOKIE, TOKEN_COOKIE, cookie_options, csrf_token
+from api.auth import CSRF_COOKIE, cookie_options, page_csrf
 from api.views import full_report, job_json, record
 from service.runtime.plans import Plans
 from service.runtime.storage import Store
@@ -20,8 +20,8 @@ VIEWER = Path(__file__).parent / "static" / "build" / "viewer.js"  # built from 
 
 
 def render(request: Request, name: str, context: dict[str, Any], status: int = 200) -> HTMLResponse:
-    token = csrf_token(request)
-    context = {**context, "csrf": token, "signed_in": bool(request.cookies.get(TOKEN_COOKIE))}
+    token = page_csrf(request, request.app.state.store)
+    context = {**context, "csrf": token, "signed_in": getattr(request.state, "session", None) is not None}
     resp = TEMPLATES.TemplateResponse(request, name, context, status_code=status)
     if request.cookies.get(CSRF_COOKIE) != token:
         resp.set_cookie(CSRF_COOKIE, token, **cookie_options(request))

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import time
 from typing import Annotated
 
 from fastapi import APIRouter, Request
@@ -17,7 +18,7 @@ from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api import problems
-from api.auth import TOKEN_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
+from api.auth import CSRF_COOKIE, SESSION_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
@@ -49,7 +50,7 @@ async def _page_caller(request: Request, store: Store) -> Caller | None:
 async def index(request: Request, store: StoreDep) -> HTMLResponse:
     caller = await _page_caller(request, store)
     if caller is None:
-        return render(request, "signin.html", {"failed": bool(request.cookies.get(TOKEN_COOKIE))})
+        return render(request, "signin.html", {"failed": bool(request.cookies.get(SESSION_COOKIE))})
     recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
     fm = json.loads(await part_file(request, "feature_map", 5.0))
     return render(
@@ -75,26 +76,34 @@ async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
 async def signin(request: Request, settings: SettingsDep, store: StoreDep) -> Response:
     fields = await read_fields(request, settings.max_body_bytes)
     try:
-        check_csrf(request, fields)
+        await check_csrf(request, store, fields)
     except StarletteHTTPException as exc:
         return await _error_page(request, exc)
-    secret = fields.get("token", "").strip()
-    if await run_in_threadpool(tokens.token_of, store, secret) is None:
+    token = await run_in_threadpool(tokens.token_of, store, fields.get("token", "").strip())
+    if token is None:
         return render(request, "signin.html", {"failed": True}, 401)
+    # a session of the server's: the cookie holds its secret, never the token; its CSRF token is new
+    secret, session = await run_in_threadpool(tokens.create_session, store, token)
     resp = RedirectResponse("/", status_code=303)
-    resp.set_cookie(TOKEN_COOKIE, secret, max_age=30 * 86400, **cookie_options(request))
+    lasts = round(session.expires - time.time())
+    resp.set_cookie(SESSION_COOKIE, secret, max_age=lasts, **cookie_options(request))
+    resp.set_cookie(CSRF_COOKIE, session.csrf, **cookie_options(request))
     return resp
 
 
 @router.post("/signout")
-async def signout(request: Request, settings: SettingsDep) -> Response:
+async def signout(request: Request, settings: SettingsDep, store: StoreDep) -> Response:
     fields = await read_fields(request, settings.max_body_bytes)
     try:
-        check_csrf(request, fields)
+        await check_csrf(request, store, fields)
     except StarletteHTTPException as exc:
         return await _error_page(request, exc)
+    secret = request.cookies.get(SESSION_COOKIE, "")
+    if secret:
+        await run_in_threadpool(tokens.end_session, store, secret)  # the session itself ends, not just its cookie
     resp = RedirectResponse("/", status_code=303)
-    resp.delete_cookie(TOKEN_COOKIE, path="/")
+    resp.delete_cookie(SESSION_COOKIE, path="/")
+    resp.delete_cookie(CSRF_COOKIE, path="/")
     return resp
 
 
@@ -104,7 +113,7 @@ async def form_submit(
 ) -> Response:
     try:
         # the CSRF token (in the form's address) and the caller, before a byte of the body is read
-        check_csrf(request, dict(request.query_params))
+        await check_csrf(request, store, dict(request.query_params))
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
         folder, filename, fields = await staged_upload(request, store, pool, settings)
         try:
@@ -132,7 +141,7 @@ async def toolpath_form(
 ) -> Response:
     try:
         form = await read_fields(request, settings.max_body_bytes)
-        check_csrf(request, form)
+        await check_csrf(request, store, form)
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
         fields: dict[str, str | bool] = {k: v for k, v in form.items() if k != "csrf" and v.strip() != ""}
         fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
@@ -162,7 +171,7 @@ async def report(request: Request, store: StoreDep, report_id: ReportPath) -> Re
 async def plan_form(request: Request, report_id: ReportPath, settings: SettingsDep, store: StoreDep) -> Response:
     try:
         fields = await read_fields(request, settings.max_body_bytes)
-        check_csrf(request, fields)
+        await check_csrf(request, store, fields)
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
         default = PlanParams()
         spacing = float(fields.get("spacing") or default.spacing)
@@ -188,7 +197,7 @@ async def plan_page(request: Request, plan_id: ReportPath, store: StoreDep, pool
         doc = await run_in_threadpool(plan_item, plans, pool, caller, plan_id)
         left_out = []
         if doc["status"] == "done":
-            left_out = json.loads((plans.folder(plan_id) / "plan.json").read_bytes())["left_out"][:200]
+            left_out = json.loads(plans.read(plan_id, None, "plan.json"))["left_out"][:200]
         listing = await run_in_threadpool(list_measurements, request, plan_id, pool, caller)
     except (MillcertError, StarletteHTTPException) as exc:
         return await _error_page(request, exc)
@@ -198,9 +207,10 @@ async def plan_page(request: Request, plan_id: ReportPath, store: StoreDep, pool
 @router.post("/probe-plans/{plan_id}/measure")
 async def measure_form(request: Request, plan_id: ReportPath, settings: SettingsDep, store: StoreDep) -> Response:
     try:
-        data, _, fields = await read_form(request, settings.max_upload_bytes)
-        check_csrf(request, fields)
+        # the CSRF token (in the form's address) and the caller, before the body is read
+        await check_csrf(request, store, dict(request.query_params))
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
+        data, _, fields = await read_form(request, settings.max_upload_bytes)
         q = MeasureQuery.model_validate({k: v for k, v in fields.items() if k != "csrf" and v.strip()})
         mid = await new_measurement(request, plan_id, data, q, caller)
     except ValidationError as exc:

@@ -78,3 +78,92 @@ def token_of(store: Store, secret: str) -> Token | None:
             (_hash(secret),),
         ).fetchone()
     return Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]) if r else None
+
+
+# --- the web page's sessions ------------------------------------------------------------------
+
+SESSION_S = 12 * 3600.0  # a sign-in lasts this long (then the page asks for the token again)
+
+
+@dataclass(frozen=True)
+class Session:
+    """A signed-in page: the token it was made from, its CSRF token, when it ends."""
+
+    token: Token
+    csrf: str
+    expires: float
+
+
+def create_session(store: Store, token: Token, lasts: float = SESSION_S) -> tuple[str, Session]:
+    """A new session of the token (at sign-in): its secret for the cookie (stored hashed, never
+    the API token) and the session with a CSRF token of its own. Ended sessions are cleared."""
+    secret, csrf, now = secrets.token_urlsafe(32), secrets.token_urlsafe(24), time.time()
+    with store.connect() as db:
+        db.execute("DELETE FROM sessions WHERE expires < ?", (now,))
+        db.execute(
+            "INSERT INTO sessions (id, token, csrf, created, expires) VALUES (?, ?, ?, ?, ?)",
+            (_hash(secret), token.id, csrf, now, now + lasts),
+        )
+    return secret, Session(token, csrf, now + lasts)
+
+
+def session_of(store: Store, secret: str) -> Session | None:
+    """The session of a cookie's secret while it lasts and its token is not revoked, or None."""
+    if not secret or len(secret) > 200:
+        return None
+    with store.connect() as db:
+        r = db.execute(
+            "SELECT t.id, t.name, t.tenant, t.scopes, t.created, t.revoked, s.csrf, s.expires FROM sessions s "
+            "JOIN tokens t ON t.id = s.token WHERE s.id = ? AND s.expires > ? AND t.revoked IS NULL",
+            (_hash(secret), time.time()),
+        ).fetchone()
+    return Session(Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]), r[6], r[7]) if r else None
+
+
+def end_session(store: Store, secret: str) -> None:
+    """Sign-out: the session is gone (its cookie, kept by a copy, opens nothing any more)."""
+    with store.connect() as db:
+        db.execute("DELETE FROM sessions WHERE id = ?", (_hash(secret),))
+
+
+# --- CSRF tokens of pages without a session ---------------------------------------------------
+
+
+_KEYS: dict[str, bytes] = {}  # the store's CSRF key, read once per process
+
+
+def _csrf_key(store: Store) -> bytes:
+    """The store's key for the CSRF tokens of pages without a session (made once, in the store:
+    every API process of it signs and checks with the same)."""
+    cached = _KEYS.get(store.url or str(store.root))
+    if cached is not None:
+        return cached
+    with store.connect() as db:
+        row = db.execute("SELECT value FROM meta WHERE key = 'csrf_key'").fetchone()
+        if row is None:
+            db.execute(
+                "INSERT INTO meta (key, value) VALUES ('csrf_key', ?) ON CONFLICT (key) DO NOTHING",
+                (secrets.token_hex(32),),
+            )
+            row = db.execute("SELECT value FROM meta WHERE key = 'csrf_key'").fetchone()
+    key = _KEYS[store.url or str(store.root)] = bytes.fromhex(row[0])
+    return key
+
+
+def new_csrf(store: Store) -> str:
+    """A CSRF token made by the server: a nonce and its HMAC under the store's key."""
+    import hmac
+
+    nonce = secrets.token_urlsafe(18)
+    return nonce + "." + hmac.new(_csrf_key(store), nonce.encode(), "sha256").hexdigest()[:32]
+
+
+def csrf_made_here(store: Store, value: str) -> bool:
+    """Whether a CSRF token is one this store's server made (a client cannot choose its own)."""
+    import hmac
+
+    nonce, _, mac = value.partition(".")
+    if not nonce or len(value) > 100:
+        return False
+    want = hmac.new(_csrf_key(store), nonce.encode(), "sha256").hexdigest()[:32]
+    return hmac.compare_digest(want, mac)

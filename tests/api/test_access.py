@@ -4,6 +4,7 @@ hold, the web page signs in with a cookie and its forms carry a CSRF token; dele
 retention, quota, rate and concurrency limits; the open mode refuses a public address."""
 
 import os
+import subprocess
 import sys
 import time
 
@@ -13,8 +14,8 @@ import pytest
 from tests.helpers.cli import make_token, millcert
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
-from tests.helpers.processes import run
-from tests.helpers.server import free_port
+from tests.helpers.processes import end_with_parent, run
+from tests.helpers.server import csrf_of, free_port
 
 # its module-scoped fixtures are built once: every test of the module on one xdist worker
 pytestmark = pytest.mark.xdist_group("secured")
@@ -113,11 +114,13 @@ def test_the_rate_limit_answers_429_with_retry_after(tmp_path, servers):
 def test_quota_and_retention(tmp_path, servers):
     data = tmp_path / "data"
     token = make_token(data, "small", "t")
-    with servers.new(data, workers=1, tenant_quota_bytes=3_000_000, retention_days=4 / 86400) as s:
+    # a 1 mm report of the part writes 4.8 MB (points.csv 3.1 MB); it reserves 5.0 MB when admitted
+    with servers.new(data, workers=1, tenant_quota_bytes=7_000_000, retention_days=4 / 86400) as s:
         with client(s, token) as c:
             first = c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode())
             assert first.status_code == 201
-            # the report's files (points.csv is made after) fill the quota of this tenant
+            # the report's files (points.csv is made after) and the next one's reservation are
+            # over the quota of this tenant
             wait_for(lambda: c.get(f"/v1/reports/{first.json()['id']}/points.csv").status_code == 200)
             body = assert_problem(c.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 507)
             assert "quota" in body["detail"]
@@ -143,6 +146,10 @@ def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(s
         assert "httponly" in r.headers["set-cookie"].lower() and "samesite=strict" in r.headers["set-cookie"].lower()
         page = web.get("/")
         assert "Check a toolpath" in page.text
+        assert csrf_of(web) == web.cookies["millcert_csrf"] != csrf  # a new CSRF token with the session
+        old, csrf = csrf, csrf_of(web)
+        r = web.post("/form", params={"csrf": old}, files={"file": ("p.nc", flat_zigzag_gcode())})
+        assert r.status_code == 403  # the token of before the sign-in is no longer the page's
         r = web.post(
             "/form",
             params={"csrf": csrf},
@@ -160,6 +167,40 @@ def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(s
             assert_problem(b.get(f"/v1/reports/{rid}"), 404)  # the page's report is tenant a's
 
 
+def test_the_sign_in_cookie_is_a_server_session_that_sign_out_ends(secured):
+    """The cookie holds a session's secret, never the API token; sign-out ends the session on
+    the server (a copy of the cookie opens nothing after); a CSRF token the client makes up is
+    refused, however it is sent; revoking the token ends its sessions."""
+    s, tok = secured
+    extra = make_token(s.data_dir, "session", "acme")
+    made_up = "x" * 40  # a value of the client's own, in the cookie and in the field alike
+    with httpx.Client(base_url=s.url, timeout=120, cookies={"millcert_csrf": made_up}) as forger:
+        assert forger.post("/signin", data={"token": extra, "csrf": made_up}).status_code == 403
+    with httpx.Client(base_url=s.url, timeout=120) as web:
+        web.get("/")
+        r = web.post("/signin", data={"token": extra, "csrf": csrf_of(web)}, follow_redirects=False)
+        assert r.status_code == 303
+        session = web.cookies["millcert_session"]
+        assert extra not in r.headers["set-cookie"] and session != extra
+        assert "max-age=43200" in r.headers["set-cookie"].lower()  # 12 hours, not 30 days
+        copy = dict(web.cookies)
+        assert "Check a toolpath" in web.get("/").text
+        assert web.post("/signout", data={"csrf": csrf_of(web)}, follow_redirects=False).status_code == 303
+    with httpx.Client(base_url=s.url, timeout=120, cookies=copy) as thief:
+        page = thief.get("/")
+        assert "Sign in" in page.text and "Check a toolpath" not in page.text  # the session is gone
+        assert_problem(thief.get("/v1/reports"), 401)
+    with httpx.Client(base_url=s.url, timeout=120) as web:
+        web.get("/")
+        web.post("/signin", data={"token": extra, "csrf": csrf_of(web)})
+        assert "Check a toolpath" in web.get("/").text
+        token_id = next(
+            r for r in millcert("token", "list", data=s.data_dir).stdout.splitlines() if r.endswith(" session")
+        ).split()[0]
+        assert millcert("token", "revoke", token_id, data=s.data_dir).returncode == 0
+        assert "Sign in" in web.get("/").text  # its session ended with it
+
+
 def test_security_headers_and_no_internals(secured):
     s, tok = secured
     with client(s, tok["a"]) as c:
@@ -170,6 +211,49 @@ def test_security_headers_and_no_internals(secured):
             assert r.headers["x-content-type-options"] == "nosniff"
         r = c.post("/v1/reports", params=SMALL, content=b"--x\r\n", headers={"content-type": "multipart/form-data"})
         assert r.status_code == 422 and "Traceback" not in r.text and str(s.data_dir) not in r.text
+
+
+def _an_address_of_this_host() -> str | None:
+    """An IPv4 address of this host other than loopback (hostname -I), or None."""
+    out = run(["hostname", "-I"], timeout=10).stdout.split()
+    return next((a for a in out if "." in a and not a.startswith("127.")), None)
+
+
+def test_open_mode_answers_on_loopback_only_whatever_address_the_server_bound(tmp_path):
+    """uvicorn itself (not `millcert serve`, which refuses) bound to every address with no token
+    made: a request through another address of the host is refused, one through loopback is
+    not; once a token exists, that token reaches the service from anywhere."""
+    address = _an_address_of_this_host()
+    if address is None:
+        pytest.skip("this host has no address but loopback")
+    data, port = tmp_path / "d", free_port()
+    env = {**os.environ, "MILLCERT_DATA_DIR": str(data), "MILLCERT_WORKERS": "1"}
+    log = open(tmp_path / "uvicorn.log", "ab")
+    proc = subprocess.Popen([sys.executable, "-m", "uvicorn", "api.main:app", "--host", "0.0.0.0", "--port", str(port)],
+                            env=env, stdout=log, stderr=subprocess.STDOUT, preexec_fn=end_with_parent)  # fmt: skip
+    try:
+        wait_for(lambda: _answers(f"http://127.0.0.1:{port}/readyz"), timeout=120)
+        outside = f"http://{address}:{port}"
+        for path in ("/v1/reports", "/", "/v1/testpart"):
+            r = httpx.get(outside + path, timeout=30)
+            assert r.status_code == 403 and "loopback" in r.json()["detail"], (path, r.text)
+            assert r.headers["x-frame-options"] == "DENY"
+        assert httpx.get(f"http://127.0.0.1:{port}/v1/reports", timeout=30).status_code == 200
+        secret = make_token(data, "remote", "acme")
+        wait_for(lambda: httpx.get(outside + "/v1/reports", timeout=30).status_code == 401, timeout=10)
+        r = httpx.get(outside + "/v1/reports", headers={"Authorization": f"Bearer {secret}"}, timeout=30)
+        assert r.status_code == 200
+    finally:
+        proc.terminate()
+        proc.wait(timeout=30)
+        log.close()
+
+
+def _answers(url: str) -> bool:
+    try:
+        return httpx.get(url, timeout=2).status_code == 200
+    except httpx.HTTPError:
+        return False
 
 
 def test_open_mode_is_for_loopback_only(tmp_path):

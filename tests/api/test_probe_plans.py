@@ -82,6 +82,7 @@ def test_the_pages_make_a_plan_and_take_measured_results(client, part):
     results = write_results([q["label"] for q in body["points"]], P, n, "nominal")  # the part exactly nominal
     r = client.post(
         f"/probe-plans/{pid}/measure",
+        params={"csrf": csrf},
         files={"file": ("r.dmi", results.encode())},
         data={"machine_tolerance": "0.05", "csrf": csrf},
         follow_redirects=True,

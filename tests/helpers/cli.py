@@ -38,12 +38,15 @@ def settings_env(**env: str) -> Iterator[None]:
         get_settings.cache_clear()
 
 
-def millcert(*args: str | Path, data: Path | None = None) -> Run:
-    """`millcert ARGS` with MILLCERT_DATA_DIR=data (when given): its exit code and output."""
+def millcert(*args: str | Path, data: Path | None = None, database_url: str | None = None) -> Run:
+    """`millcert ARGS` with MILLCERT_DATA_DIR=data and MILLCERT_DATABASE_URL (when given): its exit
+    code and output."""
     from api.cli import main
 
     out, err = io.StringIO(), io.StringIO()
     env = {"MILLCERT_DATA_DIR": str(data)} if data is not None else {}
+    if database_url is not None:
+        env["MILLCERT_DATABASE_URL"] = database_url
     with settings_env(**env), contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
             code = main([str(a) for a in args])
@@ -52,9 +55,11 @@ def millcert(*args: str | Path, data: Path | None = None) -> Run:
     return Run(code, out.getvalue(), err.getvalue())
 
 
-def make_token(data: Path, name: str, tenant: str, scopes: str = "read,submit") -> str:
-    """A new API token in the data folder's store (`millcert token create`): its secret."""
-    out = millcert("token", "create", "--name", name, "--tenant", tenant, "--scopes", scopes, data=data)
+def make_token(data: Path, name: str, tenant: str, scopes: str = "read,submit", database_url: str | None = None) -> str:
+    """A new API token in the store of the data folder (or of its database): its secret."""
+    out = millcert(
+        "token", "create", "--name", name, "--tenant", tenant, "--scopes", scopes, data=data, database_url=database_url
+    )
     assert out.returncode == 0, out.stderr
     secret = out.stdout.strip().splitlines()[-1]
     assert secret.startswith("mct_")
