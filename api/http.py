@@ -13,6 +13,8 @@ from uvicorn.protocols.http import h11_impl
 from uvicorn.protocols.http.flow_control import CLOSE_HEADER
 from uvicorn.protocols.http.h11_impl import H11Protocol
 
+from api.middleware import security_headers
+
 _CAP_BODY = json.dumps(
     {
         "type": "urn:millcert:problem:busy",
@@ -31,6 +33,7 @@ async def _over_the_cap(scope, receive, send) -> None:  # type: ignore[no-untype
         (b"content-length", str(len(_CAP_BODY)).encode()),
         (b"retry-after", b"5"),
         CLOSE_HEADER,
+        *security_headers(),
     ]
     await send({"type": "http.response.start", "status": 503, "headers": headers})
     await send({"type": "http.response.body", "body": _CAP_BODY, "more_body": False})
@@ -103,6 +106,7 @@ class GuardedH11Protocol(H11Protocol):
             (b"content-type", b"application/problem+json"),
             (b"content-length", str(len(body)).encode()),
             (b"connection", b"close"),
+            *security_headers(),
         ]
         try:
             if self.conn.our_state is not h11.IDLE:

@@ -109,6 +109,17 @@ class BodyLimit:
                 await _send_413(send, limit, what)
 
 
+def security_headers(docs: bool = False) -> list[tuple[bytes, bytes]]:
+    """The headers every answer carries, the app's and the protocol's own (408, 400, 503)."""
+    return [
+        (b"content-security-policy", (DOCS_CSP if docs else CSP).encode()),
+        (b"x-content-type-options", b"nosniff"),
+        (b"x-frame-options", b"DENY"),
+        (b"referrer-policy", b"no-referrer"),
+        (b"cross-origin-opener-policy", b"same-origin"),
+    ]
+
+
 class SecurityHeaders:
     def __init__(self, app: ASGIApp) -> None:
         self.app = app
@@ -121,15 +132,7 @@ class SecurityHeaders:
 
         async def with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                headers = list(message.get("headers", []))
-                headers += [
-                    (b"content-security-policy", (DOCS_CSP if docs else CSP).encode()),
-                    (b"x-content-type-options", b"nosniff"),
-                    (b"x-frame-options", b"DENY"),
-                    (b"referrer-policy", b"no-referrer"),
-                    (b"cross-origin-opener-policy", b"same-origin"),
-                ]
-                message = {**message, "headers": headers}
+                message = {**message, "headers": list(message.get("headers", [])) + security_headers(docs)}
             await send(message)
 
         await self.app(scope, receive, with_headers)

@@ -12,6 +12,7 @@ from fastapi.responses import JSONResponse
 from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.routing import Match
 
+from api.middleware import security_headers
 from service.errors import (
     BusyError,
     GeometryError,
@@ -149,9 +150,12 @@ async def unhandled_handler(request: Request, exc: Exception) -> JSONResponse:
         )
     eid = new_error_id()
     log.error("error %s: %s %s", eid, request.method, request.url.path, exc_info=exc)
+    # answered outside the app's middleware (Starlette's ServerErrorMiddleware): its own headers
+    headers = {k.decode(): v.decode() for k, v in security_headers()}
     return problem(
-        500, "Internal error", f"the server failed; its log has the details under error id {eid}", error_id=eid
-    )
+        500, "Internal error", f"the server failed; its log has the details under error id {eid}",
+        headers=headers, error_id=eid,
+    )  # fmt: skip
 
 
 def task_failed(error: dict) -> JSONResponse:

@@ -102,6 +102,15 @@ def test_slow_headers_and_a_silent_body_are_cut_off(tmp_path, servers):
             c.sendall(b"POST /v1/reports?tool_radius=5 HTTP/1.1\r\nHost: x\r\nContent-Length: 100\r\n\r\nG21\n")
             answer = b"".join(iter(lambda: c.recv(4096), b"")).decode()  # ...and then nothing
         assert answer.startswith("HTTP/1.1 408") and "silent" in answer
+        # the protocol's own answers carry the headers of every answer, as a raw 400 does
+        assert (
+            "content-security-policy: default-src 'none'" in answer.lower()
+            and "x-frame-options: deny" in answer.lower()
+        )
+        with socket.create_connection(("127.0.0.1", s.port), timeout=20) as c:
+            c.sendall(b"GET /healthz HTTP/1.1\r\nHost: x\r\nContent-Length: nine\r\n\r\n")
+            answer = b"".join(iter(lambda: c.recv(4096), b"")).decode()
+        assert answer.startswith("HTTP/1.1 400") and "x-content-type-options: nosniff" in answer.lower()
         assert httpx.get(s.url + "/healthz").status_code == 200
 
 
@@ -200,7 +209,7 @@ def test_past_the_connection_cap_a_request_is_a_503_problem(tmp_path, servers):
         time.sleep(0.5)
         r = httpx.get(s.url + "/healthz", timeout=10)
         assert r.status_code == 503 and r.headers["retry-after"] == "5"
-        assert r.json()["scope"] == "connections"
+        assert r.json()["scope"] == "connections" and "frame-ancestors 'none'" in r.headers["content-security-policy"]
         for c in held:
             c.close()
         held.clear()
