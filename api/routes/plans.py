@@ -139,7 +139,7 @@ def _plan_file(name: str):  # type: ignore[no-untyped-def]
         doc = plan_item(plans, pool, caller, plan_id)
         if doc["status"] != "done":
             raise StarletteHTTPException(404, f"probe plan {plan_id} is {doc['status']}: it has no {name}")
-        return Response((plans.folder(plan_id) / name).read_bytes(), media_type=FILES[name])
+        return Response(plans.read(plan_id, None, name), media_type=FILES[name])
 
     return read
 
@@ -214,7 +214,7 @@ async def new_measurement(request: Request, plan_id: str, data: bytes, q: Measur
         text = data.decode("utf-8")
     except UnicodeDecodeError:
         raise ParseError([ParseIssue(1, 1, "encoding", "the results are not UTF-8 text")], "results") from None
-    plan = json.loads(await run_in_threadpool((plans.folder(plan_id) / "plan.json").read_bytes))
+    plan = json.loads(await run_in_threadpool(plans.read, plan_id, None, "plan.json"))
     await run_in_threadpool(read_measurements, text, {p["label"] for p in plan["points"]}, q.units)  # 422 now
     slot = pool.reserve(caller.tenant)
     try:
@@ -239,7 +239,7 @@ def measurement_json(
     links = {"self": base}
     if doc["status"] == "done" and full:
         try:
-            out["report"] = json.loads((plans.folder(plan_id, mid) / "measurement.json").read_bytes())
+            out["report"] = json.loads(plans.read(plan_id, mid, "measurement.json"))
         except (OSError, ValueError) as exc:
             raise StorageError("damaged", "stored measurement damaged") from exc
     if doc["status"] == "done":
@@ -270,7 +270,7 @@ def _measurement_file(name: str, media: str):  # type: ignore[no-untyped-def]
         if doc["status"] != "done":
             raise StarletteHTTPException(404, f"measurement {measurement_id} is {doc['status']}: it has no {name}")
         try:
-            body = (plans.folder(plan_id, measurement_id) / name).read_bytes()
+            body = plans.read(plan_id, measurement_id, name)
         except FileNotFoundError:  # a measurement made before the file existed
             raise StarletteHTTPException(404, f"measurement {measurement_id} has no {name}") from None
         return Response(body, media_type=media)

@@ -35,7 +35,11 @@ def _guarded(plans: Plans, plan_id: str, measurement_id: str | None, work) -> di
         summary = work(doc)
         plans.update(plan_id, measurement_id, status="done", summary=summary)
         return None
-    except (StorageError, OSError, sqlite3.Error) as exc:
+    except StorageError as exc:
+        if exc.kind != "damaged":
+            raise
+        error = {"title": "Stored plan damaged", "status": 410, "detail": str(exc)}
+    except (OSError, sqlite3.Error) as exc:
         raise fault(exc) from exc
     except MillcertError as exc:
         error = {"title": "Invalid request", "status": 422, "detail": str(exc)}
@@ -51,8 +55,7 @@ def run_plan(store: Store, plan_id: str) -> dict | None:
     plans = Plans(store)
 
     def work(doc: dict) -> dict:
-        folder = plans.folder(plan_id)
-        path = load_toolpath(folder / "toolpath.npz")
+        path = load_toolpath(io.BytesIO(plans.read(plan_id, None, "toolpath.npz")))
         part = nominal_part(TestPartParams(doc["part_tool_radius"]))
         plan = probe_plan(part, path, doc["tool_radius"], PlanParams(**doc["parameters"]))
         body = plan_json(plan)
@@ -72,16 +75,15 @@ def run_measurement(store: Store, plan_id: str, measurement_id: str) -> dict | N
         import numpy as np
 
         plan_doc = plans.get(plan_id)
-        folder = plans.folder(plan_id)
-        plan = json.loads((folder / "plan.json").read_bytes())
-        text = (plans.folder(plan_id, measurement_id) / "upload.bin").read_bytes().decode("utf-8")
+        plan = json.loads(plans.read(plan_id, None, "plan.json"))
+        text = plans.read(plan_id, measurement_id, "upload.bin").decode("utf-8")
         measured = read_measurements(text, {q["label"] for q in plan["points"]}, doc.get("units"))
         P = {q["label"]: np.array(q["P"]) for q in plan["points"]}
         n = {q["label"]: np.array(q["n"]) for q in plan["points"]}
         surface = surface_points(measured, P, n, plan["parameters"]["tip_diameter"] / 2, doc["points"])
         assert plan_doc is not None
         part = nominal_part(TestPartParams(plan_doc["part_tool_radius"]))
-        path = load_toolpath(folder / "toolpath.npz")
+        path = load_toolpath(io.BytesIO(plans.read(plan_id, None, "toolpath.npz")))
         band = Band.from_params(doc.get("chordal"), doc.get("scallop"))
         rep = three_way(
             part, plan, surface, path, plan_doc["tool_radius"], (band.lower, band.upper), doc["machine_tolerance"]

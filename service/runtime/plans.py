@@ -2,6 +2,8 @@
 with its state in `state.json` (written atomically, as every file here), so that they survive
 restarts like reports. A plan holds a copy of its report's toolpath and parameters: it stays
 whole when the report is deleted. Its measurements are folders under its `measurements/`.
+Every file's SHA-256 is kept in the state, and the state carries its own: a file or a state
+that does not match is damaged (StorageError "damaged": 410), never served.
 
     plans/<plan id>/state.json, toolpath.npz, program.dmi, points.csv, plan.json
     plans/<plan id>/measurements/<id>/state.json, upload.bin, measurement.json, points.csv
@@ -9,6 +11,7 @@ whole when the report is deleted. Its measurements are folders under its `measur
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import time
@@ -26,6 +29,22 @@ ACTIVE = ("queued", "running")
 
 def _valid(item_id: str) -> bool:
     return len(item_id) == 32 and all(c in "0123456789abcdef" for c in item_id)
+
+
+def _sealed(doc: dict[str, Any]) -> bytes:
+    """state.json's bytes: the state and the SHA-256 of its canonical JSON."""
+    body = json.dumps(doc, sort_keys=True)
+    return json.dumps({"state": doc, "sha256": hashlib.sha256(body.encode()).hexdigest()}).encode()
+
+
+def _unsealed(data: bytes) -> dict[str, Any]:
+    """The state of state.json's bytes, or ValueError when they are not what was written."""
+    outer = json.loads(data)
+    doc = outer["state"]
+    if hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest() != outer["sha256"]:
+        raise ValueError("state.json does not match its checksum")
+    state: dict[str, Any] = doc
+    return state
 
 
 class Plans:
@@ -50,8 +69,10 @@ class Plans:
             for name, data in files.items():
                 write_atomic(tmp / name, data, fsync_dir=False)
             now = time.time()
-            doc = {"id": new_id, "status": "queued", "created": now, "updated": now, "error": None, **state}
-            write_atomic(tmp / "state.json", json.dumps(doc).encode())
+            digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+            doc = {"id": new_id, "status": "queued", "created": now, "updated": now, "error": None,
+                   **state, "files": digests}  # fmt: skip
+            write_atomic(tmp / "state.json", _sealed(doc))
             tmp.rename(target)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -59,13 +80,17 @@ class Plans:
         return new_id
 
     def get(self, plan_id: str, measurement_id: str | None = None, tenant: str | None = None) -> dict | None:
+        what = "measurement" if measurement_id else "plan"
         try:
-            f = self.folder(plan_id, measurement_id)
-            doc: dict = json.loads((f / "state.json").read_bytes())
+            data = (self.folder(plan_id, measurement_id) / "state.json").read_bytes()
         except (KeyError, FileNotFoundError, NotADirectoryError):
             return None
-        except (OSError, ValueError) as exc:
-            raise StorageError("damaged", "stored plan damaged: its state cannot be read") from exc
+        except OSError as exc:
+            raise fault(exc, self.store.root) from exc
+        try:
+            doc = _unsealed(data)
+        except (ValueError, TypeError, KeyError) as exc:
+            raise StorageError("damaged", f"stored {what} damaged: its state cannot be read") from exc
         if tenant is not None and doc.get("tenant") != tenant:
             return None
         return doc
@@ -77,16 +102,43 @@ class Plans:
             return False
         doc.update(fields, updated=time.time())
         try:
-            write_atomic(self.folder(plan_id, measurement_id) / "state.json", json.dumps(doc).encode())
+            write_atomic(self.folder(plan_id, measurement_id) / "state.json", _sealed(doc))
         except OSError as exc:
             raise fault(exc, self.store.root) from exc
         return True
 
     def write(self, plan_id: str, measurement_id: str | None, name: str, data: bytes) -> None:
+        """A file of an item, and its checksum in the item's state (its worker alone writes both)."""
+        folder = self.folder(plan_id, measurement_id)
         try:
-            write_atomic(self.folder(plan_id, measurement_id) / name, data)
+            write_atomic(folder / name, data)
+            doc = _unsealed((folder / "state.json").read_bytes())
+            doc.setdefault("files", {})[name] = hashlib.sha256(data).hexdigest()
+            write_atomic(folder / "state.json", _sealed(doc))
         except OSError as exc:
             raise fault(exc, self.store.root) from exc
+        except (ValueError, TypeError, KeyError) as exc:
+            raise StorageError("damaged", "stored plan damaged: its state cannot be read") from exc
+
+    def read(self, plan_id: str, measurement_id: str | None, name: str) -> bytes:
+        """A file of an item whose content matches its recorded checksum; StorageError "damaged"
+        when it does not (or its record is missing), FileNotFoundError when it was never made."""
+        doc = self.get(plan_id, measurement_id)
+        if doc is None:
+            raise FileNotFoundError(name)
+        want = (doc.get("files") or {}).get(name)
+        try:
+            data = (self.folder(plan_id, measurement_id) / name).read_bytes()
+        except FileNotFoundError:
+            if want is None:
+                raise
+            data = b""
+        except OSError as exc:
+            raise fault(exc, self.store.root) from exc
+        if want is None or hashlib.sha256(data).hexdigest() != want:
+            what = "measurement" if measurement_id else "plan"
+            raise StorageError("damaged", f"stored {what} damaged: its {name} is missing or changed")
+        return data
 
     def listing(self, report_id: str, tenant: str | None = None) -> list[dict]:
         """The plans of a report, oldest first."""
@@ -94,6 +146,10 @@ class Plans:
             return []
         docs = []
         for f in self.root.iterdir():
-            if _valid(f.name) and (doc := self.get(f.name, None, tenant)) and doc.get("report_id") == report_id:
+            try:
+                doc = self.get(f.name, None, tenant) if _valid(f.name) else None
+            except StorageError:
+                continue  # one damaged plan is that plan's 410, not its report's list's
+            if doc and doc.get("report_id") == report_id:
                 docs.append(doc)
         return sorted(docs, key=lambda d: d["created"])
