@@ -20,6 +20,7 @@ import numpy as np
 from service.check.run import CheckResult
 from service.check.statuses import STATUSES
 from service.check.tally import Chunk
+from service.csv_cells import text_cell
 
 CSV_HEADER = ["x", "y", "z_machined", "z_nominal", "deviation", "face", "feature", "status", "toolpath_line"]
 
@@ -47,8 +48,8 @@ def write_points_csv(parquet: str | os.PathLike, out: TextIO | str | os.PathLike
                         f"{zm:.9f}",
                         f"{zn:.9f}",
                         "" if e is None else f"{e:.9f}",
-                        fid or "",
-                        feat or "",
+                        text_cell(fid or ""),
+                        text_cell(feat or ""),
                         st,
                         line,
                     ]

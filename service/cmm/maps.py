@@ -16,6 +16,8 @@ from typing import BinaryIO
 
 import numpy as np
 
+from service.csv_cells import text_cell
+
 CSV_COLUMNS = (
     "label",
     "feature",
@@ -37,7 +39,7 @@ def points_csv(rep: dict) -> str:
     w = csv.writer(out, lineterminator="\n")
     w.writerow(CSV_COLUMNS)
     for r in rep["points"]:
-        w.writerow(["" if r.get(k) is None else r[k] for k in CSV_COLUMNS])
+        w.writerow([text_cell("" if r.get(k) is None else r[k]) for k in CSV_COLUMNS])
     return out.getvalue()
 
 

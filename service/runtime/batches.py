@@ -15,10 +15,12 @@ import csv
 import io
 import json
 import zipfile
-from pathlib import PurePosixPath
+import zlib
+from pathlib import Path, PurePosixPath
 from typing import Any
 
 from service.check.junit import SUMMARY_COLUMNS, Entry, junit_xml, summary_row
+from service.csv_cells import text_cell
 from service.errors import LimitError, ParameterError
 from service.runtime.schema import ACTIVE
 from service.runtime.storage import JobRecord, Store
@@ -26,36 +28,53 @@ from service.runtime.storage import JobRecord, Store
 ARCHIVE_TYPES = ("application/zip", "application/x-zip-compressed")
 
 
-def unpack_zip(data: bytes, max_files: int, max_bytes: int, max_file_bytes: int) -> list[tuple[str, bytes]]:
-    """(name, bytes) of the files of a zip archive, in its order: folders, dot files and macOS
-    resource forks left out; names are labels (the path inside the archive), never paths here.
-    The sizes are checked as read, not as declared (a zip bomb declares small)."""
+UNPACK_CHUNK = 1 << 20
+
+
+def unpack_zip(
+    archive_path: Path, folder: Path, max_files: int, max_bytes: int, max_file_bytes: int
+) -> list[tuple[str, Path]]:
+    """(name, stage) of the files of a zip archive, in its order, each streamed to
+    `folder/item-k/upload.bin` a chunk at a time (one entry's bytes are never all in memory
+    with the others'): folders, dot files and macOS resource forks left out; names are labels
+    (the path inside the archive), never paths here. The sizes are checked as read, not as
+    declared (a zip bomb declares small)."""
     try:
-        archive = zipfile.ZipFile(io.BytesIO(data))
+        archive = zipfile.ZipFile(archive_path)
         infos = archive.infolist()
     except (zipfile.BadZipFile, ValueError, OSError):
         raise ParameterError("file", "the body is not a zip archive") from None
-    files: list[tuple[str, bytes]] = []
+    files: list[tuple[str, Path]] = []
     total = 0
-    for info in infos:
-        path = PurePosixPath(info.filename.replace("\\", "/"))
-        if info.is_dir() or path.name.startswith(".") or "__MACOSX" in path.parts:
-            continue
-        if info.flag_bits & 0x1:
-            raise ParameterError("file", f"{info.filename}: encrypted archive entries are not read")
-        if len(files) >= max_files:
-            raise LimitError("max_batch_files", f"the archive holds more than {max_files} toolpath files")
-        try:
-            with archive.open(info) as f:
-                body = f.read(max_file_bytes + 1)
-        except (zipfile.BadZipFile, NotImplementedError, OSError, EOFError, ValueError) as exc:
-            raise ParameterError("file", f"{info.filename}: cannot be read from the archive ({exc})") from None
-        if len(body) > max_file_bytes:
-            raise LimitError("max_upload_bytes", f"{info.filename} is over the limit of {max_file_bytes:,} bytes")
-        total += len(body)
-        if total > max_bytes:
-            raise LimitError("max_batch_bytes", f"the archive's files are over {max_bytes:,} bytes unpacked")
-        files.append((str(path)[:200], body))
+    with archive:
+        for info in infos:
+            path = PurePosixPath(info.filename.replace("\\", "/"))
+            if info.is_dir() or path.name.startswith(".") or "__MACOSX" in path.parts:
+                continue
+            if info.flag_bits & 0x1:
+                raise ParameterError("file", f"{info.filename}: encrypted archive entries are not read")
+            if len(files) >= max_files:
+                raise LimitError("max_batch_files", f"the archive holds more than {max_files} toolpath files")
+            stage = folder / f"item-{len(files)}"
+            stage.mkdir()
+            size = 0
+            try:
+                with archive.open(info) as f, open(stage / "upload.bin", "wb") as out:
+                    while chunk := f.read(UNPACK_CHUNK):
+                        size += len(chunk)
+                        if size > max_file_bytes:
+                            raise LimitError(
+                                "max_upload_bytes", f"{info.filename} is over the limit of {max_file_bytes:,} bytes"
+                            )
+                        if total + size > max_bytes:
+                            raise LimitError(
+                                "max_batch_bytes", f"the archive's files are over {max_bytes:,} bytes unpacked"
+                            )
+                        out.write(chunk)
+            except (zipfile.BadZipFile, zlib.error, NotImplementedError, EOFError, ValueError) as exc:
+                raise ParameterError("file", f"{info.filename}: cannot be read from the archive ({exc})") from None
+            total += size
+            files.append((str(path)[:200], stage))
     if not files:
         raise ParameterError("file", "the archive holds no toolpath file")
     return files
@@ -140,7 +159,7 @@ def summary_csv(view: dict[str, Any]) -> str:
     for row in view["items"]:
         w.writerow(
             [
-                ";".join(row[c]) if isinstance(row[c], list) else "" if row[c] is None else row[c]
+                text_cell(";".join(row[c]) if isinstance(row[c], list) else "" if row[c] is None else row[c])
                 for c in SUMMARY_COLUMNS
             ]
         )
