@@ -5,6 +5,7 @@ one report each, a summary table and a JUnit XML result for a CI gate
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import shutil
 from pathlib import Path
 from typing import Annotated, Any
@@ -18,8 +19,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.problems import problem_of
-from api.routes.reports import UPLOAD_PROBLEMS, admit, read_staged, read_task, validated_query
+from api.routes.reports import UPLOAD_PROBLEMS, admission, admit, read_staged, read_task, validated_query
 from api.schemas import PROBLEM, BatchList, BatchOut, BatchQuery
+from api.settings import Settings
 from api.uploads import body_to_file, form_files_to
 from service.check.params import CheckRequest
 from service.errors import BusyError, MillcertError, StorageError
@@ -33,7 +35,7 @@ router = APIRouter(prefix="/v1/batches", tags=["batches"])
 BatchId = Annotated[str, PathParam(pattern="^[0-9a-f]{32}$", description="batch id")]
 
 
-def _items(store: Store, reads: list[dict], tenant: str, owner: str) -> list[dict]:
+def _items(store: Store, reads: list[dict], tenant: str, owner: str, settings: Settings) -> list[dict]:
     """Each file read as a queued report made of its stage, or its problem; a store fault undoes
     the reports made so far (nothing half-made)."""
     items: list[dict] = []
@@ -42,7 +44,9 @@ def _items(store: Store, reads: list[dict], tenant: str, owner: str) -> list[dic
             if "error" in r:
                 items.append({"name": r["name"], "problem": problem_of(r["error"])})
                 continue
-            rid = store.create_staged(r["request"], r["name"], Path(r["folder"]), tenant, owner)
+            # a batch's checks run one after the other: its share of the queue is its one slot
+            kept = dataclasses.replace(admission(r, settings), tenant_jobs=0)
+            rid = store.create_staged(r["request"], r["name"], Path(r["folder"]), tenant, owner, kept)
             items.append({"name": r["name"], "report": rid})
     except BaseException:
         for it in items:
@@ -129,7 +133,7 @@ async def create_batch(
         await admit(store, pool, settings, caller, size)
         slot = pool.reserve(caller.tenant)  # one slot: the batch's checks run one after the other
         try:
-            items = await run_in_threadpool(_items, store, reads, caller.tenant, pool.instance)
+            items = await run_in_threadpool(_items, store, reads, caller.tenant, pool.instance, settings)
             request_doc = {"parameters": shared}
             bid = await run_in_threadpool(store.create_batch, name, request_doc, items, caller.tenant)
         except BaseException:

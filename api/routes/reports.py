@@ -28,12 +28,13 @@ from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
 from api.uploads import body_to_file, form_to_file
 from api.views import full_report, job_json, record
+from service.check.cost import files_estimate
 from service.check.params import CheckRequest
 from service.errors import BusyError, StorageError
 from service.runtime.database import fault
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.readers import ReaderPool, ReadTask
-from service.runtime.storage import JobRecord, Store
+from service.runtime.storage import Admission, JobRecord, Store
 
 FILE_WAIT_S = 120.0  # a derived file is waited for this long, then 503 Retry-After
 HEARTBEAT_S = 15.0  # a followed job quiet this long gets a comment line
@@ -117,6 +118,12 @@ async def read_staged(readers: ReaderPool, task: ReadTask) -> dict[str, Any]:
     return await asyncio.wrap_future(readers.submit(task))
 
 
+def admission(read: dict[str, Any], settings: Settings) -> Admission:
+    """What a read job is admitted under: the bytes its report will write, reserved of its
+    tenant's quota, and the tenant's share of the queue (Store.create_staged checks both)."""
+    return Admission(files_estimate(read["grid_points"]), settings.tenant_quota_bytes, settings.tenant_jobs)
+
+
 def is_small(read: dict[str, Any], settings: Settings) -> bool:
     """A job answered with its report at once (201), not followed (202)."""
     return bool(
@@ -145,8 +152,9 @@ async def submit(
         try:
             read = await read_staged(readers, read_task("toolpath", folder, req, limits, settings))
             rid = await run_in_threadpool(
-                store.create_staged, read["request"], filename, folder, caller.tenant, pool.instance
-            )
+                store.create_staged, read["request"], filename, folder, caller.tenant, pool.instance,
+                admission(read, settings),
+            )  # fmt: skip
         except BaseException:
             pool.release(slot)
             raise
@@ -269,17 +277,27 @@ def cancel_report(store: StoreDep, pool: PoolDep, caller: Submitter, report_id: 
 
 async def _result_file(store: Store, pool: WorkerPool, caller: Caller, report_id: str, name: str) -> Path:
     """A derived file of a done report, made by a worker (once: a second asker waits for the
-    same task) and checked against its checksum."""
+    same task) and checked against its checksum. Asked the moment its report is done, it is
+    waited for while the check's own task ends (it makes the eager files) and then made (a
+    file made on request); never a 404 for a file a done report has. A store that cannot be
+    written: 503 (or 507 when full)."""
     rec = await run_in_threadpool(record, store, report_id, caller.sees)
     if rec.status != "done":
         raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name} yet")
-    if name not in (rec.files or {}):
+    for _ in range(2):  # the check's own task, then (if it did not make this one) a files task
+        if name in (rec.files or {}):
+            break
+        if pool.storage_error is not None:
+            raise pool.storage_error
         fut = pool.active(report_id) or pool.submit(Task("files", report_id, rec.tenant))
         if not await finished(fut, FILE_WAIT_S):
             raise BusyError("queue", f"the {name} of this report is being made", retry_after=5)
+        error = fut.result()
+        if error is not None and error.get("status") in (503, 507):
+            raise StorageError("full" if error["status"] == 507 else "read-only", str(error.get("detail", "")))
         rec = await run_in_threadpool(record, store, report_id, caller.sees)
-        if name not in (rec.files or {}):
-            raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name}")
+    if name not in (rec.files or {}):
+        raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no {name}")
     return await run_in_threadpool(store.verified, rec, name)
 
 

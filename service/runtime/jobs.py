@@ -132,8 +132,9 @@ def _worker_main(
             error = run_task(store, task, on_item, engine, cache)
         except Exception as exc:  # noqa: BLE001 — the worker lives on; the dispatcher records the failure
             log.error("task %s %s: its end could not be recorded", task.kind, task.id, exc_info=exc)
-            error = {"title": "Storage fault", "status": 507, "detail": str(StorageError("io"))}
-            if isinstance(exc, StorageError):
+            error = {"title": "Storage fault", "status": 503, "detail": str(StorageError("io"))}
+            if isinstance(exc, StorageError):  # full: 507, until space is freed; read-only or failing: 503
+                error["status"] = 507 if exc.kind == "full" else 503
                 error["detail"] = f"{exc}: the job's results could not be saved"
         conn.send(("finished", task.id, error))
 
@@ -340,8 +341,8 @@ class WorkerPool:
                 w.item, w.started = error, time.time()  # a batch's next check: its own time limit
             elif kind == "finished" and w.task is not None and w.task.id == task_id:
                 task, w.task, w.item = w.task, None, None
-                if error is not None and error.get("status") == 507:
-                    self._fail_job(task, error["title"], error["detail"], 507)
+                if error is not None and error.get("title") == "Storage fault":  # its end still to be written
+                    self._fail_job(task, error["title"], error["detail"], error["status"])
                 self._resolve(task_id, error)
 
     def _watch(self, w: _Worker, now: float) -> None:
