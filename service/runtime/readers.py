@@ -22,6 +22,7 @@ import signal
 import threading
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from pathlib import Path
@@ -57,10 +58,11 @@ class ReadTask:
 # --- in a reader process ----------------------------------------------------------------------
 
 
-def read_task(task: ReadTask) -> dict[str, Any]:
+def read_task(task: ReadTask, starting: Callable[[str], None] | None = None) -> dict[str, Any]:
     """The reading itself (in a reader, or in-process for the command line): a toolpath's
     {request, grid_points, points}, toolpath.npz written beside its upload; an archive's
-    {items: [{name, folder, request, grid_points, points} or {name, error}]}."""
+    {items: [{name, folder, request, grid_points, points} or {name, error}]}, `starting` told
+    the name of each of its files as its reading starts (each file has the time of one)."""
     from service.check.admission import admit
     from service.check.params import CheckLimits, CheckRequest
     from service.runtime.files import write_atomic
@@ -84,12 +86,11 @@ def read_task(task: ReadTask) -> dict[str, Any]:
     from service.runtime.batches import unpack_zip
 
     a = task.archive
-    files = unpack_zip((folder / "upload.bin").read_bytes(), a["max_files"], a["max_bytes"], a["max_file_bytes"])
+    files = unpack_zip(folder / "upload.bin", folder, a["max_files"], a["max_bytes"], a["max_file_bytes"])
     items: list[dict[str, Any]] = []
-    for k, (name, data) in enumerate(files):
-        stage = folder / f"item-{k}"
-        stage.mkdir()
-        (stage / "upload.bin").write_bytes(data)
+    for name, stage in files:
+        if starting is not None:
+            starting(name)
         try:
             items.append({"name": name, "folder": str(stage), **one(stage)})
         except MillcertError as exc:
@@ -126,11 +127,15 @@ def _reader_main(parent: int, conn: Connection, memory_bytes: int) -> None:
         if task is None:
             return
         try:
-            conn.send(("done", read_task(task)))
+            conn.send(("done", read_task(task, lambda name: conn.send(("file", name)))))
         except MillcertError as exc:
             conn.send(("error", exc))
         except MemoryError:
             conn.send(("error", _over_memory(memory_bytes)))
+        except OSError as exc:  # its stage could not be written: the store's fault (full, read-only)
+            from service.runtime.database import fault
+
+            conn.send(("error", fault(exc)))
         except Exception as exc:  # noqa: BLE001 — a bug: logged under an id, the reader lives on
             eid = new_error_id()
             log.error("error %s: reading %s failed", eid, task.kind, exc_info=exc)
@@ -163,7 +168,8 @@ class _Reader:
         child.close()
         self.ready = False
         self.task: tuple[ReadTask, cf.Future[dict[str, Any]]] | None = None
-        self.started = 0.0
+        self.started = 0.0  # when its task, or the file of an archive it is on, started
+        self.file = ""  # that file's name
 
     def rss(self) -> int:
         try:
@@ -223,6 +229,9 @@ class ReaderPool:
                     continue
                 if r.task is None:
                     continue
+                if kind == "file":
+                    r.file, r.started = value, time.time()
+                    continue
                 _task, fut = r.task
                 r.task = None
                 if kind == "done":
@@ -240,7 +249,8 @@ class ReaderPool:
             # most likely what the file asked of it (the kernel's OOM killer, the address-space cap)
             self._replace(r, _over_memory(c.memory_bytes))
         elif r.task is not None and now - r.started > c.timeout_s:
-            self._replace(r, LimitError("read_timeout_s", f"reading this file took longer than {c.timeout_s:g} s"))
+            what = f"reading {r.file}" if r.file else "reading this file"
+            self._replace(r, LimitError("read_timeout_s", f"{what} took longer than {c.timeout_s:g} s"))
         elif r.task is not None and r.rss() > c.memory_bytes:
             self._replace(r, _over_memory(c.memory_bytes))
         elif r.ready and r.task is None:
@@ -248,7 +258,7 @@ class ReaderPool:
                 item = self.queue.popleft() if self.queue else None
             if item is not None:
                 if item[1].set_running_or_notify_cancel():
-                    r.task, r.started = item, now
+                    r.task, r.started, r.file = item, now, ""
                     r.conn.send(item[0])
 
     def _loop(self) -> None:

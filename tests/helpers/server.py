@@ -55,7 +55,7 @@ class Server:
             stderr=subprocess.STDOUT,
             preexec_fn=end_with_parent,
         )
-        deadline, wait = time.monotonic() + timeout, 0.05
+        deadline, wait, why = time.monotonic() + timeout, 0.05, "no answer"
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 self.log.close()
@@ -63,14 +63,16 @@ class Server:
                     f"server exited with {self.proc.returncode} before it was ready:\n{log_tail(self.log_path)}"
                 )
             try:
-                if httpx.get(self.url + "/readyz", timeout=2).status_code == 200:
+                r = httpx.get(self.url + "/readyz", timeout=2)
+                if r.status_code == 200:
                     return self
-            except httpx.HTTPError:
-                pass
+                why = r.text[:300]
+            except httpx.HTTPError as exc:
+                why = repr(exc)
             time.sleep(wait)
             wait = min(wait * 1.5, 0.5)
         self.stop()
-        raise RuntimeError(f"server not ready within {timeout:.0f} s:\n{log_tail(self.log_path)}")
+        raise RuntimeError(f"server not ready within {timeout:.0f} s (/readyz: {why}):\n{log_tail(self.log_path)}")
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None

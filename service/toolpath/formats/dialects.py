@@ -75,7 +75,7 @@ if tuple(DIALECTS) != get_args(DialectName):
 
 _SINUMERIK = re.compile(
     r"\bMSG\s*\(|\bTRAORI\b|\bSUPA\b|\bCYCLE8\d\d\b|\bG64[12]\b|\bA?TRANS\b|\bTRAFOOF\b|"
-    r"\bMCALL\b|\bG[67][01]0\b",
+    r"\bMCALL\b|\bG[67][01]0\b|\bTURN\s*=",
     re.I,
 )
 _HAAS = re.compile(r"\bG\s*(187|103)\b|\bHAAS\b", re.I)

@@ -149,11 +149,11 @@ def read_gcode(
         b = r.tokens(ln, body)
         if b is not None and prepared is not None:
             b.per_word, b.machine, b.cip, b.turns = prepared.per_word, prepared.machine, prepared.cip, prepared.turns
-        if b is not None and (b.words or b.gcodes or b.mcodes):
-            r.block(b)
-        if prepared is not None and prepared.word_problems:
+        if prepared is not None and prepared.word_problems:  # said first: the block may stop the read
             for col, code, msg in prepared.word_problems:
                 r.issues.add(ln, col, code, msg)
+        if b is not None and (b.words or b.gcodes or b.mcodes):
+            r.block(b)
         if prepared is not None and (prepared.call is not None or prepared.mcall_off or r.modal_call is not None):
             r.sinumerik_calls(ln, prepared, b is not None and b.has("XYZ"))
     return r.finish(len(lines), percent_open, percent_closed, reference)

@@ -611,7 +611,7 @@ class Reader:
                 Hole(x, y, r, bottom, clear, cw.get("Q", 0.0) * scale),
                 (self.pos[0], self.pos[1], self.pos[2]),
                 self.dialect.feed_out_to_clear,
-                self._reserve(ln, b.col("XYZRQ"), f"this G{code // 10} hole"),
+                self._reserve(ln, b.col("Q" if code in (730, 830) else "XYZR"), f"this G{code // 10} hole"),
             )
             for mx, my, mz, rapid in moves:
                 self._add((mx, my, mz), rapid, ln)

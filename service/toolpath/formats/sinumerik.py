@@ -107,7 +107,7 @@ def prepare(body: str) -> Prepared:
             out.word_problems.append(
                 (turn.start() + 1, "arc-turns", f"TURN={turn.group(1)}: the full turns are a whole number 0 to 999")
             )
-        out.turns = int(n) if n == int(n) else 0
+        out.turns = int(n) if n == int(n) and 0 <= n <= 999 else 0  # refused: no turns made of it
         text = text[: turn.start()] + " " * (turn.end() - turn.start()) + text[turn.end() :]
     text = ARC_RADIUS.sub(lambda m: f"R{m.group(1)}".ljust(m.end() - m.start()), text)
     for m in PER_WORD.finditer(text):
