@@ -110,7 +110,8 @@ def test_a_pile_up_held_by_three_dispatchers_at_once_is_run_once(tmp_path, postg
 
                 def post(y: float) -> str:
                     with a.client() as client:
-                        r = client.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode(y1=y))
+                        r = client.post("/v1/reports", params={**SMALL, "region": "0,0,60,60"},
+                                        content=flat_zigzag_gcode(y1=y))  # fmt: skip
                         assert r.status_code == 202, r.text
                         return r.json()["id"]
 

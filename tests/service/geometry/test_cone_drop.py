@@ -38,19 +38,32 @@ def _edge_tolerance(part) -> float:
     return tol
 
 
+_GRID: dict[str, tuple] = {}
+
+
+def _grid_contacts(part, tool):
+    """The tool dropped on a 0.37 mm grid over the part (once per tool for the module): the
+    points, heights, contacts, which are on the rim, which on the cone and their supports."""
+    key = repr(tool)
+    if key not in _GRID:
+        d = part.tool_dropper(tool)
+        X, Y = np.meshgrid(np.arange(0.0, 200.0, 0.37), np.arange(0.0, 200.0, 0.37))
+        xs, ys = X.ravel(), Y.ravel()
+        z, P, _, _ = d.contacts(xs, ys)
+        dist = np.hypot(P[:, 0] - xs, P[:, 1] - ys)
+        cone = np.isfinite(z) & (dist > tool.row()[4] + 1e-9)
+        rim = cone & (dist >= tool.rho_max - 1e-6)
+        sel = np.nonzero(cone)[0]
+        _GRID[key] = (xs, ys, z, P, rim, sel, part.projector.project(P[sel]).support)
+    return _GRID[key]
+
+
 def _profile_points(part, tool, per_kind=6):
     """Points where the tool is held by its cone or its rim (not its tip ball), a few per
     kind of contact (face, edge, vertex, rim), picked from a 0.37 mm grid over the part,
     with the tool's heights, contacts and their supports."""
     d = part.tool_dropper(tool)
-    X, Y = np.meshgrid(np.arange(0.0, 200.0, 0.37), np.arange(0.0, 200.0, 0.37))
-    xs, ys = X.ravel(), Y.ravel()
-    z, P, _, _ = d.contacts(xs, ys)
-    dist = np.hypot(P[:, 0] - xs, P[:, 1] - ys)
-    cone = np.isfinite(z) & (dist > tool.row()[4] + 1e-9)
-    rim = cone & (dist >= tool.rho_max - 1e-6)
-    sel = np.nonzero(cone)[0]
-    support = part.projector.project(P[sel]).support
+    xs, ys, z, P, rim, sel, support = _grid_contacts(part, tool)
     rng = np.random.default_rng(3)
     pick = [rng.choice(sel[support == s], min(per_kind, (support == s).sum()), replace=False)
             for s in np.unique(support)]  # fmt: skip

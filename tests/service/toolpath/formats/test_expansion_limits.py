@@ -58,20 +58,24 @@ HOSTILE = {
 
 def _read(data: bytes, **options):
     """The toolpath; `_read.last`: the CPU time it took (not the wall's: the machine is shared)
-    and, read again under tracemalloc, the most memory allocated at once while reading."""
+    and the most memory allocated at once while reading, both of one read under tracemalloc
+    (whose bookkeeping only adds time: a read it times under 2 s takes less without it)."""
     gc.collect()  # the garbage of what was read before is not this read's time
+    tracemalloc.start()
     t0 = time.process_time()
     try:
         return read_toolpath(data, units="mm", **options)
     finally:
         took = time.process_time() - t0
-        tracemalloc.start()
-        try:
-            read_toolpath(data, units="mm", **options)
-        except (LimitError, ParseError):
-            pass
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
+        if took >= 2.0:  # timed again without the tracer's own cost
+            t0 = time.process_time()
+            try:
+                read_toolpath(data, units="mm", **options)
+            except (LimitError, ParseError):
+                pass
+            took = time.process_time() - t0
         _read.last = (took, peak)
 
 
