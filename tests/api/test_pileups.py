@@ -88,11 +88,11 @@ def test_a_pile_up_of_small_posts_keeps_the_queue_bound_and_healthz(busy_server)
         ids = {r.json()["id"] for r in accepted}
         assert ids | set(long_ids) <= listed and len(ids) == len(accepted)
         for rid in long_ids:  # their work is done: they held the workers through the pile-up
-            assert c.post(f"/v1/reports/{rid}/cancel").status_code in (200, 202)
+            assert c.post(f"/v1/reports/{rid}/cancel").status_code in (200, 202, 409)  # 409: ended already
         for rid in ids:
             assert wait_for(lambda rid=rid: status_of(c, rid) == "done", timeout=300)
         for rid in long_ids:
-            assert wait_for(lambda rid=rid: status_of(c, rid) == "cancelled", timeout=120)
+            assert wait_for(lambda rid=rid: status_of(c, rid) in ("cancelled", "done"), timeout=120)
         print(f"healthz during the pile-up: {len(ping.times)} answers, longest {max(ping.times) * 1000:.0f} ms")
 
 
