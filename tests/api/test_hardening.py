@@ -244,7 +244,7 @@ def test_a_reports_files_asked_the_moment_it_is_done_are_made_never_404(client):
     """A pipeline that polls a report and downloads points.csv the instant it says done: a 200
     every time (the request waits for the check's own task, then has the file made)."""
     for _ in range(3):
-        r = client.post("/v1/reports", params={**SMALL, "grid_step": 0.3, "region": "0,0,120,120"},
+        r = client.post("/v1/reports", params={**SMALL, "grid_step": 0.3, "region": "0,0,180,180"},
                         content=flat_zigzag_gcode())  # fmt: skip
         assert r.status_code == 202
         rid = r.json()["id"]
