@@ -4,9 +4,28 @@ it; their SHA-256; the temporary files a killed writer left behind."""
 from __future__ import annotations
 
 import hashlib
+import json
 import os
 import uuid
 from pathlib import Path
+from typing import Any
+
+
+def sealed(doc: dict[str, Any]) -> bytes:
+    """A state file's bytes: the state and the SHA-256 of its canonical JSON."""
+    body = json.dumps(doc, sort_keys=True)
+    return json.dumps({"state": doc, "sha256": hashlib.sha256(body.encode()).hexdigest()}).encode()
+
+
+def unsealed(data: bytes) -> dict[str, Any]:
+    """The state of a state file's bytes, or ValueError (TypeError, KeyError) when they are not
+    what `sealed` wrote."""
+    outer = json.loads(data)
+    doc = outer["state"]
+    if hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest() != outer["sha256"]:
+        raise ValueError("the state file does not match its checksum")
+    state: dict[str, Any] = doc
+    return state
 
 
 def sha256_of(path: Path) -> str:

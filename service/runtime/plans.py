@@ -12,7 +12,6 @@ that does not match is damaged (StorageError "damaged": 410), never served.
 from __future__ import annotations
 
 import hashlib
-import json
 import shutil
 import time
 import uuid
@@ -21,7 +20,7 @@ from typing import Any
 
 from service.errors import StorageError
 from service.runtime.database import fault
-from service.runtime.files import write_atomic
+from service.runtime.files import sealed, unsealed, write_atomic
 from service.runtime.storage import Store
 
 ACTIVE = ("queued", "running")
@@ -29,22 +28,6 @@ ACTIVE = ("queued", "running")
 
 def _valid(item_id: str) -> bool:
     return len(item_id) == 32 and all(c in "0123456789abcdef" for c in item_id)
-
-
-def _sealed(doc: dict[str, Any]) -> bytes:
-    """state.json's bytes: the state and the SHA-256 of its canonical JSON."""
-    body = json.dumps(doc, sort_keys=True)
-    return json.dumps({"state": doc, "sha256": hashlib.sha256(body.encode()).hexdigest()}).encode()
-
-
-def _unsealed(data: bytes) -> dict[str, Any]:
-    """The state of state.json's bytes, or ValueError when they are not what was written."""
-    outer = json.loads(data)
-    doc = outer["state"]
-    if hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest() != outer["sha256"]:
-        raise ValueError("state.json does not match its checksum")
-    state: dict[str, Any] = doc
-    return state
 
 
 class Plans:
@@ -72,7 +55,7 @@ class Plans:
             digests = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
             doc = {"id": new_id, "status": "queued", "created": now, "updated": now, "error": None,
                    **state, "files": digests}  # fmt: skip
-            write_atomic(tmp / "state.json", _sealed(doc))
+            write_atomic(tmp / "state.json", sealed(doc))
             tmp.rename(target)
         except OSError as exc:
             shutil.rmtree(tmp, ignore_errors=True)
@@ -88,7 +71,7 @@ class Plans:
         except OSError as exc:
             raise fault(exc, self.store.root) from exc
         try:
-            doc = _unsealed(data)
+            doc = unsealed(data)
         except (ValueError, TypeError, KeyError) as exc:
             raise StorageError("damaged", f"stored {what} damaged: its state cannot be read") from exc
         if tenant is not None and doc.get("tenant") != tenant:
@@ -102,7 +85,7 @@ class Plans:
             return False
         doc.update(fields, updated=time.time())
         try:
-            write_atomic(self.folder(plan_id, measurement_id) / "state.json", _sealed(doc))
+            write_atomic(self.folder(plan_id, measurement_id) / "state.json", sealed(doc))
         except OSError as exc:
             raise fault(exc, self.store.root) from exc
         return True
@@ -112,9 +95,9 @@ class Plans:
         folder = self.folder(plan_id, measurement_id)
         try:
             write_atomic(folder / name, data)
-            doc = _unsealed((folder / "state.json").read_bytes())
+            doc = unsealed((folder / "state.json").read_bytes())
             doc.setdefault("files", {})[name] = hashlib.sha256(data).hexdigest()
-            write_atomic(folder / "state.json", _sealed(doc))
+            write_atomic(folder / "state.json", sealed(doc))
         except OSError as exc:
             raise fault(exc, self.store.root) from exc
         except (ValueError, TypeError, KeyError) as exc:
