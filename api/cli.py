@@ -272,6 +272,63 @@ def _token(args: argparse.Namespace) -> int:
     return 0
 
 
+def _part(args: argparse.Namespace) -> int:
+    """Customer parts kept in MILLCERT_DATA_DIR (the tenant of the command line: open mode's
+    ""): add a STEP file (its description printed), list, show, delete."""
+    import json
+
+    from api.settings import get_settings
+    from cad.limits import PartLimits
+    from service.errors import MillcertError
+    from service.runtime.parts import Parts
+    from service.runtime.storage import Store
+
+    try:
+        settings = get_settings()
+        parts = Parts(Store(settings.data_dir, settings.database_url))
+        if args.part_command == "add":
+            from service.geometry.customer import describe_part
+
+            path = Path(args.file)
+            limits = PartLimits(settings.max_upload_bytes, settings.max_part_faces, settings.max_part_extent_mm)
+            if path.stat().st_size > limits.max_bytes:  # refused before it is read
+                describe_part(b"", path.name, PartLimits(-1, limits.max_faces, limits.max_extent_mm))
+            data = path.read_bytes()
+            record = describe_part(data, args.name or path.name, limits)
+            staged = parts.stage()
+            (staged / "upload.bin").write_bytes(data)
+            (staged / "part.json").write_text(json.dumps(record))
+            doc, new = parts.create_staged("", staged)
+            record = parts.record(doc["id"])
+            kinds = ", ".join(f"{k} {n}" for k, n in record["faces_by_kind"].items())
+            x0, y0, z0, x1, y1, z1 = record["box"]
+            print(f"part {doc['id']} ({record['name']}){'' if new else ', added before'}")
+            print(f"  unit {record['unit']} (kept in mm); box {x1 - x0:.3f} x {y1 - y0:.3f} x {z1 - z0:.3f} mm")
+            print(f"  {record['faces']} faces: {kinds}; {record['solids']} solid, valid: {record['valid']}")
+            for w in record["warnings"]:
+                print(f"  warning: {w}")
+        elif args.part_command == "list":
+            for doc in parts.listing():
+                print(f"{doc['id']}  {doc['bytes']:>10,} bytes  {doc['name']}")
+        elif args.part_command == "show":
+            if parts.get(args.id) is None:
+                print(f"millcert part show: no part {args.id}", file=sys.stderr)
+                return 2
+            print(json.dumps(parts.record(args.id), indent=1))
+        else:
+            if not parts.delete(args.id):
+                print(f"millcert part delete: no part {args.id}", file=sys.stderr)
+                return 2
+            print(f"part {args.id} deleted")
+    except OSError as exc:
+        print(f"millcert part: {args.file if args.part_command == 'add' else ''}: {exc.strerror}", file=sys.stderr)
+        return 2
+    except MillcertError as exc:
+        print(f"millcert part: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millcert", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -332,6 +389,17 @@ def main(argv: list[str] | None = None) -> int:
     kr = ks.add_parser("revoke", help="a token no longer valid")
     kr.add_argument("id", help="the token's id (from list)")
     k.set_defaults(func=_token)
+    q = sub.add_parser("part", help="customer parts (STEP) kept in MILLCERT_DATA_DIR: add, list, show, delete")
+    qs = q.add_subparsers(dest="part_command", required=True)
+    qa = qs.add_parser("add", help="add a STEP file (AP203, AP214, AP242) and print what it holds")
+    qa.add_argument("file", help="the STEP file")
+    qa.add_argument("--name", help="the part's name (default: the file's)")
+    qs.add_parser("list", help="every part kept")
+    qh = qs.add_parser("show", help="a part's record (JSON): unit, box, faces by kind and their ids")
+    qh.add_argument("id", help="the part's id (from add or list)")
+    qd = qs.add_parser("delete", help="delete a part")
+    qd.add_argument("id", help="the part's id")
+    q.set_defaults(func=_part)
     args = parser.parse_args(argv)
     code: int = args.func(args)
     return code

@@ -15,7 +15,7 @@ import json
 
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
-UPLOAD_PATHS = ("/v1/reports", "/form")
+UPLOAD_PATHS = ("/v1/reports", "/form", "/v1/parts")
 BATCH_PATHS = ("/v1/batches",)
 FORM_OVERHEAD = 64 * 1024  # bytes a multipart form may add around its file
 

@@ -8,13 +8,14 @@ from pathlib import Path
 from pydantic import Field
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
+from cad.limits import PartLimits
 from service.check.params import CheckLimits
 from service.runtime.readers import ReaderConfig
 from service.toolpath.generate.params import GenerateLimits
 from service.toolpath.model import Limits
 
 # the limits' defaults are the service's own (each documented where it is defined)
-_READ, _CHECK, _GENERATE, _READER = Limits(), CheckLimits(), GenerateLimits(), ReaderConfig()
+_READ, _CHECK, _GENERATE, _READER, _PART = Limits(), CheckLimits(), GenerateLimits(), ReaderConfig(), PartLimits()
 
 
 class Settings(BaseSettings):
@@ -50,6 +51,8 @@ class Settings(BaseSettings):
         _CHECK.max_cost, gt=0, description="work a job may ask: grid points + the grid cells under the tool"
     )
     max_body_bytes: int = Field(1 << 20, ge=1024, description="a JSON or form body other than an upload")
+    max_part_faces: int = Field(_PART.max_faces, ge=1, description="faces of a customer's part")
+    max_part_extent_mm: float = Field(_PART.max_extent_mm, gt=0, description="the longest side of a part's box, mm")
     max_batch_files: int = Field(200, ge=1, le=10_000, description="toolpaths in one batch")
     max_batch_bytes: int = Field(256 << 20, ge=1024, description="a batch's files together (unpacked)")
     min_free_bytes: int = Field(64 << 20, ge=0, description="below this free space the store counts as full")

@@ -35,6 +35,7 @@ from service.check.params import CheckLimits
 from service.errors import BusyError, StorageError
 from service.runtime.dispatchers import DEAD_AFTER_S, INTERRUPTED
 from service.runtime.notify import Notifier
+from service.runtime.parts import Parts
 from service.runtime.storage import Store
 
 log = logging.getLogger("millcert.jobs")
@@ -190,6 +191,7 @@ class WorkerPool:
 
     def start(self) -> None:
         self.store.sweep()
+        Parts(self.store).sweep()
         self.store.beat(self.instance)
         self._adopt()
         self._probe()

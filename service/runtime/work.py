@@ -19,6 +19,7 @@ import numpy as np
 
 from cad import catalog
 from cad.errors import CadError
+from cad.limits import PartLimits
 from service.check.certify import report_bytes
 from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
@@ -27,6 +28,7 @@ from service.check.report import summarize
 from service.check.run import run_check
 from service.check.stream import stream_check
 from service.errors import EngineError, MillcertError, ParameterError, StorageError, new_error_id
+from service.geometry.customer import describe_part
 from service.geometry.nominal import nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.runtime.cmm_work import run_measurement, run_plan
@@ -88,6 +90,16 @@ def run_task(
         folder = store.root / "parts"
         folder.mkdir(exist_ok=True)
         write_atomic(folder / task.id, data)
+        return None
+    if task.kind == "describe-part":  # a customer's STEP file staged by the API (runtime/parts.py)
+        folder = Path(task.payload["folder"])
+        try:
+            record = describe_part(
+                (folder / "upload.bin").read_bytes(), task.payload["name"], PartLimits(**task.payload["limits"])
+            )
+        except MillcertError as exc:
+            return {"title": "Invalid part", "status": 422, "detail": str(exc), "error": exc}
+        write_atomic(folder / "part.json", json.dumps(record).encode(), fsync_dir=False)
         return None
     raise ValueError(f"unknown task kind {task.kind!r}")
 

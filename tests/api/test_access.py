@@ -55,6 +55,23 @@ def test_a_tenant_sees_only_its_own_reports(secured):
         assert a.get(f"/v1/reports/{rid}").status_code == 200  # still there after b's attempts
 
 
+def test_a_tenant_sees_only_its_own_parts(secured):
+    """The same STEP file sent by two tenants is two parts; neither reaches the other's."""
+    from tests.helpers.parts import free_form, step_of
+
+    s, tok = secured
+    data = step_of(free_form())
+    with client(s, tok["a"]) as a, client(s, tok["b"]) as b:
+        pa = a.post("/v1/parts", content=data, headers={"content-type": "application/step"}).json()["id"]
+        pb = b.post("/v1/parts", content=data, headers={"content-type": "application/step"}).json()["id"]
+        assert pa != pb
+        assert [p["id"] for p in a.get("/v1/parts").json()["items"]] == [pa]
+        for path in ("", "/model.step"):
+            assert_problem(b.get(f"/v1/parts/{pa}{path}"), 404)
+        assert_problem(b.delete(f"/v1/parts/{pa}"), 404)
+        assert a.get(f"/v1/parts/{pa}/model.step").content == data
+
+
 def test_scopes_hold(secured):
     s, tok = secured
     with client(s, tok["reader"]) as reader:

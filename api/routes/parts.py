@@ -1,0 +1,143 @@
+"""Customer parts: a STEP model sent once, kept per tenant, described (its unit, box, faces by
+kind, solids, validity, warnings) by a worker of the pool; the API process only streams the
+file to a staged folder. The built-in test part is `testpart` (/v1/testpart)."""
+
+from __future__ import annotations
+
+import shutil
+from typing import Annotated, Any
+
+from fastapi import APIRouter, Request
+from fastapi import Path as PathParam
+from fastapi.responses import JSONResponse, Response
+from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
+
+from api.auth import Reader, Submission, Submitter
+from api.deps import PoolDep, SettingsDep, StoreDep
+from api.schemas import PROBLEM
+from api.tasks import made_by_worker
+from api.uploads import body_to_file, form_to_file
+from service.errors import StorageError
+from service.runtime.jobs import Task
+from service.runtime.parts import TESTPART, Parts
+
+router = APIRouter(prefix="/v1/parts", tags=["parts"])
+
+PartId = Annotated[str, PathParam(pattern="^[0-9a-f]{32}$", description="part id")]
+STEP_MEDIA = "application/step"
+STEP_TYPES = (STEP_MEDIA, "model/step", "application/octet-stream", "application/p21", "text/plain", "")
+
+
+def _parts(request: Request) -> Parts:
+    return Parts(request.app.state.store)
+
+
+def part_json(doc: dict[str, Any], record: dict[str, Any]) -> dict[str, Any]:
+    """A part as the API answers it: its record, when it was added, its links."""
+    base = f"/v1/parts/{doc['id']}"
+    return {
+        **{k: v for k, v in record.items() if k != "face_ids"},
+        "id": doc["id"],
+        "created": doc["created"],
+        "bytes": doc["bytes"],
+        "face_ids": record.get("face_ids", []),
+        "links": {"self": base, "model": f"{base}/model.step"},
+    }
+
+
+@router.post(
+    "",
+    status_code=201,
+    summary="Add a part: a STEP file (AP203, AP214, AP242) as the raw body or a multipart form's `file`",
+    responses={200: {"description": "the same file was added before: that part"}, 413: PROBLEM, 422: PROBLEM},
+    openapi_extra={
+        "requestBody": {
+            "required": True,
+            "content": {
+                STEP_MEDIA: {"schema": {"type": "string", "format": "binary"}},
+                "application/octet-stream": {"schema": {"type": "string", "format": "binary"}},
+                "multipart/form-data": {
+                    "schema": {"type": "object", "properties": {"file": {"type": "string", "format": "binary"}}}
+                },
+            },
+        }
+    },
+)
+async def add_part(
+    request: Request, settings: SettingsDep, pool: PoolDep, caller: Submission, name: str | None = None
+) -> JSONResponse:
+    parts = _parts(request)
+    staged = await run_in_threadpool(parts.stage)
+    try:
+        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+        limit = settings.max_upload_bytes
+        if ctype == "multipart/form-data":
+            filename, _fields, _size = await form_to_file(request, staged / "upload.bin", limit)
+        elif ctype in STEP_TYPES:
+            await body_to_file(request, staged / "upload.bin", limit)
+            filename = "part.step"
+        else:
+            raise StarletteHTTPException(415, f"a part is a STEP file ({STEP_MEDIA}), not {ctype}")
+        label = (name or filename or "part.step")[:200]
+        limits = {
+            "max_bytes": limit,
+            "max_faces": settings.max_part_faces,
+            "max_extent_mm": settings.max_part_extent_mm,
+        }
+        task = Task(
+            "describe-part", staged.name, caller.tenant, {"folder": str(staged), "name": label, "limits": limits}
+        )
+        await made_by_worker(pool, settings, task, "part's description")
+        doc, new = await run_in_threadpool(parts.create_staged, caller.tenant, staged)
+    except BaseException:
+        shutil.rmtree(staged, ignore_errors=True)
+        raise
+    record = await run_in_threadpool(parts.record, doc["id"], caller.tenant)
+    return JSONResponse(
+        part_json(doc, record), status_code=201 if new else 200, headers={"Location": f"/v1/parts/{doc['id']}"}
+    )
+
+
+@router.get("", summary="The caller's parts, newest first")
+def list_parts(request: Request, caller: Reader) -> dict[str, Any]:
+    parts = _parts(request)
+    items = []
+    for doc in parts.listing(caller.sees):
+        try:
+            record = parts.record(doc["id"])
+        except StorageError:
+            continue
+        items.append({k: v for k, v in part_json(doc, record).items() if k != "face_ids"})
+    return {"items": items, "builtin": TESTPART}
+
+
+def _doc(parts: Parts, part_id: str, tenant: str | None) -> dict[str, Any]:
+    doc = parts.get(part_id, tenant)
+    if doc is None:
+        raise StarletteHTTPException(404, f"no part {part_id}")
+    return doc
+
+
+@router.get("/{part_id}", summary="A part: its unit, box, faces by kind and their ids", responses={404: PROBLEM})
+def get_part(request: Request, part_id: PartId, caller: Reader) -> dict[str, Any]:
+    parts = _parts(request)
+    doc = _doc(parts, part_id, caller.sees)
+    return part_json(doc, parts.record(part_id))
+
+
+@router.get("/{part_id}/model.step", summary="The part's STEP file as it was sent", responses={404: PROBLEM})
+def part_model(request: Request, part_id: PartId, caller: Reader) -> Response:
+    parts = _parts(request)
+    _doc(parts, part_id, caller.sees)
+    data = parts.read(part_id, "model.step")
+    return Response(
+        data, media_type=STEP_MEDIA, headers={"Content-Disposition": f'attachment; filename="{part_id}.step"'}
+    )
+
+
+@router.delete("/{part_id}", status_code=204, summary="Delete a part", responses={404: PROBLEM})
+def delete_part(request: Request, part_id: PartId, store: StoreDep, caller: Submitter) -> Response:
+    if not Parts(store).delete(part_id, caller.sees):
+        raise StarletteHTTPException(404, f"no part {part_id}")
+    return Response(status_code=204)

@@ -1,0 +1,76 @@
+"""STEP files of parts the tests build with CadQuery: every surface kind, several units, and
+the broken files a customer sends by mistake."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+
+import cadquery as cq
+from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
+from OCP.gp import gp_Vec
+from OCP.IFSelect import IFSelect_ReturnStatus
+from OCP.Interface import Interface_Static
+from OCP.STEPControl import STEPControl_StepModelType, STEPControl_Writer
+from OCP.TopoDS import TopoDS_Shape
+
+
+def step_of(shape: TopoDS_Shape | cq.Shape | cq.Workplane, unit: str = "MM") -> bytes:
+    """The STEP (AP214) bytes of a shape in mm, written in `unit` (MM, INCH, M, ...)."""
+    if isinstance(shape, cq.Workplane):
+        shape = shape.val()
+    if isinstance(shape, cq.Shape):
+        shape = shape.wrapped
+    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+    Interface_Static.SetCVal_s("write.step.unit", unit)
+    try:
+        writer = STEPControl_Writer()
+        writer.Transfer(shape, STEPControl_StepModelType.STEPControl_AsIs)
+        fd, path = tempfile.mkstemp(suffix=".step")
+        os.close(fd)
+        try:
+            assert writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone
+            with open(path, "rb") as f:
+                return f.read()
+        finally:
+            os.unlink(path)
+    finally:
+        Interface_Static.SetCVal_s("write.step.unit", "MM")
+
+
+def plate() -> cq.Workplane:
+    """A 120 x 80 x 20 mm plate with a filleted pocket (planes, cylinders), a counterbored
+    hole and a spherical dome: planes, cylinders and a sphere."""
+    body = cq.Workplane("XY").box(120, 80, 20, centered=False)
+    pocket = cq.Workplane("XY").box(40, 30, 8, centered=False).translate((10, 25, 12)).edges("|Z").fillet(4)
+    hole = cq.Workplane("XY").circle(4).extrude(20).translate((90, 40, 0))
+    bore = cq.Workplane("XY").circle(7).extrude(4).translate((90, 40, 16))
+    dome = (
+        cq.Workplane("XY")
+        .sphere(15)
+        .translate((90, 15, 10))
+        .intersect(cq.Workplane("XY").box(40, 40, 15, centered=(True, True, False)).translate((90, 15, 20)))
+    )
+    return body.cut(pocket).cut(hole).cut(bore).union(dome)
+
+
+def free_form() -> cq.Workplane:
+    """A 60 x 40 block whose top is a B-spline surface through a grid of heights (9 to 13 mm)."""
+    pts = [[cq.Vector(x, y, 10 + 3 * ((x - 30) / 30) ** 2 - 2 * ((y - 20) / 20) ** 2) for x in (0, 20, 40, 60)]
+           for y in (0, 13, 27, 40)]  # fmt: skip
+    top = cq.Face.makeSplineApprox(pts)
+    above = cq.Solid(BRepPrimAPI_MakePrism(top.wrapped, gp_Vec(0, 0, 30)).Shape())
+    return cq.Workplane("XY").box(60, 40, 30, centered=False).cut(cq.Workplane().add(above))
+
+
+def torus_ring() -> cq.Workplane:
+    """A torus (tube 4 mm, 20 mm from its axis) standing on a plate: a torus and a cone (its
+    chamfered foot)."""
+    ring = cq.Solid.makeTorus(20, 4, pnt=cq.Vector(30, 30, 6))
+    foot = cq.Solid.makeCone(12, 8, 6, pnt=cq.Vector(30, 30, 0))
+    return (
+        cq.Workplane("XY")
+        .box(60, 60, 4, centered=False)
+        .union(cq.Workplane().add(ring))
+        .union(cq.Workplane().add(foot))
+    )
