@@ -7,6 +7,7 @@ is lost, none is there twice.
     pileup    both workers busy with large jobs, then 50 simultaneous small posts
     sse       2,500 followers of one job's server-sent events
     toolpath  one whole-part technique-a toolpath, then 45 small ones at once
+    uploads   40 uploads of a 500 KB program at the same moment (read by the reader processes)
 
 Usage: python bench/load.py [scenario ...]   (default: all). Goal: /healthz p99 < 100 ms
 during each, no error but the 503s of a full queue, nothing lost or duplicated.
@@ -27,8 +28,8 @@ from pathlib import Path
 import httpx
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
-from tests.api.test_http import flat_zigzag_gcode  # noqa: E402
-from tests.server import Server  # noqa: E402
+from tests.helpers.http import flat_zigzag_gcode  # noqa: E402
+from tests.helpers.server import Server  # noqa: E402
 
 SMALL = {"tool_radius": 5, "grid_step": 1}
 LARGE = {"tool_radius": 5, "grid_step": 0.1}
@@ -145,6 +146,32 @@ def pileup(s: Server, posts: int = 50) -> dict:
     return out
 
 
+def uploads(s: Server, posts: int = 40) -> dict:
+    """40 uploads of a 500 KB program (20,000 moves) at once: each read, expanded and costed
+    by a reader process, none on the API's; a report each (a window of the part), or 503 when
+    the queue is full."""
+    lines = [f"G1 X{(k % 200) * 0.5:.3f} Y{k // 200 * 0.5:.3f} Z0. F1000." for k in range(20_000)]
+    program = ("G21 G90 G17\nG0 X0 Y0 Z5\n" + "\n".join(lines) + "\nM30\n").encode()
+
+    def post(_: int) -> httpx.Response:
+        with httpx.Client(base_url=s.url, timeout=300) as cc:
+            return cc.post("/v1/reports", params={**SMALL, "region": "0,0,50,50"}, content=program)
+
+    def work() -> dict:
+        t0 = time.time()
+        with ThreadPoolExecutor(posts) as ex:
+            answers = list(ex.map(post, range(posts)))
+        work.ids = [r.json()["id"] for r in answers if r.status_code in (201, 202)]  # type: ignore[attr-defined]
+        other = [r.status_code for r in answers if r.status_code not in (201, 202, 503)]
+        return {"kb": len(program) // 1000, "busy_503": sum(r.status_code == 503 for r in answers),
+                "errors": len(other), "steady": (t0, time.time())}  # fmt: skip
+
+    out = with_pings(s.url, work)
+    with s.client() as c:
+        out.update(settle(c, work.ids))  # type: ignore[attr-defined]
+    return out
+
+
 def sse(s: Server, followers: int = 2500) -> dict:
     """Followers of one whole-part job at 0.1 mm; `steady_*`: /healthz while all of them are
     connected (the connection burst itself loads this 2-core machine's client side too)."""
@@ -217,7 +244,7 @@ def toolpath(s: Server, small: int = 45) -> dict:
     return with_pings(s.url, work)
 
 
-SCENARIOS = {"steady": steady, "pileup": pileup, "sse": sse, "toolpath": toolpath}
+SCENARIOS = {"steady": steady, "pileup": pileup, "sse": sse, "toolpath": toolpath, "uploads": uploads}
 
 
 def main(names: list[str]) -> int:

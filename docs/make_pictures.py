@@ -17,7 +17,7 @@ from service.geometry.nominal import nominal_part  # noqa: E402
 from service.toolpath.formats.gcode import write_gcode  # noqa: E402
 from service.toolpath.generate.drop_zigzag import zigzag  # noqa: E402
 from tests.api.test_browser import FLAGS  # noqa: E402
-from tests.server import Server  # noqa: E402
+from tests.helpers.server import Server  # noqa: E402
 
 
 def main() -> None:
