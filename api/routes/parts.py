@@ -16,9 +16,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Reader, Submission, Submitter
 from api.deps import PoolDep, SettingsDep, StoreDep
 from api.schemas import PROBLEM
-from api.tasks import made_by_worker
+from api.tasks import TaskFailed, made_by_worker
 from api.uploads import body_to_file, form_to_file
-from service.errors import StorageError
+from service.errors import ParameterError, StorageError
 from service.runtime.jobs import Task
 from service.runtime.parts import TESTPART, Parts
 
@@ -88,7 +88,13 @@ async def add_part(
         task = Task(
             "describe-part", staged.name, caller.tenant, {"folder": str(staged), "name": label, "limits": limits}
         )
-        await made_by_worker(pool, settings, task, "part's description")
+        try:
+            await made_by_worker(pool, settings, task, "part's description")
+        except TaskFailed as exc:
+            if exc.problem.get("status") != 500:  # out of time or memory, a store fault: said as it is
+                raise
+            # its worker died reading this file (OpenCascade's reader crashed on it): the file's
+            raise ParameterError("file", "OpenCascade's STEP reader failed on this file (its process died)") from None
         doc, new = await run_in_threadpool(parts.create_staged, caller.tenant, staged)
     except BaseException:
         shutil.rmtree(staged, ignore_errors=True)
