@@ -16,6 +16,7 @@ import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -23,8 +24,10 @@ from cad.kinds import FACE
 from service.cmm.params import PlanParams
 from service.errors import ParameterError
 from service.geometry.kernels.cells import box_distance
-from service.geometry.nominal import NominalPart
 from service.toolpath.model import Toolpath
+
+if TYPE_CHECKING:  # annotations only: the API reads and writes plans without the B-rep kernel
+    from service.geometry.nominal import NominalPart
 
 
 @dataclass

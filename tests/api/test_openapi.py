@@ -39,3 +39,14 @@ def test_openapi_names_the_contract():
         "/healthz",
         "/readyz",
     } <= set(doc["paths"])
+
+
+def test_the_api_process_loads_no_cad_kernel():
+    """The API only moves bytes and waits: importing the app loads neither OpenCascade nor
+    CadQuery (the workers and readers do; the API's memory stays some 140 MB, not 520)."""
+    import subprocess
+    import sys
+
+    probe = "import sys, api.main; print(sorted({m.split('.')[0] for m in sys.modules} & {'OCP', 'cadquery'}))"
+    out = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=120, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
