@@ -10,6 +10,8 @@ import uuid
 from pathlib import Path
 from typing import Any
 
+from service.errors import StorageError
+
 
 def sealed(doc: dict[str, Any]) -> bytes:
     """A state file's bytes: the state and the SHA-256 of its canonical JSON."""
@@ -26,6 +28,24 @@ def unsealed(data: bytes) -> dict[str, Any]:
         raise ValueError("the state file does not match its checksum")
     state: dict[str, Any] = doc
     return state
+
+
+def read_sealed(path: Path, root: Path, what: str) -> dict[str, Any] | None:
+    """The state in the sealed state file at `path` (None when there is none); StorageError
+    "damaged" naming `what` when it is not what `sealed` wrote, the store's fault (of the store
+    at `root`) when it cannot be read."""
+    from service.runtime.database import fault
+
+    try:
+        data = path.read_bytes()
+    except (FileNotFoundError, NotADirectoryError):
+        return None
+    except OSError as exc:
+        raise fault(exc, root) from exc
+    try:
+        return unsealed(data)
+    except (ValueError, TypeError, KeyError) as exc:
+        raise StorageError("damaged", f"stored {what} damaged: its state cannot be read") from exc
 
 
 def sha256_of(path: Path) -> str:

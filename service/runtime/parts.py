@@ -21,7 +21,7 @@ from typing import Any
 
 from service.errors import StorageError
 from service.runtime.database import fault
-from service.runtime.files import sealed, sha256_of, unsealed, write_atomic
+from service.runtime.files import read_sealed, sealed, sha256_of, write_atomic
 from service.runtime.storage import SWEEP_AGE_S, Store
 
 TESTPART = "testpart"
@@ -110,15 +110,12 @@ class Parts:
     def get(self, part_id: str, tenant: str | None = None) -> dict[str, Any] | None:
         """A part's state (None: no such part, or another tenant's)."""
         try:
-            data = (self.folder(part_id) / "state.json").read_bytes()
-        except (KeyError, FileNotFoundError, NotADirectoryError):
+            folder = self.folder(part_id)
+        except KeyError:
             return None
-        except OSError as exc:
-            raise fault(exc, self.store.root) from exc
-        try:
-            doc = unsealed(data)
-        except (ValueError, TypeError, KeyError) as exc:
-            raise StorageError("damaged", "stored part damaged: its state cannot be read") from exc
+        doc = read_sealed(folder / "state.json", self.store.root, "part")
+        if doc is None:
+            return None
         if tenant is not None and doc.get("tenant") != tenant:
             return None
         return doc

@@ -20,7 +20,7 @@ from typing import Any
 
 from service.errors import StorageError
 from service.runtime.database import fault
-from service.runtime.files import sealed, unsealed, write_atomic
+from service.runtime.files import read_sealed, sealed, unsealed, write_atomic
 from service.runtime.storage import Store
 
 ACTIVE = ("queued", "running")
@@ -63,17 +63,13 @@ class Plans:
         return new_id
 
     def get(self, plan_id: str, measurement_id: str | None = None, tenant: str | None = None) -> dict | None:
-        what = "measurement" if measurement_id else "plan"
         try:
-            data = (self.folder(plan_id, measurement_id) / "state.json").read_bytes()
-        except (KeyError, FileNotFoundError, NotADirectoryError):
+            folder = self.folder(plan_id, measurement_id)
+        except KeyError:
             return None
-        except OSError as exc:
-            raise fault(exc, self.store.root) from exc
-        try:
-            doc = unsealed(data)
-        except (ValueError, TypeError, KeyError) as exc:
-            raise StorageError("damaged", f"stored {what} damaged: its state cannot be read") from exc
+        doc = read_sealed(folder / "state.json", self.store.root, "measurement" if measurement_id else "plan")
+        if doc is None:
+            return None
         if tenant is not None and doc.get("tenant") != tenant:
             return None
         return doc

@@ -94,3 +94,16 @@ def test_the_command_line_adds_lists_shows_and_deletes_parts(tmp_path, plate_ste
     assert missing.returncode == 2 and "nowhere.step" in missing.stderr
     assert millcert("part", "delete", pid, data=data).returncode == 0
     assert millcert("part", "show", pid, data=data).returncode == 2
+
+
+def test_a_damaged_part_is_410_and_the_list_still_answers(client, server):
+    data = step_of(plate(), "INCH")  # a part of its own (not the module's plate)
+    pid = client.post("/v1/parts", content=data, headers={"content-type": "application/step"}).json()["id"]
+    folder = server.data_dir / "models" / pid
+    model = (folder / "model.step").read_bytes()
+    (folder / "model.step").write_bytes(model[:200] + bytes([model[200] ^ 1]) + model[201:])  # a flipped bit
+    assert "damaged" in assert_problem(client.get(f"/v1/parts/{pid}/model.step"), 410)["detail"]
+    (folder / "state.json").write_bytes((folder / "state.json").read_bytes()[:40])  # truncated
+    assert_problem(client.get(f"/v1/parts/{pid}"), 410)
+    listing = client.get("/v1/parts")
+    assert listing.status_code == 200 and pid not in {p["id"] for p in listing.json()["items"]}
