@@ -279,7 +279,7 @@ def _part(args: argparse.Namespace) -> int:
 
     from api.settings import get_settings
     from cad.limits import PartLimits
-    from service.errors import MillcertError
+    from service.errors import LimitError, MillcertError
     from service.runtime.parts import Parts
     from service.runtime.storage import Store
 
@@ -291,8 +291,10 @@ def _part(args: argparse.Namespace) -> int:
 
             path = Path(args.file)
             limits = PartLimits(settings.max_upload_bytes, settings.max_part_faces, settings.max_part_extent_mm)
-            if path.stat().st_size > limits.max_bytes:  # refused before it is read
-                describe_part(b"", path.name, PartLimits(-1, limits.max_faces, limits.max_extent_mm))
+            size = path.stat().st_size
+            if size > limits.max_bytes:  # refused before it is read
+                over = f"the file is {size:,} bytes, over the limit of {limits.max_bytes:,}"
+                raise LimitError("max_part_bytes", over)
             data = path.read_bytes()
             record = describe_part(data, args.name or path.name, limits)
             staged = parts.stage()
