@@ -159,9 +159,9 @@ def read_customer_part(data: bytes, name: str = "part", limits: PartLimits | Non
     try:
         with os.fdopen(fd, "wb") as f:
             f.write(data)
+        STEPCAFControl_Controller.Init_s()  # first: its first call sets the statics to their defaults
         Interface_Static.SetIVal_s("read.stepcaf.subshapes.name", 1)
         Interface_Static.SetCVal_s("xstep.cascade.unit", "MM")
-        STEPCAFControl_Controller.Init_s()
         doc = TDocStd_Document(TCollection_ExtendedString("MDTV-XCAF"))
         reader = STEPCAFControl_Reader()
         reader.SetNameMode(True)

@@ -95,3 +95,27 @@ def test_the_limits_are_named():
     with pytest.raises(LimitError) as info:
         describe_part(b"ISO-10303-21;" + b" " * 2000, "p", PartLimits(max_bytes=1000))
     assert info.value.limit == "max_part_bytes"
+
+
+def test_a_fresh_process_reads_the_names_and_the_unit(tmp_path):
+    """OpenCascade's STEP controller sets its options to their defaults the first time it
+    starts: a worker whose first file is a customer's still reads its face names, and a test
+    helper's first file is still written in the unit it asks for."""
+    import subprocess
+    import sys
+
+    (tmp_path / "tp.step").write_bytes(catalog.step())
+    names = (
+        "import sys; from service.geometry.customer import describe_part; "
+        "r = describe_part(open(sys.argv[1], 'rb').read(), 'tp'); print(r['named_faces'], r['faces'])"
+    )
+    unit = (
+        "from service.geometry.customer import describe_part; from tests.helpers.parts import step_of, torus_ring; "
+        "print(describe_part(step_of(torus_ring(), 'INCH'), 'r')['unit'])"
+    )
+    run = [sys.executable, "-c"]
+    out = subprocess.run([*run, names, str(tmp_path / "tp.step")], capture_output=True, text=True, timeout=300)
+    named, faces = out.stdout.split()
+    assert named == faces != "0", out.stdout + out.stderr
+    out = subprocess.run([*run, unit], capture_output=True, text=True, timeout=300)
+    assert out.stdout.strip() == "inch", out.stdout + out.stderr

@@ -11,7 +11,7 @@ from OCP.BRepPrimAPI import BRepPrimAPI_MakePrism
 from OCP.gp import gp_Vec
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
-from OCP.STEPControl import STEPControl_StepModelType, STEPControl_Writer
+from OCP.STEPControl import STEPControl_Controller, STEPControl_StepModelType, STEPControl_Writer
 from OCP.TopoDS import TopoDS_Shape
 
 
@@ -21,6 +21,7 @@ def step_of(shape: TopoDS_Shape | cq.Shape | cq.Workplane, unit: str = "MM") -> 
         shape = shape.val()
     if isinstance(shape, cq.Shape):
         shape = shape.wrapped
+    STEPControl_Controller.Init_s()  # first: its first call sets the statics to their defaults
     Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
     Interface_Static.SetCVal_s("write.step.unit", unit)
     try:
