@@ -174,7 +174,7 @@ def test_forty_uploads_at_once_leave_healthz_answering(tmp_path, servers):
 
         with ThreadPoolExecutor(40) as pool:
             codes = list(pool.map(post, range(40)))
-    assert set(codes) <= {201, 202, 503} and 201 in codes or 202 in codes, codes
+    assert set(codes) <= {201, 202, 503} and (201 in codes or 202 in codes), codes
     assert w.health and all(ok for ok, _ in w.health)
     print(
         f"40 uploads of {len(program) // 1000} KB: {codes.count(503)} refused busy; healthz p99 {w.p99() * 1000:.0f} ms"
