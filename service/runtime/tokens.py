@@ -7,9 +7,11 @@ revoked."""
 from __future__ import annotations
 
 import hashlib
+import hmac
 import secrets
 import time
 from dataclasses import dataclass
+from typing import Any
 
 from service.errors import ParameterError
 from service.runtime.storage import Store
@@ -52,7 +54,7 @@ def create_token(store: Store, name: str, tenant: str, scopes: tuple[str, ...]) 
 def list_tokens(store: Store) -> list[Token]:
     with store.connect() as db:
         rows = db.execute("SELECT id, name, tenant, scopes, created, revoked FROM tokens ORDER BY created").fetchall()
-    return [Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]) for r in rows]
+    return [_token(r) for r in rows]
 
 
 def revoke_token(store: Store, token_id: str) -> bool:
@@ -77,7 +79,12 @@ def token_of(store: Store, secret: str) -> Token | None:
             "SELECT id, name, tenant, scopes, created, revoked FROM tokens WHERE hash = ? AND revoked IS NULL",
             (_hash(secret),),
         ).fetchone()
-    return Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]) if r else None
+    return _token(r) if r else None
+
+
+def _token(r: Any) -> Token:
+    """A Token of a row's first six columns (id, name, tenant, scopes, created, revoked)."""
+    return Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5])
 
 
 # --- the web page's sessions ------------------------------------------------------------------
@@ -117,7 +124,7 @@ def session_of(store: Store, secret: str) -> Session | None:
             "JOIN tokens t ON t.id = s.token WHERE s.id = ? AND s.expires > ? AND t.revoked IS NULL",
             (_hash(secret), time.time()),
         ).fetchone()
-    return Session(Token(r[0], r[1], r[2], tuple(r[3].split(",")), r[4], r[5]), r[6], r[7]) if r else None
+    return Session(_token(r), r[6], r[7]) if r else None
 
 
 def end_session(store: Store, secret: str) -> None:
@@ -152,16 +159,12 @@ def _csrf_key(store: Store) -> bytes:
 
 def new_csrf(store: Store) -> str:
     """A CSRF token made by the server: a nonce and its HMAC under the store's key."""
-    import hmac
-
     nonce = secrets.token_urlsafe(18)
     return nonce + "." + hmac.new(_csrf_key(store), nonce.encode(), "sha256").hexdigest()[:32]
 
 
 def csrf_made_here(store: Store, value: str) -> bool:
     """Whether a CSRF token is one this store's server made (a client cannot choose its own)."""
-    import hmac
-
     nonce, _, mac = value.partition(".")
     if not nonce or len(value) > 100:
         return False
