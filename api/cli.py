@@ -3,15 +3,20 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import logging
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from api import cmm_cli
 from api.params import add_options, from_options
 from service.check.params import CheckRequest
 from service.cmm.params import PlanParams
 from service.toolpath.generate.params import ToolpathRequest
+
+if TYPE_CHECKING:
+    from service.check.certify import CustomerModel
 
 
 def _build(args: argparse.Namespace) -> int:
@@ -41,6 +46,12 @@ def _check(args: argparse.Namespace) -> int:
 
     try:
         req = from_options(args, CheckRequest)
+        model = _model_of(req.part)
+        if model is not None:
+            req = dataclasses.replace(req, part=model.doc["id"])
+    except OSError as exc:
+        print(f"millcert check: --part {req.part}: {exc.strerror}", file=sys.stderr)
+        return 2
     except MillcertError as exc:
         print(f"millcert check: {exc}", file=sys.stderr)
         return 2
@@ -63,7 +74,7 @@ def _check(args: argparse.Namespace) -> int:
             if bar.tty:  # in a log the first line is the first stage (a refused file's lines come first)
                 bar(0.0, "reading the toolpath, building the part")
             out.mkdir(parents=True, exist_ok=True)  # the points are written there as the check goes
-            result, report = certify(Path(name).read_bytes(), req, out, progress=bar)
+            result, report = certify(Path(name).read_bytes(), req, out, progress=bar, model=model)
         except (OSError, MillcertError) as exc:
             bar.close()  # the bar's line ends before the problem is told
             problem = _told(name, exc)
@@ -92,6 +103,32 @@ def _check(args: argparse.Namespace) -> int:
         Path(args.junit).write_text(junit_xml("millcert check", entries))
         print(args.junit)
     return code
+
+
+def _model_of(part: str | None) -> CustomerModel | None:
+    """The customer's part --part names: a STEP file, or the id of a part kept in
+    MILLCERT_DATA_DIR (`millcert part add`); None for the test part."""
+    from api.settings import get_settings
+    from cad.limits import PartLimits
+    from service.check.certify import CustomerModel, customer_model
+    from service.check.params import TESTPART
+    from service.errors import ParameterError
+    from service.runtime.parts import Parts
+    from service.runtime.storage import Store
+
+    if part in (None, TESTPART):
+        return None
+    settings = get_settings()
+    limits = PartLimits(settings.max_upload_bytes, settings.max_part_faces, settings.max_part_extent_mm)
+    if Path(part).is_file():
+        return customer_model(part, limits)
+    parts = Parts(Store(settings.data_dir, settings.database_url))
+    doc = parts.model(part) if len(part) == 32 else None
+    if doc is None:
+        raise ParameterError(
+            "part", f"{part!r} is neither a STEP file nor a part of {settings.data_dir} (millcert part list)"
+        )
+    return CustomerModel(str(parts.model_file(part, doc["sha256"])), doc)
 
 
 def _told(name: str, exc: Exception) -> dict:
@@ -371,9 +408,7 @@ def main(argv: list[str] | None = None) -> int:
     pp = sub.add_parser("probe-plan", help="a CMM probe plan (DMIS and CSV) from a toolpath's CL points")
     pp.add_argument("toolpath", help="the toolpath the part was machined with")
     pp.add_argument("--out", default="probe-plan", help="output folder (default ./probe-plan)")
-    add_options(
-        pp, CheckRequest, skip=("grid_step", "chordal", "scallop", "lower", "upper", "iso_t", "region", "features")
-    )
+    add_options(pp, CheckRequest, skip=cmm_cli.PLAN_SKIP)
     add_options(pp, PlanParams)
     pp.set_defaults(func=_probe_plan)
     cmm_cli.add_commands(sub)

@@ -11,7 +11,7 @@ from pathlib import Path
 from api.params import add_options, from_options
 from service.check.params import CheckRequest
 
-PLAN_SKIP = ("grid_step", "chordal", "scallop", "lower", "upper", "iso_t", "region", "features")
+PLAN_SKIP = ("grid_step", "chordal", "scallop", "lower", "upper", "iso_t", "region", "features", "part", "origin")
 
 
 def _load(args: argparse.Namespace) -> tuple:
@@ -108,5 +108,5 @@ def add_commands(sub: argparse._SubParsersAction) -> None:
     m.add_argument("--points", choices=("surface", "tip_centre"), default="surface", help="what the file's points are")
     m.add_argument("--machine-tolerance", type=float, default=0.01, help="|m| allowed, mm")
     m.add_argument("--results-units", choices=("mm", "inch"), help="the results' units when the file does not say")
-    add_options(m, CheckRequest, skip=("grid_step", "lower", "upper", "iso_t", "region", "features"))
+    add_options(m, CheckRequest, skip=("grid_step", "lower", "upper", "iso_t", "region", "features", "part", "origin"))
     m.set_defaults(func=_measure)

@@ -5,7 +5,13 @@ the warnings a CAM engineer should read before trusting a check against it.
 
 A face's id is its STEP name where the file gives one (AP214/AP242 face names, as the test
 part writes them), else `face:<n>`, n its place in the explorer's order: the same file gives the
-same ids on every upload. Refusals are `CadError`s that say what the file holds instead."""
+same ids on every upload. A face's feature is what groups it for the statistics: its name's
+part before the first `:` (`pocket:floor` is of `pocket`, as the test part's ids are), else its
+colour as a group (`colour:#rrggbb`), else `part`. Refusals are `CadError`s that say what the
+file holds instead.
+
+`labelled(part, origin)` is the model as the checking means take it (faces and their labels,
+like the test part's), moved so that the program zero, `origin` in model coordinates, is 0."""
 
 from __future__ import annotations
 
@@ -15,11 +21,18 @@ import tempfile
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 
+import numpy as np
 from OCP.Bnd import Bnd_Box
+from OCP.BRep import BRep_Tool
 from OCP.BRepBndLib import BRepBndLib
+from OCP.BRepBuilderAPI import BRepBuilderAPI_Transform
 from OCP.BRepCheck import BRepCheck_Analyzer
+from OCP.BRepTools import BRepTools
+from OCP.gp import gp_Trsf, gp_Vec
 from OCP.IFSelect import IFSelect_ReturnStatus
 from OCP.Interface import Interface_Static
+from OCP.Quantity import Quantity_Color
+from OCP.ShapeCustom import ShapeCustom
 from OCP.STEPCAFControl import STEPCAFControl_Controller, STEPCAFControl_Reader
 from OCP.TCollection import TCollection_ExtendedString
 from OCP.TColStd import TColStd_SequenceOfAsciiString
@@ -29,11 +42,13 @@ from OCP.TDocStd import TDocStd_Document
 from OCP.TopAbs import TopAbs_FACE, TopAbs_SHELL, TopAbs_SOLID
 from OCP.TopExp import TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face, TopoDS_Shape
-from OCP.XCAFDoc import XCAFDoc_DocumentTool
+from OCP.XCAFDoc import XCAFDoc_ColorType, XCAFDoc_DocumentTool
 
 from cad.errors import CadError, PartTooLarge
+from cad.faces import bspline_surface
 from cad.limits import PartLimits
 from cad.occ import faces, surface_kind
+from cad.testpart import FaceLabel
 
 # the length units STEP files declare, as OpenCascade names them, and their millimetres
 UNITS_MM = {
@@ -41,7 +56,9 @@ UNITS_MM = {
     "kilometre": 1e6, "km": 1e6, "micrometre": 1e-3, "micron": 1e-3,
     "inch": 25.4, "in": 25.4, "foot": 304.8, "ft": 304.8,
 }  # fmt: skip
-EXACT_KINDS = ("plane", "cylinder", "cone", "sphere", "torus", "bspline", "bezier")
+CLOSED_FORM = ("plane", "cylinder", "cone", "sphere", "torus", "bspline")  # the kernels' own kinds
+CONVERSION_TOLERANCE = 1e-6  # mm: a converted kind straying more is said in the part's warnings
+CONVERSION_SAMPLES = 13  # per parameter direction, on the face's range
 
 
 @dataclass
@@ -60,6 +77,11 @@ class PartRecord:
     valid: bool  # BRepCheck_Analyzer on the whole shape
     face_ids: list[str]  # per face, in the explorer's order
     named_faces: int  # faces the file names
+    face_features: list[str] = field(default_factory=list)  # per face: its feature (the module's doc)
+    # per kind the kernels convert to B-spline (Bézier, revolution, extrusion, offset, ...): the
+    # largest distance measured between a face and its conversion, mm
+    converted: dict[str, float] = field(default_factory=dict)
+    features: list[dict] = field(default_factory=list)  # {id, faces, by}: by name, colour or neither
     warnings: list[str] = field(default_factory=list)
 
     def as_json(self) -> dict:
@@ -73,6 +95,37 @@ class CustomerPart:
     shape: TopoDS_Shape
     record: PartRecord
     face_list: list[TopoDS_Face]
+    kernel_shape: TopoDS_Shape  # the same with the kinds the kernels do not solve made B-splines (for_kernels)
+
+
+@dataclass
+class LabelledModel:
+    """A customer's model as the checking means take it: `faces[i]` carries `labels[i]` (the
+    test part's TestPart has the same fields), in program coordinates."""
+
+    shape: TopoDS_Shape
+    faces: list[TopoDS_Face]
+    labels: list[FaceLabel]
+    origin: tuple[float, float, float]
+    is_solid: bool = True
+
+
+def labelled(part: CustomerPart, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> LabelledModel:
+    """The model as the kernels take it (for_kernels) moved by -origin (origin: where the
+    program zero is, in model coordinates), its faces labelled with the record's ids and
+    features (and the kinds the file gave them)."""
+    shape = part.kernel_shape
+    if any(origin):
+        t = gp_Trsf()
+        t.SetTranslation(gp_Vec(-origin[0], -origin[1], -origin[2]))
+        shape = BRepBuilderAPI_Transform(shape, t, True).Shape()  # a copy: the geometry itself moved
+    moved = faces(shape)
+    rec = part.record
+    labels = [
+        FaceLabel(fid, feat, fid, surface_kind(f), None)
+        for fid, feat, f in zip(rec.face_ids, rec.face_features, part.face_list, strict=True)
+    ]
+    return LabelledModel(shape, moved, labels, tuple(map(float, origin)))  # type: ignore[arg-type]
 
 
 def part_id(data: bytes) -> str:
@@ -135,6 +188,64 @@ def _names(doc: TDocStd_Document) -> tuple[TopoDS_Shape, dict[int, str], int]:
             if sub.ShapeType() == TopAbs_FACE:
                 names[hash(TopoDS.Face_s(sub))] = attr.Get().ToExtString()
     return shape, names, free.Length()
+
+
+def _colours(doc: TDocStd_Document, face_list: list[TopoDS_Face]) -> list[str | None]:
+    """Each face's own surface colour as #rrggbb, or None (a colour of the whole solid groups
+    nothing: it is every face's)."""
+    tool = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+    out: list[str | None] = []
+    for f in face_list:
+        c = Quantity_Color()
+        found = tool.GetColor(f, XCAFDoc_ColorType.XCAFDoc_ColorSurf, c) or tool.GetColor(
+            f, XCAFDoc_ColorType.XCAFDoc_ColorGen, c
+        )
+        out.append(Quantity_Color.ColorToHex_s(c).ToCString().lower() if found else None)
+    return out
+
+
+def for_kernels(shape: TopoDS_Shape, kinds: list[str]) -> TopoDS_Shape:
+    """The shape the kernels take: its surfaces of revolution, of extrusion and offset surfaces
+    made B-splines in the same parameters, their pcurves with them (OpenCascade's
+    ShapeCustom: exact for an extrusion, within 1e-8 mm of a revolution); the shape itself
+    when it has none."""
+    if all(k in CLOSED_FORM or k == "bezier" for k in kinds):
+        return shape
+    return ShapeCustom.ConvertToBSpline_s(shape, True, True, True, False)
+
+
+def conversions(originals: list[TopoDS_Face], converted: list[TopoDS_Face], kinds: list[str]) -> dict[str, float]:
+    """Per kind the kernels see as a B-spline made from it (for_kernels, cad.faces.bspline_surface),
+    the largest distance between a face and what the kernels take for it at the same
+    parameters, on a CONVERSION_SAMPLES² grid over the face's range."""
+    out: dict[str, float] = {}
+    for face, conv, kind in zip(originals, converted, kinds, strict=True):
+        if kind in CLOSED_FORM:
+            continue
+        original, bs = BRep_Tool.Surface_s(face), bspline_surface(conv)
+        u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+        gap = max(
+            original.Value(float(u), float(v)).Distance(bs.Value(float(u), float(v)))
+            for u in np.linspace(u0, u1, CONVERSION_SAMPLES)
+            for v in np.linspace(v0, v1, CONVERSION_SAMPLES)
+        )
+        out[kind] = max(out.get(kind, 0.0), float(gap))
+    return out
+
+
+def feature_of(face_id: str, named: bool, colour: str | None) -> str:
+    """A face's feature (the module's doc)."""
+    if named:
+        return face_id.split(":", 1)[0] or face_id
+    if colour:
+        return f"colour:{colour}"
+    return "part"
+
+
+def features_of(face_features: list[str], by: dict[str, str]) -> list[dict]:
+    """The features in their first face's order, with their face counts."""
+    counts = Counter(face_features)
+    return [{"id": f, "faces": counts[f], "by": by[f]} for f in dict.fromkeys(face_features)]
 
 
 def _count(shape: TopoDS_Shape, kind) -> int:
@@ -203,25 +314,35 @@ def read_customer_part(data: bytes, name: str = "part", limits: PartLimits | Non
         warnings.append("BRepCheck finds the solid invalid: deviations near its faulty faces may not be exact")
     kinds = [surface_kind(f) for f in face_list]
     by_kind = dict(sorted(Counter(kinds).items()))
-    others = sorted({k for k in kinds if k not in EXACT_KINDS})
-    if others:
-        warnings.append(
-            f"faces of kind {', '.join(others)} have no exact kernel yet (a check will convert them to B-spline)"
-        )
+    kernel_shape = for_kernels(shape, kinds)
+    kernel_faces = faces(kernel_shape)
+    if len(kernel_faces) != len(face_list):
+        raise CadError("the part's surfaces cannot be made B-splines face for face")
+    converted = conversions(face_list, kernel_faces, kinds)
+    for kind, gap in converted.items():
+        if gap > CONVERSION_TOLERANCE:
+            warnings.append(
+                f"faces of kind {kind} are checked as B-splines converted from them, which stray up to "
+                f"{gap:.2g} mm from them: deviations there are that much less exact"
+            )
     ids: list[str] = []
+    feats: list[str] = []
+    by: dict[str, str] = {}
     seen: Counter[str] = Counter()
-    for k, f in enumerate(face_list):
+    for k, (f, colour) in enumerate(zip(face_list, _colours(doc, face_list), strict=True)):
         label = named.get(hash(f), "").strip()
         if label:
             seen[label] += 1
             label = label if seen[label] == 1 else f"{label}:{seen[label]}"
         ids.append(label or f"face:{k}")
+        feats.append(feature_of(ids[-1], bool(label), colour))
+        by.setdefault(feats[-1], "name" if label else "colour" if colour else "none")
     record = PartRecord(
         id=part_id(data),
         name=name[:200],
         unit=unit,
         unit_mm=UNITS_MM[unit],
-        box=[round(v, 6) for v in (x0, y0, z0, x1, y1, z1)],
+        box=[round(v, 6) + 0.0 for v in (x0, y0, z0, x1, y1, z1)],
         faces=len(face_list),
         faces_by_kind=by_kind,
         solids=solids,
@@ -229,6 +350,9 @@ def read_customer_part(data: bytes, name: str = "part", limits: PartLimits | Non
         valid=valid,
         face_ids=ids,
         named_faces=sum(1 for f in face_list if named.get(hash(f))),
+        face_features=feats,
+        converted=converted,
+        features=features_of(feats, by),
         warnings=warnings,
     )
-    return CustomerPart(shape, record, face_list)
+    return CustomerPart(shape, record, face_list, kernel_shape)

@@ -20,10 +20,11 @@ from OCP.BRep import BRep_Tool
 from OCP.BRepAdaptor import BRepAdaptor_Curve, BRepAdaptor_Curve2d, BRepAdaptor_Surface
 from OCP.BRepBndLib import BRepBndLib
 from OCP.BRepTools import BRepTools, BRepTools_WireExplorer
-from OCP.Geom import Geom_BSplineSurface, Geom_TrimmedCurve
+from OCP.Geom import Geom_BSplineSurface, Geom_RectangularTrimmedSurface, Geom_TrimmedCurve
 from OCP.GeomAbs import GeomAbs_CurveType, GeomAbs_SurfaceType
 from OCP.GeomConvert import GeomConvert
 from OCP.gp import gp_Pnt, gp_Vec
+from OCP.Standard import Standard_DomainError
 from OCP.TopAbs import TopAbs_EDGE, TopAbs_REVERSED, TopAbs_VERTEX, TopAbs_WIRE
 from OCP.TopExp import TopExp, TopExp_Explorer
 from OCP.TopoDS import TopoDS, TopoDS_Face
@@ -115,9 +116,25 @@ def _natural_normal_sign(face: TopoDS_Face, kind: int, frame) -> float:
 
 
 def bspline_surface(face: TopoDS_Face) -> Geom_BSplineSurface:
+    """The face's surface as a B-spline, in the same parameters (its pcurves stay true): a
+    B-spline as it is; a Bézier, a surface of revolution or of extrusion of a B-spline curve
+    converted exactly; one unbounded in a direction (an extrusion, an offset of a plane)
+    first trimmed to the face's parameter range."""
     surf = BRep_Tool.Surface_s(face)
     if not isinstance(surf, Geom_BSplineSurface):
-        surf = GeomConvert.SurfaceToBSplineSurface_s(surf)
+        try:
+            surf = GeomConvert.SurfaceToBSplineSurface_s(surf)
+        except Standard_DomainError:  # infinite: the face's own range of it
+            u0, u1, v0, v1 = BRepTools.UVBounds_s(face)
+            surf = GeomConvert.SurfaceToBSplineSurface_s(Geom_RectangularTrimmedSurface(surf, u0, u1, v0, v1))
+    if surf.IsUPeriodic() or surf.IsVPeriodic():
+        # the kernels read clamped knot vectors: a periodic one (a revolution's) made clamped,
+        # the same surface in the same parameters
+        surf = surf.Copy()  # (OCP hands back the B-spline itself)
+        if surf.IsUPeriodic():
+            surf.SetUNotPeriodic()
+        if surf.IsVPeriodic():
+            surf.SetVNotPeriodic()
     return surf
 
 

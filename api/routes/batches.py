@@ -19,7 +19,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.problems import problem_of
-from api.routes.reports import UPLOAD_PROBLEMS, admission, admit, read_staged, read_task, validated_query
+from api.routes.reports import UPLOAD_PROBLEMS, admission, admit, model_for, read_staged, read_task, validated_query
 from api.schemas import PROBLEM, BatchList, BatchOut, BatchQuery
 from api.settings import Settings
 from api.uploads import body_to_file, form_files_to
@@ -119,14 +119,17 @@ async def create_batch(
             if fields:
                 shared = {**shared, **fields}
                 req = validated_query(shared)
-            tasks = [read_task("toolpath", f, req, limits, settings) for _, f in staged]
+            model = await model_for(store, req, caller)
+            tasks = [read_task("toolpath", f, req, limits, settings, model) for _, f in staged]
             reads = await _read_each(readers, staged, tasks)
         elif kind in ARCHIVE_TYPES or kind == "application/octet-stream":
             archive = await run_in_threadpool(store.stage)
             folders.append(archive)
             await body_to_file(request, archive / "upload.bin", settings.max_batch_bytes, "max_batch_bytes")
             # the archive unpacked, counted, sized and every file read by a reader process
-            reads = (await read_staged(readers, read_task("archive", archive, req, limits, settings)))["items"]
+            model = await model_for(store, req, caller)
+            task = read_task("archive", archive, req, limits, settings, model)
+            reads = (await read_staged(readers, task))["items"]
         else:
             raise StarletteHTTPException(415, "a batch is a zip archive (application/zip) or a multipart form")
         size = sum((Path(r["folder"]) / "upload.bin").stat().st_size for r in reads if "folder" in r)

@@ -18,9 +18,10 @@ from api.deps import PoolDep, SettingsDep, StoreDep
 from api.schemas import PROBLEM
 from api.tasks import TaskFailed, made_by_worker
 from api.uploads import body_to_file, form_to_file
+from service.check.params import TESTPART
 from service.errors import ParameterError, StorageError
 from service.runtime.jobs import Task
-from service.runtime.parts import TESTPART, Parts
+from service.runtime.parts import Parts
 
 router = APIRouter(prefix="/v1/parts", tags=["parts"])
 

@@ -23,6 +23,7 @@ from api.schemas import PROBLEM
 from api.settings import Settings
 from api.uploads import read_body
 from api.views import record
+from cad.layout import TestPartParams
 from service.check.params import CheckParams
 from service.cmm.measure import read_measurements
 from service.cmm.params import PlanParams
@@ -100,6 +101,9 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
         raise StarletteHTTPException(409, f"report {report_id} is {rec.status}: a plan needs a done report")
     toolpath = (await run_in_threadpool(store.verified, rec, "toolpath.npz")).read_bytes()
     check = CheckParams.from_json(rec.request["check"])
+    if not isinstance(check.part, TestPartParams):
+        why = "probe plans are made on the test part's reports only: this report is against a part of yours"
+        raise StarletteHTTPException(422, why)
     state = {
         "report_id": report_id,
         "tenant": rec.tenant,

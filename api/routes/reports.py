@@ -29,10 +29,11 @@ from api.settings import Settings
 from api.uploads import body_to_file, form_to_file
 from api.views import full_report, job_json, record
 from service.check.cost import files_estimate
-from service.check.params import CheckRequest
+from service.check.params import TESTPART, CheckRequest
 from service.errors import BusyError, StorageError
 from service.runtime.database import fault
 from service.runtime.jobs import Task, WorkerPool
+from service.runtime.parts import Parts
 from service.runtime.readers import ReaderPool, ReadTask
 from service.runtime.storage import Admission, JobRecord, Store
 
@@ -64,6 +65,17 @@ async def finished(fut: cf.Future[dict | None], timeout: float) -> bool:
 
 # what an upload may answer besides its success
 UPLOAD_PROBLEMS: dict[int | str, dict[str, Any]] = {code: PROBLEM for code in (401, 403, 413, 415, 422, 429, 503, 507)}
+
+
+async def model_for(store: Store, req: CheckRequest, caller: Caller) -> dict | None:
+    """What a check needs of the customer's part its request names (None: the test part); a
+    404 when the caller has no such part."""
+    if req.part in (None, TESTPART):
+        return None
+    model = await run_in_threadpool(Parts(store).model, req.part, caller.sees)
+    if model is None:
+        raise StarletteHTTPException(404, f"no part {req.part[:40]!r}: give one of yours (GET /v1/parts) or {TESTPART}")
+    return model
 
 
 async def admit(store: Store, pool: WorkerPool, settings: Settings, caller: Caller, size: int) -> None:
@@ -101,15 +113,18 @@ async def staged_upload(
         raise
 
 
-def read_task(kind: str, folder: Path, req: CheckRequest, limits: AllLimits, settings: Settings) -> ReadTask:
-    """What a reader process is to read in a staged folder, with the service's limits."""
+def read_task(
+    kind: str, folder: Path, req: CheckRequest, limits: AllLimits, settings: Settings, model: dict | None = None
+) -> ReadTask:
+    """What a reader process is to read in a staged folder, with the service's limits, against
+    the customer's part `model` (model_for) or the test part."""
     archive = {
         "max_files": settings.max_batch_files,
         "max_bytes": settings.max_batch_bytes,
         "max_file_bytes": settings.max_upload_bytes,
     }
     doc = {"toolpath": dataclasses.asdict(limits.toolpath), "check": dataclasses.asdict(limits.check)}
-    return ReadTask(kind, str(folder), dataclasses.asdict(req), doc, archive)
+    return ReadTask(kind, str(folder), dataclasses.asdict(req), doc, archive, model)
 
 
 async def read_staged(readers: ReaderPool, task: ReadTask) -> dict[str, Any]:
@@ -147,10 +162,11 @@ async def submit(
     reader's refusal of the file. The stage is gone after, whatever happened."""
     folder, filename = staged
     try:
+        model = await model_for(store, req, caller)
         await admit(store, pool, settings, caller, (folder / "upload.bin").stat().st_size)
         slot = pool.reserve(caller.tenant)
         try:
-            read = await read_staged(readers, read_task("toolpath", folder, req, limits, settings))
+            read = await read_staged(readers, read_task("toolpath", folder, req, limits, settings, model))
             rid = await run_in_threadpool(
                 store.create_staged, read["request"], filename, folder, caller.tenant, pool.instance,
                 admission(read, settings),
@@ -169,7 +185,7 @@ async def submit(
 @router.post(
     "",
     status_code=201,
-    summary="Check a toolpath against the test part",
+    summary="Check a toolpath against the test part, or a part of yours (part=<id>)",
     description="The body is the toolpath file itself (G-code, APT CLDATA, JSON or CSV CL points), or a "
     "multipart form with a `file` part and the parameters as fields. Small jobs answer 201 with "
     "the report; large ones 202 with a job whose `Location` can be followed (polling, or the "

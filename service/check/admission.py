@@ -12,7 +12,7 @@ import numpy as np
 
 from cad.layout import FEATURES, TestPartParams
 from service.check.cost import check_cost
-from service.check.params import CheckLimits, CheckParams, CheckRequest, skip_numbers
+from service.check.params import TESTPART, CheckLimits, CheckParams, CheckRequest, PartModel, skip_numbers
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.cutters import ball, parse_tool, parse_tool_table, tools_from_comments
 from service.toolpath.formats import read_toolpath
@@ -20,20 +20,25 @@ from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indice
 
 
 def admit(
-    data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS, check_limits: CheckLimits = CheckLimits()
-) -> tuple[Toolpath, dict, int]:
+    data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS, check_limits: CheckLimits = CheckLimits(),
+    model: dict | None = None,
+) -> tuple[Toolpath, dict, int]:  # fmt: skip
     """(the toolpath, the job's stored request, its grid points) of a file and a request, or the
-    error that refuses them (ParseError, ParameterError, LimitError)."""
-    path, params = prepare(data, req, limits)
+    error that refuses them (ParseError, ParameterError, LimitError); `model`: the customer's
+    part req.part names (service.runtime.parts.Parts.model)."""
+    path, params = prepare(data, req, limits, model)
     n_grid = check_cost(path, params, check_limits)  # known before the part is built
     request_doc = {"check": params.as_json(), "parameters": parameters_of(req, path, params),
                    "warnings": path.warnings[:50]}  # fmt: skip
     return path, request_doc, n_grid
 
 
-def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> tuple[Toolpath, CheckParams]:
+def prepare(
+    data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS, model: dict | None = None
+) -> tuple[Toolpath, CheckParams]:
     """Read and validate (the request's own bounds were checked when it was made): raises
     ParseError, ParameterError, LimitError, GeometryError."""
+    part_of(req, 1.0, model)  # a request for a part it cannot have is told before the file is read
     band = req.band()
     path = read_toolpath(
         data,
@@ -61,21 +66,52 @@ def prepare(data: bytes, req: CheckRequest, limits: Limits = DEFAULT_LIMITS) -> 
             dataclasses.replace(req, tool_radius=radius)
         except ParameterError as exc:
             raise ParameterError("tool_radius", f"the file's tool: {exc.message}") from None
-    try:
-        part_params = TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
-    except ValueError as exc:
-        raise ParameterError(
-            "part_tool_radius", f"{exc} (give part_tool_radius to check against another part)"
-        ) from None
+    part = part_of(req, radius, model)
     params = CheckParams(
         tool_radius=float(radius),
         grid_step=float(req.grid_step),
         band=band,
-        part=part_params,
+        part=part,
         window=region_of(req.region),
-        features=features_of(req.features),
+        features=features_of(req.features, part.features if isinstance(part, PartModel) else None),
     )
     return path, params
+
+
+def part_of(req: CheckRequest, radius: float, model: dict | None) -> TestPartParams | PartModel:
+    """The part a request is against: the test part of R part_tool_radius (default: the tool's),
+    or the customer's part `model` that req.part names, placed by req.origin."""
+    if req.part in (None, TESTPART):
+        if req.origin is not None:
+            why = "the test part's program zero is its block's corner: origin is for a customer's part"
+            raise ParameterError("origin", why)
+        try:
+            return TestPartParams(req.part_tool_radius if req.part_tool_radius is not None else radius)
+        except ValueError as exc:
+            raise ParameterError(
+                "part_tool_radius", f"{exc} (give part_tool_radius to check against another part)"
+            ) from None
+    if model is None or model["id"] != req.part:
+        raise ParameterError("part", f"no part {req.part[:40]!r}: give a part's id (GET /v1/parts) or {TESTPART}")
+    if req.part_tool_radius is not None:
+        raise ParameterError("part_tool_radius", "the test part's only: a customer's part is as its model is")
+    return PartModel(
+        model["id"], model["sha256"], model["name"], tuple(model["box"]), origin_of(req.origin),
+        tuple(model["features"]),
+    )  # fmt: skip
+
+
+def origin_of(text: str | None) -> tuple[float, float, float]:
+    """`x,y,z` (mm, model coordinates) as the program zero: three finite numbers within 100 m."""
+    if text is None:
+        return (0.0, 0.0, 0.0)
+    try:
+        x, y, z = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ParameterError("origin", f"give three numbers x,y,z in mm, got {text[:60]!r}") from None
+    if not all(math.isfinite(v) and abs(v) <= 1e5 for v in (x, y, z)):
+        raise ParameterError("origin", "the numbers must be finite and within 100 m")
+    return (x, y, z)
 
 
 def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
@@ -216,21 +252,22 @@ def region_of(text: str | None) -> tuple[float, float, float, float] | None:
     return x0, y0, x1, y1
 
 
-def features_of(text: str | None) -> tuple[str, ...] | None:
-    """Comma-separated feature ids, each one of the test part's."""
+def features_of(text: str | None, known: tuple[str, ...] | None = None) -> tuple[str, ...] | None:
+    """Comma-separated feature ids, each one of the part's (`known`; None: the test part's)."""
     if text is None:
         return None
-    known = [f.id for f in FEATURES]
+    ids = list(known) if known is not None else [f.id for f in FEATURES]
     wanted = tuple(dict.fromkeys(f.strip() for f in text.split(",") if f.strip()))
-    bad = [f for f in wanted if f not in known]
+    bad = [f for f in wanted if f not in ids]
     if bad or not wanted:
-        raise ParameterError("features", f"unknown feature {bad[0] if bad else '(none)'!r}: one of {', '.join(known)}")
+        listed = ", ".join(ids[:40]) + (f" and {len(ids) - 40} more" if len(ids) > 40 else "")
+        raise ParameterError("features", f"unknown feature {bad[0] if bad else '(none)'!r}: one of {listed}")
     return wanted
 
 
 def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dict:
     return {
-        **{k: v for k, v in asdict(req).items()},
+        **{k: v for k, v in asdict(req).items() if k not in ("part", "origin") or v is not None},
         "format": path.source_format,
         "units": path.source_units,
         "reference": path.reference,

@@ -3,34 +3,59 @@ read and validate (service.check.admission), run the checking means, write the r
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from cad.limits import PartLimits
 from service.check.admission import parameters_of, prepare
 from service.check.derived import DERIVED_FILES, ensure_file
-from service.check.params import CheckRequest
+from service.check.params import CheckRequest, PartModel
 from service.check.report import summarize
 from service.check.stream import StreamedCheck, stream_check
-from service.geometry.nominal import nominal_part
+from service.geometry.customer import describe_part
+from service.geometry.nominal import customer_nominal, nominal_part
 from service.toolpath.model import DEFAULT_LIMITS, Limits
 
 
 def certify(
     data: bytes, req: CheckRequest, out: Path, report_id: str | None = None, progress=None,
-    limits: Limits = DEFAULT_LIMITS,
+    limits: Limits = DEFAULT_LIMITS, model: CustomerModel | None = None,
 ) -> tuple[StreamedCheck, dict]:  # fmt: skip
     """Check a toolpath file, its points written to out/points.parquet as the tiles come; the
-    check and its report."""
-    path, params = prepare(data, req, limits)
-    part = nominal_part(params.part)
+    check and its report. Against the test part, or the customer's `model` (customer_model)."""
+    path, params = prepare(data, req, limits, model.doc if model else None)
+    if isinstance(params.part, PartModel):
+        part = customer_nominal(model.file, params.part.sha256, params.part.origin)  # type: ignore[union-attr]
+    else:
+        part = nominal_part(params.part)
     result = stream_check(path, params, Path(out) / "points.parquet", part, progress=progress)
     report = summarize(result, report_id, parameters_of(req, path, params))
     if path.warnings:
         report["warnings"] = path.warnings[:50]
     return result, report
+
+
+@dataclass(frozen=True)
+class CustomerModel:
+    """A customer's STEP file on this machine, as a check of the command line takes it."""
+
+    file: str
+    doc: dict  # what admission needs of it (service.runtime.parts.Parts.model's fields)
+
+
+def customer_model(file: str | os.PathLike, limits: PartLimits | None = None) -> CustomerModel:
+    """A STEP file read and described (ParameterError or LimitError when it is no part to
+    check against), for certify."""
+    data = Path(file).read_bytes()
+    record = describe_part(data, Path(file).name, limits)
+    doc = {"id": record["id"], "name": record["name"], "sha256": hashlib.sha256(data).hexdigest(),
+           "box": record["box"], "features": [f["id"] for f in record["features"]]}  # fmt: skip
+    return CustomerModel(str(Path(file).resolve()), doc)
 
 
 def report_bytes(result: StreamedCheck, report: dict) -> dict[str, bytes]:

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 
 from cad.layout import FOOTPRINT
-from service.check.params import RASTER_POINTS, TILE_POINTS, CheckLimits, CheckParams
+from service.check.params import RASTER_POINTS, TILE_POINTS, CheckLimits, CheckParams, PartModel
 from service.errors import LimitError
 from service.geometry.grid import grid_axes
 from service.toolpath.model import Toolpath
@@ -38,9 +38,14 @@ def files_estimate(n_grid: int) -> int:
 
 
 def grid_size(params: CheckParams) -> int:
-    """Grid points of the check: the block's footprint, or the window, at the grid step."""
-    x0, y0, x1, y1 = FOOTPRINT
-    xs, ys = grid_axes((x0, y0, 0.0, x1, y1, 0.0), params.grid_step, params.window)
+    """Grid points of the check: the part's box (the test part's: its block's footprint), or
+    the window, at the grid step."""
+    if isinstance(params.part, PartModel):
+        box = params.part.program_box()
+    else:
+        x0, y0, x1, y1 = FOOTPRINT
+        box = (x0, y0, 0.0, x1, y1, 0.0)
+    xs, ys = grid_axes(box, params.grid_step, params.window)
     return len(xs) * len(ys)
 
 

@@ -40,14 +40,14 @@ COUNTERS = ("zbuffer_pairs", "projected_points", "projected_by_occ", "reachabili
 TILE_RETRIES = 2  # a tile whose task fails is run again this often (a dead worker: always)
 
 
-def compute_tile(inp, params: CheckParams, tol: Tolerances, cache_dir: str | None):
+def compute_tile(inp, params: CheckParams, tol: Tolerances, cache_dir: str | None, source: tuple | None = None):
     """One tile where it runs: (its _Tile, its timings, its counters). The part is built once
-    per process (nominal_part keeps it)."""
+    per process (nominal_part keeps the test part, customer_nominal a customer's of `source`)."""
     from service.check.run import check_tile
-    from service.geometry.nominal import nominal_part
+    from service.geometry.nominal import customer_nominal, nominal_part
     from service.geometry.nominal_cache import NominalCache
 
-    part = nominal_part(params.part)
+    part = customer_nominal(*source) if source is not None else nominal_part(params.part)
     timings: dict[str, float] = {}
     counters = dict.fromkeys(COUNTERS, 0.0)
     last = [time.perf_counter()]
@@ -174,10 +174,12 @@ class DaskTiles:
                 raise EngineError(f"the Dask scheduler at {self.address} cannot be reached ({exc})") from None
             return self._client
 
-    def _submit(self, client: Any, inputs: list, params, tol, cache) -> list:
+    def _submit(self, client: Any, inputs: list, params, part, tol, cache) -> list:
         cache_dir = self.cache_dir if cache is None else str(cache.folder)
+        source = getattr(part, "source", None)  # a customer's part: its file (the cluster shares the data folder)
         return [
-            client.submit(compute_tile, inp, params, tol, cache_dir, retries=TILE_RETRIES, pure=False) for inp in inputs
+            client.submit(compute_tile, inp, params, tol, cache_dir, source, retries=TILE_RETRIES, pure=False)
+            for inp in inputs
         ]
 
     @contextmanager
@@ -209,7 +211,7 @@ class DaskTiles:
         from distributed import as_completed
 
         client = self.client()
-        futures = self._submit(client, inputs, params, tol, cache)
+        futures = self._submit(client, inputs, params, part, tol, cache)
         finished: set = set()
         following = 0  # the next tile to take
         own: BaseException | None = None
@@ -245,7 +247,7 @@ class DaskTiles:
         from distributed import as_completed
 
         client = self.client()
-        futures = self._submit(client, inputs, params, tol, cache)
+        futures = self._submit(client, inputs, params, part, tol, cache)
         merged = client.submit(merge_task, Held(futures), merge, retries=TILE_RETRIES, pure=False)
         own: BaseException | None = None
         try:

@@ -103,6 +103,33 @@ class CheckLimits:
     max_memory_bytes: int = 6 << 30
 
 
+TESTPART = "testpart"  # the built-in part's id among the parts (service.runtime.parts keeps the others)
+
+
+@dataclass(frozen=True)
+class PartModel:
+    """A customer's part a check is against (service.runtime.parts keeps it): what the check
+    needs of it before the part is built, and what the report says of it. `origin` is where
+    the program zero is, in model coordinates; `box` is the model's (model coordinates);
+    `features` the ids its faces have (known at admission only, not stored with the job)."""
+
+    id: str
+    sha256: str  # of model.step: the worker checks against these bytes, or fails the job
+    name: str
+    box: tuple[float, float, float, float, float, float]
+    origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    features: tuple[str, ...] = ()
+
+    def program_box(self) -> tuple[float, ...]:
+        """The box in program coordinates."""
+        o = self.origin
+        return tuple(v - o[k % 3] for k, v in enumerate(self.box))
+
+    def as_json(self) -> dict:
+        return {"id": self.id, "name": self.name, "sha256": self.sha256, "box": list(self.box),
+                "origin": list(self.origin)}  # fmt: skip
+
+
 @dataclass(frozen=True)
 class CheckParams:
     """A check as the checking means run it: the tool, the grid, the band, the part."""
@@ -111,7 +138,7 @@ class CheckParams:
     grid_step: float = param(0.5, "Z-buffer grid step, mm", ge=0.001, le=50)
     band: Band = field(default_factory=Band.from_params)
     stock_allowance: float = param(1.0, "stock top above the part's highest point, mm", gt=0)
-    part: TestPartParams = field(default_factory=TestPartParams)
+    part: TestPartParams | PartModel = field(default_factory=TestPartParams)
     window: tuple[float, float, float, float] | None = None  # x0, y0, x1, y1 of the grid, mm
     features: tuple[str, ...] | None = None  # only the points whose nominal face is of these
 
@@ -125,7 +152,7 @@ class CheckParams:
             "tool_radius": self.tool_radius,
             "grid_step": self.grid_step,
             "band": {"lower": self.band.lower, "upper": self.band.upper, "source": self.band.source},
-            "part": {"tool_radius": self.part.tool_radius},
+            "part": self.part.as_json() if isinstance(self.part, PartModel) else {"tool_radius": self.part.tool_radius},
             "stock_allowance": self.stock_allowance,
             "window": list(self.window) if self.window else None,
             "features": list(self.features) if self.features else None,
@@ -139,10 +166,19 @@ class CheckParams:
             band=Band(**d["band"]),
             stock_allowance=d["stock_allowance"],
             # (a job stored before the parameters had one form kept the part's R beside them)
-            part=TestPartParams(d["part"]["tool_radius"] if "part" in d else d["part_tool_radius"]),
+            part=_part_of(d),
             window=tuple(d["window"]) if d.get("window") else None,
             features=tuple(d["features"]) if d.get("features") else None,
         )
+
+
+def _part_of(d: dict) -> TestPartParams | PartModel:
+    part = d.get("part")
+    if part is None:  # (a job stored before the parameters had one form kept the part's R beside them)
+        return TestPartParams(d["part_tool_radius"])
+    if "id" in part:
+        return PartModel(part["id"], part["sha256"], part["name"], tuple(part["box"]), tuple(part["origin"]))
+    return TestPartParams(part["tool_radius"])
 
 
 @dataclass(frozen=True)
@@ -160,6 +196,8 @@ class CheckRequest:
     lower: float | None = param(None, "explicit band, mm", ge=-10, le=10)
     upper: float | None = param(None, "explicit band, mm", ge=-10, le=10)
     iso_t: float | None = param(None, "ISO 1101 profile tolerance (total width t), mm", gt=0, le=10)
+    part: str | None = param(None, "the part to check against: a part's id (POST /v1/parts), or testpart (the default)")
+    origin: str | None = param(None, "x,y,z: where the program zero is on the part, in its model's coordinates, mm")
     part_tool_radius: float | None = param(
         None, "R of the test part (default: the tool radius)", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
     )

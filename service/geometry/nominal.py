@@ -1,15 +1,20 @@
-"""The nominal part: a labelled test part with its exact-face kernels ready (projection and
-drop-cutters), built once per part parameters and cached."""
+"""The nominal part: a labelled part with its exact-face kernels ready (projection and
+drop-cutters), built once per part and cached: the test part (per its parameters), or a
+customer's model (per its STEP file's content and its placement)."""
 
 from __future__ import annotations
 
+import hashlib
 from functools import lru_cache
+from pathlib import Path
 
 import numpy as np
 
+from cad.customer import LabelledModel, labelled, read_customer_part
+from cad.errors import CadError
 from cad.layout import TestPartParams
 from cad.testpart import TestPart, build_testpart
-from service.errors import GeometryError
+from service.errors import GeometryError, StorageError
 from service.geometry.ball_drop import DropCutter
 from service.geometry.cone_drop import ConeDropper
 from service.geometry.flat_drop import FlatDropper
@@ -23,8 +28,11 @@ ROOT_STEP = 0.1  # mm: sampling step of nominal_reference's root bracketing on c
 class NominalPart:
     """A labelled part with its exact-face kernels ready (built once, cached)."""
 
-    def __init__(self, part: TestPart):
+    def __init__(self, part: TestPart | LabelledModel, source: tuple | None = None):
         self.part = part
+        # how another process builds the same part (customer_nominal's arguments; None: the test
+        # part, of the check's parameters)
+        self.source = source
         self.projector = Projector(part.faces, part.shape)
         fs = self.projector.fs
         # the extent from the exact vertices; OCC's boxes carry the shape tolerance (1e-7)
@@ -152,3 +160,21 @@ def nominal_part(params: TestPartParams = TestPartParams()) -> NominalPart:
         return NominalPart(build_testpart(params))
     except ValueError as exc:
         raise GeometryError(str(exc)) from exc
+
+
+# customer parts kept per process by last use: a 300-face part and its kernels take ~100 MB
+CUSTOMER_PARTS_KEPT = 3
+
+
+@lru_cache(maxsize=CUSTOMER_PARTS_KEPT)
+def customer_nominal(file: str, sha256: str, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> NominalPart:
+    """A customer's STEP model at `file`, placed with the program zero at `origin` (model
+    coordinates): StorageError "damaged" when the file is not the one of `sha256`."""
+    data = Path(file).read_bytes()
+    if hashlib.sha256(data).hexdigest() != sha256:
+        raise StorageError("damaged", "the part's model.step is not the file the check was accepted against")
+    try:
+        part = read_customer_part(data)
+    except CadError as exc:
+        raise GeometryError(str(exc)) from exc
+    return NominalPart(labelled(part, origin), source=(file, sha256, tuple(origin)))

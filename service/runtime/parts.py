@@ -19,12 +19,17 @@ import uuid
 from pathlib import Path
 from typing import Any
 
-from service.errors import StorageError
+from service.errors import ParameterError, StorageError
 from service.runtime.database import fault
 from service.runtime.files import read_sealed, sealed, sha256_of, write_atomic
 from service.runtime.storage import SWEEP_AGE_S, Store
 
-TESTPART = "testpart"
+
+def model_features(record: dict[str, Any]) -> list[str]:
+    """The feature ids of a part's record (a record made before features were: from its names)."""
+    if record.get("face_features"):
+        return list(dict.fromkeys(record["face_features"]))
+    return list(dict.fromkeys(f.split(":", 1)[0] if not f.startswith("face:") else "part" for f in record["face_ids"]))
 
 
 def _valid(part_id: str) -> bool:
@@ -142,6 +147,27 @@ class Parts:
     def record(self, part_id: str, tenant: str | None = None) -> dict[str, Any]:
         """A part's record (part.json), verified."""
         return dict(json.loads(self.read(part_id, "part.json", tenant)))
+
+    def model(self, part_id: str, tenant: str | None = None) -> dict[str, Any] | None:
+        """What a check needs of a part before it is built (service.check.admission reads it into
+        a PartModel): its id, name, box, features and the SHA-256 of its STEP; None when there is
+        no such part of the tenant's (StorageError "damaged" when its files do not match)."""
+        doc = self.get(part_id, tenant)
+        if doc is None:
+            return None
+        rec = self.record(part_id, tenant)
+        return {"id": part_id, "name": rec["name"], "sha256": doc["files"]["model.step"], "box": rec["box"],
+                "features": model_features(rec)}  # fmt: skip
+
+    def model_file(self, part_id: str, sha256: str) -> Path:
+        """The STEP file of a part a job is against; ParameterError when the part was deleted
+        since, StorageError "damaged" when its file is no longer the one the job was admitted with."""
+        doc = self.get(part_id)
+        if doc is None:
+            raise ParameterError("part", f"part {part_id} was deleted after this check was accepted")
+        if doc["files"]["model.step"] != sha256:
+            raise StorageError("damaged", f"stored part {part_id} damaged: its model.step changed")
+        return self.folder(part_id) / "model.step"
 
     def listing(self, tenant: str | None = None) -> list[dict[str, Any]]:
         """The tenant's parts (every part with None), newest first; a damaged one is left out of

@@ -53,6 +53,7 @@ class ReadTask:
     request: dict[str, Any]
     limits: dict[str, dict[str, Any]]
     archive: dict[str, int] = field(default_factory=dict)  # max_files, max_bytes, max_file_bytes
+    model: dict[str, Any] | None = None  # the customer's part the request names (Parts.model)
 
 
 # --- in a reader process ----------------------------------------------------------------------
@@ -75,7 +76,7 @@ def read_task(task: ReadTask, starting: Callable[[str], None] | None = None) -> 
     folder = Path(task.folder)
 
     def one(stage: Path) -> dict[str, Any]:
-        path, request_doc, n_grid = admit((stage / "upload.bin").read_bytes(), req, limits, check_limits)
+        path, request_doc, n_grid = admit((stage / "upload.bin").read_bytes(), req, limits, check_limits, task.model)
         write_atomic(stage / "toolpath.npz", toolpath_bytes(path), fsync_dir=False)
         return {"request": request_doc, "grid_points": n_grid, "points": len(path)}
 

@@ -23,17 +23,18 @@ from cad.limits import PartLimits
 from service.check.certify import report_bytes
 from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
-from service.check.params import CheckParams
+from service.check.params import CheckParams, PartModel
 from service.check.report import summarize
 from service.check.run import run_check
 from service.check.stream import stream_check
 from service.errors import EngineError, MillcertError, ParameterError, StorageError, new_error_id
 from service.geometry.customer import describe_part
-from service.geometry.nominal import nominal_part
+from service.geometry.nominal import NominalPart, customer_nominal, nominal_part
 from service.geometry.nominal_cache import NominalCache
 from service.runtime.cmm_work import run_measurement, run_plan
 from service.runtime.database import fault
 from service.runtime.files import write_atomic
+from service.runtime.parts import Parts
 from service.runtime.storage import Store
 from service.runtime.stored_toolpath import load_toolpath
 from service.toolpath.generate.files import toolpath_file
@@ -104,6 +105,15 @@ def run_task(
     raise ValueError(f"unknown task kind {task.kind!r}")
 
 
+def nominal_for(store: Store, params: CheckParams) -> NominalPart:
+    """The part a stored check is against: the test part of its parameters, or the customer's
+    part it names, read from the store (the bytes it was admitted with, or the job fails)."""
+    if isinstance(params.part, PartModel):
+        m = params.part
+        return customer_nominal(str(Parts(store).model_file(m.id, m.sha256)), m.sha256, m.origin)
+    return nominal_part(params.part)
+
+
 PART_FILES = ("feature_map", "step", "surfaces_step", "stl", "picture")
 
 
@@ -168,7 +178,7 @@ def run_job(
         # made of the tally and the raster
         written = store.folder(report_id) / f".points.parquet.{os.getpid()}.check"
         result = stream_check(
-            path, params, written, nominal_part(params.part), in_place=True, progress=report,
+            path, params, written, nominal_for(store, params), in_place=True, progress=report,
             cache=cache or nominal_cache(store.root / "cache" / "nominal"), engine=engine,
         )  # fmt: skip
         rep = summarize(result, report_id, rec.request.get("parameters"))

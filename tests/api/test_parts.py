@@ -3,12 +3,15 @@ form, described by a worker (unit, box, faces by kind, validity), kept, listed, 
 sent, deleted; the same file twice is the same part; a file that is not one part is a 4xx
 saying why, and nothing is kept of it. The command line's `millcert part` on the same store."""
 
+import json
+
 import httpx
 import pytest
 
 from tests.helpers.cli import millcert
 from tests.helpers.http import assert_problem
-from tests.helpers.parts import plate, step_of, torus_ring
+from tests.helpers.parts import free_form, labelled_step, plate, step_of, torus_ring
+from tests.helpers.toolpaths import drop_path, gcode_of
 
 
 @pytest.fixture(scope="module")
@@ -107,3 +110,81 @@ def test_a_damaged_part_is_410_and_the_list_still_answers(client, server):
     assert_problem(client.get(f"/v1/parts/{pid}"), 410)
     listing = client.get("/v1/parts")
     assert listing.status_code == 200 and pid not in {p["id"] for p in listing.json()["items"]}
+
+
+@pytest.fixture(scope="module")
+def named_part(tmp_path_factory):
+    """The B-spline-topped block with its top face named `top:surface` (the rest unnamed), as a
+    file, and its drop-cutter finishing program for a ball of R 3 (and the same 0.05 lower)."""
+    from service.check.certify import customer_model
+    from service.geometry.nominal import customer_nominal
+
+    from cad.occ import faces, surface_kind
+
+    block = free_form()
+    top = next(k for k, face in enumerate(faces(block.val().wrapped)) if surface_kind(face) == "bspline")
+    f = tmp_path_factory.mktemp("named") / "block.step"
+    f.write_bytes(labelled_step(block, {top: "top:surface"}))
+    model = customer_model(f)
+    pts = drop_path(customer_nominal(model.file, model.doc["sha256"]), 3.0)
+    return f, pts, gcode_of(pts), gcode_of(pts - [0.0, 0.0, 0.05])
+
+
+def test_a_program_is_checked_against_a_customers_part(client, named_part):
+    """POST /v1/reports?part=<id>: the report is against the part's own faces and features,
+    and says which part; the same program 0.05 lower fails with its gouges on the named top."""
+    f, pts, program, lower = named_part
+    pid = client.post("/v1/parts", content=f.read_bytes(), params={"name": "block.step"},
+                      headers={"content-type": "application/step"}).json()["id"]  # fmt: skip
+    part = client.get(f"/v1/parts/{pid}").json()
+    assert {x["id"]: x["faces"] for x in part["features"]} == {"top": 1, "part": 5}
+    params = {"part": pid, "tool_radius": 3, "grid_step": 0.5}
+    r = client.post("/v1/reports", params=params, content=program)
+    assert r.status_code == 201, r.text
+    rep = r.json()
+    assert rep["parameters"]["part"]["id"] == pid and rep["parameters"]["part"]["name"] == "block.step"
+    assert rep["summary"]["gouge"] == 0 and rep["summary"]["min"] > -1e-3
+    assert {x["feature"] for x in rep["features"]} == {"top", "part"}
+    assert {x["face"]: x["kind"] for x in rep["faces"]}["top:surface"] == "bspline"
+    low = client.post("/v1/reports", params=params, content=lower).json()
+    assert low["verdict"] == "not_certified" and "top" in low["failing"]["features"]
+    assert low["summary"]["largest_gouge"] == pytest.approx(0.05, abs=2e-3)
+    csv = client.get(f"/v1/reports/{low['id']}/points.csv")
+    assert csv.status_code == 200 and ",top:surface," in csv.text
+    # a program zero elsewhere: the same program written from it, the same deviations
+    moved = client.post("/v1/reports", params={**params, "origin": "10,5,-2"}, content=gcode_of(pts - [10, 5, -2]))
+    assert moved.status_code == 201, moved.text
+    assert moved.json()["summary"]["max"] == pytest.approx(rep["summary"]["max"], abs=1e-9)
+    assert moved.json()["parameters"]["part"]["origin"] == [10.0, 5.0, -2.0]
+
+
+def test_a_check_against_a_part_it_cannot_have_is_refused(client, named_part):
+    f, _, program, _ = named_part
+    pid = client.post("/v1/parts", content=f.read_bytes(), headers={"content-type": "application/step"}).json()["id"]
+    assert "no part" in assert_problem(client.post("/v1/reports", params={"part": "f" * 32, "tool_radius": 3},
+                                                   content=program), 404)["detail"]  # fmt: skip
+    bad = client.post("/v1/reports", params={"part": pid, "tool_radius": 3, "features": "dome"}, content=program)
+    assert "unknown feature 'dome': one of" in assert_problem(bad, 422)["detail"]
+    bad = client.post("/v1/reports", params={"tool_radius": 3, "origin": "1,2,3"}, content=program)
+    assert "origin" in assert_problem(bad, 422)["detail"]
+    bad = client.post("/v1/reports", params={"part": pid, "tool_radius": 3, "origin": "1,2"}, content=program)
+    assert "three numbers" in assert_problem(bad, 422)["detail"]
+    rid = client.post("/v1/reports", params={"part": pid, "tool_radius": 3}, content=program).json()["id"]
+    plan = client.post(f"/v1/reports/{rid}/probe-plans")
+    assert "test part's reports only" in assert_problem(plan, 422)["detail"]
+
+
+def test_the_command_line_checks_against_a_step_file_or_a_kept_part(tmp_path, named_part):
+    f, _, program, lower = named_part
+    nc = tmp_path / "finish.nc"
+    nc.write_bytes(lower)
+    run = millcert("check", "--part", f, "--tool-radius", "3", "--out", tmp_path / "out", nc, data=tmp_path / "d")
+    assert run.returncode == 1, run.stderr  # not certified: the gouges
+    assert "fails: top" in run.stdout, run.stdout
+    pid = millcert("part", "add", f, data=tmp_path / "d").stdout.split()[1]
+    nc.write_bytes(program)
+    kept = millcert("check", "--part", pid, "--tool-radius", "3", "--out", tmp_path / "o2", nc, data=tmp_path / "d")
+    assert kept.returncode in (0, 1), kept.stderr
+    assert json.loads((tmp_path / "o2" / "report.json").read_text())["parameters"]["part"]["id"] == pid
+    nowhere = millcert("check", "--part", tmp_path / "nowhere.step", "--tool-radius", "3", nc, data=tmp_path / "d")
+    assert nowhere.returncode == 2 and "neither a STEP file nor" in nowhere.stderr

@@ -75,3 +75,70 @@ def torus_ring() -> cq.Workplane:
         .union(cq.Workplane().add(ring))
         .union(cq.Workplane().add(foot))
     )
+
+
+def labelled_step(shape: cq.Workplane, names: dict[int, str], colours: dict[int, str] | None = None) -> bytes:
+    """The STEP (AP214, mm) of a shape whose faces k (the explorer's order) are named names[k]
+    and coloured colours[k] (#rrggbb), as a CAD system writes a model's face names and colours."""
+    from OCP.Quantity import Quantity_Color
+    from OCP.STEPCAFControl import STEPCAFControl_Controller, STEPCAFControl_Writer
+    from OCP.TCollection import TCollection_ExtendedString
+    from OCP.TDataStd import TDataStd_Name
+    from OCP.TDocStd import TDocStd_Document
+    from OCP.XCAFDoc import XCAFDoc_ColorType, XCAFDoc_DocumentTool
+
+    from cad.occ import faces
+
+    solid = shape.val().wrapped
+    STEPCAFControl_Controller.Init_s()
+    doc = TDocStd_Document(TCollection_ExtendedString("MDTV-XCAF"))
+    tool = XCAFDoc_DocumentTool.ShapeTool_s(doc.Main())
+    colour_tool = XCAFDoc_DocumentTool.ColorTool_s(doc.Main())
+    root = tool.AddShape(solid, False)
+    for k, face in enumerate(faces(solid)):
+        if k not in names and k not in (colours or {}):
+            continue
+        sub = tool.AddSubShape(root, face)
+        if k in names:
+            TDataStd_Name.Set_s(sub, TCollection_ExtendedString(names[k]))
+        if colours and k in colours:
+            c = Quantity_Color()
+            assert Quantity_Color.ColorFromHex_s(colours[k], c)
+            colour_tool.SetColor(sub, c, XCAFDoc_ColorType.XCAFDoc_ColorSurf)
+    Interface_Static.SetIVal_s("write.stepcaf.subshapes.name", 1)
+    Interface_Static.SetCVal_s("write.step.unit", "MM")
+    Interface_Static.SetCVal_s("write.step.schema", "AP214IS")
+    writer = STEPCAFControl_Writer()
+    writer.SetNameMode(True)
+    assert writer.Transfer(doc)
+    fd, path = tempfile.mkstemp(suffix=".step")
+    os.close(fd)
+    try:
+        assert writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone
+        with open(path, "rb") as f:
+            return f.read()
+    finally:
+        os.unlink(path)
+
+
+def revolved_and_extruded() -> cq.Workplane:
+    """A plate carrying a knob whose side is a spline profile revolved by 270° (a surface of revolution)
+    and a ridge whose top is a spline extruded along Y (a surface of linear extrusion)."""
+    base = cq.Workplane("XY").box(80, 50, 5, centered=False)
+    profile = (
+        cq.Workplane("XZ", origin=(20, 25, 0))
+        .moveTo(0, 5)
+        .lineTo(12, 5)
+        .spline([(10, 9), (6, 13), (3, 16)], includeCurrent=True)
+        .lineTo(0, 16)
+        .close()
+        .revolve(270, (0, 0, 0), (0, 1, 0))
+    )
+    ridge = (
+        cq.Workplane("XZ", origin=(0, 5, 0))
+        .moveTo(42, 5)
+        .spline([(50, 11), (60, 14), (70, 9), (76, 5)], includeCurrent=True)
+        .close()
+        .extrude(-40)
+    )
+    return base.union(profile).union(ridge)

@@ -1,5 +1,5 @@
 """The toolpaths the tests make: CL points as a Toolpath, zig-zags over a plane or over the
-whole part, and a post's three-tool program."""
+whole part, a drop-cutter finishing path over any part, and a post's three-tool program."""
 
 import numpy as np
 
@@ -68,3 +68,40 @@ def three_tool_gcode(comments: bool = True) -> bytes:
         out += ["G0 Z10.", "G49 G28 G91 Z0.", "G90"]
     out += ["M30", "%"]
     return ("\n".join(out) + "\n").encode()
+
+
+STEP_OVER = 1.0  # mm between the passes of drop_path
+
+
+def drop_path(part, R: float, lower: float = 0.0, chord: float = 2e-4) -> np.ndarray:
+    """A zigzag of a ball's tip along X over the part's box (a NominalPart) on passes STEP_OVER
+    apart, at the drop-cutter's height (minus `lower`), its moves halved until each is within
+    `chord` of the drop-cutter's height at its middle (as a CAM system's finishing path is)."""
+    x0, y0, _, x1, y1, _ = part.box
+    low = part.box[2] - 40.0  # off the part: below its bottom
+
+    def tip(xs, y):
+        z = part.drop(xs, np.full_like(xs, y), R) - R
+        return np.where(np.isfinite(z), z, low)
+
+    rows = []
+    for j, y in enumerate(np.arange(y0, y1 + 1e-9, STEP_OVER)):
+        xs = np.arange(x0 - R, x1 + R + 1e-9, 0.5)
+        for _ in range(16):
+            z = tip(xs, y)
+            mid = (xs[1:] + xs[:-1]) / 2
+            far = np.abs(tip(mid, y) - (z[1:] + z[:-1]) / 2) > chord
+            if not far.any():
+                break
+            xs = np.sort(np.concatenate([xs, mid[far]]))
+        xs = xs if j % 2 == 0 else xs[::-1]
+        rows.append(np.column_stack([xs, np.full_like(xs, y), tip(xs, y) - lower]))
+    return np.vstack(rows)
+
+
+def gcode_of(pts: np.ndarray, safe_z: float = 50.0) -> bytes:
+    """A program of the tip points (mm): a rapid above the first, then feed moves through all."""
+    lines = ["%", "G21 G90 G17", f"G0 Z{safe_z:g}", f"G0 X{pts[0, 0]:.5f} Y{pts[0, 1]:.5f}"]
+    lines += [f"G1 X{x:.5f} Y{y:.5f} Z{z:.5f} F1500" for x, y, z in pts]
+    lines += [f"G0 Z{safe_z:g}", "M30", "%"]
+    return ("\n".join(lines) + "\n").encode()

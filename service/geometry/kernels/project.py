@@ -205,6 +205,14 @@ def nurbs_foot(f, q, uv, sgn, nurbs):
     u, v = seeds[bi, 0], seeds[bi, 1]
     for attempt in range(3):
         ok, u, v, P, n, e, clamped, degenerate = _nurbs_newton(f, q, sid, u, v, uv, sgn, nurbs)
+        if not degenerate and clamped:
+            # on a seam of a closed face (a revolution's, where u0 and u1 are the same points):
+            # the seed was on the wrong side of it, and the face goes on across it
+            u2, v2 = _across_seam(sid, u, v, uv[f], nurbs)
+            if u2 != u or v2 != v:
+                ok2, u2, v2, P2, n2, e2, clamped2, degenerate2 = _nurbs_newton(f, q, sid, u2, v2, uv, sgn, nurbs)
+                if not degenerate2 and _dot(q - P2, q - P2) < _dot(q - P, q - P):
+                    return ok2, u2, v2, P2, n2, e2, clamped2
         if not degenerate:
             return ok, u, v, P, n, e, clamped
         u0, u1, v0, v1 = uv[f, 0], uv[f, 1], uv[f, 2], uv[f, 3]
@@ -237,6 +245,29 @@ def nurbs_foot(f, q, uv, sgn, nurbs):
         else:
             v, u = best_t, (u + step * (u1 - u0)) if u <= u0 + 1e-12 * (1 + abs(u1 - u0)) else (u - step * (u1 - u0))
     return False, u, v, P, n, 0.0, False
+
+
+@njit(cache=True)
+def _across_seam(sid, u, v, box, nurbs):
+    """(u, v) on the other side of a seam when (u, v) lies on a bound of the face's box that the
+    surface closes onto itself (S(u0, v) = S(u1, v) within 1e-9 mm: a revolution's or a closed
+    sweep's seam); else (u, v) itself."""
+    ns_int, ns_knots, ns_poles = nurbs.s_int, nurbs.s_knots, nurbs.s_poles
+    u0, u1, v0, v1 = box[0], box[1], box[2], box[3]
+    eps_u, eps_v = 1e-12 * (1 + abs(u1 - u0)), 1e-12 * (1 + abs(v1 - v0))
+    at_u = u <= u0 + eps_u or u >= u1 - eps_u
+    at_v = v <= v0 + eps_v or v >= v1 - eps_v
+    if at_u:
+        a = surface_derivs(sid, u0, v, ns_int, ns_knots, ns_poles)[0, 0]
+        b = surface_derivs(sid, u1, v, ns_int, ns_knots, ns_poles)[0, 0]
+        if _dot(a - b, a - b) < 1e-18:
+            return (u1 if u <= u0 + eps_u else u0), v
+    if at_v:
+        a = surface_derivs(sid, u, v0, ns_int, ns_knots, ns_poles)[0, 0]
+        b = surface_derivs(sid, u, v1, ns_int, ns_knots, ns_poles)[0, 0]
+        if _dot(a - b, a - b) < 1e-18:
+            return u, (v1 if v <= v0 + eps_v else v0)
+    return u, v
 
 
 @njit(cache=True)
