@@ -116,10 +116,9 @@ def test_a_damaged_part_is_410_and_the_list_still_answers(client, server):
 def named_part(tmp_path_factory):
     """The B-spline-topped block with its top face named `top:surface` (the rest unnamed), as a
     file, and its drop-cutter finishing program for a ball of R 3 (and the same 0.05 lower)."""
+    from cad.occ import faces, surface_kind
     from service.check.certify import customer_model
     from service.geometry.nominal import customer_nominal
-
-    from cad.occ import faces, surface_kind
 
     block = free_form()
     top = next(k for k, face in enumerate(faces(block.val().wrapped)) if surface_kind(face) == "bspline")
