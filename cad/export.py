@@ -6,8 +6,9 @@ from __future__ import annotations
 import math
 import os
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from OCP.Bnd import Bnd_Box
@@ -35,6 +36,9 @@ from scipy.spatial import cKDTree
 from cad import occ
 from cad.errors import CadError
 from cad.testpart import TestPart
+
+if TYPE_CHECKING:
+    from cad.customer import LabelledModel
 
 STEP_SCHEMA = "AP214IS"
 
@@ -127,9 +131,12 @@ class Mesh:
     vertices: np.ndarray
     triangles: np.ndarray
     face_index: np.ndarray
+    unmeshed: list[str] = field(default_factory=list)  # faces left out (mesh(skip_unmeshed=True))
 
 
-def mesh(part: TestPart, tolerance: float = 0.01, angle_deg: float = 5.0) -> Mesh:
+def mesh(
+    part: TestPart | LabelledModel, tolerance: float = 0.01, angle_deg: float = 5.0, skip_unmeshed: bool = False
+) -> Mesh:
     """Triangulate with chordal `tolerance` (mm) and `angle_deg`; watertight for a solid.
 
     Vertices on shared edges are merged exactly (BRepMesh places them from the same edge
@@ -145,11 +152,15 @@ def mesh(part: TestPart, tolerance: float = 0.01, angle_deg: float = 5.0) -> Mes
     if not mk.IsDone():
         raise CadError("meshing failed")
     pts, tris, owner = [], [], []
+    unmeshed: list[str] = []
     offset = 0
     for i, face in enumerate(part.faces):
         loc = TopLoc_Location()
         tri = BRep_Tool.Triangulation_s(face, loc)
         if tri is None:
+            if skip_unmeshed:  # a customer's sliver BRepMesh leaves bare (Mesh.unmeshed says which)
+                unmeshed.append(part.labels[i].id)
+                continue
             raise CadError(f"face {part.labels[i].id} has no triangulation")
         trsf = loc.Transformation()
         n = tri.NbNodes()
@@ -177,7 +188,7 @@ def mesh(part: TestPart, tolerance: float = 0.01, angle_deg: float = 5.0) -> Mes
     # isoline) and exact zeros; thin slivers stay, or their neighbours would be left open
     keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2]) & (area2 > 0)
     t, own = _repair_t_junctions(t[keep], own[keep], verts)
-    return Mesh(verts, t, own)
+    return Mesh(verts, t, own, unmeshed)
 
 
 def _repair_t_junctions(t: np.ndarray, own: np.ndarray, verts: np.ndarray):
@@ -261,7 +272,8 @@ def stl_bytes(m: Mesh) -> bytes:
     rec = np.zeros(len(m.triangles), dtype=np.dtype([("n", "<f4", 3), ("v", "<f4", (3, 3)), ("attr", "<u2")]))
     rec["n"] = n
     rec["v"] = np.stack([a, b, c], axis=1)
-    header = b"millcert binary STL, units mm".ljust(80, b" ")
+    note = f", {len(m.unmeshed)} sliver faces not meshed" if m.unmeshed else ""
+    header = f"millcert binary STL, units mm{note}".encode()[:80].ljust(80, b" ")
     return header + np.uint32(len(rec)).tobytes() + rec.tobytes()
 
 

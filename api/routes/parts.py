@@ -4,10 +4,12 @@ file to a staged folder. The built-in test part is `testpart` (/v1/testpart)."""
 
 from __future__ import annotations
 
+import hashlib
+import json
 import shutil
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Request
+from fastapi import APIRouter, Query, Request
 from fastapi import Path as PathParam
 from fastapi.responses import JSONResponse, Response
 from starlette.concurrency import run_in_threadpool
@@ -18,6 +20,7 @@ from api.deps import PoolDep, SettingsDep, StoreDep
 from api.schemas import PROBLEM
 from api.tasks import TaskFailed, made_by_worker
 from api.uploads import body_to_file, form_to_file
+from service import __version__
 from service.check.params import TESTPART
 from service.errors import ParameterError, StorageError
 from service.runtime.jobs import Task
@@ -43,7 +46,12 @@ def part_json(doc: dict[str, Any], record: dict[str, Any]) -> dict[str, Any]:
         "created": doc["created"],
         "bytes": doc["bytes"],
         "face_ids": record.get("face_ids", []),
-        "links": {"self": base, "model": f"{base}/model.step"},
+        "links": {
+            "self": base,
+            "model": f"{base}/model.step",
+            "stl": f"{base}/model.stl",
+            "picture": f"{base}/picture.png",
+        },  # fmt: skip
     }
 
 
@@ -141,6 +149,62 @@ def part_model(request: Request, part_id: PartId, caller: Reader) -> Response:
     return Response(
         data, media_type=STEP_MEDIA, headers={"Content-Disposition": f'attachment; filename="{part_id}.step"'}
     )
+
+
+async def derived_file(request: Request, part_id: str, caller_sees: str | None, what: str, **args: float) -> bytes:
+    """A download made of a part by a worker of the pool (its mesh, its picture), kept in the
+    data folder under a key of the part's bytes and the arguments."""
+    parts = _parts(request)
+    doc = await run_in_threadpool(_doc, parts, part_id, caller_sees)
+    settings = request.app.state.settings
+    sha = doc["files"]["model.step"]
+    doc_key = json.dumps({"v": __version__, "sha256": sha, "what": what, **args}, sort_keys=True)
+    key = "customer-" + hashlib.sha256(doc_key.encode()).hexdigest()[:24]
+    kept = settings.data_dir / "parts" / key
+    try:
+        data: bytes = await run_in_threadpool(kept.read_bytes)
+        return data
+    except FileNotFoundError:
+        pass
+    payload = {
+        "file": str(parts.folder(part_id) / "model.step"),
+        "sha256": sha,
+        "what": what,
+        "name": doc["name"],
+        **args,
+    }
+    await made_by_worker(request.app.state.pool, settings, Task("customer-file", key, "", payload), what)
+    made: bytes = await run_in_threadpool(kept.read_bytes)
+    return made
+
+
+@router.get(
+    "/{part_id}/model.stl",
+    summary="The part as binary STL, meshed from its exact faces",
+    response_class=Response,
+    responses={200: {"content": {"model/stl": {}}}, 404: PROBLEM, 422: PROBLEM},
+)
+async def part_stl(
+    request: Request,
+    part_id: PartId,
+    caller: Reader,
+    tolerance: Annotated[float, Query(ge=0.001, le=5, description="chordal tolerance, mm")] = 0.01,
+    angle: Annotated[float, Query(ge=1, le=90, description="angular tolerance, degrees")] = 5.0,
+) -> Response:
+    data = await derived_file(request, part_id, caller.sees, "stl", tolerance=float(tolerance), angle=float(angle))
+    return Response(
+        data, media_type="model/stl", headers={"Content-Disposition": f'attachment; filename="{part_id}.stl"'}
+    )
+
+
+@router.get(
+    "/{part_id}/picture.png",
+    summary="A render of the part (top and isometric views), faces coloured by feature",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}, 404: PROBLEM},
+)
+async def part_picture(request: Request, part_id: PartId, caller: Reader) -> Response:
+    return Response(await derived_file(request, part_id, caller.sees, "picture"), media_type="image/png")
 
 
 @router.delete("/{part_id}", status_code=204, summary="Delete a part", responses={404: PROBLEM})

@@ -92,6 +92,20 @@ def run_task(
         folder.mkdir(exist_ok=True)
         write_atomic(folder / task.id, data)
         return None
+    if task.kind == "customer-file":  # a download of a customer's part: its mesh or its picture
+        try:
+            data = customer_file(**task.payload)
+        except (CadError, MillcertError) as exc:
+            return {
+                "title": "Invalid part",
+                "status": 422,
+                "detail": str(exc),
+                "error": ParameterError("part", str(exc)),
+            }
+        folder = store.root / "parts"
+        folder.mkdir(exist_ok=True)
+        write_atomic(folder / task.id, data)
+        return None
     if task.kind == "describe-part":  # a customer's STEP file staged by the API (runtime/parts.py)
         folder = Path(task.payload["folder"])
         try:
@@ -129,6 +143,30 @@ def part_file(what: str, tool_radius: float, tolerance: float = 0.01, angle: flo
         return catalog.stl(tool_radius, tolerance, angle)
     if what == "picture":
         return catalog.picture(tool_radius)
+    raise ValueError(f"unknown part file {what!r}")
+
+
+CUSTOMER_FILES = ("stl", "picture")
+
+
+def customer_file(
+    file: str, sha256: str, what: str, name: str = "", tolerance: float = 0.01, angle: float = 5.0
+) -> bytes:
+    """A download of a customer's part (the STEP file of `sha256`): its binary STL (chordal
+    `tolerance` mm, `angle` degrees), or its picture, faces coloured by feature."""
+    from cad.export import mesh, stl_bytes
+    from cad.render import render
+
+    model = customer_nominal(file, sha256).part
+    if what == "stl":
+        return stl_bytes(mesh(model, tolerance, angle, skip_unmeshed=True))
+    if what == "picture":
+        out = Path(file).with_name(f".picture.{os.getpid()}.png")
+        try:
+            render(model, out, title=f"{name}: {len(model.faces)} faces" if name else "")
+            return out.read_bytes()
+        finally:
+            out.unlink(missing_ok=True)
     raise ValueError(f"unknown part file {what!r}")
 
 

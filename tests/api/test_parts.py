@@ -37,6 +37,14 @@ def test_a_part_is_added_described_listed_downloaded_and_deleted(client, plate_s
     model = client.get(f"/v1/parts/{pid}/model.step")
     assert model.status_code == 200 and model.content == plate_step
     assert model.headers["content-type"].startswith("application/step")
+    stl = client.get(f"/v1/parts/{pid}/model.stl", params={"tolerance": 0.05})
+    assert stl.status_code == 200 and stl.content.startswith(b"millcert binary STL, units mm")
+    n = int.from_bytes(stl.content[80:84], "little")
+    assert n > 100 and len(stl.content) == 84 + 50 * n
+    picture = client.get(f"/v1/parts/{pid}/picture.png")
+    assert picture.status_code == 200 and picture.content.startswith(b"\x89PNG")
+    assert client.get(f"/v1/parts/{pid}/picture.png").content == picture.content  # kept: made once
+    assert_problem(client.get(f"/v1/parts/{pid}/model.stl", params={"tolerance": 0}), 422)
     assert client.delete(f"/v1/parts/{pid}").status_code == 204
     assert_problem(client.get(f"/v1/parts/{pid}"), 404)
     assert_problem(client.delete(f"/v1/parts/{pid}"), 404)
