@@ -21,17 +21,19 @@ from api import problems
 from api.auth import CSRF_COOKIE, SESSION_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
+from api.routes.parts import described
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import staged_upload, submit, validated_query
 from api.routes.testpart import part_file
 from api.routes.toolpaths import generate_file, toolpath_response
 from api.schemas import ToolpathBody
 from api.tasks import TaskFailed
-from api.uploads import read_fields, read_form
+from api.uploads import form_to_file, read_fields, read_form
 from service import __version__
 from service.cmm.params import PlanParams
-from service.errors import MillcertError, ParameterError
+from service.errors import MillcertError, ParameterError, StorageError
 from service.runtime import tokens
+from service.runtime.parts import Parts
 from service.runtime.plans import Plans
 from service.runtime.storage import Store
 from service.toolpath.generate.params import ToolpathRequest
@@ -53,9 +55,44 @@ async def index(request: Request, store: StoreDep) -> HTMLResponse:
         return render(request, "signin.html", {"failed": bool(request.cookies.get(SESSION_COOKIE))})
     recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
     fm = json.loads(await part_file(request, "feature_map", 5.0))
-    return render(
-        request, "index.html", {"reports": recs, "total": total, "features": fm["features"], "version": __version__}
-    )
+    parts = await run_in_threadpool(_part_rows, Parts(store), caller.sees)
+    chosen = request.query_params.get("part", "")
+    return render(request, "index.html", {"reports": recs, "total": total, "features": fm["features"],
+                                          "parts": parts, "chosen": chosen, "version": __version__})  # fmt: skip
+
+
+def _part_rows(parts: Parts, sees: str | None) -> list[dict]:
+    """The caller's parts as the page lists them (a damaged one left out)."""
+    rows = []
+    for doc in parts.listing(sees)[:50]:
+        try:
+            rec = parts.record(doc["id"])
+        except StorageError:
+            continue
+        x0, y0, z0, x1, y1, z1 = rec["box"]
+        size = f"{x1 - x0:.1f} × {y1 - y0:.1f} × {z1 - z0:.1f} mm"
+        features = [f["id"] for f in rec.get("features", [])]
+        rows.append({"id": doc["id"], "name": rec["name"], "faces": rec["faces"], "unit": rec["unit"],
+                     "size": size, "features": features, "warnings": rec["warnings"]})  # fmt: skip
+    return rows
+
+
+@router.post("/form/parts")
+async def part_form(request: Request, settings: SettingsDep, store: StoreDep, pool: PoolDep) -> Response:
+    """A part from the page's form: described by a worker, then the page with it chosen."""
+    try:
+        await check_csrf(request, store, dict(request.query_params))
+        caller = await rate_limited(request, await _needs_submit(request, store), settings)
+        parts = Parts(store)
+        staged = await run_in_threadpool(parts.stage)
+        try:
+            filename, _, _ = await form_to_file(request, staged / "upload.bin", settings.max_upload_bytes)
+            doc, _ = await described(parts, pool, settings, staged, (filename or "part.step")[:200], caller.tenant)
+        finally:
+            await run_in_threadpool(shutil.rmtree, staged, True)
+    except (MillcertError, RequestValidationError, StarletteHTTPException, TaskFailed) as exc:
+        return await _error_page(request, exc)
+    return RedirectResponse(f"/?part={doc['id']}#check", status_code=303)
 
 
 async def _error_page(request: Request, exc: Exception) -> HTMLResponse:

@@ -7,6 +7,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+from pathlib import Path
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Query, Request
@@ -18,12 +19,13 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Reader, Submission, Submitter
 from api.deps import PoolDep, SettingsDep, StoreDep
 from api.schemas import PROBLEM
+from api.settings import Settings
 from api.tasks import TaskFailed, made_by_worker
 from api.uploads import body_to_file, form_to_file
 from service import __version__
 from service.check.params import TESTPART
 from service.errors import ParameterError, StorageError
-from service.runtime.jobs import Task
+from service.runtime.jobs import Task, WorkerPool
 from service.runtime.parts import Parts
 
 router = APIRouter(prefix="/v1/parts", tags=["parts"])
@@ -88,23 +90,9 @@ async def add_part(
             filename = "part.step"
         else:
             raise StarletteHTTPException(415, f"a part is a STEP file ({STEP_MEDIA}), not {ctype}")
-        label = (name or filename or "part.step")[:200]
-        limits = {
-            "max_bytes": limit,
-            "max_faces": settings.max_part_faces,
-            "max_extent_mm": settings.max_part_extent_mm,
-        }
-        task = Task(
-            "describe-part", staged.name, caller.tenant, {"folder": str(staged), "name": label, "limits": limits}
+        doc, new = await described(
+            parts, pool, settings, staged, (name or filename or "part.step")[:200], caller.tenant
         )
-        try:
-            await made_by_worker(pool, settings, task, "part's description")
-        except TaskFailed as exc:
-            if exc.problem.get("status") != 500:  # out of time or memory, a store fault: said as it is
-                raise
-            # its worker died reading this file (OpenCascade's reader crashed on it): the file's
-            raise ParameterError("file", "OpenCascade's STEP reader failed on this file (its process died)") from None
-        doc, new = await run_in_threadpool(parts.create_staged, caller.tenant, staged)
     except BaseException:
         shutil.rmtree(staged, ignore_errors=True)
         raise
@@ -112,6 +100,24 @@ async def add_part(
     return JSONResponse(
         part_json(doc, record), status_code=201 if new else 200, headers={"Location": f"/v1/parts/{doc['id']}"}
     )
+
+
+async def described(
+    parts: Parts, pool: WorkerPool, settings: Settings, staged: Path, label: str, tenant: str
+) -> tuple[dict[str, Any], bool]:
+    """The part of a staged upload (upload.bin) once a worker has described it: (its state,
+    whether it is new). Raises the refusal of the file; the stage is the caller's to remove."""
+    limits = {"max_bytes": settings.max_upload_bytes, "max_faces": settings.max_part_faces,
+              "max_extent_mm": settings.max_part_extent_mm}  # fmt: skip
+    task = Task("describe-part", staged.name, tenant, {"folder": str(staged), "name": label, "limits": limits})
+    try:
+        await made_by_worker(pool, settings, task, "part's description")
+    except TaskFailed as exc:
+        if exc.problem.get("status") != 500:  # out of time or memory, a store fault: said as it is
+            raise
+        # its worker died reading this file (OpenCascade's reader crashed on it): the file's
+        raise ParameterError("file", "OpenCascade's STEP reader failed on this file (its process died)") from None
+    return await run_in_threadpool(parts.create_staged, tenant, staged)
 
 
 @router.get("", summary="The caller's parts, newest first")

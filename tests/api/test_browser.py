@@ -201,3 +201,37 @@ def test_the_measurement_page_shows_the_three_deviations_side_by_side_and_in_3d(
     assert len(set(shots)) == 3
     assert "m = e_m" in page.inner_text("#viewer .viewer-legend") or "e_s" in page.inner_text("#viewer .viewer-legend")
     assert not errors, errors
+
+
+def test_add_a_part_from_the_page_and_check_against_it(server, browser, tmp_path):
+    """The page's part form: the STEP file described and listed, chosen in the check form at
+    once; the report is against its faces and features."""
+    from cad.occ import faces, surface_kind
+    from service.check.certify import customer_model
+    from service.geometry.nominal import customer_nominal
+    from tests.helpers.parts import free_form, labelled_step
+    from tests.helpers.toolpaths import drop_path, gcode_of
+
+    step = tmp_path / "block.step"
+    block = free_form()
+    top = next(k for k, f in enumerate(faces(block.val().wrapped)) if surface_kind(f) == "bspline")
+    step.write_bytes(labelled_step(block, {top: "dome:top"}))
+    model = customer_model(step)
+    program = tmp_path / "finish.nc"
+    program.write_bytes(gcode_of(drop_path(customer_nominal(model.file, model.doc["sha256"]), 3.0)))
+    page = browser.new_page(viewport={"width": 1300, "height": 900})
+    page.goto(server.url + "/")
+    page.set_input_files("#part-file", str(step))
+    page.click("#part-form button[type=submit]")
+    page.wait_for_url("**/?part=*")
+    assert "block.step" in page.inner_text("#parts") and "dome" in page.inner_text("#parts")
+    chosen = page.input_value("#part")
+    assert len(chosen) == 32  # the new part, chosen for the next check
+    page.set_input_files("#file", str(program))
+    page.fill("#tool_radius", "3")
+    page.click("#check-form button[type=submit]")
+    page.wait_for_url("**/reports/*")
+    page.wait_for_selector("#verdict", timeout=240_000)
+    assert "your part block.step" in page.inner_text("#against")  # the part it was against
+    assert "dome" in page.content()  # its features
+    page.screenshot(path=str(tmp_path / "part-report.png"), full_page=True)
