@@ -142,3 +142,14 @@ def revolved_and_extruded() -> cq.Workplane:
         .extrude(-40)
     )
     return base.union(profile).union(ridge)
+
+
+def tilted_boss() -> cq.Workplane:
+    """A block with a round boss (R 11.5) whose axis leans 60° from the vertical, bored (R 8)
+    from its end: the bore's rim is a tilted circle, which a ball over the opening touches at
+    grazing reach while the circle rises beyond it (as a cast housing's bosses are)."""
+    base = cq.Workplane("XY").box(60, 40, 20, centered=False)
+    axis = cq.Vector(0.866025403784, 0, 0.5)
+    boss = cq.Solid.makeCylinder(11.5, 22, pnt=cq.Vector(20, 20, 12), dir=axis)
+    bore = cq.Solid.makeCylinder(8, 10, pnt=cq.Vector(20, 20, 12) + axis * 12, dir=axis)
+    return base.union(cq.Workplane().add(boss)).cut(cq.Workplane().add(bore))

@@ -67,9 +67,10 @@ def _h(px, py, pz, qx, qy, R2):
 
 
 @njit(cache=True)
-def edge_drop(ei, qx, qy, R, P, edges, nurbs):
+def edge_drop(ei, qx, qy, R, P, edges, nurbs, floor=NEG):
     """Highest centre height over (qx, qy) of a ball touching edge ei away from its end
-    points (those are vertices), or NEG; the contact point into P."""
+    points (those are vertices), or NEG; the contact point into P. A contact no higher than
+    `floor` (one known already) may be left unrefined."""
     g = edges.geo[ei]
     k = edges.kind[ei]
     R2 = R * R
@@ -120,12 +121,16 @@ def edge_drop(ei, qx, qy, R, P, edges, nurbs):
     n = EDGE_SAMPLES
     K = 10.0 / max(R, 1e-6)
     hs = np.empty(n + 1)
+    zs = np.empty(n + 1)
+    d2s = np.empty(n + 1)
     for i in range(n + 1):
         px, py, pz = edge_xyz(ei, t0 + (t1 - t0) * i / n, edges, nurbs)
         hs[i] = _h_ext(px, py, pz, qx, qy, R2, K)
+        zs[i], d2s[i] = pz, (px - qx) ** 2 + (py - qy) ** 2
     best = NEG
     dt = (t1 - t0) / n
     gr = 0.5 * (math.sqrt(5.0) - 1.0)
+    found = np.full(n + 1, np.nan)  # the contacts within reach these refinements ended at
     for i in range(n + 1):
         if (i > 0 and hs[i - 1] > hs[i]) or (i < n and hs[i + 1] > hs[i]):
             continue
@@ -150,6 +155,141 @@ def edge_drop(ei, qx, qy, R, P, edges, nurbs):
                 break
         t = 0.5 * (a + b)
         if t <= t0 or t >= t1:
+            continue  # at an end point: the vertex
+        px, py, pz = edge_xyz(ei, t, edges, nurbs)
+        z = _h(px, py, pz, qx, qy, R2)
+        if z > NEG:
+            found[i] = t
+        if z > best:
+            best = z
+            P[0], P[1], P[2] = px, py, pz
+    # and every stretch within reach, around each nearest point in XY of the samples: where the
+    # curve rises beyond the reach faster than the penalty, the highest contact on a stretch
+    # is no local maximum of the samples (a tilted circle passing at grazing reach)
+    for i in range(n + 1):
+        if (i > 0 and d2s[i - 1] < d2s[i]) or (i < n and d2s[i + 1] < d2s[i]):
+            continue
+        i0, i1 = i, i  # the samples within reach around i, and one more on each side
+        while i0 > 0 and d2s[i0 - 1] <= R2:
+            i0 -= 1
+        while i1 < n and d2s[i1 + 1] <= R2:
+            i1 += 1
+        i0, i1 = max(0, i0 - 1), min(n, i1 + 1)
+        top, rise = zs[i0], 0.0  # the curve's z there is within twice its sampled steps of them
+        for k in range(i0, i1):
+            top = max(top, zs[k + 1])
+            rise = max(rise, abs(zs[k + 1] - zs[k]))
+        if top + 2.0 * rise + R <= max(best, floor):
+            continue  # no contact of this stretch can be higher than one found
+        known = False  # a refinement above ended within reach on this stretch: its contact holds
+        for k in range(n + 1):
+            if found[k] >= t0 + dt * i0 and found[k] <= t0 + dt * i1:
+                known = True
+        if known:
+            continue
+        Pt = np.zeros(3)
+        z = _stretch_contact(ei, i, n, t0, dt, d2s, qx, qy, R2, Pt, edges, nurbs)
+        if z > best:
+            best = z
+            P[0], P[1], P[2] = Pt[0], Pt[1], Pt[2]
+    return best
+
+
+@njit(cache=True)
+def _d2(ei, t, qx, qy, edges, nurbs):
+    px, py, _ = edge_xyz(ei, t, edges, nurbs)
+    return (px - qx) ** 2 + (py - qy) ** 2
+
+
+@njit(cache=True)
+def _reach_end(ei, inside, outside, qx, qy, R2, edges, nurbs):
+    """The end of a stretch within reach between a parameter inside it and one outside."""
+    for _ in range(100):
+        mid = 0.5 * (inside + outside)
+        if _d2(ei, mid, qx, qy, edges, nurbs) <= R2:
+            inside = mid
+        else:
+            outside = mid
+        if abs(outside - inside) < 1e-14 * (1.0 + abs(inside)):
+            break
+    return inside
+
+
+@njit(cache=True)
+def _golden_max(ei, lo, hi, qx, qy, R2, edges, nurbs):
+    """The parameter of the highest ball centre touching the curve on [lo, hi] (within reach)."""
+    gr = 0.5 * (math.sqrt(5.0) - 1.0)
+    c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+    x, y, z = edge_xyz(ei, c, edges, nurbs)
+    hc = _h_ext(x, y, z, qx, qy, R2, 0.0)
+    x, y, z = edge_xyz(ei, d, edges, nurbs)
+    hd = _h_ext(x, y, z, qx, qy, R2, 0.0)
+    for _ in range(100):
+        if hc > hd:
+            hi, d, hd = d, c, hc
+            c = hi - gr * (hi - lo)
+            x, y, z = edge_xyz(ei, c, edges, nurbs)
+            hc = _h_ext(x, y, z, qx, qy, R2, 0.0)
+        else:
+            lo, c, hc = c, d, hd
+            d = lo + gr * (hi - lo)
+            x, y, z = edge_xyz(ei, d, edges, nurbs)
+            hd = _h_ext(x, y, z, qx, qy, R2, 0.0)
+        if hi - lo < 1e-13 * (1.0 + abs(lo)):
+            break
+    return 0.5 * (lo + hi)
+
+
+@njit(cache=True)
+def _stretch_contact(ei, i, n, t0, dt, d2s, qx, qy, R2, P, edges, nurbs):
+    """The highest contact on the stretch of the curve within reach around sample i, a local
+    minimum of the samples' XY distance d2s (none: NEG): the nearest point found first
+    (golden section on [i - 1, i + 1]), the stretch's ends by bisection past the samples
+    within reach, then every local maximum of 16 samples of the height on it refined."""
+    gr = 0.5 * (math.sqrt(5.0) - 1.0)
+    a, b = t0 + dt * max(0, i - 1), t0 + dt * min(n, i + 1)
+    tm = t0 + dt * i
+    if d2s[i] > R2:  # the samples stay out of reach: does the curve dip into it between them?
+        lo, hi = a, b
+        c, d = hi - gr * (hi - lo), lo + gr * (hi - lo)
+        fc, fd = _d2(ei, c, qx, qy, edges, nurbs), _d2(ei, d, qx, qy, edges, nurbs)
+        for _ in range(100):
+            if fc < fd:
+                hi, d, fd = d, c, fc
+                c = hi - gr * (hi - lo)
+                fc = _d2(ei, c, qx, qy, edges, nurbs)
+            else:
+                lo, c, fc = c, d, fd
+                d = lo + gr * (hi - lo)
+                fd = _d2(ei, d, qx, qy, edges, nurbs)
+            if hi - lo < 1e-14 * (1.0 + abs(lo)):
+                break
+        tm = 0.5 * (lo + hi)
+        if _d2(ei, tm, qx, qy, edges, nurbs) > R2:
+            return NEG
+        ta = _reach_end(ei, tm, a, qx, qy, R2, edges, nurbs)
+        tb = _reach_end(ei, tm, b, qx, qy, R2, edges, nurbs)
+    else:
+        k = i
+        while k > 0 and d2s[k - 1] <= R2:
+            k -= 1
+        ta = t0 if k == 0 else _reach_end(ei, t0 + dt * k, t0 + dt * (k - 1), qx, qy, R2, edges, nurbs)
+        k = i
+        while k < n and d2s[k + 1] <= R2:
+            k += 1
+        tb = t0 + dt * n if k == n else _reach_end(ei, t0 + dt * k, t0 + dt * (k + 1), qx, qy, R2, edges, nurbs)
+    m = 16
+    hs = np.empty(m + 1)
+    for j in range(m + 1):
+        x, y, z = edge_xyz(ei, ta + (tb - ta) * j / m, edges, nurbs)
+        hs[j] = _h_ext(x, y, z, qx, qy, R2, 0.0)
+    best = NEG
+    for j in range(m + 1):
+        if (j > 0 and hs[j - 1] > hs[j]) or (j < m and hs[j + 1] > hs[j]):
+            continue
+        lo, hi = ta + (tb - ta) * max(0, j - 1) / m, ta + (tb - ta) * min(m, j + 1) / m
+        t = _golden_max(ei, lo, hi, qx, qy, R2, edges, nurbs)
+        if t <= t0 or t >= t0 + dt * n:
             continue  # at an end point: the vertex
         px, py, pz = edge_xyz(ei, t, edges, nurbs)
         z = _h(px, py, pz, qx, qy, R2)
@@ -212,7 +352,8 @@ def drop_one(qx, qy, R, low, stop_above, P, index, items, surf, trim, edges, nur
         if t == FACE:
             z = face_drop(idx, qx, qy, R, Pt, surf, trim, nurbs, items.seed_off)
         elif t == EDGE:
-            z = edge_drop(idx, qx, qy, R, Pt, edges, nurbs)
+            # (its contacts no higher than an exact one found, or than low, change nothing)
+            z = edge_drop(idx, qx, qy, R, Pt, edges, nurbs, max(exact, low))
         else:
             vx, vy, vz = edges.vert_xyz[idx, 0], edges.vert_xyz[idx, 1], edges.vert_xyz[idx, 2]
             z = _h(vx, vy, vz, qx, qy, R2)

@@ -29,6 +29,7 @@ from service.geometry.kernels.cusps import cusps, envelope_between
 from service.geometry.kernels.paths import decimate
 from service.geometry.nominal import NominalPart
 from service.toolpath.cutters import Tool
+from service.toolpath.generate.offset import SAFE_CLEARANCE
 from service.toolpath.generate.params import (
     BASE_SPACING,
     GenerateLimits,
@@ -412,11 +413,33 @@ def drop_cutter_zigzag(
             raise ParameterError(
                 "chordal", f"the path would exceed {limits.max_cl_points:,} CL points: loosen the tolerances"
             )
-    pts = np.vstack(chunks)
-    pts = pts[np.isfinite(pts[:, 2])]
+    pts, rapid = lifted_over_gaps(np.vstack(chunks), part.box[5] + m + SAFE_CLEARANCE)
     if len(pts) < 2:
         raise ParameterError("window", "the tool touches no face of the part in the window")
-    return to_toolpath(pts, np.zeros(len(pts), bool), p, "millcert.technique_a")
+    return to_toolpath(pts, rapid, p, "millcert.technique_a")
+
+
+def lifted_over_gaps(pts: np.ndarray, safe_z: float) -> tuple[np.ndarray, np.ndarray]:
+    """The CL points where the tool touches the part (a drop-cutter's NaN is where it touches
+    nothing: over a through hole, past a part's outline), and where it does not, a lift to
+    safe_z, a rapid across and a feed down to the next point it touches: never a straight feed
+    through what lies between. (points, rapid flags: a point reached by a rapid move)."""
+    on = np.isfinite(pts[:, 2])
+    if on.all():
+        return pts, np.zeros(len(pts), bool)
+    out: list[np.ndarray] = []
+    rapid: list[np.ndarray] = []
+    runs = np.split(np.arange(len(pts)), np.nonzero(np.diff(on.astype(np.int8)))[0] + 1)
+    for run in (r for r in runs if on[r[0]]):
+        if out:
+            last, first = out[-1][-1], pts[run[0]]
+            out.append(np.array([[last[0], last[1], safe_z], [first[0], first[1], safe_z]]))
+            rapid.append(np.ones(2, bool))
+        out.append(pts[run])
+        rapid.append(np.zeros(len(run), bool))
+    if not out:
+        return np.zeros((0, 3)), np.zeros(0, bool)
+    return np.vstack(out), np.concatenate(rapid)
 
 
 def zigzag(
@@ -440,7 +463,7 @@ def zigzag(
     X[1::2] = X[1::2, ::-1]
     Y = np.repeat(ys, nx).reshape(ny, nx)
     Z = part.drop(X.ravel(), Y.ravel(), tool_radius).reshape(ny, nx) + offset
-    pts = np.column_stack([X.ravel(), Y.ravel(), Z.ravel()])
-    pts = pts[np.isfinite(pts[:, 2])]
+    pts, rapid = lifted_over_gaps(np.column_stack([X.ravel(), Y.ravel(), Z.ravel()]),
+                                  part.box[5] + tool_radius + SAFE_CLEARANCE + offset)  # fmt: skip
     params = GenerateParams(tool_radius=tool_radius, reference=reference)
-    return to_toolpath(pts, np.zeros(len(pts), bool), params, "millcert.zigzag")
+    return to_toolpath(pts, rapid, params, "millcert.zigzag")

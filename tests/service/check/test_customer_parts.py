@@ -11,13 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from OCP.BRepBuilderAPI import BRepBuilderAPI_MakeVertex
-from OCP.BRepClass3d import BRepClass3d_SolidClassifier
-from OCP.BRepExtrema import BRepExtrema_DistShapeShape
-from OCP.TopAbs import TopAbs_IN, TopAbs_SHELL
-from OCP.TopExp import TopExp_Explorer
 
-from cad import occ
 from cad.customer import read_customer_part
 from service.check.admission import part_of, prepare
 from service.check.certify import customer_model
@@ -26,6 +20,7 @@ from service.check.run import run_check
 from service.check.statuses import EXCESS, GOUGE, IN_BAND
 from service.errors import ParameterError
 from service.geometry.nominal import customer_nominal
+from tests.helpers.exact import occ_signed_distance, swept_ball_low
 from tests.helpers.parts import free_form, labelled_step, plate, revolved_and_extruded, torus_ring
 from tests.helpers.toolpaths import STEP_OVER, drop_path, path_of
 
@@ -46,33 +41,6 @@ def finishing(model):
     """The part and its drop-cutter finishing path (made once per part)."""
     part = customer_nominal(model.file, model.doc["sha256"])
     return part, drop_path(part, R)
-
-
-def swept_ball_low(x: float, y: float, centres: np.ndarray, R: float, step: float = 0.002) -> float:
-    """The lowest point of the ball swept along the polyline of its centres on the vertical line
-    (x, y), by brute force: each segment cut into pieces of at most `step` mm, every ball there
-    (off by at most step² / 8R ≈ 2e-7 mm below the true envelope)."""
-    near = np.nonzero(np.hypot(centres[:, 0] - x, centres[:, 1] - y) < R + 0.5)[0]
-    best = np.inf
-    for k in np.unique(np.clip(np.concatenate([near - 1, near]), 0, len(centres) - 2)):
-        a, b = centres[k], centres[k + 1]
-        n = max(2, int(np.ceil(np.linalg.norm(b - a) / step)) + 1)
-        c = a + np.linspace(0.0, 1.0, n)[:, None] * (b - a)
-        d2 = (c[:, 0] - x) ** 2 + (c[:, 1] - y) ** 2
-        ok = d2 <= R * R
-        if ok.any():
-            best = min(best, float((c[ok, 2] - np.sqrt(R * R - d2[ok])).min()))
-    return best
-
-
-def occ_signed_distance(shape, p) -> float:
-    """OpenCascade's distance from p to the solid's boundary (its shell: to the solid itself
-    a point inside is at 0), negative inside it."""
-    v = BRepBuilderAPI_MakeVertex(occ.pnt(p)).Vertex()
-    shell = TopExp_Explorer(shape, TopAbs_SHELL).Current()
-    d = BRepExtrema_DistShapeShape(v, shell).Value()
-    inside = BRepClass3d_SolidClassifier(shape, occ.pnt(p), 1e-9).State() == TopAbs_IN
-    return -d if inside else d
 
 
 def check(model, pts, origin=(0.0, 0.0, 0.0)):
@@ -141,3 +109,21 @@ def test_features_are_the_parts_own(model):
         prepare(program, dataclasses.replace(req, part="0" * 32), model=model.doc)
     with pytest.raises(ParameterError, match="part_tool_radius"):
         prepare(program, dataclasses.replace(req, part_tool_radius=5.0), model=model.doc)
+
+
+def test_technique_a_on_a_customers_part_lifts_over_its_through_hole(tmp_path):
+    """The reference finishing path (technique a) on a plate with a through hole: where the
+    ball touches nothing (over the hole) it lifts, crosses by rapids and comes down again, and
+    the check finds no gouge (a straight feed across the hole cut its walls before)."""
+    from service.toolpath.generate.files import generate
+    from service.toolpath.generate.params import GenerateParams
+
+    f = tmp_path / "plate.step"
+    f.write_bytes(labelled_step(plate(), {}))
+    model = customer_model(f)
+    part = customer_nominal(model.file, model.doc["sha256"])
+    path = generate(part, GenerateParams(tool_radius=R, scallop=0.05, window=(80.0, 25.0, 100.0, 55.0)))
+    assert path.rapid.sum() >= 4  # a lift and a crossing at least on each pass over the hole
+    ref = part_of(CheckRequest(tool_radius=R, part=model.doc["id"], region="80,25,100,55"), R, model.doc)
+    res = run_check(path, CheckParams(tool_radius=R, grid_step=0.25, part=ref, window=(80.0, 25.0, 100.0, 55.0)), part)
+    assert (res.status != GOUGE).all() and np.nanmin(res.e) > -0.01

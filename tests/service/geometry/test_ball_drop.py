@@ -126,3 +126,24 @@ def test_the_dropped_ball_touches_and_never_enters(part, radius):
     hit = ~np.isnan(z)
     e = part.projector.project(np.column_stack([xs, ys, z])[hit]).e
     assert np.min(e) > radius - 1e-9 and np.max(e) < radius + 1e-9
+
+
+def test_a_tilted_circle_passing_at_grazing_reach_is_touched(tmp_path):
+    """A boss's rim tilted 60°: beside it the rim rises beyond the ball's reach faster than the
+    sampled search's penalty grows, and its highest contact within reach is no local maximum
+    of the samples (5 mm too low here before, 11 mm on a cast housing): against the twin."""
+    from service.check.certify import customer_model
+    from service.geometry.nominal import customer_nominal
+    from tests.helpers.parts import step_of, tilted_boss
+
+    f = tmp_path / "boss.step"
+    f.write_bytes(step_of(tilted_boss()))
+    m = customer_model(f)
+    part = customer_nominal(m.file, m.doc["sha256"])
+    rng = np.random.default_rng(11)
+    xs, ys = rng.uniform(25, 50, 4000), rng.uniform(5, 35, 4000)  # around the boss's end
+    for radius in (3.0, 1.5):
+        z = part.dropper(radius).drop(xs, ys).z
+        zt = drop_cutter_reference(part.projector, xs, ys, radius, part.box[5] + radius + 1, part.box[2] - 2 * radius)
+        assert np.array_equal(np.isnan(z), np.isnan(zt))
+        assert np.nanmax(np.abs(z - zt)) < 1e-6
