@@ -38,7 +38,6 @@ def prepare(
 ) -> tuple[Toolpath, CheckParams]:
     """Read and validate (the request's own bounds were checked when it was made): raises
     ParseError, ParameterError, LimitError, GeometryError."""
-    part_of(req, 1.0, model)  # a request for a part it cannot have is told before the file is read
     band = req.band()
     path = read_toolpath(
         data,

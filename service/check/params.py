@@ -165,7 +165,6 @@ class CheckParams:
             grid_step=d["grid_step"],
             band=Band(**d["band"]),
             stock_allowance=d["stock_allowance"],
-            # (a job stored before the parameters had one form kept the part's R beside them)
             part=_part_of(d),
             window=tuple(d["window"]) if d.get("window") else None,
             features=tuple(d["features"]) if d.get("features") else None,
@@ -173,6 +172,7 @@ class CheckParams:
 
 
 def _part_of(d: dict) -> TestPartParams | PartModel:
+    """The part of a stored check: a customer's (its id), or the test part of its R."""
     part = d.get("part")
     if part is None:  # (a job stored before the parameters had one form kept the part's R beside them)
         return TestPartParams(d["part_tool_radius"])

@@ -27,16 +27,21 @@ def step_of(shape: TopoDS_Shape | cq.Shape | cq.Workplane, unit: str = "MM") -> 
     try:
         writer = STEPControl_Writer()
         writer.Transfer(shape, STEPControl_StepModelType.STEPControl_AsIs)
-        fd, path = tempfile.mkstemp(suffix=".step")
-        os.close(fd)
-        try:
-            assert writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone
-            with open(path, "rb") as f:
-                return f.read()
-        finally:
-            os.unlink(path)
+        return written(writer)
     finally:
         Interface_Static.SetCVal_s("write.step.unit", "MM")
+
+
+def written(writer) -> bytes:
+    """The bytes a STEP writer (STEPControl's or STEPCAFControl's) writes, through a temporary file."""
+    fd, path = tempfile.mkstemp(suffix=".step")
+    os.close(fd)
+    try:
+        assert writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone
+        with open(path, "rb") as f:
+            return f.read()
+    finally:
+        os.unlink(path)
 
 
 def plate() -> cq.Workplane:
@@ -111,14 +116,7 @@ def labelled_step(shape: cq.Workplane, names: dict[int, str], colours: dict[int,
     writer = STEPCAFControl_Writer()
     writer.SetNameMode(True)
     assert writer.Transfer(doc)
-    fd, path = tempfile.mkstemp(suffix=".step")
-    os.close(fd)
-    try:
-        assert writer.Write(path) == IFSelect_ReturnStatus.IFSelect_RetDone
-        with open(path, "rb") as f:
-            return f.read()
-    finally:
-        os.unlink(path)
+    return written(writer)
 
 
 def revolved_and_extruded() -> cq.Workplane:
