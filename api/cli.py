@@ -157,7 +157,7 @@ def _told(name: str, exc: Exception) -> dict:
 
 def _toolpath(args: argparse.Namespace) -> int:
     from api.progress import Progress
-    from service.errors import MillcertError
+    from service.errors import MillcertError, ParameterError
     from service.toolpath.formats import registry
     from service.toolpath.generate.files import toolpath_file
     from service.toolpath.generate.params import ToolpathRequest
@@ -165,8 +165,16 @@ def _toolpath(args: argparse.Namespace) -> int:
     bar = Progress(f"technique {getattr(args, 'technique', '')}".strip(), enabled=not args.quiet)
     try:
         req = from_options(args, ToolpathRequest)
+        customer = _model_of(req.part)  # a STEP file, or a kept part's id (None: the test part)
+        if customer is not None and req.part_tool_radius is not None:
+            raise ParameterError("part_tool_radius", "the test part's only: a customer's part is as its model is")
+        model = {"file": customer.file, "sha256": customer.doc["sha256"]} if customer else None
         bar(0.0, "building the part")
-        data, n = toolpath_file(req.generate_params(), req.format, req.part_tool_radius, progress=bar)
+        data, n = toolpath_file(req.generate_params(), req.format, req.part_tool_radius, progress=bar, model=model)
+    except OSError as exc:
+        bar.close()
+        print(f"millcert toolpath: --part {args.part}: {exc.strerror}", file=sys.stderr)
+        return 2
     except MillcertError as exc:
         bar.close()
         print(f"millcert toolpath: {exc}", file=sys.stderr)

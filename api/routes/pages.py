@@ -183,7 +183,7 @@ async def toolpath_form(
         fields: dict[str, str | bool] = {k: v for k, v in form.items() if k != "csrf" and v.strip() != ""}
         fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
-        data, n = await generate_file(req, settings, limits, pool, caller)
+        data, n = await generate_file(req, settings, limits, pool, caller, store)
     except (ValidationError, MillcertError, StarletteHTTPException, TaskFailed) as exc:
         return await _error_page(request, exc)
     return toolpath_response(req, data, n)

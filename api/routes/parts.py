@@ -27,6 +27,7 @@ from service.check.params import TESTPART
 from service.errors import ParameterError, StorageError
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.parts import Parts
+from service.runtime.storage import Store
 
 router = APIRouter(prefix="/v1/parts", tags=["parts"])
 
@@ -131,6 +132,18 @@ def list_parts(request: Request, caller: Reader) -> dict[str, Any]:
             continue
         items.append({k: v for k, v in part_json(doc, record).items() if k != "face_ids"})
     return {"items": items, "builtin": TESTPART}
+
+
+async def model_of(store: Store, part: str | None, sees: str | None) -> dict[str, Any] | None:
+    """What a check or a toolpath needs of the customer's part `part` names (Parts.model, and
+    its file); None for the test part; a 404 when the caller has no such part."""
+    if part in (None, TESTPART):
+        return None
+    parts = Parts(store)
+    model = await run_in_threadpool(parts.model, part, sees)
+    if model is None:
+        raise StarletteHTTPException(404, f"no part {part[:40]!r}: give one of yours (GET /v1/parts) or {TESTPART}")
+    return {**model, "file": str(parts.folder(part) / "model.step")}
 
 
 def _doc(parts: Parts, part_id: str, tenant: str | None) -> dict[str, Any]:

@@ -24,16 +24,16 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import AllLimits, LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import report_page
+from api.routes.parts import model_of
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
 from api.uploads import body_to_file, form_to_file
 from api.views import full_report, job_json, record
 from service.check.cost import files_estimate
-from service.check.params import TESTPART, CheckRequest
+from service.check.params import CheckRequest
 from service.errors import BusyError, StorageError
 from service.runtime.database import fault
 from service.runtime.jobs import Task, WorkerPool
-from service.runtime.parts import Parts
 from service.runtime.readers import ReaderPool, ReadTask
 from service.runtime.storage import Admission, JobRecord, Store
 
@@ -70,12 +70,7 @@ UPLOAD_PROBLEMS: dict[int | str, dict[str, Any]] = {code: PROBLEM for code in (4
 async def model_for(store: Store, req: CheckRequest, caller: Caller) -> dict | None:
     """What a check needs of the customer's part its request names (None: the test part); a
     404 when the caller has no such part."""
-    if req.part in (None, TESTPART):
-        return None
-    model = await run_in_threadpool(Parts(store).model, req.part, caller.sees)
-    if model is None:
-        raise StarletteHTTPException(404, f"no part {req.part[:40]!r}: give one of yours (GET /v1/parts) or {TESTPART}")
-    return model
+    return await model_of(store, req.part, caller.sees)
 
 
 async def admit(store: Store, pool: WorkerPool, settings: Settings, caller: Caller, size: int) -> None:

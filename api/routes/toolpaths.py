@@ -11,12 +11,14 @@ from fastapi.responses import Response
 from starlette.concurrency import run_in_threadpool
 
 from api.auth import Caller, Submission
-from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep
+from api.deps import AllLimits, LimitsDep, PoolDep, SettingsDep, StoreDep
+from api.routes.parts import model_of
 from api.schemas import PROBLEM, ToolpathBody
 from api.settings import Settings
 from api.tasks import made_by_worker
-from service.errors import BusyError
+from service.errors import BusyError, ParameterError
 from service.runtime.jobs import Task, WorkerPool
+from service.runtime.storage import Store
 from service.toolpath.formats import registry
 from service.toolpath.generate.files import cache_key, cached_file
 from service.toolpath.generate.params import ToolpathRequest
@@ -25,12 +27,17 @@ router = APIRouter(prefix="/v1/toolpaths", tags=["toolpaths"])
 
 
 async def generate_file(
-    req: ToolpathRequest, settings: Settings, limits: AllLimits, pool: WorkerPool, caller: Caller
+    req: ToolpathRequest, settings: Settings, limits: AllLimits, pool: WorkerPool, caller: Caller, store: Store
 ) -> tuple[bytes, int]:
-    """(file bytes, CL points): the kept file, or one a worker makes now."""
+    """(file bytes, CL points): the kept file, or one a worker makes now; on the test part, or
+    on the customer's part req.part names (a 404 when the caller has no such part)."""
     params = req.generate_params()
+    found = await model_of(store, req.part, caller.sees)
+    model = None if found is None else {"file": found["file"], "sha256": found["sha256"]}
+    if model is not None and req.part_tool_radius is not None:
+        raise ParameterError("part_tool_radius", "the test part's only: a customer's part is as its model is")
     cache = settings.data_dir / "toolpaths"
-    key = cache_key(params, req.format, req.part_tool_radius)
+    key = cache_key(params, req.format, req.part_tool_radius, model)
     hit = await run_in_threadpool(cached_file, cache, key, req.format)
     if hit:
         return hit
@@ -39,6 +46,7 @@ async def generate_file(
         "format": req.format,
         "part_tool_radius": req.part_tool_radius,
         "limits": dataclasses.asdict(limits.generate),
+        "model": model,
     }
     await made_by_worker(pool, settings, Task("toolpath", key, caller.tenant, payload), "toolpath")
     hit = await run_in_threadpool(cached_file, cache, key, req.format)
@@ -59,7 +67,7 @@ def toolpath_response(req: ToolpathRequest, data: bytes, n: int) -> Response:
 
 @router.post(
     "",
-    summary="A reference toolpath on the test part (technique a or b)",
+    summary="A reference toolpath on the test part, or on a part of yours (part), technique a or b",
     response_class=Response,
     responses={
         200: {"description": "the toolpath file", "content": {f.media_type: {} for f in registry.FORMATS.values()}},
@@ -71,10 +79,10 @@ def toolpath_response(req: ToolpathRequest, data: bytes, n: int) -> Response:
     },
 )
 async def create_toolpath(
-    body: ToolpathBody, settings: SettingsDep, limits: LimitsDep, pool: PoolDep, caller: Submission
+    body: ToolpathBody, settings: SettingsDep, limits: LimitsDep, pool: PoolDep, store: StoreDep, caller: Submission
 ) -> Response:
     """Generated on the exact faces and kept: the same parameters give the same file at once.
     The whole part takes some 30 s for technique a, a few for technique b."""
     req = ToolpathRequest(**body.model_dump())
-    data, n = await generate_file(req, settings, limits, pool, caller)
+    data, n = await generate_file(req, settings, limits, pool, caller, store)
     return toolpath_response(req, data, n)

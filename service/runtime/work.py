@@ -75,6 +75,7 @@ def run_task(
                 p["part_tool_radius"],
                 store.root / "toolpaths",
                 GenerateLimits(**p["limits"]),
+                model=p.get("model"),
             )
         except MillcertError as exc:
             return {"title": "Invalid request", "status": 422, "detail": str(exc), "error": exc}

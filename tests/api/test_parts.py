@@ -195,3 +195,21 @@ def test_the_command_line_checks_against_a_step_file_or_a_kept_part(tmp_path, na
     assert json.loads((tmp_path / "o2" / "report.json").read_text())["parameters"]["part"]["id"] == pid
     nowhere = millcert("check", "--part", tmp_path / "nowhere.step", "--tool-radius", "3", nc, data=tmp_path / "d")
     assert nowhere.returncode == 2 and "neither a STEP file nor" in nowhere.stderr
+
+
+def test_a_reference_toolpath_on_a_customers_part_checks_clean_against_it(client, named_part):
+    """Technique a on the part itself (POST /v1/toolpaths with part=<id>): a drop-cutter
+    finishing path on its exact faces, kept by the part's bytes, which checks without a gouge."""
+    f, _, _, _ = named_part
+    pid = client.post("/v1/parts", content=f.read_bytes(), headers={"content-type": "application/step"}).json()["id"]
+    body = {"technique": "a", "tool_radius": 3, "scallop": 0.05, "format": "gcode", "part": pid}
+    r = client.post("/v1/toolpaths", json=body, timeout=240)
+    assert r.status_code == 200, r.text
+    assert int(r.headers["x-millcert-cl-points"]) > 1000
+    again = client.post("/v1/toolpaths", json=body)
+    assert again.content == r.content  # kept
+    rep = client.post("/v1/reports", params={"part": pid, "tool_radius": 3}, content=r.content).json()
+    assert rep["summary"]["gouge"] == 0 and rep["summary"]["in_band"] > 0.5 * rep["summary"]["evaluated"]
+    assert "no part" in assert_problem(client.post("/v1/toolpaths", json={**body, "part": "e" * 32}), 404)["detail"]
+    bad = client.post("/v1/toolpaths", json={**body, "part_tool_radius": 5})
+    assert "part_tool_radius" in assert_problem(bad, 422)["detail"]

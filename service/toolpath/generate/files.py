@@ -36,10 +36,15 @@ def generate(
     return offset_surfaces(part, params, limits, progress)
 
 
-def cache_key(params: GenerateParams, fmt: str, part_tool_radius: float | None = None) -> str:
-    """The name of the kept file of these parameters (the same parameters, the same file)."""
+def cache_key(
+    params: GenerateParams, fmt: str, part_tool_radius: float | None = None, model: dict | None = None
+) -> str:
+    """The name of the kept file of these parameters (the same parameters, the same file), on
+    the test part or on a customer's `model` (its STEP file's SHA-256)."""
     part_r = float(part_tool_radius or params.tool_radius)
     doc = {"v": __version__, "params": dataclasses.asdict(params), "format": fmt, "part": part_r}
+    if model is not None:
+        doc["part"] = model["sha256"]
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -59,18 +64,22 @@ def toolpath_file(
     cache_dir: Path | None = None,
     limits: GenerateLimits = GenerateLimits(),
     progress=None,
+    model: dict | None = None,
 ) -> tuple[bytes, int]:
     """(file bytes, CL points) of a reference toolpath on the test part of radius
-    part_tool_radius (default the tool's), kept in cache_dir by a hash of its parameters."""
+    part_tool_radius (default the tool's), or on a customer's `model` ({file, sha256}: its STEP
+    file), kept in cache_dir by a hash of its parameters."""
     writer = registry.get(fmt)
     part_r = float(part_tool_radius or params.tool_radius)
-    key = cache_key(params, fmt, part_r)
+    key = cache_key(params, fmt, part_r, model)
     if cache_dir and (hit := cached_file(cache_dir, key, fmt)):
         return hit
-    from service.geometry.nominal import nominal_part  # the part is built in a worker, never by the API
+    # the part is built in a worker, never by the API
+    from service.geometry.nominal import customer_nominal, nominal_part
 
+    part = customer_nominal(model["file"], model["sha256"]) if model else nominal_part(TestPartParams(part_r))
     with _GENERATING:
-        path = generate(nominal_part(TestPartParams(part_r)), params, limits, progress)
+        path = generate(part, params, limits, progress)
     data = writer.write(path).encode()
     if cache_dir:
         cached = cache_dir / f"{key}.{writer.extension}"

@@ -128,6 +128,7 @@ class ToolpathRequest(GenerateParams):
     generator's parameters, the file format, and the part it is made on."""
 
     format: FormatName = param("gcode", "the file format")
+    part: str | None = param(None, "the part it is made on: a part's id (POST /v1/parts), or testpart (the default)")
     part_tool_radius: float | None = param(
         None, "R of the test part (default: the tool radius)", ge=MIN_TOOL_RADIUS, le=MAX_TOOL_RADIUS
     )
