@@ -60,7 +60,8 @@ def peck_count(depth: float, first: float, then: float, less: float = 0.0, floor
     if not (first > 0 and then > 0 and (floor > 0 or not less)):
         raise ValueError("a peck must be deeper than 0")
     if not less:
-        return 1 + max(0, math.ceil((depth - first) / then - 1e-9))
+        more = (depth - first) / then  # infinite for a subnormal peck (5e-324): over the count
+        return 1 + max(0, math.ceil(more - 1e-9)) if more <= MOST_PECKS else MOST_PECKS + 1
     n, done, peck = 0, 0.0, first
     while done < depth - 1e-12 and n <= MOST_PECKS:
         n, done, peck = n + 1, done + peck, max(peck - less, floor)

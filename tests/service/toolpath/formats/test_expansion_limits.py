@@ -43,6 +43,17 @@ HOSTILE = {
         {"tool_radius": 5.0},
         5,
     ),
+    "APT CYCLE/DEEP STEP subnormal (5e-324)": (  # the peck count is infinite: found by the fuzz below
+        "UNITS/MM\nCUTTER/10\nFROM/0,0,10\nCYCLE/DRILL,DEEP,STEP,5e-324,RAPTO,3.0,FEDTO,-50.0,MMPM,250\n"
+        "GOTO/10,10,0\nCYCLE/OFF\nFINI\n",
+        {"tool_radius": 5.0},
+        5,
+    ),
+    "G83 pecks subnormal (5e-324)": (
+        "%\nO1\nG21 G90 G17\nG0 X0 Y0 Z10\nG98 G83 X10 Y10 Z-50 R2 Q5e-324 F100\nG80\nM30\n%\n",
+        {},
+        5,
+    ),
     "an arc of R 10 m at 1 nm": (
         "G21 G90 G17\nG0 X0 Y0 Z0\nG2 X0 Y0 I10000 J0 F100\nM30\n",
         {"chord_tolerance": 1e-6},
