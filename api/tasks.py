@@ -5,6 +5,10 @@ it runs, awaited without holding a thread, its error raised as the request's."""
 from __future__ import annotations
 
 import asyncio
+import hashlib
+import json
+
+from starlette.concurrency import run_in_threadpool
 
 from api.settings import Settings
 from service.errors import BusyError, MillcertError
@@ -17,6 +21,23 @@ class TaskFailed(Exception):
     def __init__(self, problem: dict):
         self.problem = problem
         super().__init__(problem.get("detail", ""))
+
+
+async def kept_or_made(pool: WorkerPool, settings: Settings, args: dict, task: Task, what: str) -> bytes:
+    """A download kept in the data folder's parts/ under a key of `args` (and the version):
+    read at once, or made first by a worker with `task` (its id replaced by the key)."""
+    from service import __version__
+
+    key = hashlib.sha256(json.dumps({"v": __version__, **args}, sort_keys=True).encode()).hexdigest()[:24]
+    kept = settings.data_dir / "parts" / key
+    try:
+        data: bytes = await run_in_threadpool(kept.read_bytes)
+        return data
+    except FileNotFoundError:
+        pass
+    await made_by_worker(pool, settings, Task(task.kind, key, task.tenant, task.payload), what)
+    made: bytes = await run_in_threadpool(kept.read_bytes)
+    return made
 
 
 async def made_by_worker(pool: WorkerPool, settings: Settings, task: Task, what: str) -> None:

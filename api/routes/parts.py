@@ -4,8 +4,6 @@ file to a staged folder. The built-in test part is `testpart` (/v1/testpart)."""
 
 from __future__ import annotations
 
-import hashlib
-import json
 import shutil
 from pathlib import Path
 from typing import Annotated, Any
@@ -20,9 +18,8 @@ from api.auth import Reader, Submission, Submitter
 from api.deps import PoolDep, SettingsDep, StoreDep
 from api.schemas import PROBLEM
 from api.settings import Settings
-from api.tasks import TaskFailed, made_by_worker
+from api.tasks import TaskFailed, kept_or_made, made_by_worker
 from api.uploads import body_to_file, form_to_file
-from service import __version__
 from service.check.params import TESTPART
 from service.errors import ParameterError, StorageError
 from service.runtime.jobs import Task, WorkerPool
@@ -175,26 +172,11 @@ async def derived_file(request: Request, part_id: str, caller_sees: str | None, 
     data folder under a key of the part's bytes and the arguments."""
     parts = _parts(request)
     doc = await run_in_threadpool(_doc, parts, part_id, caller_sees)
-    settings = request.app.state.settings
     sha = doc["files"]["model.step"]
-    doc_key = json.dumps({"v": __version__, "sha256": sha, "what": what, **args}, sort_keys=True)
-    key = "customer-" + hashlib.sha256(doc_key.encode()).hexdigest()[:24]
-    kept = settings.data_dir / "parts" / key
-    try:
-        data: bytes = await run_in_threadpool(kept.read_bytes)
-        return data
-    except FileNotFoundError:
-        pass
-    payload = {
-        "file": str(parts.folder(part_id) / "model.step"),
-        "sha256": sha,
-        "what": what,
-        "name": doc["name"],
-        **args,
-    }
-    await made_by_worker(request.app.state.pool, settings, Task("customer-file", key, "", payload), what)
-    made: bytes = await run_in_threadpool(kept.read_bytes)
-    return made
+    file = str(parts.folder(part_id) / "model.step")
+    task = Task("customer-file", "", "", {"file": file, "sha256": sha, "what": what, "name": doc["name"], **args})
+    pool, settings = request.app.state.pool, request.app.state.settings
+    return await kept_or_made(pool, settings, {"sha256": sha, "what": what, **args}, task, what)
 
 
 @router.get(

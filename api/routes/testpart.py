@@ -3,19 +3,16 @@ each made once by a worker of the pool and kept in the data folder."""
 
 from __future__ import annotations
 
-import hashlib
 import json
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
 from fastapi.responses import Response
-from starlette.concurrency import run_in_threadpool
 
 from api.schemas import PROBLEM
 from api.settings import Settings
-from api.tasks import made_by_worker
+from api.tasks import kept_or_made
 from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
-from service import __version__
 from service.runtime.jobs import Task, WorkerPool
 
 router = APIRouter(prefix="/v1/testpart", tags=["test part"])
@@ -39,14 +36,7 @@ async def part_file(
     pool: WorkerPool = request.app.state.pool
     settings: Settings = request.app.state.settings
     args = {"what": what, "tool_radius": float(tool_radius), "tolerance": float(tolerance), "angle": float(angle)}
-    key = hashlib.sha256(json.dumps({"v": __version__, **args}, sort_keys=True).encode()).hexdigest()[:24]
-    kept = settings.data_dir / "parts" / key
-    try:
-        return await run_in_threadpool(kept.read_bytes)
-    except FileNotFoundError:
-        pass
-    await made_by_worker(pool, settings, Task("part", key, "", args), "part")
-    return await run_in_threadpool(kept.read_bytes)
+    return await kept_or_made(pool, settings, args, Task("part", "", "", args), "part")
 
 
 def _download(data: bytes, media: str, name: str) -> Response:

@@ -84,24 +84,16 @@ def run_task(
         return run_plan(store, task.id)
     if task.kind == "measure":
         return run_measurement(store, task.payload["plan_id"], task.id)
-    if task.kind == "part":
+    if task.kind in ("part", "customer-file"):  # a download of the test part's, or of a customer's part
         try:
-            data = part_file(**task.payload)
-        except CadError as exc:
-            return {"title": "Invalid parameter", "status": 422, "error": ParameterError("tool_radius", str(exc))}
-        folder = store.root / "parts"
-        folder.mkdir(exist_ok=True)
-        write_atomic(folder / task.id, data)
-        return None
-    if task.kind == "customer-file":  # a download of a customer's part: its mesh or its picture
-        try:
-            data = customer_file(**task.payload)
+            data = part_file(**task.payload) if task.kind == "part" else customer_file(**task.payload)
         except (CadError, MillcertError) as exc:
+            field = "tool_radius" if task.kind == "part" else "part"
             return {
-                "title": "Invalid part",
+                "title": "Invalid parameter",
                 "status": 422,
                 "detail": str(exc),
-                "error": ParameterError("part", str(exc)),
+                "error": ParameterError(field, str(exc)),
             }
         folder = store.root / "parts"
         folder.mkdir(exist_ok=True)
