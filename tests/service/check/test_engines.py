@@ -214,5 +214,10 @@ def test_a_merge_nobody_wants_any_more_stops(part, cluster, tmp_path):
         frames = sys._current_frames().values()
         return sum(any(f.name == "merge_task" for f in traceback.extract_stack(fr)) for fr in frames)
 
+    # the merge's seceded thread unwinds after the scheduler forgot its task: it must end,
+    # which under load may take a moment, not hang there
     with distributed.Client(cluster.scheduler_address) as watcher:
-        assert sum(watcher.run(threads_in_the_merge).values()) == 0
+        t0 = time.time()
+        while (left := sum(watcher.run(threads_in_the_merge).values())) and time.time() - t0 < 60:
+            time.sleep(0.2)
+    assert left == 0, f"{left} worker thread(s) still in merge_task 60 s after it was cancelled"
