@@ -16,6 +16,7 @@ from service.check.params import TESTPART, CheckLimits, CheckParams, CheckReques
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.cutters import ball, parse_tool, parse_tool_table, tools_from_comments
 from service.toolpath.formats import read_toolpath
+from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath, tool_indices
 
 
@@ -48,6 +49,7 @@ def prepare(
         chord_tolerance=req.chord_tolerance,
         limits=limits,
         dialect=req.dialect,
+        radii=compensation_radii(req),
     )
     resolve_tools(path, req, data)
     if path.tools:
@@ -111,6 +113,15 @@ def origin_of(text: str | None) -> tuple[float, float, float]:
     if not all(math.isfinite(v) and abs(v) <= 1e5 for v in (x, y, z)):
         raise ParameterError("origin", "the numbers must be finite and within 100 m")
     return (x, y, z)
+
+
+def compensation_radii(req: CheckRequest) -> CompRadii:
+    """Where a program's G41/G42 take their radius from the request: its tool table's diameters
+    by T number, its one tool (tool=, or tool_radius's ball), cutter_comp and comp_wear."""
+    table = parse_tool_table(req.tools) if req.tools else {}
+    one = parse_tool(req.tool).diameter if req.tool else 2 * req.tool_radius if req.tool_radius else None
+    return CompRadii(tuple((n, t.diameter) for n, t in sorted(table.items())), one, req.comp_wear,
+                     req.cutter_comp)  # fmt: skip
 
 
 def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:

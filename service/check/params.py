@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import MISSING, dataclass, field
+from typing import Literal
 
 from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS, TestPartParams
 from service.errors import ParameterError
@@ -181,6 +182,9 @@ def _part_of(d: dict) -> TestPartParams | PartModel:
     return TestPartParams(part["tool_radius"])
 
 
+CutterComp = Literal["control", "wear"]
+
+
 @dataclass(frozen=True)
 class CheckRequest:
     """The parameters of a check as users give them (query parameters and form fields of the
@@ -214,6 +218,14 @@ class CheckRequest:
     )
     tools: str | None = param(
         None, 'JSON tool table for the T numbers of a G-code program: {"1": "flat,10", "2": {...}}'
+    )
+    cutter_comp: CutterComp | None = param(
+        None,
+        "G41/G42 in a G-code program: control (the default) compensates the contour by D's tool radius; "
+        "wear: the post already offset the path, D holds the wear only",
+    )
+    comp_wear: float = param(
+        0.0, "mm added to every G41/G42 radius (the D register's wear; negative: a smaller radius)", ge=-5, le=5
     )
     skip_tools: str | None = param(
         None,

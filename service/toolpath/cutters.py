@@ -446,3 +446,14 @@ def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
         out.setdefault(t, Tool(shape, d * scale, corner_radius=d * scale / 2 if shape == "ball" else 0.0, number=t,
                                name=name.strip()))  # fmt: skip
     return out
+
+
+def diameters_from_comments(text: str, scale: float) -> dict[int, float]:
+    """The diameter (mm) of each tool a post's comments describe, whatever its shape: what a
+    control's radius compensation (G41/G42 D…) takes of a tool."""
+    out: dict[int, float] = {}
+    for m in _FUSION.finditer(text):
+        out.setdefault(int(m.group(1)), float(m.group(2)) * scale)
+    for m in _MASTERCAM.finditer(text):
+        out.setdefault(int(m.group(1)), float(m.group(3)) * scale)
+    return out

@@ -191,7 +191,7 @@ GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
 @pytest.mark.parametrize(
     "body, params, code",
     [
-        (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "cutter-compensation"),
+        (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "compensation-entry"),  # 1 mm, not > R 5
         (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
         (b"G21\nG0 X0 Y0 Z5\nG87 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
         (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),

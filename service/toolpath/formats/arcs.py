@@ -87,6 +87,20 @@ def arc_points(
     """The chord points of a G2/G3 block (words in file units, start and end in mm; `turns` full
     turns first; `reserve` told their number first), or None and the problem: (code, the letters
     it is about, message)."""
+    centre, full, problem = arc_centre(words, start, end, plane, ccw, arc_absolute, scale)
+    if centre is None:
+        return None, problem
+    return arc_chords(start, end, centre, PLANES[plane], ccw, bool(full), tol, turns, reserve), None
+
+
+Problem = tuple[str, str, str]  # (code, the letters it is about, message)
+
+
+def arc_centre(
+    words: dict[str, float], start: list[float], end: list[float], plane: int, ccw: bool, arc_absolute: bool,
+    scale: float,
+) -> tuple[tuple[float, float], bool, None] | tuple[None, None, Problem]:  # fmt: skip
+    """A G2/G3 block's centre in the plane's axes and whether it is a whole turn, or the problem."""
     axes = PLANES[plane]
     a, bb, _ = axes
     name = {170: "G17", 180: "G18", 190: "G19"}[plane]
@@ -94,38 +108,37 @@ def arc_points(
     # an offset along the plane's normal is refused unless it is 0 (FreeCAD writes K0 on G17)
     wrong = [k for k in "IJK" if k in words and k not in allowed and words[k] != 0.0]
     if wrong:
-        return None, ("arc-plane", wrong[0], f"{wrong[0]} is not an offset of the {name} plane")
+        return None, None, ("arc-plane", wrong[0], f"{wrong[0]} is not an offset of the {name} plane")
     has_r = "R" in words
     has_ijk = any(k in words for k in allowed)
     if has_r and has_ijk:
-        return None, ("arc-r-and-ijk", "R", "an arc takes either R or I J K, not both")
+        return None, None, ("arc-r-and-ijk", "R", "an arc takes either R or I J K, not both")
     if not has_r and not has_ijk:
-        return None, ("arc-centre-missing", "XYZ", "arc without I J K or R")
+        return None, None, ("arc-centre-missing", "XYZ", "arc without I J K or R")
     same = math.hypot(end[a] - start[a], end[bb] - start[bb]) < 1e-9
     if has_r:
         r = words["R"] * scale
         if same:
-            return None, ("arc-full-circle-r", "R", "a full circle cannot be given by R: use I J K")
+            return None, None, ("arc-full-circle-r", "R", "a full circle cannot be given by R: use I J K")
         if abs(r) < 1e-9:
-            return None, ("arc-radius", "R", "arc radius R is zero")
+            return None, None, ("arc-radius", "R", "arc radius R is zero")
         ma, mb = (start[a] + end[a]) / 2, (start[bb] + end[bb]) / 2
         da, db = end[a] - start[a], end[bb] - start[bb]
         d = math.hypot(da, db)
         h2 = r * r - d * d / 4
         if h2 < -(0.005**2) and d / 2 - abs(r) > 0.005:
-            return None, ("arc-radius", "R", f"R = {abs(r):g} mm is smaller than half the chord ({d / 2:g} mm)")
+            return None, None, ("arc-radius", "R", f"R = {abs(r):g} mm is smaller than half the chord ({d / 2:g} mm)")
         h = math.sqrt(max(h2, 0.0))
         # left of the chord for a counter-clockwise arc under 180 deg; R < 0 takes the other side
         side = (1 if ccw else -1) * (1 if r > 0 else -1)
-        centre = (ma - side * h * db / d, mb + side * h * da / d)
-        return arc_chords(start, end, centre, axes, ccw, False, tol, turns, reserve), None
+        return (ma - side * h * db / d, mb + side * h * da / d), False, None
     oa = words.get(OFFSET_LETTER[a], 0.0) * scale
     ob = words.get(OFFSET_LETTER[bb], 0.0) * scale
     centre = (oa, ob) if arc_absolute else (start[a] + oa, start[bb] + ob)
     r0 = math.hypot(start[a] - centre[0], start[bb] - centre[1])
     r1 = math.hypot(end[a] - centre[0], end[bb] - centre[1])
     if r0 < 1e-9:
-        return None, ("arc-radius", "IJK", "arc centre at its start point (radius zero)")
+        return None, None, ("arc-radius", "IJK", "arc centre at its start point (radius zero)")
     if _differ(r0, r1):
         # say what the post must have meant, when another reading of I J K fits
         from_end = (end[a] + oa, end[bb] + ob)
@@ -135,12 +148,16 @@ def arc_points(
             hint = ": I J K fit as offsets from the end point, where this post measures them (RS274 measures from the start)"
         else:
             hint = ""
-        return None, (
-            "arc-radius-mismatch",
-            "IJK",
-            f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm{hint}",
+        return (
+            None,
+            None,
+            (
+                "arc-radius-mismatch",
+                "IJK",
+                f"start radius {r0:.6g} mm and end radius {r1:.6g} mm differ by {abs(r1 - r0):.4g} mm{hint}",
+            ),
         )
-    return arc_chords(start, end, centre, axes, ccw, same, tol, turns, reserve), None
+    return centre, same, None
 
 
 def circle_through(p0, p1, p2, tol: float, reserve: Reserve | None = None) -> list[list[float]] | None:

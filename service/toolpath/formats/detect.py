@@ -8,6 +8,7 @@ from typing import get_args
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.formats import registry
 from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
+from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DIALECTS, DialectName
 from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
@@ -63,6 +64,7 @@ def read_toolpath(
     chord_tolerance: float = 0.001,
     limits: Limits = DEFAULT_LIMITS,
     dialect: str | None = None,
+    radii: CompRadii | None = None,
 ) -> Toolpath:
     """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
 
@@ -71,6 +73,7 @@ def read_toolpath(
     reference : tip or center; G-code and APT default to the tool tip, CSV needs it
     tool_radius : mm, for APT files without CUTTER/TLDATA (must agree with the file's)
     dialect : the G-code dialect (formats.dialects), or None to detect it
+    radii : where G-code's cutter compensation (G41/G42) takes its radius (formats.compensation)
     """
     if format is not None:
         registry.get(format)
@@ -89,4 +92,4 @@ def read_toolpath(
     fmt = format or detect_format(text)
     unit: Units | None = "inch" if units == "inch" else "mm" if units == "mm" else None
     name: DialectName | None = next((d for d in get_args(DialectName) if d == dialect), None)
-    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name))
+    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name, radii))

@@ -122,6 +122,10 @@ G_GROUP = {
     901: "arc_distance",
     911: "arc_distance",
     400: "cutter_comp",
+    410: "cutter_comp",
+    420: "cutter_comp",
+    411: "cutter_comp",
+    421: "cutter_comp",
     430: "tool_length",
     490: "tool_length",
     540: "coordinate_system",
@@ -145,8 +149,6 @@ G_GROUP = {
 }
 SETTINGS_ONLY = frozenset({51, 1870, 1030})  # machining-mode settings: no geometry (a warning)
 G_REJECT = {
-    410: ("cutter-compensation", "cutter radius compensation (G41) is not supported: send the compensated CL path"),
-    420: ("cutter-compensation", "cutter radius compensation (G42) is not supported: send the compensated CL path"),
     440: ("tool-length-offset", "a negative tool length offset (G44) is not supported: use G43"),
     680: ("transform", "coordinate rotation (G68) is not supported"),
     510: ("transform", "scaling (G51) is not supported"),

@@ -1,7 +1,7 @@
 """RS274 / ISO 6983 G-code reader (Fanuc, Haas, Mach3, LinuxCNC and grbl style) and writer.
 
 Strict: everything the reader does not understand is a `ParseIssue` with line and column —
-cutter compensation, transforms, subprograms, variables, rotary axes, inverse-time feed,
+transforms, subprograms, variables, rotary axes, inverse-time feed,
 repeated words, modal-group conflicts, malformed numbers, long lines, unclosed comments —
 never skipped, never guessed. A refused block still carries the modal state on (its valid
 words apply), so that the list of problems is the list of real problems, not their echoes.
@@ -11,6 +11,8 @@ What it takes a program to mean (README, "G-code as posted"):
   `chord_tolerance`; canned cycles (service.toolpath.formats.cycles) expanded into moves;
 - G43 H: the programmed point is the tool tip (G49 cancels); a program that uses G43 and
   feeds without it active is refused;
+- G41/G42 (G41.1/G42.1) … G40: the programmed contour is compensated by the tool's radius as
+  LinuxCNC does it (service.toolpath.formats.compensation), D n taking tool n's diameter;
 - G28/G30 (through their intermediate point) and G53 move to machine positions the file does
   not know: the axes they name become unknown, and the path resumes, as a new pass with a
   warning, where the file gives every axis again;
@@ -21,6 +23,7 @@ The programmed point is the tool tip unless the caller says it is the ball centr
 
 from __future__ import annotations
 
+from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
 from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, strip_comments
 from service.toolpath.formats.interpreter import Reader
@@ -36,13 +39,15 @@ def read_gcode(
     chord_tolerance: float = 0.001,
     limits: Limits = DEFAULT_LIMITS,
     dialect: str | None = None,
+    radii: CompRadii | None = None,
 ) -> Toolpath:
     """Read G-code text into a Toolpath (mm).
 
     units : "mm" or "inch" when the caller knows them; the file's G20/G21 must agree.
     dialect : one of DIALECTS, or None to detect it from the file.
+    radii : where cutter compensation (G41/G42) takes its radius besides the tool comments.
     """
-    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text))
+    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text), radii, text)
     lines = split_lines(text, limits, "gcode")
     issues = r.issues
     percent_open = percent_closed = False

@@ -6,10 +6,12 @@ problem with its line and column). See gcode.py for what a program is taken to m
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Callable
 
 from service.errors import ParseError, ParseIssue
-from service.toolpath.formats.arcs import arc_points, circle_through
+from service.toolpath.formats.arcs import PLANES, arc_centre, arc_chords, arc_points, circle_through
+from service.toolpath.formats.compensation import TOLERANCE, CompensationError, Compensator, CompRadii, Segment
 from service.toolpath.formats.cycles import CYCLES, Hole, hole_moves
 from service.toolpath.formats.dialects import (
     CHAR_REJECT,
@@ -38,10 +40,18 @@ AXES = "XYZ"
 CIP = 99990  # the motion code of Sinumerik's CIP, beyond every G code
 
 
+def _posted_as_wear(text: str, number: int) -> bool:
+    """Mastercam's tool comment says the post offset the path and the control adds the wear
+    only (`( T1 | FLAT END MILL - 6 | H1 | D1 | WEAR COMP | TOOL DIA. - 6. )`)."""
+    m = re.search(rf"\(\s*T{number}\s*\|[^)]*\|\s*(CONTROL|WEAR|REVERSE WEAR|COMPUTER)\s+COMP\s*\|", text, re.I)
+    return m is not None and "WEAR" in m.group(1).upper()
+
+
 class Reader:
     """The interpreter's state, and the general path for every block the fast path does not take."""
 
-    def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits, size: int = 0):
+    def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits, size: int = 0,
+                 radii: CompRadii | None = None, text: str = ""):  # fmt: skip
         self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
         self.issues = Issues(limits)
         self.path = PathBuilder(limits, size)
@@ -73,6 +83,11 @@ class Reader:
         self.t_active: int | None = None  # the tool M6 put in the spindle
         self.tool_calls: list[tuple[int, int, int]] = []  # (first point, T number, line)
         self.t_words: list[tuple[int, int, int]] = []  # every T, for a program with no M6
+        self.radii = radii or CompRadii()  # where G41/G42 take their radius (besides the tool comments)
+        self.text = text  # the program: its tool comments give compensation radii
+        self.comp: Compensator | None = None  # G41/G42 on: the moves go through it
+        self.comp_exit = False  # G40 given: the next move leaves compensation
+        self.comps: list[tuple[int, str, Compensator]] = []  # (line, what it took for the radius, the stretch)
 
     # -------------------------------------------------------------------- blocks
 
@@ -219,6 +234,9 @@ class Reader:
                 self.t_selected = int(t)
                 if not self.t_words or self.t_words[-1][1] != int(t):
                     self.t_words.append((len(self.path), int(t), ln))
+        if "tool_change" in mgroups and self.comp is not None:
+            col = next((token_column(b.body, t) for c, t in b.mcodes if c == 60), 1)
+            issues.add(ln, col, "compensation-on", "a tool change with cutter compensation on (G40 first)")
         if "tool_change" in mgroups:
             if self.t_selected is None:
                 col = next((token_column(b.body, t) for c, t in b.mcodes if c == 60), 1)
@@ -242,6 +260,8 @@ class Reader:
         if "units" in groups and not self._units(b, groups["units"]):
             return
         if "plane" in groups:
+            if self.comp is not None and groups["plane"] != self.plane:
+                issues.add(ln, b.gcol(groups["plane"]), "compensation-on", "a plane change with cutter compensation on")
             self.plane = groups["plane"]
         if "distance" in groups:
             self.absolute = groups["distance"] == 900
@@ -256,8 +276,10 @@ class Reader:
         if "D" in words and self.dialect.sinumerik:  # D0 / Dn: Sinumerik's tool offset off / on (G49 / G43)
             self.tlo = words["D"] != 0.0
             self.uses_tlo |= self.tlo
-        elif "D" in words and not tool_block:
-            issues.add(ln, b.col("D"), "unsupported-word", "word D (cutter radius offset number) is not supported")
+        elif "D" in words and not tool_block and groups.get("cutter_comp") not in (410, 420, 411, 421):
+            issues.add(ln, b.col("D"), "unsupported-word", "word D (cutter radius offset number) goes with G41/G42")
+        if "cutter_comp" in groups:
+            self._cutter_comp(b, groups["cutter_comp"])
         if nonmodal == 40:
             if "P" not in words:
                 issues.add(ln, b.gcol(40), "dwell-without-p", "G4 needs its dwell time P")
@@ -304,6 +326,7 @@ class Reader:
             self._move(b)
         if "stop" in mgroups and mgroups["stop"] in (2, 30):
             self.ended = True
+            self._end_compensation()
 
     def sinumerik(self, ln: int, p: Prepared) -> bool:
         """What the Sinumerik pre-pass found: a problem, a frame, settings. False when the block
@@ -321,7 +344,7 @@ class Reader:
                 return False
             base = self.frame if kind == "ATRANS" else [0.0, 0.0, 0.0]
             self.frame = [base[k] + words.get(a, 0.0) * (self.scale or 1.0) for k, a in enumerate(AXES)]
-            self.framed = self.frame != [0.0, 0.0, 0.0] or self.modal_call is not None
+            self._reframe()
             return False
         return True
 
@@ -336,7 +359,11 @@ class Reader:
             self.modal_call = p.call
         elif p.mcall_off:
             self.modal_call = None
-        self.framed = self.frame != [0.0, 0.0, 0.0] or self.modal_call is not None
+        self._reframe()
+
+    def _reframe(self) -> None:
+        """The fast path stands aside while a frame, a modal call or compensation is on."""
+        self.framed = self.frame != [0.0, 0.0, 0.0] or self.modal_call is not None or self.comp is not None
 
     def _drill(self, ln: int, call: SinumerikCycle) -> None:
         if self.plane != 170:
@@ -344,6 +371,9 @@ class Reader:
             return
         if not self.all_known:
             self.issues.add(ln, call.col, "position-unknown", f"{call.name} from an unknown position")
+            return
+        if self.comp is not None:
+            self.issues.add(ln, call.col, "compensation-on", f"{call.name} with cutter compensation on (G40 first)")
             return
         try:
             hole = call.hole(self.pos[0], self.pos[1], self.scale or 1.0, self.frame[2])
@@ -469,6 +499,10 @@ class Reader:
                 "coordinates without a motion mode (G0, G1, G2, G3 or a canned cycle)",
             )
             return
+        if self.comp is not None and (motion in CYCLES or motion == CIP):
+            self.issues.add(ln, b.col("XYZIJKR"), "compensation-on",
+                            "a canned cycle or CIP with cutter compensation on (G40 first)")  # fmt: skip
+            return
         if motion in CYCLES:
             self._cycle(b)
             return
@@ -483,9 +517,16 @@ class Reader:
             return
         target, tknown = t
         if not self.all_known:
+            if self.comp is not None:
+                self.issues.add(ln, b.col("XYZ"), "position-unknown", "cutter compensation from an unknown position")
+                return
             if motion in (20, 30) and all(tknown):
                 self.issues.add(ln, 1, "position-unknown", "arc from an unknown position")
             self._arrive(target, tknown, motion == 0, ln)
+            return
+        if self.comp is not None:
+            self._compensated(b, target, motion)
+            self.pos = target
             return
         if motion in (0, 10):
             self._add(target, motion == 0, ln)
@@ -524,6 +565,10 @@ class Reader:
         mode) to a home position the file does not know; G53: to machine coordinates. The axes
         named (all of them for a bare G28/G30) are unknown afterwards."""
         self._units_known(b)
+        if self.comp is not None:
+            self.issues.add(b.ln, b.gcol(code), "compensation-on",
+                            f"G{fmt_code(code)} with cutter compensation on (G40 and a move first)")  # fmt: skip
+            return
         named = [k for k, a in enumerate(AXES) if a in b.words]
         if code in (280, 300) and named and self.all_known:  # the intermediate point, when it is known
             t = self._target(b)
@@ -617,7 +662,8 @@ class Reader:
                 self._add((mx, my, mz), rapid, ln)
             self.pos = [x, y, clear]
 
-    def _arc(self, b: Block, end: list[float], ccw: bool) -> list[list[float]] | None:
+    def _arc_words(self, b: Block) -> dict[str, float]:
+        """The block's words, its I J K in the arc mode of the program (Sinumerik's AC()/IC() turned)."""
         words, scale = b.words, self.scale or 1.0
         centre_words = {k: v for k, v in b.per_word.items() if k in "IJK"}
         if centre_words:  # Sinumerik I=AC(…) / I=IC(…): this coordinate of the centre in the other mode
@@ -628,6 +674,10 @@ class Reader:
                     words[letter] = (words[letter] * scale + self.frame[k] - self.pos[k]) / scale
                 elif mode == "inc" and self.arc_absolute:
                     words[letter] = (self.pos[k] + words[letter] * scale) / scale
+        return words
+
+    def _arc(self, b: Block, end: list[float], ccw: bool) -> list[list[float]] | None:
+        words, scale = self._arc_words(b), self.scale or 1.0
         room = self._reserve(b.ln, b.col("IJKR"), "this arc")
         pts, problem = arc_points(
             words, self.pos, end, self.plane, ccw, self.arc_absolute, scale, self.tol, b.turns, room
@@ -637,9 +687,144 @@ class Reader:
             self.issues.add(b.ln, b.col(letters), code, msg)
         return pts
 
+    # -------------------------------------------------------------------- compensation
+
+    def _cutter_comp(self, b: Block, code: int) -> None:
+        """G40, or G41/G42 (G41.1/G42.1) with the radius they take: the moves after go through a
+        Compensator until the move after G40."""
+        if code == 400:
+            if self.comp is not None and self.comp.entered:
+                self.comp_exit = True
+            elif self.comp is not None:  # on and off with no move between: nothing happened
+                self.comp = None
+                self._reframe()
+            return
+        col = b.gcol(code)
+        if self.comp is not None:
+            why = "the move after G40 first" if self.comp_exit else "G40 and a move first"
+            self.issues.add(b.ln, col, "compensation-on", f"G{fmt_code(code)} while cutter compensation is on ({why})")
+            return
+        if self.plane != 170:
+            self.issues.add(b.ln, col, "compensation-plane", "cutter compensation is accepted in the G17 plane only")
+            return
+        found = self._comp_radius(b, code)
+        if found is None:
+            return
+        radius, source = found
+        self.comp = Compensator(1 if code in (410, 411) else -1, radius, self._emit)
+        self.comp_exit = False
+        self.comps.append((b.ln, source, self.comp))
+        self._reframe()
+
+    def _comp_radius(self, b: Block, code: int) -> tuple[float, str] | None:
+        """(the radius, mm, and where it came from) of a G41/G42 block, or None (an issue said)."""
+        self._units_known(b)
+        scale, words, radii, name = self.scale or 1.0, b.words, self.radii, f"G{fmt_code(code)}"
+        if code in (411, 421):  # LinuxCNC's dynamic compensation: D is the diameter itself
+            if "D" not in words or words["D"] < 0:
+                self.issues.add(b.ln, b.gcol(code), "compensation-radius", f"{name} needs the tool's diameter D >= 0")
+                return None
+            return words["D"] * scale / 2, f"D{words['D']:g} (the diameter)"
+        if radii.mode == "wear":
+            return radii.wear, "the wear only (cutter_comp=wear: the post offset the path)"
+        if "D" in words and not self.dialect.sinumerik:
+            d = words["D"]
+            if d != int(d) or d < 0:
+                self.issues.add(b.ln, b.col("D"), "compensation-radius", f"D{d:g}: an offset number is a whole number")
+                return None
+            number: int | None = int(d)
+            if number == 0:
+                return radii.wear, "D0 (no radius)"
+        else:  # LinuxCNC's G41 alone, Sinumerik's D (the edge of the tool in the spindle): the tool's
+            number = self.t_active if self.t_active is not None else self.t_selected
+        if radii.mode is None and number is not None and _posted_as_wear(self.text, number):
+            return radii.wear, f"the wear only (T{number}'s comment says WEAR COMP: the post offset the path)"
+        table = dict(radii.tools)
+        if number is not None and number in table:
+            return table[number] / 2 + radii.wear, f"T{number}'s {table[number]:g} mm diameter (the tool table)"
+        if number is not None:
+            from service.toolpath.cutters import diameters_from_comments
+
+            comments = diameters_from_comments(self.text, scale)
+            if number in comments:
+                return comments[number] / 2 + radii.wear, f"T{number}'s {comments[number]:g} mm diameter (its comment)"
+        if radii.one is not None and len({t for _, t, _ in self.t_words}) <= 1:
+            return radii.one / 2 + radii.wear, f"the {radii.one:g} mm diameter of the request's tool"
+        said = f"D{number}" if "D" in words else f"the tool in the spindle (T{number})" if number else "no tool"
+        self.issues.add(
+            b.ln, b.col("D") if "D" in words else b.gcol(code), "compensation-radius",
+            f"{name} compensates by {said}, whose radius nothing gives: give tools= (T{number or 1}), or tool= / "
+            "tool_radius= for a program's only tool; or cutter_comp=wear if the post already offset the path",
+        )  # fmt: skip
+        return None
+
+    def _compensated(self, b: Block, target: list[float], motion: int) -> None:
+        """A move with compensation on (or the move that leaves it)."""
+        comp = self.comp
+        assert comp is not None
+        feed = self.feed * (self.scale or 1.0)
+        col = b.col("XYZIJKR")
+        try:
+            if self.comp_exit:
+                if motion not in (0, 10):
+                    self.issues.add(b.ln, col, "compensation-exit",
+                                    "the move just after G40 must be straight, not an arc")  # fmt: skip
+                    return
+                comp.exit_line(target, motion == 0, feed, b.ln)
+                self.comp, self.comp_exit = None, False
+                self._reframe()
+            elif motion in (0, 10):
+                comp.line(self.pos, target, motion == 0, feed, b.ln)
+            else:
+                if b.turns:
+                    self.issues.add(b.ln, col, "compensation-on", "TURN= with cutter compensation on")
+                    return
+                centre, full, problem = arc_centre(self._arc_words(b), self.pos, target, self.plane, motion == 30,
+                                                   self.arc_absolute, self.scale or 1.0)  # fmt: skip
+                if centre is None:
+                    assert problem is not None
+                    self.issues.add(b.ln, b.col(problem[1]), problem[0], problem[2])
+                    return
+                comp.arc(self.pos, target, centre, motion == 30, bool(full), feed, b.ln)
+        except CompensationError as exc:
+            self.issues.add(b.ln, col, exc.code, exc.message)
+
+    def _emit(self, seg: Segment) -> None:
+        """A compensated segment into the path: a line's end, or an arc's chords."""
+        if seg.centre is None:
+            pts = [seg.end]
+        else:
+            room = self._reserve(seg.ln, 1, "this compensated arc")
+            pts = arc_chords(seg.start, seg.end, seg.centre, PLANES[170], seg.ccw, seg.full, self.tol, 0, room)
+        for p in pts:
+            self.path.add(p[0], p[1], p[2], seg.rapid, seg.feed, seg.ln, False)
+            if not seg.rapid and not self.tlo and self.uncompensated is None:
+                self.uncompensated = (seg.ln, 1)
+
+    def _end_compensation(self) -> None:
+        """The program ends (M2/M30, or its text) with compensation on: the held moves out."""
+        if self.comp is not None:
+            self.comp.flush()
+            self.comp, self.comp_exit = None, False
+            self._reframe()
+
+    def _compensation_warnings(self) -> list[str]:
+        out = []
+        for ln, source, comp in self.comps:
+            side = "left (G41)" if comp.side > 0 else "right (G42)"
+            out.append(f"line {ln}: the contour is compensated to the {side} by {comp.r:g} mm, {source}")
+            if comp.entry_turn is not None and abs(comp.entry_turn) > TOLERANCE and self.dialect.name != "linuxcnc":
+                out.append(
+                    f"line {ln}: the compensation's entry move is not in line with the move after it "
+                    f"({math.degrees(comp.entry_turn):.3g} deg): its end is computed as LinuxCNC does (offset across "
+                    f"the entry); a {self.dialect.name.capitalize()} control's start-up type may end it elsewhere"
+                )
+        return out
+
     # -------------------------------------------------------------------- the end
 
     def finish(self, n_lines: int, percent_open: bool, percent_closed: bool, reference: str) -> Toolpath:
+        self._end_compensation()
         if percent_open and not percent_closed and not self.issues.items:
             self.issues.add(n_lines, 1, "unclosed-percent", "the program opened with % is not closed by %")
         if self.uses_tlo and self.uncompensated is not None and not self.issues.items:
@@ -657,6 +842,7 @@ class Reader:
             raise ParseError(
                 [ParseIssue(max(1, n_lines), 1, "no-motion", "the program has no move from a known position")], "gcode"
             )
+        self.warnings[:0] = self._compensation_warnings()
         if self.settings_seen:
             named = ", ".join(f"{k} (line {v})" for k, v in sorted(self.settings_seen.items(), key=lambda kv: kv[1]))
             self.warnings.append(f"taken as machine settings without geometry, ignored: {named}")

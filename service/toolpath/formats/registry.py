@@ -10,6 +10,7 @@ from typing import Literal, get_args
 
 from service.errors import ParameterError
 from service.toolpath.formats.apt import read_apt, write_apt
+from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DialectName
 from service.toolpath.formats.gcode import read_gcode, write_gcode
 from service.toolpath.formats.heidenhain import read_heidenhain
@@ -31,6 +32,7 @@ class ReadOptions:
     chord_tolerance: float = 0.001  # mm: arcs are cut into chords within this
     limits: Limits = DEFAULT_LIMITS
     dialect: DialectName | None = None  # G-code: detected from the file when None
+    radii: CompRadii | None = None  # G-code: where G41/G42 take their radius besides the tool comments
 
 
 @dataclass(frozen=True)
@@ -51,7 +53,9 @@ FORMATS: dict[str, Format] = {
             "G-code (RS274 / ISO 6983)",
             "text/x-gcode",
             "nc",
-            lambda t, o: read_gcode(t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect),
+            lambda t, o: read_gcode(
+                t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect, o.radii
+            ),  # fmt: skip
             write_gcode,
         ),
         Format(

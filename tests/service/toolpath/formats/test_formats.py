@@ -131,8 +131,8 @@ def test_detection():
 G = "G21 G90\nG0 X0 Y0 Z5\n"
 # (program, code, line) — every reject case of the spec, and a few more
 GCODE_REJECTS = [
-    (G + "G41 D1 X1\n", "cutter-compensation", 3),
-    (G + "G42 X1\n", "cutter-compensation", 3),
+    (G + "G41 D1 X1\n", "compensation-radius", 3),  # D1 names no tool the request or a comment gives
+    (G + "G42 X1\n", "compensation-radius", 3),  # no tool in the spindle
     (G + "G87 X1 Y1 Z-1 R1\n", "canned-cycle", 3),
     (G + "G83 X1\n", "canned-cycle", 3),
     (G + "G68 X0 Y0 R45\n", "transform", 3),
@@ -327,7 +327,7 @@ def test_limits():
 def test_parse_collects_several_issues():
     with pytest.raises(ParseError) as e:
         read_toolpath((G + "G41 X1\nG1 A1\nG81 X1\n").encode(), format="gcode")
-    assert [i.code for i in e.value.issues] == ["cutter-compensation", "rotary-axis", "canned-cycle"]
+    assert [i.code for i in e.value.issues] == ["compensation-radius", "rotary-axis", "canned-cycle"]
 
 
 # ---------------------------------------------------------------------------- properties

@@ -140,10 +140,10 @@ def test_settings_without_geometry_are_warned_and_k0_on_a_g17_arc_is_accepted():
 
 
 def test_a_refused_block_carries_the_modal_state_on():
-    # G41 is refused, its G1 and coordinates still apply: the blocks after it are fine
+    # G41 is refused (no radius for it), its G1 and coordinates still apply: the blocks after it are fine
     prog = "G21 G90\nG0 X0 Y0 Z5\nG41 G1 X10 Y0 F100\nX20\nY10\nG40\n"
     issues = refused(prog)
-    assert [(i.code, i.line) for i in issues] == [("cutter-compensation", 3)]
+    assert [(i.code, i.line) for i in issues] == [("compensation-radius", 3)]
 
 
 @pytest.mark.parametrize(
