@@ -50,6 +50,7 @@ def prepare(
         limits=limits,
         dialect=req.dialect,
         radii=compensation_radii(req),
+        work_offsets=req.work_offsets,
     )
     resolve_tools(path, req, data)
     if path.tools:

@@ -12,6 +12,7 @@ from service.errors import ParameterError
 from service.fields import check_fields, param
 from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
 from service.toolpath.formats.dialects import DialectName
+from service.toolpath.formats.frames import parse_work_offsets
 from service.toolpath.formats.registry import FormatName, Units
 from service.toolpath.model import Reference
 
@@ -227,6 +228,11 @@ class CheckRequest:
     comp_wear: float = param(
         0.0, "mm added to every G41/G42 radius (the D register's wear; negative: a smaller radius)", ge=-5, le=5
     )
+    work_offsets: str | None = param(
+        None,
+        "JSON: where the zero of each work offset a G-code program selects is, in the part's coordinates, mm: "
+        '{"G55": [x, y, z], "G54.1 P2": [...]} (G54 is the part\'s zero unless given)',
+    )
     skip_tools: str | None = param(
         None,
         "T numbers whose moves are left out of the check (a tap, a chamfer mill, a spot drill): 3,25; "
@@ -236,6 +242,7 @@ class CheckRequest:
     def __post_init__(self) -> None:
         check_fields(self)
         skip_numbers(self.skip_tools)
+        parse_work_offsets(self.work_offsets)
 
     def band(self) -> Band:
         return Band.from_params(self.chordal, self.scallop, self.lower, self.upper, self.iso_t)

@@ -10,6 +10,7 @@ from service.toolpath.formats import registry
 from service.toolpath.formats.arcs import MIN_CHORD_TOLERANCE
 from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DIALECTS, DialectName
+from service.toolpath.formats.frames import parse_work_offsets
 from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
 from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
@@ -65,6 +66,7 @@ def read_toolpath(
     limits: Limits = DEFAULT_LIMITS,
     dialect: str | None = None,
     radii: CompRadii | None = None,
+    work_offsets: str | None = None,
 ) -> Toolpath:
     """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
 
@@ -74,6 +76,7 @@ def read_toolpath(
     tool_radius : mm, for APT files without CUTTER/TLDATA (must agree with the file's)
     dialect : the G-code dialect (formats.dialects), or None to detect it
     radii : where G-code's cutter compensation (G41/G42) takes its radius (formats.compensation)
+    work_offsets : JSON, where G-code's work coordinate systems have their zero (formats.frames)
     """
     if format is not None:
         registry.get(format)
@@ -81,6 +84,7 @@ def read_toolpath(
         raise ParameterError("units", f"must be mm or inch, got {units!r}")
     if reference is not None and reference not in REFERENCES:
         raise ParameterError("reference", f"must be tip or center, got {reference!r}")
+    offsets = parse_work_offsets(work_offsets)
     if dialect is not None and dialect not in DIALECTS:
         raise ParameterError("dialect", f"must be one of {', '.join(DIALECTS)}, got {dialect!r}")
     if not (MIN_CHORD_TOLERANCE <= chord_tolerance <= 1):
@@ -92,4 +96,6 @@ def read_toolpath(
     fmt = format or detect_format(text)
     unit: Units | None = "inch" if units == "inch" else "mm" if units == "mm" else None
     name: DialectName | None = next((d for d in get_args(DialectName) if d == dialect), None)
-    return registry.get(fmt).read(text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name, radii))
+    return registry.get(fmt).read(
+        text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name, radii, offsets)
+    )

@@ -128,7 +128,7 @@ G_GROUP = {
     421: "cutter_comp",
     430: "tool_length",
     490: "tool_length",
-    540: "coordinate_system",
+    **{c: "coordinate_system" for c in (540, 541, 550, 560, 570, 580, 590, 591, 592, 593)},
     610: "path_control",
     611: "path_control",
     640: "path_control",
@@ -142,6 +142,11 @@ G_GROUP = {
     280: "non_modal",
     300: "non_modal",
     530: "non_modal",
+    520: "non_modal",
+    920: "non_modal",
+    921: "non_modal",
+    922: "non_modal",
+    923: "non_modal",
     100: "non_modal",
     51: "smoothing",
     1870: "smoothing",
@@ -152,19 +157,10 @@ G_REJECT = {
     440: ("tool-length-offset", "a negative tool length offset (G44) is not supported: use G43"),
     680: ("transform", "coordinate rotation (G68) is not supported"),
     510: ("transform", "scaling (G51) is not supported"),
-    520: ("transform", "local coordinate system (G52) is not supported"),
-    920: ("transform", "coordinate system setting (G92) is not supported"),
-    921: ("transform", "G92.1 is not supported"),
-    922: ("transform", "G92.2 is not supported"),
-    923: ("transform", "G92.3 is not supported"),
     930: ("inverse-time", "inverse-time feed (G93) is not supported"),
     950: ("unsupported-code", "feed per revolution (G95) is not supported"),
     870: ("canned-cycle", "back boring (G87) goes under the part through a bore the nominal part has not got"),
     434: ("five-axis", "G43.4 (tool centre point control) is 5-axis: not supported"),
-    **{
-        c: ("work-offset", f"work offset G{c // 10} is not defined by the file; only G54 (the part frame) is accepted")
-        for c in (550, 560, 570, 580, 590)
-    },
 }
 
 # M codes: the accepted ones by group; others a machine function without geometry (warned)

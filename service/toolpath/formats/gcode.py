@@ -13,6 +13,8 @@ What it takes a program to mean (README, "G-code as posted"):
   feeds without it active is refused;
 - G41/G42 (G41.1/G42.1) … G40: the programmed contour is compensated by the tool's radius as
   LinuxCNC does it (service.toolpath.formats.compensation), D n taking tool n's diameter;
+- G54-G59, G59.1-3, G54.1 P n: the work offsets the request gives or G10 L2/L20 sets; G92,
+  G52, G92.1/.2/.3: one shift register, as LinuxCNC keeps it;
 - G28/G30 (through their intermediate point) and G53 move to machine positions the file does
   not know: the axes they name become unknown, and the path resumes, as a new pass with a
   warning, where the file gives every axis again;
@@ -40,14 +42,18 @@ def read_gcode(
     limits: Limits = DEFAULT_LIMITS,
     dialect: str | None = None,
     radii: CompRadii | None = None,
+    work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = (),
 ) -> Toolpath:
     """Read G-code text into a Toolpath (mm).
 
     units : "mm" or "inch" when the caller knows them; the file's G20/G21 must agree.
     dialect : one of DIALECTS, or None to detect it from the file.
     radii : where cutter compensation (G41/G42) takes its radius besides the tool comments.
+    work_offsets : ((system key, (x, y, z) mm), …) (service.toolpath.formats.frames): where the
+        zero of each work coordinate system the program selects is, in the part's coordinates.
     """
-    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text), radii, text)
+    r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text), radii, text,
+               work_offsets)  # fmt: skip
     lines = split_lines(text, limits, "gcode")
     issues = r.issues
     percent_open = percent_closed = False

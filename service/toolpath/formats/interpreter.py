@@ -24,6 +24,7 @@ from service.toolpath.formats.dialects import (
     VALUE_WORDS,
     Dialect,
 )
+from service.toolpath.formats.frames import EXTENDED, MAX_EXTENDED, SYSTEMS, system_name
 from service.toolpath.formats.gcode_words import (
     MAX_NUMBER,
     TOKEN,
@@ -51,7 +52,8 @@ class Reader:
     """The interpreter's state, and the general path for every block the fast path does not take."""
 
     def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits, size: int = 0,
-                 radii: CompRadii | None = None, text: str = ""):  # fmt: skip
+                 radii: CompRadii | None = None, text: str = "",
+                 work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = ()):  # fmt: skip
         self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
         self.issues = Issues(limits)
         self.path = PathBuilder(limits, size)
@@ -76,7 +78,14 @@ class Reader:
         self.program: str | None = None
         self.warnings: list[str] = []
         self.settings_seen: dict[str, int] = {}  # codes without geometry -> first line
-        self.frame = [0.0, 0.0, 0.0]  # Sinumerik TRANS/ATRANS: added to absolute coordinates, mm
+        self.frame = [0.0, 0.0, 0.0]  # added to absolute coordinates, mm: the work offset, G92/G52 and TRANS
+        self.trans = [0.0, 0.0, 0.0]  # Sinumerik TRANS/ATRANS, mm
+        self.work: dict[int, list[float]] = {540: [0.0, 0.0, 0.0]}  # each system's zero (part coordinates, mm)
+        self.work.update({k: list(v) for k, v in work_offsets})
+        self.system = 540  # the active work coordinate system (G54)
+        self.shift = [0.0, 0.0, 0.0]  # G92 / G52 (LinuxCNC keeps both in one register), mm
+        self.shift_on = True  # G92.2 suspends the shift, G92.3 restores it
+        self.offsets_used: dict[str, int] = {}  # systems and shifts the program used -> first line
         self.framed = False  # a frame or a modal call is on: the fast path (which knows neither) stands aside
         self.modal_call: SinumerikCycle | None = None  # Sinumerik MCALL CYCLE8x(…): drills after each move
         self.t_selected: int | None = None  # T: the tool made ready
@@ -88,6 +97,7 @@ class Reader:
         self.comp: Compensator | None = None  # G41/G42 on: the moves go through it
         self.comp_exit = False  # G40 given: the next move leaves compensation
         self.comps: list[tuple[int, str, Compensator]] = []  # (line, what it took for the radius, the stretch)
+        self._reframe()  # a G54 the request moved
 
     # -------------------------------------------------------------------- blocks
 
@@ -289,6 +299,11 @@ class Reader:
         if nonmodal == 100:
             self._g10(b)
             return
+        if nonmodal in (520, 920, 921, 922, 923):
+            self._shift(b, nonmodal)
+            return
+        if "coordinate_system" in groups and not self._system(b, groups["coordinate_system"]):
+            return
         motion_code = groups.get("motion")
         if motion_code is not None or groups.get("cycle_cancel") == 800:
             new = None if motion_code in (None, 800) else motion_code
@@ -302,7 +317,10 @@ class Reader:
                 self.cycle_words, self.cycle_initial = {}, None
             self.motion = new
         if "P" in words and not (
-            groups.get("path_control") == 640 or groups.get("smoothing") == 1870 or self.motion in CYCLES
+            groups.get("path_control") == 640
+            or groups.get("smoothing") == 1870
+            or self.motion in CYCLES
+            or groups.get("coordinate_system") == EXTENDED
         ):
             issues.add(
                 ln, b.col("P"), "unsupported-word", "word P is only accepted with G4, G64, G187 or a canned cycle"
@@ -342,8 +360,8 @@ class Reader:
             if words and self.scale is None:
                 self.issues.add(ln, 1, "units-missing", f"{kind} before G70/G71: its offsets have no unit")
                 return False
-            base = self.frame if kind == "ATRANS" else [0.0, 0.0, 0.0]
-            self.frame = [base[k] + words.get(a, 0.0) * (self.scale or 1.0) for k, a in enumerate(AXES)]
+            base = self.trans if kind == "ATRANS" else [0.0, 0.0, 0.0]
+            self.trans = [base[k] + words.get(a, 0.0) * (self.scale or 1.0) for k, a in enumerate(AXES)]
             self._reframe()
             return False
         return True
@@ -362,7 +380,10 @@ class Reader:
         self._reframe()
 
     def _reframe(self) -> None:
-        """The fast path stands aside while a frame, a modal call or compensation is on."""
+        """The frame of absolute coordinates (the work offset, the shift, TRANS); the fast path
+        stands aside while a frame, a modal call or compensation is on."""
+        work, shift = self.work[self.system], self.shift if self.shift_on else [0.0, 0.0, 0.0]
+        self.frame = [work[k] + shift[k] + self.trans[k] for k in range(3)]
         self.framed = self.frame != [0.0, 0.0, 0.0] or self.modal_call is not None or self.comp is not None
 
     def _drill(self, ln: int, call: SinumerikCycle) -> None:
@@ -406,11 +427,87 @@ class Reader:
         self.tlo = self.uses_tlo = True
 
     def _g10(self, b: Block) -> None:
-        # G10 L2/L20 set a work offset: the frame the file's coordinates are in would move
-        if b.words.get("L") in (2.0, 20.0):
-            self.issues.add(b.ln, b.gcol(100), "transform", "G10 L2/L20 changes a work offset: not supported")
-        else:
+        """G10 L2 P n: system n's zero at X Y Z (part coordinates); G10 L20 P n: where the tool
+        is, X Y Z in system n. P0 is the active system, P1-P9 G54-G59.3; other L: tool data."""
+        words = b.words
+        if words.get("L") not in (2.0, 20.0):
             self.settings_seen.setdefault("G10 (tool data)", b.ln)
+            return
+        self._units_known(b)
+        p = words.get("P", 0.0)
+        if p != int(p) or not 0 <= p <= len(SYSTEMS):
+            self.issues.add(b.ln, b.col("P"), "work-offset", f"G10 L{words['L']:g} P{p:g}: P is 0 to {len(SYSTEMS)}")
+            return
+        if words.get("R", 0.0) != 0.0:
+            self.issues.add(b.ln, b.col("R"), "transform", "G10 L2 R (a rotated coordinate system) is not supported")
+            return
+        key = SYSTEMS[int(p) - 1] if p else self.system
+        scale = self.scale or 1.0
+        zero = list(self.work.get(key, [0.0, 0.0, 0.0]))
+        shift = self.shift if self.shift_on else [0.0, 0.0, 0.0]
+        for k, a in enumerate(AXES):
+            if a not in words:
+                continue
+            if words["L"] == 2.0:
+                zero[k] = words[a] * scale
+            elif not self.known[k]:
+                self.issues.add(b.ln, b.col(a), "position-unknown", f"G10 L20 {a} from an unknown position")
+                return
+            else:  # the tool's position reads as the word in system n
+                zero[k] = self.pos[k] - words[a] * scale - shift[k] - self.trans[k]
+        self.work[key] = zero
+        self.offsets_used.setdefault(f"{system_name(key)} (G10 line {b.ln})", b.ln)
+        self._reframe()
+
+    def _system(self, b: Block, code: int) -> bool:
+        """G54-G59, G59.1-3, G54.1 P n: the work coordinate system of the coordinates after it."""
+        key = code
+        if code == EXTENDED:
+            p = b.words.get("P", 0.0)
+            if p != int(p) or not 1 <= p <= MAX_EXTENDED:
+                self.issues.add(b.ln, b.gcol(code), "work-offset", f"G54.1 needs P1 to P{MAX_EXTENDED}")
+                return False
+            key = 5410 + int(p)
+        if key not in self.work:
+            self.issues.add(
+                b.ln, b.gcol(code), "work-offset",
+                f"{system_name(key)}: its offset is neither set in the file (G10 L2) nor given: give work_offsets="
+                f'{{"{system_name(key)}": [x, y, z]}} (mm, where its zero is in the part\'s coordinates)',
+            )  # fmt: skip
+            return False
+        if key != 540:
+            self.offsets_used.setdefault(system_name(key), b.ln)
+        self.system = key
+        self._reframe()
+        return True
+
+    def _shift(self, b: Block, code: int) -> None:
+        """G92 (the tool's position reads as X Y Z), G52 (a local shift of X Y Z), G92.1 (both
+        cleared), G92.2 (suspended), G92.3 (restored): one register, as LinuxCNC keeps it."""
+        self._units_known(b)
+        scale, words = self.scale or 1.0, b.words
+        if code in (920, 520):
+            if not b.has(AXES):
+                self.issues.add(b.ln, b.gcol(code), "transform", f"G{fmt_code(code)} needs an axis word")
+                return
+            work = self.work[self.system]
+            for k, a in enumerate(AXES):
+                if a not in words:
+                    continue
+                if code == 520:
+                    self.shift[k] = words[a] * scale
+                elif not self.known[k]:
+                    self.issues.add(b.ln, b.col(a), "position-unknown", f"G92 {a} from an unknown position")
+                    return
+                else:
+                    self.shift[k] = self.pos[k] - words[a] * scale - work[k] - self.trans[k]
+            self.shift_on = True
+            self.offsets_used.setdefault(f"G{fmt_code(code)}", b.ln)
+        elif code == 921:
+            self.shift, self.shift_on = [0.0, 0.0, 0.0], True
+        else:
+            self.shift_on = code == 923
+        self._reframe()
 
     def _units_known(self, b: Block) -> None:
         """The units of the first move: the file's, else the request's, else the end (every issue so far)."""
@@ -635,8 +732,8 @@ class Reader:
             return
         scale = self.scale or 1.0
         cw = self.cycle_words
-        if self.absolute:
-            r, bottom = cw["R"] * scale, cw["Z"] * scale
+        if self.absolute:  # through the work offset and shift
+            r, bottom = cw["R"] * scale + self.frame[2], cw["Z"] * scale + self.frame[2]
         else:  # R from the level the block starts at, the bottom from R
             r = self.pos[2] + cw["R"] * scale
             bottom = r + cw["Z"] * scale
@@ -648,7 +745,8 @@ class Reader:
         for _ in range(int(repeats)):
             x, y = self.pos[0], self.pos[1]
             if self.absolute:
-                x, y = xy.get("X", x / scale) * scale, xy.get("Y", y / scale) * scale
+                x = xy["X"] * scale + self.frame[0] if "X" in xy else x
+                y = xy["Y"] * scale + self.frame[1] if "Y" in xy else y
             else:
                 x, y = x + xy.get("X", 0.0) * scale, y + xy.get("Y", 0.0) * scale
             moves = hole_moves(
@@ -674,6 +772,11 @@ class Reader:
                     words[letter] = (words[letter] * scale + self.frame[k] - self.pos[k]) / scale
                 elif mode == "inc" and self.arc_absolute:
                     words[letter] = (self.pos[k] + words[letter] * scale) / scale
+        if self.arc_absolute and self.frame != [0.0, 0.0, 0.0]:  # G90.1: an absolute centre, through the frame
+            words = dict(words)
+            for k, letter in enumerate("IJK"):
+                if letter in words and b.per_word.get(letter) != "inc":
+                    words[letter] += self.frame[k] / scale
         return words
 
     def _arc(self, b: Block, end: list[float], ccw: bool) -> list[list[float]] | None:
@@ -843,6 +946,9 @@ class Reader:
                 [ParseIssue(max(1, n_lines), 1, "no-motion", "the program has no move from a known position")], "gcode"
             )
         self.warnings[:0] = self._compensation_warnings()
+        if self.offsets_used:
+            named = ", ".join(f"{k} (line {v})" if "line" not in k else k for k, v in self.offsets_used.items())
+            self.warnings.insert(0, f"coordinates through work offsets and shifts: {named}")
         if self.settings_seen:
             named = ", ".join(f"{k} (line {v})" for k, v in sorted(self.settings_seen.items(), key=lambda kv: kv[1]))
             self.warnings.append(f"taken as machine settings without geometry, ignored: {named}")

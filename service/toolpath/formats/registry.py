@@ -33,6 +33,7 @@ class ReadOptions:
     limits: Limits = DEFAULT_LIMITS
     dialect: DialectName | None = None  # G-code: detected from the file when None
     radii: CompRadii | None = None  # G-code: where G41/G42 take their radius besides the tool comments
+    work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = ()  # G-code: G55… zeros (formats.frames)
 
 
 @dataclass(frozen=True)
@@ -54,8 +55,8 @@ FORMATS: dict[str, Format] = {
             "text/x-gcode",
             "nc",
             lambda t, o: read_gcode(
-                t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect, o.radii
-            ),  # fmt: skip
+                t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect, o.radii, o.work_offsets
+            ),
             write_gcode,
         ),
         Format(

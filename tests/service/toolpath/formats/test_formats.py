@@ -137,8 +137,9 @@ GCODE_REJECTS = [
     (G + "G83 X1\n", "canned-cycle", 3),
     (G + "G68 X0 Y0 R45\n", "transform", 3),
     (G + "G51 X0 Y0 P2\n", "transform", 3),
-    (G + "G52 X10\n", "transform", 3),
-    (G + "G92 X0 Y0\n", "transform", 3),
+    (G + "G52\n", "transform", 3),  # a shift of nothing
+    (G + "G10 L2 P2 X10 R30\n", "transform", 3),  # a rotated system
+    (G + "G54.1 P49 X1\n", "work-offset", 3),
     (G + "O1000\n", "subprogram", 3),
     (G + "M98 P100\n", "subprogram", 3),
     (G + "M99\n", "subprogram", 3),
@@ -168,7 +169,7 @@ GCODE_REJECTS = [
     (G + "G17 G2 X10 Y0 K5\n", "arc-plane", 3),
     (G + "G1 X1 I2\n", "arc-word-without-arc", 3),
     (G + "G43 Z5\n", "tool-length-offset", 3),
-    (G + "G55 X1\n", "work-offset", 3),
+    (G + "G55 X1\n", "work-offset", 3),  # its offset neither in the file nor in the request
     (G + "G1 X1.2.3\n", "unexpected-character", 3),
     (G + "G1 X1 @\n", "unexpected-character", 3),
     (G + "/G1 X5\n", "block-delete", 3),
