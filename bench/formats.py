@@ -86,6 +86,22 @@ def heidenhain_program(n_lines: int = 1_000_000, seed: int = 3) -> str:
     return "\n".join(h) + "\n"
 
 
+def subprogram_program(n_lines: int = 1_000_000) -> str:
+    """A 1-million-line program as a macro-writing post makes it: passes of literal G1 blocks,
+    each pass's depth a macro variable (`#101=[…]`, `Z#101`), every pass ending in `M98 P2000
+    L2` to a 10-move subprogram at the end of the file, with a WHILE loop in the subprogram."""
+    g = ["%", "O1000 (BENCH SUBPROGRAMS)", "G21 G90 G17", "G0 X0 Y0 Z5", "#100=0"]
+    k = 0
+    while len(g) < n_lines - 20:
+        g += [f"#101=[-0.01*{k % 7}]", f"G90 G0 X0 Y{0.5 * k:.3f} Z0", "G1 Z#101 F1200"]
+        g += [f"X{0.5 * i:.3f}" for i in range(1, 150)]
+        g.append("M98 P2000 L2")
+        k += 1
+    g += ["M30", "O2000 (STEP)", "#1=0", "WHILE [#1 LT 5] DO 1", "G91 G1 X0.1", "Y0.01", "#1=#1+1", "END 1", "G90",
+          "M99", "%"]  # fmt: skip
+    return "\n".join(g) + "\n"
+
+
 def timed(fn, repeat: int = 3) -> float:
     best = float("inf")
     for _ in range(repeat):
@@ -115,6 +131,13 @@ def main() -> None:
     print(
         f"G-code as posted (G43, G28, arcs, G83), {n_p:,} lines ({len(pb) / 1e6:.1f} MB): {n_p / tp:12,.0f} lines/s  "
         f"({tp:.2f} s, {len(path):,} CL points; goal >= 300,000 lines/s)"
+    )
+    subs, newline = subprogram_program().encode(), b"\n"
+    ts = timed(lambda: read_toolpath(subs, format="gcode", dialect="fanuc"), repeat=1)
+    run = read_toolpath(subs, format="gcode", dialect="fanuc")
+    print(
+        f"G-code with subprograms and macro variables, {subs.count(newline):,} lines run as {len(run):,} moves: "
+        f"{len(run) / ts:12,.0f} blocks/s ({ts:.2f} s; goal: 1 M blocks within 10 s)"
     )
     tnc = heidenhain_program().encode()
     n_h = tnc.count(b"\n")

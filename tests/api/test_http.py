@@ -195,7 +195,7 @@ GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
         (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
         (b"G21\nG0 X0 Y0 Z5\nG87 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
         (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
-        (b"G21\nG0 X0 Y0 Z5\n#1=2\n", {"tool_radius": 5}, "variable"),
+        (b"G21\nG0 X0 Y0 Z5\nG1 X#1 F100\n", {"tool_radius": 5}, "variable-undefined"),
         (b"G21\nG0 X0 Y0 Z5 (open\n", {"tool_radius": 5}, "unclosed-comment"),
         (b"G21\nG0 X0 Y0 Z5\x00\n", {"tool_radius": 5}, "nul-byte"),
         (b"G21\nG0 X0 Y0 Z5 (\xff)\n", {"tool_radius": 5}, "encoding"),
@@ -356,10 +356,10 @@ def test_web_page(client):
     r = client.post(
         "/form",
         params={"csrf": csrf},
-        files={"file": ("bad.nc", b"G21\nG41 X1\n")},
+        files={"file": ("bad.nc", b"G21\nG0 X0 Y0 Z5\nG1 G41 D1 X1 F100\n")},  # an entry shorter than R 5
         data={"tool_radius": "5", "csrf": csrf},
     )
-    assert r.status_code == 422 and "cutter" in r.text
+    assert r.status_code == 422 and "compensation" in r.text
     # without the page's token, a form post is refused (another site cannot post it)
     r = client.post("/form", files={"file": ("path.nc", flat_zigzag_gcode())}, data={"tool_radius": "5"})
     assert r.status_code == 403 and "CSRF" in r.text

@@ -25,10 +25,14 @@ The programmed point is the tool tip unless the caller says it is the ball centr
 
 from __future__ import annotations
 
+from collections.abc import Iterable
+
+from service.errors import ParseError
 from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
 from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, strip_comments
 from service.toolpath.formats.interpreter import Reader
+from service.toolpath.formats.macros import ExpansionError, expand, needs_expansion
 from service.toolpath.formats.sinumerik import prepare
 from service.toolpath.formats.text import split_lines
 from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
@@ -55,6 +59,19 @@ def read_gcode(
     r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text), radii, text,
                work_offsets)  # fmt: skip
     lines = split_lines(text, limits, "gcode")
+    source: Iterable[tuple[int, str]] = enumerate(lines, start=1)
+    if not r.dialect.sinumerik and needs_expansion(text):  # variables, loops, subprograms: run first
+        source = expand(lines, len(text))
+    try:
+        return _read(r, source, len(lines), reference)
+    except ExpansionError as exc:  # the run's problem, after what the reader found before it
+        if r.issues.items:
+            raise ParseError((r.issues.items + exc.issues)[: limits.max_errors], "gcode") from None
+        raise
+
+
+def _read(r: Reader, source: Iterable[tuple[int, str]], n_lines: int, reference: str) -> Toolpath:
+    limits = r.limits
     issues = r.issues
     percent_open = percent_closed = False
     first_content = True
@@ -64,7 +81,7 @@ def read_gcode(
     path = r.path
     ax, ay, az = path.x.append, path.y.append, path.z.append
     arap, afeed, aline, abrk = path.rapid.append, path.feed.append, path.line.append, path.brk.append
-    for ln, raw in enumerate(lines, start=1):
+    for ln, raw in source:
         m = fast(raw)
         if (
             m is not None
@@ -167,7 +184,7 @@ def read_gcode(
             r.block(b)
         if prepared is not None and (prepared.call is not None or prepared.mcall_off or r.modal_call is not None):
             r.sinumerik_calls(ln, prepared, b is not None and b.has("XYZ"))
-    return r.finish(len(lines), percent_open, percent_closed, reference)
+    return r.finish(n_lines, percent_open, percent_closed, reference)
 
 
 # ---------------------------------------------------------------------------- writer

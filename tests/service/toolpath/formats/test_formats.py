@@ -141,10 +141,10 @@ GCODE_REJECTS = [
     (G + "G10 L2 P2 X10 R30\n", "transform", 3),  # a rotated system
     (G + "G54.1 P49 X1\n", "work-offset", 3),
     (G + "O1000\n", "subprogram", 3),
-    (G + "M98 P100\n", "subprogram", 3),
+    (G + "M98 P100\n", "subprogram-missing", 3),  # O100 is not in the file
     (G + "M99\n", "subprogram", 3),
-    (G + "#1=5\n", "variable", 3),
-    (G + "G1 X#1\n", "missing-number", 3),
+    (G + "G1 X#1 F100\n", "variable-undefined", 3),  # #1 never set
+    (G + "G1 X#1\n", "variable-undefined", 3),
     (G + "G1 A10\n", "rotary-axis", 3),
     (G + "G1 X1 B5\n", "rotary-axis", 3),
     (G + "G1 C5\n", "rotary-axis", 3),

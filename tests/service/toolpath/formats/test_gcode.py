@@ -123,7 +123,7 @@ def test_program_numbers_and_where_an_o_word_is_refused():
     assert read("O0000(T)\nG21 G90\nG0 X0 Y0 Z5\n").program == "0000 (T)"
     assert read(":1234 (PROGRAM)\nG21 G90\nG0 X0 Y0 Z5\n").program == "1234 (PROGRAM)"
     assert refused("G21 G90\nG0 X0 Y0 Z5\nO2000\n")[0].code == "subprogram"
-    assert refused("G21 G90\nG0 X0 Y0 Z5\nM98 P2000\n")[0].code == "subprogram"
+    assert refused("G21 G90\nG0 X0 Y0 Z5\nM98 P2000\n")[0].code == "subprogram-missing"
 
 
 def test_a_rotary_axis_held_at_zero_is_the_setup_and_one_that_moves_is_refused():
