@@ -51,6 +51,7 @@ def prepare(
         dialect=req.dialect,
         radii=compensation_radii(req),
         work_offsets=req.work_offsets,
+        ijk=req.ijk,
     )
     resolve_tools(path, req, data)
     if path.tools:

@@ -228,6 +228,11 @@ class CheckRequest:
     comp_wear: float = param(
         0.0, "mm added to every G41/G42 radius (the D register's wear; negative: a smaller radius)", ge=-5, le=5
     )
+    ijk: Literal["start", "end", "absolute"] | None = param(
+        None,
+        "G-code arcs: what I J K are measured from before any G90.1/G91.1 — start (RS274, the default), end "
+        "(posts for controls that measure them from the end point) or absolute (the centre itself)",
+    )
     work_offsets: str | None = param(
         None,
         "JSON: where the zero of each work offset a G-code program selects is, in the part's coordinates, mm: "

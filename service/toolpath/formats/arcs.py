@@ -83,11 +83,12 @@ def arc_points(
     tol: float,
     turns: int = 0,
     reserve: Reserve | None = None,
+    from_end: bool = False,
 ) -> tuple[list[list[float]] | None, tuple[str, str, str] | None]:
     """The chord points of a G2/G3 block (words in file units, start and end in mm; `turns` full
     turns first; `reserve` told their number first), or None and the problem: (code, the letters
     it is about, message)."""
-    centre, full, problem = arc_centre(words, start, end, plane, ccw, arc_absolute, scale)
+    centre, full, problem = arc_centre(words, start, end, plane, ccw, arc_absolute, scale, from_end)
     if centre is None:
         return None, problem
     return arc_chords(start, end, centre, PLANES[plane], ccw, bool(full), tol, turns, reserve), None
@@ -98,9 +99,10 @@ Problem = tuple[str, str, str]  # (code, the letters it is about, message)
 
 def arc_centre(
     words: dict[str, float], start: list[float], end: list[float], plane: int, ccw: bool, arc_absolute: bool,
-    scale: float,
+    scale: float, from_end: bool = False,
 ) -> tuple[tuple[float, float], bool, None] | tuple[None, None, Problem]:  # fmt: skip
-    """A G2/G3 block's centre in the plane's axes and whether it is a whole turn, or the problem."""
+    """A G2/G3 block's centre in the plane's axes and whether it is a whole turn, or the problem.
+    `from_end`: I J K are offsets from the arc's end (posts for controls that measure them so)."""
     axes = PLANES[plane]
     a, bb, _ = axes
     name = {170: "G17", 180: "G18", 190: "G19"}[plane]
@@ -134,18 +136,22 @@ def arc_centre(
         return (ma - side * h * db / d, mb + side * h * da / d), False, None
     oa = words.get(OFFSET_LETTER[a], 0.0) * scale
     ob = words.get(OFFSET_LETTER[bb], 0.0) * scale
-    centre = (oa, ob) if arc_absolute else (start[a] + oa, start[bb] + ob)
+    base = end if from_end else start
+    centre = (oa, ob) if arc_absolute else (base[a] + oa, base[bb] + ob)
     r0 = math.hypot(start[a] - centre[0], start[bb] - centre[1])
     r1 = math.hypot(end[a] - centre[0], end[bb] - centre[1])
     if r0 < 1e-9:
         return None, None, ("arc-radius", "IJK", "arc centre at its start point (radius zero)")
     if _differ(r0, r1):
         # say what the post must have meant, when another reading of I J K fits
-        from_end = (end[a] + oa, end[bb] + ob)
+        other = (start[a] + oa, start[bb] + ob) if from_end else (end[a] + oa, end[bb] + ob)
         if not arc_absolute and _fits(start, end, (oa, ob), a, bb):
-            hint = ": the offsets fit as an absolute centre (the program needs G90.1)"
-        elif _fits(start, end, from_end, a, bb):
-            hint = ": I J K fit as offsets from the end point, where this post measures them (RS274 measures from the start)"
+            hint = ": the offsets fit as an absolute centre (the program needs G90.1, or give ijk=absolute)"
+        elif not arc_absolute and _fits(start, end, other, a, bb) and not from_end:
+            hint = (": I J K fit as offsets from the end point, where this post measures them (RS274 measures "
+                    "from the start): give ijk=end")  # fmt: skip
+        elif not arc_absolute and _fits(start, end, other, a, bb):
+            hint = ": I J K fit as offsets from the start point, as RS274 measures them: leave out ijk=end"
         else:
             hint = ""
         return (

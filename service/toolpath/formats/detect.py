@@ -15,6 +15,8 @@ from service.toolpath.formats.registry import ReadOptions, Units
 from service.toolpath.formats.text import decode
 from service.toolpath.model import DEFAULT_LIMITS, REFERENCES, Limits, Toolpath
 
+IJK = ("start", "end", "absolute")  # what G-code arc offsets are measured from
+
 APT_LINE = re.compile(
     r"^\s*(GOTO|FROM|CUTTER|TLDATA|UNITS|FEDRAT|CIRCLE|PARTNO|MULTAX|LOADTL|GODLTA|RAPID\s*$|FINI\s*$|\$\$)", re.I
 )
@@ -67,6 +69,7 @@ def read_toolpath(
     dialect: str | None = None,
     radii: CompRadii | None = None,
     work_offsets: str | None = None,
+    ijk: str | None = None,
 ) -> Toolpath:
     """Read a toolpath file (bytes as uploaded) strictly; raise ParseError with where and why.
 
@@ -77,6 +80,7 @@ def read_toolpath(
     dialect : the G-code dialect (formats.dialects), or None to detect it
     radii : where G-code's cutter compensation (G41/G42) takes its radius (formats.compensation)
     work_offsets : JSON, where G-code's work coordinate systems have their zero (formats.frames)
+    ijk : start, end or absolute: what G-code's arc offsets are measured from (default start)
     """
     if format is not None:
         registry.get(format)
@@ -85,6 +89,8 @@ def read_toolpath(
     if reference is not None and reference not in REFERENCES:
         raise ParameterError("reference", f"must be tip or center, got {reference!r}")
     offsets = parse_work_offsets(work_offsets)
+    if ijk is not None and ijk not in IJK:
+        raise ParameterError("ijk", f"must be one of {', '.join(IJK)}, got {ijk!r}")
     if dialect is not None and dialect not in DIALECTS:
         raise ParameterError("dialect", f"must be one of {', '.join(DIALECTS)}, got {dialect!r}")
     if not (MIN_CHORD_TOLERANCE <= chord_tolerance <= 1):
@@ -97,5 +103,5 @@ def read_toolpath(
     unit: Units | None = "inch" if units == "inch" else "mm" if units == "mm" else None
     name: DialectName | None = next((d for d in get_args(DialectName) if d == dialect), None)
     return registry.get(fmt).read(
-        text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name, radii, offsets)
+        text, ReadOptions(unit, reference, tool_radius, chord_tolerance, limits, name, radii, offsets, ijk or "start")
     )

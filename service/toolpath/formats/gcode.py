@@ -47,6 +47,7 @@ def read_gcode(
     dialect: str | None = None,
     radii: CompRadii | None = None,
     work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = (),
+    ijk: str = "start",
 ) -> Toolpath:
     """Read G-code text into a Toolpath (mm).
 
@@ -55,9 +56,11 @@ def read_gcode(
     radii : where cutter compensation (G41/G42) takes its radius besides the tool comments.
     work_offsets : ((system key, (x, y, z) mm), …) (service.toolpath.formats.frames): where the
         zero of each work coordinate system the program selects is, in the part's coordinates.
+    ijk : what an arc's I J K are measured from before any G90.1/G91.1: "start" (RS274), "end"
+        (posts for controls that measure them from the end point), or "absolute" (the centre).
     """
     r = Reader(units, DIALECTS[dialect or detect_dialect(text)], chord_tolerance, limits, len(text), radii, text,
-               work_offsets)  # fmt: skip
+               work_offsets, ijk)  # fmt: skip
     lines = split_lines(text, limits, "gcode")
     source: Iterable[tuple[int, str]] = enumerate(lines, start=1)
     if not r.dialect.sinumerik and needs_expansion(text):  # variables, loops, subprograms: run first

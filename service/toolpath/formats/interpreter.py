@@ -53,7 +53,8 @@ class Reader:
 
     def __init__(self, units: str | None, dialect: Dialect, chord_tolerance: float, limits: Limits, size: int = 0,
                  radii: CompRadii | None = None, text: str = "",
-                 work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = ()):  # fmt: skip
+                 work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = (),
+                 ijk: str = "start"):  # fmt: skip
         self.units, self.dialect, self.tol, self.limits = units, dialect, chord_tolerance, limits
         self.issues = Issues(limits)
         self.path = PathBuilder(limits, size)
@@ -62,7 +63,8 @@ class Reader:
         self.all_known = False
         self.motion: int | None = None
         self.base_motion: int | None = None  # the last of G0 G1 G2 G3: what G80 returns to on Fanuc
-        self.absolute, self.arc_absolute = True, False
+        self.absolute, self.arc_absolute = True, ijk == "absolute"  # G90.1 / G91.1 switch it
+        self.ijk_from_end = ijk == "end"  # the post measures I J K from the arc's end
         self.plane = 170
         self.file_units: str | None = None
         self.scale: float | None = None
@@ -783,7 +785,17 @@ class Reader:
         words, scale = self._arc_words(b), self.scale or 1.0
         room = self._reserve(b.ln, b.col("IJKR"), "this arc")
         pts, problem = arc_points(
-            words, self.pos, end, self.plane, ccw, self.arc_absolute, scale, self.tol, b.turns, room
+            words,
+            self.pos,
+            end,
+            self.plane,
+            ccw,
+            self.arc_absolute,
+            scale,
+            self.tol,
+            b.turns,
+            room,
+            self.ijk_from_end,
         )
         if problem is not None:
             code, letters, msg = problem
@@ -883,7 +895,7 @@ class Reader:
                     self.issues.add(b.ln, col, "compensation-on", "TURN= with cutter compensation on")
                     return
                 centre, full, problem = arc_centre(self._arc_words(b), self.pos, target, self.plane, motion == 30,
-                                                   self.arc_absolute, self.scale or 1.0)  # fmt: skip
+                                                   self.arc_absolute, self.scale or 1.0, self.ijk_from_end)  # fmt: skip
                 if centre is None:
                     assert problem is not None
                     self.issues.add(b.ln, b.col(problem[1]), problem[0], problem[2])

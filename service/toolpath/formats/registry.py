@@ -34,6 +34,7 @@ class ReadOptions:
     dialect: DialectName | None = None  # G-code: detected from the file when None
     radii: CompRadii | None = None  # G-code: where G41/G42 take their radius besides the tool comments
     work_offsets: tuple[tuple[int, tuple[float, float, float]], ...] = ()  # G-code: G55… zeros (formats.frames)
+    ijk: str = "start"  # G-code: what I J K are measured from (start, end, absolute)
 
 
 @dataclass(frozen=True)
@@ -55,7 +56,15 @@ FORMATS: dict[str, Format] = {
             "text/x-gcode",
             "nc",
             lambda t, o: read_gcode(
-                t, o.units, o.reference or "tip", o.chord_tolerance, o.limits, o.dialect, o.radii, o.work_offsets
+                t,
+                o.units,
+                o.reference or "tip",
+                o.chord_tolerance,
+                o.limits,
+                o.dialect,
+                o.radii,
+                o.work_offsets,
+                o.ijk,
             ),
             write_gcode,
         ),

@@ -344,3 +344,20 @@ def test_an_arc_whose_centre_disagrees_says_which_reading_fits():
     assert from_end.code == "arc-radius-mismatch" and "from the end point" in from_end.message
     centre_abs = refused("G21 G90\nG0 X15 Y5 Z0\nG2 X5 Y-5 I5 J5 F100\n")[0]  # an absolute centre without G90.1
     assert "G90.1" in centre_abs.message
+
+
+@pytest.mark.parametrize(
+    "centre, ijk",
+    [("I-10 J0", "start"), ("I0 J-10", "end"), ("I0 J0", "absolute")],  # the centre (0, 0) three ways
+)
+def test_arc_centres_are_measured_from_where_the_post_measures_them(centre, ijk):
+    """A quarter circle from (10, 0) to (0, 10) about the origin, its centre written from the
+    start (RS274), from the end point, or as the centre itself: the same arc when the request
+    says which; without it, the message names the parameter that fixes it."""
+    prog = f"G21 G90\nG0 X10 Y0 Z0\nG3 X0 Y10 {centre} F100\n"
+    same = read("G21 G90\nG0 X10 Y0 Z0\nG3 X0 Y10 I-10 J0 F100\n").points
+    got = read_toolpath(prog.encode(), format="gcode", ijk=ijk).points
+    assert len(got) > 10 and np.abs(got - same).max() < 1e-12
+    if ijk == "end":
+        issue = refused(prog)[0]
+        assert issue.code == "arc-radius-mismatch" and "give ijk=end" in issue.message
