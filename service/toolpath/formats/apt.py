@@ -58,7 +58,6 @@ IGNORED = frozenset(
 )
 FREE_TEXT = ("PARTNO", "PPRINT", "$$")  # records whose rest is free text, with or without /
 REJECTED = {
-    "CUTCOM": ("cutter-compensation", "cutter compensation (CUTCOM) is not supported: send the compensated CL path"),
     "TRACUT": ("transform", "TRACUT transforms the path: not supported"),
     "COPY": ("transform", "COPY repeats the path under a transform: not supported"),
     "INDEX": ("transform", "INDEX/COPY is not supported"),
@@ -170,8 +169,15 @@ def read_apt(
     tool_radius: float | None = None,
     chord_tolerance: float = 0.001,
     limits: Limits = DEFAULT_LIMITS,
+    cutter_comp: str | None = None,
+    comp_wear: float = 0.0,
 ) -> Toolpath:
+    """cutter_comp: what CUTCOM/LEFT|RIGHT means here — "wear": the CL points are the tool's
+    path already and the control adds its wear only (`comp_wear` must be 0: no wear is
+    simulated); else refused, naming the choice."""
     issues: list[ParseIssue] = []
+    said: list[str] = []  # warnings met on the way
+    cutcom_said = False
     lines = split_lines(text, limits, "apt")
     path = PathBuilder(limits, len(text))
 
@@ -367,6 +373,24 @@ def read_apt(
             continue
         if major == "CUTCOM" and [a.upper() for a in rec.args] == ["OFF"]:
             continue  # the compensation's end: nothing to refuse
+        if major == "CUTCOM" and cutter_comp == "wear" and comp_wear == 0.0:
+            if not cutcom_said:
+                said.append(f"line {rec.line}: CUTCOM taken as the wear only (cutter_comp=wear): the CL points are "
+                                "the tool's path")  # fmt: skip
+                cutcom_said = True
+            continue
+        if major == "CUTCOM":
+            why = (
+                "comp_wear with CUTCOM is not simulated on an APT file"
+                if cutter_comp == "wear"
+                else "CUTCOM/"
+                + ",".join(rec.args)[:20]
+                + ": the control's offset of a contour is not simulated for APT "
+                "yet; if the CL points are the tool's path already (the CAM's computer compensation, CUTCOM for the "
+                "wear), give cutter_comp=wear"
+            )
+            err(rec, "cutter-compensation", why)
+            continue
         if major in REJECTED:
             err(rec, *REJECTED[major])
             continue
@@ -526,7 +550,7 @@ def read_apt(
         raise ParseError(issues, "apt")
     if len(path) == 0:
         raise ParseError([ParseIssue(max(1, len(lines)), 1, "no-motion", "the file has no GOTO or FROM")], "apt")
-    warnings = []
+    warnings = said
     if blind_pecks is not None:
         warnings.append(
             f"line {blind_pecks}: a pecking cycle without its peck depth: each hole taken as one feed to "

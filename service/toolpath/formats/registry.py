@@ -81,7 +81,16 @@ FORMATS: dict[str, Format] = {
             "APT CLDATA source",
             "text/plain",
             "aptsource",
-            lambda t, o: read_apt(t, o.units, o.reference or "tip", o.tool_radius, o.chord_tolerance, o.limits),
+            lambda t, o: read_apt(
+                t,
+                o.units,
+                o.reference or "tip",
+                o.tool_radius,
+                o.chord_tolerance,
+                o.limits,
+                o.radii.mode if o.radii else None,
+                o.radii.wear if o.radii else 0.0,
+            ),  # fmt: skip
             write_apt,
         ),
         Format(

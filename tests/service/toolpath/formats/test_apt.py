@@ -11,6 +11,7 @@ from scipy.optimize import minimize_scalar
 
 from service.errors import ParseError
 from service.toolpath.formats import read_toolpath
+from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.splines import clamped_knots, curve_point, spline_chords
 
 NX_HEAD = (
@@ -205,7 +206,7 @@ def test_cycle_on_resumes_and_a_deep_cycle_without_pecks_is_one_feed_said_so():
         ("CYCLE/ON\n", "canned-cycle", 4),
         ("CYCLE/OFF,NOW\n", "canned-cycle", 4),
         ("CYCLE/DRILL,FEDTO,5,RAPTO,2\nCIRCLE/0,0,0,0,0,1,5\nGOTO/5,0,0\n", "canned-cycle", 5),
-        ("CUTCOM/LEFT\nGOTO/1,0,0\nCUTCOM/OFF\n", "cutter-compensation", 4),
+        ("CUTCOM/LEFT\nGOTO/1,0,0\nCUTCOM/OFF\n", "cutter-compensation", 4),  # contour or tool path? said how to say
     ],
 )
 def test_what_a_cycle_refuses(records, code, line):
@@ -258,3 +259,20 @@ def test_a_path_in_a_machine_frame_is_read_where_the_part_is(angle, origin):
     assert len(part) == len(machine)
     np.testing.assert_allclose(machine.points, part.points, atol=1e-9)
     assert (machine.rapid == part.rapid).all()
+
+
+def test_cutcom_as_the_wear_only_keeps_the_cl_points_and_says_so():
+    """CUTCOM/LEFT over CL points that are the tool's path already (the CAM's own compensation,
+    CUTCOM for the control's wear): with cutter_comp=wear the path is the points, with a warning;
+    without it the refusal names that choice."""
+    text = (
+        "UNITS/MM\nCUTTER/10\nFROM/0,0,10\nGOTO/0,0,0\nCUTCOM/LEFT\nGOTO/10,0,0\nGOTO/10,10,0\nCUTCOM/OFF\nGOTO/0,0,0\n"
+    )
+    with pytest.raises(ParseError) as e:
+        read_toolpath(text.encode(), format="apt")
+    assert e.value.issues[0].code == "cutter-compensation" and "cutter_comp=wear" in e.value.issues[0].message
+    tp = read_toolpath(text.encode(), format="apt", radii=CompRadii(mode="wear"))
+    assert tp.points.tolist() == [[0, 0, 10], [0, 0, 0], [10, 0, 0], [10, 10, 0], [0, 0, 0]]
+    assert any("CUTCOM taken as the wear only" in w for w in tp.warnings)
+    with pytest.raises(ParseError):  # a wear the check would have to simulate
+        read_toolpath(text.encode(), format="apt", radii=CompRadii(mode="wear", wear=0.05))
