@@ -13,10 +13,55 @@ def _line_col(data: bytes, offset: int) -> tuple[int, int]:
     return line, offset - start + 1
 
 
+ACCEPTED = "G-code, Heidenhain conversational, APT CLDATA, or JSON or CSV CL points"
+_MAGIC = (
+    (b"\x89PNG\r\n\x1a\n", "a PNG image"),
+    (b"\xff\xd8\xff", "a JPEG image"),
+    (b"GIF8", "a GIF image"),
+    (b"%PDF-", "a PDF document"),
+    (b"PK\x03\x04", "a zip archive (programs in a zip go to POST /v1/batches), or a 3MF mesh, an Office document"),
+    (b"\x1f\x8b", "a gzip archive"),
+    (b"7z\xbc\xaf\x27\x1c", "a 7-Zip archive"),
+    (b"Rar!", "a RAR archive"),
+    (b"\xd0\xcf\x11\xe0", "an old Office document"),
+    (b"ISO-10303-21", "a STEP model (a part goes to POST /v1/parts, or millcert check --part)"),
+)
+
+
+def file_kind(data: bytes) -> str | None:
+    """What an upload is when it is a kind of file no toolpath is: an image, a document, an
+    archive, a mesh (STL, OBJ), a CAD model (STEP, IGES, DXF); None otherwise."""
+    head = data[:4096]
+    for magic, kind in _MAGIC:
+        if head.startswith(magic) or (magic == b"ISO-10303-21" and head.lstrip().startswith(magic)):
+            return kind
+    if len(data) >= 84 and len(data) == 84 + 50 * int.from_bytes(data[80:84], "little") and b"\x00" in head:
+        return "a binary STL mesh (a triangulated surface, not a toolpath)"
+    text = head.decode("latin-1").lstrip()
+    low = text.lower()
+    if low.startswith("solid") and "facet normal" in low:
+        return "an ASCII STL mesh (a triangulated surface, not a toolpath)"
+    lines = [ln.strip() for ln in text.splitlines() if ln.strip() and not ln.startswith("#")]
+    if sum(ln.startswith("v ") for ln in lines) >= 3 and any(ln.startswith("f ") for ln in lines):
+        return "an OBJ mesh (a triangulated surface, not a toolpath)"
+    if low.startswith("0\nsection") or low.startswith("0\r\nsection"):
+        return "a DXF drawing"
+    first = text.split("\n", 1)[0].rstrip("\r")
+    if len(first) == 80 and first[72] == "S" and first[73:].strip().isdigit():
+        return "an IGES model"
+    return None
+
+
 def decode(data: bytes | str, limits: Limits, fmt: str) -> str:
-    """UTF-8 text of an upload, or a ParseError saying where it is not text."""
+    """UTF-8 text of an upload, or a ParseError saying where it is not text (or what it is,
+    when it is an image, an archive, a mesh, a model)."""
     if isinstance(data, str):
         data = data.encode("utf-8", "surrogatepass")
+    kind = file_kind(data)
+    if kind is not None:
+        raise ParseError(
+            [ParseIssue(1, 1, "not-a-toolpath", f"the file is {kind}, not a toolpath: send {ACCEPTED}")], fmt
+        )
     if len(data) > limits.max_bytes:
         raise LimitError("max_bytes", f"the file has {len(data)} bytes, more than the limit of {limits.max_bytes}")
     nul = data.find(b"\x00")

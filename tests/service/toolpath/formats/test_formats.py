@@ -468,3 +468,32 @@ def test_any_bytes_parse_or_raise_our_parse_error(data, fmt, units, dialect):
         assert e.issues and all(i.line >= 1 and i.column >= 1 for i in e.issues)
     else:
         assert np.isfinite(tp.points).all() and len(tp) > 0
+
+
+def _binary_stl() -> bytes:
+    tri = b"\x00" * 48 + b"\x00\x00"
+    return b"binary stl".ljust(80, b" ") + (2).to_bytes(4, "little") + tri * 2
+
+
+@pytest.mark.parametrize(
+    "data, kind",
+    [
+        (b"\x89PNG\r\n\x1a\n" + b"\x00" * 40, "a PNG image"),
+        (b"\xff\xd8\xff\xe0" + b"\x00" * 40, "a JPEG image"),
+        (b"%PDF-1.7\n%\xe2\xe3\n1 0 obj\n", "a PDF document"),
+        (b"PK\x03\x04" + b"\x00" * 40, "a zip archive"),
+        (b"\x1f\x8b\x08\x00" + b"\x00" * 20, "a gzip archive"),
+        (b"ISO-10303-21;\nHEADER;\nFILE_DESCRIPTION(('part'),'2;1');\n", "a STEP model"),
+        (b"solid part\n facet normal 0 0 1\n  outer loop\n", "an ASCII STL mesh"),
+        (_binary_stl(), "a binary STL mesh"),
+        (b"# obj\nv 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n", "an OBJ mesh"),
+        (b"0\nSECTION\n2\nHEADER\n", "a DXF drawing"),
+    ],
+)
+def test_a_file_that_is_no_toolpath_is_named_for_what_it_is(data, kind):
+    """An image, a document, an archive, a mesh or a CAD model sent as a toolpath: named, with the
+    formats accepted — not a NUL byte at a column of line 1."""
+    with pytest.raises(ParseError) as e:
+        read_toolpath(data)
+    issue = e.value.issues[0]
+    assert issue.code == "not-a-toolpath" and kind in issue.message and "G-code" in issue.message
