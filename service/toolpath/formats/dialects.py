@@ -133,6 +133,7 @@ G_GROUP = {
     611: "path_control",
     640: "path_control",
     940: "feed_mode",
+    680: "rotation",
     690: "rotation",
     500: "scaling",
     980: "cycle_return",
@@ -155,7 +156,6 @@ G_GROUP = {
 SETTINGS_ONLY = frozenset({51, 1870, 1030})  # machining-mode settings: no geometry (a warning)
 G_REJECT = {
     440: ("tool-length-offset", "a negative tool length offset (G44) is not supported: use G43"),
-    680: ("transform", "coordinate rotation (G68) is not supported"),
     510: ("transform", "scaling (G51) is not supported"),
     930: ("inverse-time", "inverse-time feed (G93) is not supported"),
     950: ("unsupported-code", "feed per revolution (G95) is not supported"),

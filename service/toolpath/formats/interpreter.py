@@ -88,6 +88,8 @@ class Reader:
         self.shift = [0.0, 0.0, 0.0]  # G92 / G52 (LinuxCNC keeps both in one register), mm
         self.shift_on = True  # G92.2 suspends the shift, G92.3 restores it
         self.offsets_used: dict[str, int] = {}  # systems and shifts the program used -> first line
+        # G68: (centre x, y in the work system, cos, sin): program XY turned about it into the work system
+        self.rot: tuple[float, float, float, float] | None = None
         self.framed = False  # a frame or a modal call is on: the fast path (which knows neither) stands aside
         self.modal_call: SinumerikCycle | None = None  # Sinumerik MCALL CYCLE8x(…): drills after each move
         self.t_selected: int | None = None  # T: the tool made ready
@@ -306,6 +308,8 @@ class Reader:
             return
         if "coordinate_system" in groups and not self._system(b, groups["coordinate_system"]):
             return
+        if "rotation" in groups and not self._rotation(b, groups["rotation"]):
+            return
         motion_code = groups.get("motion")
         if motion_code is not None or groups.get("cycle_cancel") == 800:
             new = None if motion_code in (None, 800) else motion_code
@@ -386,7 +390,12 @@ class Reader:
         stands aside while a frame, a modal call or compensation is on."""
         work, shift = self.work[self.system], self.shift if self.shift_on else [0.0, 0.0, 0.0]
         self.frame = [work[k] + shift[k] + self.trans[k] for k in range(3)]
-        self.framed = self.frame != [0.0, 0.0, 0.0] or self.modal_call is not None or self.comp is not None
+        self.framed = (
+            self.frame != [0.0, 0.0, 0.0]
+            or self.modal_call is not None
+            or self.comp is not None
+            or self.rot is not None
+        )
 
     def _drill(self, ln: int, call: SinumerikCycle) -> None:
         if self.plane != 170:
@@ -529,6 +538,8 @@ class Reader:
         coordinates through the programmable frame, Sinumerik's TRANS)."""
         self._units_known(b)
         default = self.absolute if incremental is None else not incremental
+        if self.rot is not None and b.has("XY"):
+            return self._rotated_target(b, default)
         target, tknown = list(self.pos), list(self.known)
         scale = self.scale or 1.0
         max_abs = self.limits.max_abs_coordinate
@@ -554,6 +565,90 @@ class Reader:
                     )
                     return None
         return target, tknown
+
+    def _part_xy(self, px: float, py: float) -> tuple[float, float]:
+        """Program XY (mm, the work system's, before G68) where they are in the part."""
+        assert self.rot is not None
+        cx, cy, c, s = self.rot
+        return (self.frame[0] + cx + c * (px - cx) - s * (py - cy), self.frame[1] + cy + s * (px - cx) + c * (py - cy))
+
+    def _program_xy(self, x: float, y: float) -> tuple[float, float]:
+        """A part position in program XY (the inverse of _part_xy)."""
+        assert self.rot is not None
+        cx, cy, c, s = self.rot
+        qx, qy = x - self.frame[0] - cx, y - self.frame[1] - cy
+        return (cx + c * qx + s * qy, cy - s * qx + c * qy)
+
+    def _rotated_target(self, b: Block, absolute: bool) -> tuple[list[float], list[bool]] | None:
+        """The target of a block under G68: its words in the turned program frame (an axis not
+        named keeps its program coordinate, not its part one), turned into the part's."""
+        scale, max_abs = self.scale or 1.0, self.limits.max_abs_coordinate
+        known = self.known[0] and self.known[1]
+        prog: list[float | None] = list(self._program_xy(self.pos[0], self.pos[1])) if known else [None, None]
+        for k, letter in enumerate("XY"):
+            if letter in b.words:
+                v = b.words[letter] * scale
+                here = prog[k]
+                if {"abs": True, "inc": False}.get(b.per_word.get(letter, ""), absolute):
+                    prog[k] = v
+                elif here is not None:
+                    prog[k] = here + v
+                else:
+                    prog[k] = None
+        px, py = prog
+        if px is None or py is None:  # both are needed to turn either
+            self.issues.add(b.ln, b.col("XY"), "position-unknown", "a move under G68 from an unknown X Y position")
+            return None
+        x, y = self._part_xy(px, py)
+        target, tknown = [x, y, self.pos[2]], [True, True, self.known[2]]
+        if "Z" in b.words:
+            v = b.words["Z"] * scale
+            if {"abs": True, "inc": False}.get(b.per_word.get("Z", ""), absolute):
+                target[2], tknown[2] = v + self.frame[2], True
+            elif self.known[2]:
+                target[2] = self.pos[2] + v
+            else:
+                self.issues.add(b.ln, b.col("Z"), "position-unknown", "incremental Z from an unknown position")
+                return None
+        for k, letter in enumerate(AXES):
+            if abs(target[k]) > max_abs:
+                self.issues.add(b.ln, b.col(letter), "coordinate-range",
+                                f"{letter} = {target[k]:g} mm is outside +-{max_abs:g} mm")  # fmt: skip
+                return None
+        return target, tknown
+
+    def _rotation(self, b: Block, code: int) -> bool:
+        """G68 X Y R: the program's XY turned by R degrees about X Y (the work system's; the
+        tool's position when they are not given); G69 back. False: the block is done (G68's X Y
+        are its centre, not a move)."""
+        if code == 690:
+            self.rot = None
+            self._reframe()
+            return True
+        col = b.gcol(code)
+        if self.plane != 170 or self.dialect.sinumerik or not self.absolute:
+            why = "in the G17 plane and G90 only" if not self.dialect.sinumerik else "not a Sinumerik code (ROT)"
+            self.issues.add(b.ln, col, "transform", f"G68 rotation is accepted {why}")
+            return False
+        if "R" not in b.words:
+            self.issues.add(b.ln, col, "transform", "G68 needs its angle R (degrees)")
+            return False
+        self._units_known(b)
+        scale = self.scale or 1.0
+        if self.rot is not None:  # a new centre is in the work system: the old rotation first undone
+            here = self._program_xy(self.pos[0], self.pos[1])
+        else:
+            here = (self.pos[0] - self.frame[0], self.pos[1] - self.frame[1])
+        if not all(a in b.words for a in "XY") and not (self.known[0] and self.known[1]):
+            self.issues.add(b.ln, col, "position-unknown", "G68 without its centre X Y, from an unknown position")
+            return False
+        cx = b.words["X"] * scale if "X" in b.words else here[0]
+        cy = b.words["Y"] * scale if "Y" in b.words else here[1]
+        a = math.radians(b.words["R"])
+        self.rot = (cx, cy, math.cos(a), math.sin(a))
+        self.offsets_used.setdefault(f"G68 R{b.words['R']:g} (line {b.ln})", b.ln)
+        self._reframe()
+        return False
 
     def _reserve(self, ln: int, col: int, what: str) -> Callable[[int], None]:
         """What an expansion at this block asks before it makes its points (PathBuilder.reserve)."""
@@ -746,7 +841,14 @@ class Reader:
         xy = {k: v for k, v in words.items() if k in "XY"}
         for _ in range(int(repeats)):
             x, y = self.pos[0], self.pos[1]
-            if self.absolute:
+            if self.rot is not None:  # the hole's X Y in the turned program frame
+                px, py = self._program_xy(x, y)
+                if self.absolute:
+                    px, py = xy.get("X", px / scale) * scale, xy.get("Y", py / scale) * scale
+                else:
+                    px, py = px + xy.get("X", 0.0) * scale, py + xy.get("Y", 0.0) * scale
+                x, y = self._part_xy(px, py)
+            elif self.absolute:
                 x = xy["X"] * scale + self.frame[0] if "X" in xy else x
                 y = xy["Y"] * scale + self.frame[1] if "Y" in xy else y
             else:
@@ -774,6 +876,16 @@ class Reader:
                     words[letter] = (words[letter] * scale + self.frame[k] - self.pos[k]) / scale
                 elif mode == "inc" and self.arc_absolute:
                     words[letter] = (self.pos[k] + words[letter] * scale) / scale
+        if self.rot is not None and ("I" in words or "J" in words):  # G68: the centre turned with the program
+            words = dict(words)
+            i, j = words.get("I", 0.0), words.get("J", 0.0)
+            if self.arc_absolute:
+                ci, cj = self._part_xy(i * scale, j * scale)
+                words["I"], words["J"] = ci / scale, cj / scale
+            else:
+                _, _, c, s = self.rot
+                words["I"], words["J"] = c * i - s * j, s * i + c * j
+            return words
         if self.arc_absolute and self.frame != [0.0, 0.0, 0.0]:  # G90.1: an absolute centre, through the frame
             words = dict(words)
             for k, letter in enumerate("IJK"):

@@ -135,7 +135,7 @@ GCODE_REJECTS = [
     (G + "G42 X1\n", "compensation-radius", 3),  # no tool in the spindle
     (G + "G87 X1 Y1 Z-1 R1\n", "canned-cycle", 3),
     (G + "G83 X1\n", "canned-cycle", 3),
-    (G + "G68 X0 Y0 R45\n", "transform", 3),
+    (G + "G68 X0 Y0\n", "transform", 3),  # a rotation with no angle
     (G + "G51 X0 Y0 P2\n", "transform", 3),
     (G + "G52\n", "transform", 3),  # a shift of nothing
     (G + "G10 L2 P2 X10 R30\n", "transform", 3),  # a rotated system
