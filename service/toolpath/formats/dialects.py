@@ -34,19 +34,20 @@ class Dialect:
     sinumerik: bool = False  # the Sinumerik pre-pass (formats.sinumerik) runs on each block
 
 
+FANUC_MODES = frozenset({51, 50, 80, 150, 501})  # Fanuc's mode words without geometry (SETTINGS_ONLY)
 # G70/G700 inch, G71/G710 mm, G642/G641 continuous path, G60 exact stop, G500 (no settable frame)
 SINUMERIK_ALIASES = {700: 200, 7000: 200, 710: 210, 7100: 210, 6420: 640, 6410: 640, 600: 610, 5000: 540}
 
 DIALECTS: dict[str, Dialect] = {
     d.name: d
     for d in (
-        Dialect("fanuc", "Fanuc and Fanuc-style posts", "cycle_cancel", "K", frozenset({51})),
+        Dialect("fanuc", "Fanuc and Fanuc-style posts", "cycle_cancel", "K", frozenset(FANUC_MODES)),
         Dialect(
             "haas",
             "Haas (Fanuc-style; G187 smoothing, G103 look-ahead)",
             "cycle_cancel",
             "K",
-            frozenset({51, 1870, 1030}),
+            frozenset(FANUC_MODES | {1870, 1030}),
         ),
         Dialect("mach3", "Mach3 / Mach4", "cycle_cancel", "L"),
         Dialect(
@@ -150,11 +151,19 @@ G_GROUP = {
     923: "non_modal",
     100: "non_modal",
     51: "smoothing",
+    50: "high_speed",
+    80: "look_ahead",
+    150: "polar",
+    501: "mirror",
     1870: "smoothing",
     1030: "look_ahead",
 }
-SETTINGS_ONLY = frozenset({51, 1870, 1030})  # machining-mode settings: no geometry (a warning)
+# machining-mode settings: no geometry (a warning): Fanuc's G5.1 Q (AI contour), G5 P (HPCC),
+# G8 P (look-ahead), G15 (polar coordinates off), G50.1 (mirror image off); Haas's G187, G103
+SETTINGS_ONLY = frozenset({51, 50, 80, 150, 501, 1870, 1030})
 G_REJECT = {
+    160: ("transform", "polar coordinates (G16) are not supported"),
+    511: ("transform", "programmable mirror image (G51.1) is not supported"),
     440: ("tool-length-offset", "a negative tool length offset (G44) is not supported: use G43"),
     510: ("transform", "scaling (G51) is not supported"),
     930: ("inverse-time", "inverse-time feed (G93) is not supported"),

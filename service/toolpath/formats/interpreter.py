@@ -310,6 +310,8 @@ class Reader:
             return
         if "rotation" in groups and not self._rotation(b, groups["rotation"]):
             return
+        if "mirror" in groups:  # G50.1 X… Y…: the mirror image cancelled on the axes named, no move
+            return
         motion_code = groups.get("motion")
         if motion_code is not None or groups.get("cycle_cancel") == 800:
             new = None if motion_code in (None, 800) else motion_code
@@ -325,6 +327,8 @@ class Reader:
         if "P" in words and not (
             groups.get("path_control") == 640
             or groups.get("smoothing") == 1870
+            or "high_speed" in groups
+            or "look_ahead" in groups
             or self.motion in CYCLES
             or groups.get("coordinate_system") == EXTENDED
         ):

@@ -361,3 +361,21 @@ def test_arc_centres_are_measured_from_where_the_post_measures_them(centre, ijk)
     if ijk == "end":
         issue = refused(prog)[0]
         assert issue.code == "arc-radius-mismatch" and "give ijk=end" in issue.message
+
+
+@pytest.mark.parametrize("mode", ["G05 P10000", "G05 P0", "G08 P1", "G05.1 Q1", "G15", "G50.1 X0 Y0"])
+def test_fanucs_mode_words_are_settings_named_in_a_warning(mode):
+    """High-speed and look-ahead modes, polar and mirror cancels: no geometry on a Fanuc (the
+    warning names them); G50.1's axis words are its own, not a move."""
+    tp = read(f"G21 G90\nG0 X0 Y0 Z5\n{mode}\nG1 X1 F100\n", dialect="fanuc")
+    assert tp.points.tolist() == [[0, 0, 5], [1, 0, 5]]
+    assert "taken as machine settings without geometry" in tp.warnings[-1]
+    assert (
+        refused(f"G21 G90\nG0 X0 Y0 Z5\n{mode}\n", dialect="linuxcnc")[0].code == "unsupported-code"
+        or mode == "G05.1 Q1"
+    )
+
+
+@pytest.mark.parametrize("mode, code", [("G16", "transform"), ("G51.1 X0", "transform")])
+def test_polar_coordinates_and_mirroring_are_refused(mode, code):
+    assert refused(f"G21 G90\nG0 X0 Y0 Z5\n{mode}\n")[0].code == code
