@@ -98,9 +98,6 @@ class Compensator:
         self.entered = False
         self.held: Segment | None = None  # the last XY move, its end not yet final
         self.after: list[Segment] = []  # Z-only moves since it, at its end's XY
-        self.first_entry: tuple[int, tuple[float, float]] | None = (
-            None  # (line, entry direction): for the dialect's warning
-        )
         self.entry_turn: float | None = None  # the angle between the entry and the move after it
         self._next_ccw = False  # the sense of the arc being joined
 
@@ -135,7 +132,6 @@ class Compensator:
                 )
             here = self.tool_position(start)
             self.entered = True
-            self.first_entry = (ln, t)
             seg = Segment(here, self._offset(end, t), rapid, feed, ln, corner=(end[0], end[1]), tangent=t)
             self._hold(seg)
             return
@@ -169,7 +165,6 @@ class Compensator:
             k = -((ax * ax + ay * ay) - (bx * bx + by * by)) / denom
             c = (centre[0] + k * ux, centre[1] + k * uy)
             self.entered = True
-            self.first_entry = (ln, t_start)
             seg = Segment(here, e, False, feed, ln, centre=c, ccw=ccw, corner=(end[0], end[1]), tangent=t_end,
                           radius=math.hypot(e[0] - c[0], e[1] - c[1]))  # fmt: skip
             self._hold(seg)
