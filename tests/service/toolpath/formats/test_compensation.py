@@ -6,8 +6,6 @@ exactly the tool-centre path written out by hand. The radius comes from where a 
 it: D n is tool n (the request's table, the post's tool comment, the request's one tool)."""
 
 import math
-import re
-import shutil
 
 import numpy as np
 import pytest
@@ -15,10 +13,7 @@ import pytest
 from service.errors import ParseError
 from service.toolpath.formats import read_toolpath
 from service.toolpath.formats.compensation import CompRadii
-from tests.helpers.processes import run
-
-RS274 = shutil.which("rs274")
-needs_rs274 = pytest.mark.skipif(RS274 is None, reason="no rs274 (apt-get install linuxcnc-uspace)")
+from tests.helpers.rs274 import canonical, needs_rs274
 
 DIAMETER = 10.0  # mm: T1 of the tool table, and the request's one tool
 # rs274's standalone tool table is in inches: T1 of 10 mm
@@ -71,22 +66,8 @@ def numbered(body: str, head: str = HEAD) -> str:
 def rs274(program: str, tmp_path) -> tuple[list[tuple], str]:
     """rs274's canonical moves, each (kind, end xyz, centre xy or None, rotation), and its
     message when it stopped at a block (else "")."""
-    (tmp_path / "tool.tbl").write_text(TOOL_TABLE)
-    (tmp_path / "p.ngc").write_text(program)
-    out = run([RS274, "-t", str(tmp_path / "tool.tbl"), "-g", str(tmp_path / "p.ngc")], timeout=60)
-    moves = []
-    for line in out.stdout.splitlines():
-        m = re.search(r"\b(STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED)\((.*)\)", line)
-        if not m:
-            continue
-        v = [float(x) for x in m.group(2).split(",")]
-        if m.group(1) == "ARC_FEED":
-            moves.append(("arc", np.array([v[0], v[1], v[5]]), (v[2], v[3]), int(v[4])))
-        else:
-            moves.append(("line", np.array(v[:3]), None, 0))
-    text = out.stdout + out.stderr
-    stopped = next((ln for ln in text.splitlines() if ln and ln[0].isupper() and not ln.startswith("N")), "")
-    return moves, stopped
+    moves, stopped = canonical(program, tmp_path, TOOL_TABLE)
+    return [(m.kind, m.end, m.centre, m.rotation) for m in moves], stopped
 
 
 TOL = 5.01e-5 * math.sqrt(2) + 1e-9  # rs274 prints 4 decimals of a mm

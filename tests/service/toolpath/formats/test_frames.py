@@ -5,18 +5,13 @@ part's frame, where ours are; and a program through offsets reads exactly as its
 out by hand in the part's coordinates."""
 
 import json
-import re
-import shutil
 
 import numpy as np
 import pytest
 
 from service.errors import ParameterError, ParseError
 from service.toolpath.formats import read_toolpath
-from tests.helpers.processes import run
-
-RS274 = shutil.which("rs274")
-needs_rs274 = pytest.mark.skipif(RS274 is None, reason="no rs274 (apt-get install linuxcnc-uspace)")
+from tests.helpers.rs274 import canonical, needs_rs274
 
 OFFSETS = {"G55": [100.0, 50.0, -10.0], "G59.1": [-30.0, 20.0, 0.0]}
 # the request's offsets as the file would set them on a LinuxCNC control (P2 is G55, P7 G59.1)
@@ -54,26 +49,10 @@ FILE_PROGRAM = PROGRAM.replace("G80\n", "G80\n" + SET_IN_FILE, 1)
 
 
 def machine_moves(program: str, tmp_path) -> np.ndarray:
-    """rs274's move ends in the part's frame: each printed position plus the G5x and G92
-    offsets announced before it."""
-    (tmp_path / "p.ngc").write_text(program)
-    out = run([RS274, "-g", str(tmp_path / "p.ngc")], timeout=60)
-    g5x, g92, ends = np.zeros(3), np.zeros(3), []
-    for line in out.stdout.splitlines():
-        m = re.search(r"\b(SET_G5X_OFFSET|SET_G92_OFFSET|STRAIGHT_TRAVERSE|STRAIGHT_FEED|ARC_FEED)\((.*)\)", line)
-        if not m:
-            continue
-        v = [float(x) for x in m.group(2).split(",")]
-        if m.group(1) == "SET_G5X_OFFSET":
-            g5x = np.array(v[1:4])
-        elif m.group(1) == "SET_G92_OFFSET":
-            g92 = np.array(v[:3])
-        elif m.group(1) == "ARC_FEED":
-            ends.append(np.array([v[0], v[1], v[5]]) + g5x + g92)
-        else:
-            ends.append(np.array(v[:3]) + g5x + g92)
-    assert not [ln for ln in out.stderr.splitlines() if ln.strip() not in ("", "executing")], out.stderr
-    return np.array(ends)
+    """rs274's move ends in the part's frame."""
+    moves, stopped = canonical(program, tmp_path)
+    assert not stopped, stopped
+    return np.array([m.end for m in moves])
 
 
 @needs_rs274

@@ -4,19 +4,13 @@ M98/M99, G65 and Haas M97 against the same moves written out by hand; and every 
 cannot run (a recursion, an endless loop, a division by zero, a variable never set, a
 subprogram the file does not hold) refused with its line and column, before any move."""
 
-import re
-import shutil
-
 import numpy as np
 import pytest
 
 from service.errors import LimitError, ParseError
 from service.toolpath.formats import read_toolpath
 from service.toolpath.formats.macros import needs_expansion
-from tests.helpers.processes import run
-
-RS274 = shutil.which("rs274")
-needs_rs274 = pytest.mark.skipif(RS274 is None, reason="no rs274 (apt-get install linuxcnc-uspace)")
+from tests.helpers.rs274 import canonical, needs_rs274
 
 LINUXCNC = """%
 o<square> sub
@@ -63,14 +57,9 @@ M2
 
 
 def rs274_ends(program: str, tmp_path) -> np.ndarray:
-    (tmp_path / "p.ngc").write_text(program)
-    out = run([RS274, "-g", str(tmp_path / "p.ngc")], timeout=60)
-    assert "executing" in out.stderr + out.stdout
-    ends = []
-    for m in re.finditer(r"\b(STRAIGHT_FEED|STRAIGHT_TRAVERSE|ARC_FEED)\((.*)\)", out.stdout):
-        v = [float(x) for x in m.group(2).split(",")]
-        ends.append([v[0], v[1], v[5]] if m.group(1) == "ARC_FEED" else v[:3])
-    return np.array(ends)
+    moves, stopped = canonical(program, tmp_path)
+    assert not stopped, stopped
+    return np.array([m.end for m in moves])
 
 
 @needs_rs274
