@@ -316,8 +316,8 @@ def compile_expression(text: str, col0: int = 0) -> Expr:
 @dataclass(slots=True)
 class Stmt:
     ln: int
-    kind: str  # "block", "assign", "goto", "if_goto", "if_then", "while", "end", "call", "return",
-    #            "o" (a LinuxCNC o-word), "program" (an O header), "stop"
+    kind: str  # "block", "assign", "goto", "if_goto", "if_then", "while", "end", "do",
+    #            "o" (a LinuxCNC o-word), "program" (an O header)
     text: str = ""
     parts: list = field(default_factory=list)  # a block: literal strings and (Expr) values
     expr: Expr | None = None
@@ -325,7 +325,6 @@ class Stmt:
     arg: int | str | None = None  # WHILE/END identifier, o-word number, program number
     word: str = ""  # o-word keyword
     args: list = field(default_factory=list)  # call arguments (Exprs) or (letter, Expr)
-    count: Expr | None = None  # M98 L
     then: Stmt | None = None
     col: int = 1
     label: int | None = None  # its N number
