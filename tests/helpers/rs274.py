@@ -54,3 +54,10 @@ def canonical(program: str, tmp_path, tool_table: str | None = None) -> tuple[li
     text = out.stdout + out.stderr
     stopped = next((ln for ln in text.splitlines() if ln and ln[0].isupper() and not ln.startswith("N")), "")
     return moves, stopped
+
+
+def canonical_ends(program: str, tmp_path) -> np.ndarray:
+    """The ends of rs274's moves (part frame, mm) of a program it runs to its end."""
+    moves, stopped = canonical(program, tmp_path)
+    assert not stopped, stopped
+    return np.array([m.end for m in moves])

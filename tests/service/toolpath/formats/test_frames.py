@@ -11,7 +11,7 @@ import pytest
 
 from service.errors import ParameterError, ParseError
 from service.toolpath.formats import read_toolpath
-from tests.helpers.rs274 import canonical, needs_rs274
+from tests.helpers.rs274 import canonical_ends, needs_rs274
 
 OFFSETS = {"G55": [100.0, 50.0, -10.0], "G59.1": [-30.0, 20.0, 0.0]}
 # the request's offsets as the file would set them on a LinuxCNC control (P2 is G55, P7 G59.1)
@@ -48,16 +48,9 @@ M2
 FILE_PROGRAM = PROGRAM.replace("G80\n", "G80\n" + SET_IN_FILE, 1)
 
 
-def machine_moves(program: str, tmp_path) -> np.ndarray:
-    """rs274's move ends in the part's frame."""
-    moves, stopped = canonical(program, tmp_path)
-    assert not stopped, stopped
-    return np.array([m.end for m in moves])
-
-
 @needs_rs274
 def test_offsets_and_shifts_place_the_path_where_rs274_does(tmp_path):
-    theirs = machine_moves(FILE_PROGRAM, tmp_path)
+    theirs = canonical_ends(FILE_PROGRAM, tmp_path)
     path = read_toolpath(PROGRAM.encode(), format="gcode", dialect="linuxcnc", work_offsets=json.dumps(OFFSETS))
     ours = path.points
     k = 0
@@ -72,7 +65,7 @@ def test_offsets_and_shifts_place_the_path_where_rs274_does(tmp_path):
 
 @needs_rs274
 def test_offsets_set_in_the_file_need_none_in_the_request(tmp_path):
-    theirs = machine_moves(FILE_PROGRAM, tmp_path)
+    theirs = canonical_ends(FILE_PROGRAM, tmp_path)
     ours = read_toolpath(FILE_PROGRAM.encode(), format="gcode", dialect="linuxcnc").points
     assert np.abs(ours[-1] - theirs[-1]).max() <= 5.01e-5 and len(ours) > len(theirs)
 

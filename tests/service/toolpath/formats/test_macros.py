@@ -10,7 +10,7 @@ import pytest
 from service.errors import LimitError, ParseError
 from service.toolpath.formats import read_toolpath
 from service.toolpath.formats.macros import needs_expansion
-from tests.helpers.rs274 import canonical, needs_rs274
+from tests.helpers.rs274 import canonical_ends, needs_rs274
 
 LINUXCNC = """%
 o<square> sub
@@ -56,15 +56,9 @@ M2
 """
 
 
-def rs274_ends(program: str, tmp_path) -> np.ndarray:
-    moves, stopped = canonical(program, tmp_path)
-    assert not stopped, stopped
-    return np.array([m.end for m in moves])
-
-
 @needs_rs274
 def test_linuxcnc_subs_loops_and_parameters_run_as_rs274_runs_them(tmp_path):
-    theirs = rs274_ends(LINUXCNC, tmp_path)
+    theirs = canonical_ends(LINUXCNC, tmp_path)
     path = read_toolpath(LINUXCNC.encode(), format="gcode", dialect="linuxcnc")
     k = 0
     for end in theirs:  # each move's end among our points, in order (ours has the arc's chords too)
