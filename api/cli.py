@@ -258,7 +258,10 @@ def _serve(args: argparse.Namespace) -> int:
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     mode = "tokens required" if has_tokens else "open: no tokens, loopback only"
     print(
-        f"millcert: serving on http://{settings.host}:{settings.port} ({mode}; data in {settings.data_dir.resolve()})"
+        f"millcert: serving on http://{settings.host}:{settings.port} ({mode}; data in {settings.data_dir.resolve()})\n"
+        "millcert: the page answers now; the workers prepare the part and the kernels (seconds when "
+        "`millcert prepare` has run; the log and /readyz say how far)",
+        flush=True,
     )
     GuardedH11Protocol.header_timeout_s = settings.header_timeout_s
     GuardedH11Protocol.idle_timeout_s = settings.idle_timeout_s

@@ -26,18 +26,29 @@ class TaskFailed(Exception):
 async def kept_or_made(pool: WorkerPool, settings: Settings, args: dict, task: Task, what: str) -> bytes:
     """A download kept in the data folder's parts/ under a key of `args` (and the version):
     read at once, or made first by a worker with `task` (its id replaced by the key)."""
+    key = key_of(args)
+    data = await kept_file(settings, args)
+    if data is not None:
+        return data
+    await made_by_worker(pool, settings, Task(task.kind, key, task.tenant, task.payload), what)
+    made: bytes = await run_in_threadpool((settings.data_dir / "parts" / key).read_bytes)
+    return made
+
+
+def key_of(args: dict) -> str:
+    """The name a download of `args` is kept under (its parameters and the version)."""
     from service import __version__
 
-    key = hashlib.sha256(json.dumps({"v": __version__, **args}, sort_keys=True).encode()).hexdigest()[:24]
-    kept = settings.data_dir / "parts" / key
+    return hashlib.sha256(json.dumps({"v": __version__, **args}, sort_keys=True).encode()).hexdigest()[:24]
+
+
+async def kept_file(settings: Settings, args: dict) -> bytes | None:
+    """The download of `args` if it is kept already, else None (nothing is made)."""
     try:
-        data: bytes = await run_in_threadpool(kept.read_bytes)
+        data: bytes = await run_in_threadpool((settings.data_dir / "parts" / key_of(args)).read_bytes)
         return data
     except FileNotFoundError:
-        pass
-    await made_by_worker(pool, settings, Task(task.kind, key, task.tenant, task.payload), what)
-    made: bytes = await run_in_threadpool(kept.read_bytes)
-    return made
+        return None
 
 
 async def made_by_worker(pool: WorkerPool, settings: Settings, task: Task, what: str) -> None:

@@ -26,7 +26,16 @@ async def readyz(pool: PoolDep) -> JSONResponse:
             503, "Not ready", f"storage: {pool.storage_error}", "storage", headers={"Retry-After": "10"}
         )
     if not pool.ready:
+        preparing = pool.preparing()
         return problems.problem(
-            503, "Not ready", "the worker processes are still starting", headers={"Retry-After": "2"}
+            503, "Not ready", preparing_text(preparing), headers={"Retry-After": "2"}, preparing=preparing
         )
     return JSONResponse({"status": "ready", "workers": len(pool.workers), "jobs": pool.busy()})
+
+
+def preparing_text(preparing: list[dict]) -> str:
+    """What the workers are preparing, in a sentence (the slowest first: what the wait is for)."""
+    if not preparing:
+        return "the worker processes are starting"
+    w = max(preparing, key=lambda p: p["since_start_s"])
+    return f"preparing: {w['stage']} ({w['for_s']:.0f} s; started {w['since_start_s']:.0f} s ago)"

@@ -21,10 +21,11 @@ from api import problems
 from api.auth import CSRF_COOKIE, SESSION_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
+from api.routes.ops import preparing_text
 from api.routes.parts import described
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import staged_upload, submit, validated_query
-from api.routes.testpart import part_file
+from api.routes.testpart import part_file_if_ready
 from api.routes.toolpaths import generate_file, toolpath_response
 from api.schemas import ToolpathBody
 from api.tasks import TaskFailed
@@ -54,11 +55,14 @@ async def index(request: Request, store: StoreDep) -> HTMLResponse:
     if caller is None:
         return render(request, "signin.html", {"failed": bool(request.cookies.get(SESSION_COOKIE))})
     recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
-    fm = json.loads(await part_file(request, "feature_map", 5.0))
+    fm = await part_file_if_ready(request, "feature_map", 5.0)
     parts = await run_in_threadpool(_part_rows, Parts(store), caller.sees)
     chosen = request.query_params.get("part", "")
-    return render(request, "index.html", {"reports": recs, "total": total, "features": fm["features"],
-                                          "parts": parts, "chosen": chosen, "version": __version__})  # fmt: skip
+    pool = request.app.state.pool
+    preparing = None if pool.ready else preparing_text(pool.preparing())
+    return render(request, "index.html", {"reports": recs, "total": total, "parts": parts, "chosen": chosen,
+                                          "features": json.loads(fm)["features"] if fm else None,
+                                          "preparing": preparing, "version": __version__})  # fmt: skip
 
 
 def _part_rows(parts: Parts, sees: str | None) -> list[dict]:
@@ -214,7 +218,7 @@ async def plan_form(request: Request, report_id: ReportPath, settings: SettingsD
         spacing = float(fields.get("spacing") or default.spacing)
         tip = float(fields.get("tip_diameter") or default.tip_diameter)
         params = PlanParams(spacing=spacing, tip_diameter=tip, shaft_diameter=min(default.shaft_diameter, 0.7 * tip))
-        doc = await new_plan(request, report_id, params, settings, caller)
+        doc = await new_plan(request, report_id, params, caller)
     except ValueError as exc:
         if isinstance(exc, MillcertError):
             return await _error_page(request, exc)

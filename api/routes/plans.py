@@ -18,9 +18,9 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api.auth import Caller, Reader, Submission
 from api.deps import PoolDep, SettingsDep
 from api.params import model_of
+from api.prefer import PreferHeader, wait_of
 from api.routes.reports import ReportId, finished
 from api.schemas import PROBLEM
-from api.settings import Settings
 from api.uploads import read_body
 from api.views import record
 from cad.layout import TestPartParams
@@ -77,6 +77,8 @@ def _plan_json(doc: dict) -> dict[str, Any]:
     "/v1/reports/{report_id}/probe-plans",
     status_code=201,
     summary="A CMM probe plan from the report's CL points (DMIS program and CSV)",
+    description="Answers at once, 202 with the plan being made; with `Prefer: wait=N` it is waited for up "
+    "to N seconds and answered 201.",
     responses={201: {"description": "the plan"}, 202: {"description": "being made: follow Location"}, 404: PROBLEM},
 )
 async def create_plan(
@@ -85,15 +87,18 @@ async def create_plan(
     settings: SettingsDep,
     caller: Submission,
     body: PlanBody | None = None,  # type: ignore[valid-type]
+    prefer: PreferHeader = None,
 ) -> JSONResponse:
     params = PlanParams(**(body.model_dump(exclude_none=True) if body else {}))  # type: ignore[attr-defined]
-    doc = await new_plan(request, report_id, params, settings, caller)
+    wait = wait_of(prefer, settings)
+    doc = await new_plan(request, report_id, params, caller, wait.seconds)
     code = 201 if doc["status"] not in ACTIVE else 202
-    return JSONResponse(_plan_json(doc), status_code=code, headers={"Location": f"/v1/probe-plans/{doc['id']}"})
+    headers = {"Location": f"/v1/probe-plans/{doc['id']}", **wait.headers()}
+    return JSONResponse(_plan_json(doc), status_code=code, headers=headers)
 
 
-async def new_plan(request: Request, report_id: str, params: PlanParams, settings: Settings, caller: Caller) -> dict:
-    """A plan of a done report, made by a worker (waited for up to the sync timeout)."""
+async def new_plan(request: Request, report_id: str, params: PlanParams, caller: Caller, wait_s: float = 0.0) -> dict:
+    """A plan of a done report, made by a worker (waited for up to `wait_s`)."""
     store: Store = request.app.state.store
     pool: WorkerPool = request.app.state.pool
     rec = await run_in_threadpool(record, store, report_id, caller.sees)
@@ -118,7 +123,7 @@ async def new_plan(request: Request, report_id: str, params: PlanParams, setting
     except BaseException:
         pool.release(slot)
         raise
-    await finished(pool.submit(Task("plan", pid, caller.tenant), slot), settings.sync_timeout_s)
+    await finished(pool.submit(Task("plan", pid, caller.tenant), slot), wait_s)
     doc: dict = await run_in_threadpool(plan_item, plans, pool, caller, pid)
     return doc
 
@@ -185,7 +190,15 @@ class MeasureQuery(BaseModel):
     "/v1/probe-plans/{plan_id}/measurements",
     status_code=201,
     summary="Measured results (DMIS or CSV) against a plan: the three-way split",
-    responses={201: {"description": "the measurement report"}, 404: PROBLEM, 413: PROBLEM, 422: PROBLEM},
+    description="Answers at once, 202 with the measurement being split; with `Prefer: wait=N` it is waited "
+    "for up to N seconds and answered 201.",
+    responses={
+        201: {"description": "the measurement report"},
+        202: {"description": "being split: follow Location"},
+        404: PROBLEM,
+        413: PROBLEM,
+        422: PROBLEM,
+    },
     openapi_extra={"requestBody": {"required": True, "content": {"text/plain": {"schema": {"type": "string"}}}}},
 )
 async def create_measurement(
@@ -195,21 +208,25 @@ async def create_measurement(
     pool: PoolDep,
     settings: SettingsDep,
     caller: Submission,
+    prefer: PreferHeader = None,
 ) -> JSONResponse:
     data = await read_body(request, settings.max_upload_bytes)
-    mid = await new_measurement(request, plan_id, data, q, caller)
+    wait = wait_of(prefer, settings)
+    mid = await new_measurement(request, plan_id, data, q, caller, wait.seconds)
+    doc = await run_in_threadpool(measurement_json, _plans(request), pool, caller, plan_id, mid)
     return JSONResponse(
-        await run_in_threadpool(measurement_json, _plans(request), pool, caller, plan_id, mid),
-        status_code=201,
-        headers={"Location": f"/v1/probe-plans/{plan_id}/measurements/{mid}"},
+        doc,
+        status_code=201 if doc["status"] not in ACTIVE else 202,
+        headers={"Location": f"/v1/probe-plans/{plan_id}/measurements/{mid}", **wait.headers()},
     )
 
 
-async def new_measurement(request: Request, plan_id: str, data: bytes, q: MeasureQuery, caller: Caller) -> str:
+async def new_measurement(
+    request: Request, plan_id: str, data: bytes, q: MeasureQuery, caller: Caller, wait_s: float = 0.0
+) -> str:
     """Measured results against a plan: read strictly now (422 with the line, nothing stored),
-    then split by a worker (waited for up to the sync timeout); the measurement's id."""
+    then split by a worker (waited for up to `wait_s`); the measurement's id."""
     pool: WorkerPool = request.app.state.pool
-    settings: Settings = request.app.state.settings
     plans = _plans(request)
     doc = await run_in_threadpool(plan_item, plans, pool, caller, plan_id)
     if doc["status"] != "done":
@@ -227,9 +244,7 @@ async def new_measurement(request: Request, plan_id: str, data: bytes, q: Measur
     except BaseException:
         pool.release(slot)
         raise
-    await finished(
-        pool.submit(Task("measure", mid, caller.tenant, {"plan_id": plan_id}), slot), settings.sync_timeout_s
-    )
+    await finished(pool.submit(Task("measure", mid, caller.tenant, {"plan_id": plan_id}), slot), wait_s)
     return mid
 
 

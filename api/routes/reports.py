@@ -23,6 +23,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 
 from api.auth import Caller, Reader, Submission, Submitter
 from api.deps import AllLimits, LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
+from api.prefer import PreferHeader, wait_of
 from api.rendering import report_page
 from api.routes.parts import model_of
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
@@ -150,9 +151,10 @@ async def submit(
     settings: Settings,
     limits: AllLimits,
     caller: Caller,
+    wait_s: float = 0.0,
 ) -> JobRecord:
     """The stored job of a staged upload (folder, file name): read by a reader process, then
-    made a job whole (done already when it was small). Raises BusyError when there is no room
+    made a job whole (and waited for up to `wait_s` when it is small). Raises BusyError when there is no room
     (the queue's slot is taken before any reading), StorageError when the store is full, and the
     reader's refusal of the file. The stage is gone after, whatever happened."""
     folder, filename = staged
@@ -172,8 +174,8 @@ async def submit(
     finally:
         await run_in_threadpool(shutil.rmtree, folder, True)  # (renamed away when it became a job)
     fut = pool.submit(Task("check", rid, caller.tenant), slot)
-    if is_small(read, settings):
-        await finished(fut, settings.sync_timeout_s)
+    if wait_s > 0 and is_small(read, settings):
+        await finished(fut, wait_s)
     return await run_in_threadpool(record, store, rid, caller.sees)
 
 
@@ -182,9 +184,10 @@ async def submit(
     status_code=201,
     summary="Check a toolpath against the test part, or a part of yours (part=<id>)",
     description="The body is the toolpath file itself (G-code, APT CLDATA, JSON or CSV CL points), or a "
-    "multipart form with a `file` part and the parameters as fields. Small jobs answer 201 with "
-    "the report; large ones 202 with a job whose `Location` can be followed (polling, or the "
-    "server-sent events at `/v1/reports/{id}/events`).",
+    "multipart form with a `file` part and the parameters as fields. It answers at once, 202 with "
+    "the job: follow its `Location` (polling, or the server-sent events at `/v1/reports/{id}/events`). "
+    "With `Prefer: wait=N` (RFC 7240) a small job is waited for up to N seconds and answered 201 "
+    "with the report.",
     responses={
         201: {"model": ReportOut, "description": "the report"},
         202: {"model": JobOut, "description": "accepted: follow Location"},
@@ -216,6 +219,7 @@ async def create_report(
     pool: PoolDep,
     readers: ReadersDep,
     caller: Submission,
+    prefer: PreferHeader = None,
 ) -> JSONResponse:
     req = CheckRequest(**q.model_dump())
     folder, filename, fields = await staged_upload(request, store, pool, settings)
@@ -225,8 +229,9 @@ async def create_report(
     except BaseException:
         await run_in_threadpool(shutil.rmtree, folder, True)
         raise
-    rec = await submit(store, pool, readers, (folder, filename), req, settings, limits, caller)
-    headers = {"Location": f"/v1/reports/{rec.id}"}
+    wait = wait_of(prefer, settings)
+    rec = await submit(store, pool, readers, (folder, filename), req, settings, limits, caller, wait.seconds)
+    headers = {"Location": f"/v1/reports/{rec.id}", **wait.headers()}
     if rec.status == "done":
         return JSONResponse(await run_in_threadpool(full_report, store, rec), status_code=201, headers=headers)
     return JSONResponse(job_json(rec), status_code=202, headers=headers)

@@ -3,7 +3,10 @@ each made once by a worker of the pool and kept in the data folder."""
 
 from __future__ import annotations
 
+import asyncio
 import json
+import logging
+from collections.abc import Awaitable
 from typing import Annotated
 
 from fastapi import APIRouter, Query, Request
@@ -11,11 +14,12 @@ from fastapi.responses import Response
 
 from api.schemas import PROBLEM
 from api.settings import Settings
-from api.tasks import kept_or_made
+from api.tasks import kept_file, kept_or_made, key_of
 from cad.layout import MAX_TOOL_RADIUS, MIN_TOOL_RADIUS
 from service.runtime.jobs import Task, WorkerPool
 
 router = APIRouter(prefix="/v1/testpart", tags=["test part"])
+log = logging.getLogger("millcert.api")
 
 ToolRadius = Annotated[
     float,
@@ -37,6 +41,33 @@ async def part_file(
     settings: Settings = request.app.state.settings
     args = {"what": what, "tool_radius": float(tool_radius), "tolerance": float(tolerance), "angle": float(angle)}
     return await kept_or_made(pool, settings, args, Task("part", "", "", args), "part")
+
+
+_MAKING: set[asyncio.Task] = set()  # downloads asked for while the workers prepare (held: not collected)
+
+
+async def part_file_if_ready(request: Request, what: str, tool_radius: float) -> bytes | None:
+    """The download if it is kept or a worker is ready to make it; None while the workers are
+    still preparing, and then it is made in the background for the next ask (a page answers at
+    once on a cold start instead of waiting for the part and the kernels)."""
+    pool: WorkerPool = request.app.state.pool
+    if pool.ready:
+        return await part_file(request, what, tool_radius)
+    args = {"what": what, "tool_radius": float(tool_radius), "tolerance": 0.01, "angle": 5.0}
+    data = await kept_file(request.app.state.settings, args)
+    if data is None and pool.active(key_of(args)) is None:
+        task = asyncio.create_task(_quietly(part_file(request, what, tool_radius)))
+        _MAKING.add(task)
+        task.add_done_callback(_MAKING.discard)
+    return data
+
+
+async def _quietly(making: Awaitable[bytes]) -> None:
+    """A background download: its failure is the next ask's to report (it makes it again)."""
+    try:
+        await making
+    except Exception as exc:  # noqa: BLE001 — nobody waits for it; logged, and asked again later
+        log.info("the test part's download could not be made ahead: %s", exc)
 
 
 def _download(data: bytes, media: str, name: str) -> Response:

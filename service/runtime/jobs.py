@@ -109,12 +109,13 @@ def _worker_main(
     except OSError:
         pass
     # what a worker computes with, imported here: the API process never loads the part's kernels
+    conn.send(("preparing", None, "loading OpenCascade and the checking code"))
     from service.runtime.work import nominal_cache, run_task, warm_up
 
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(name)s[%(process)d]: %(message)s")
     store = Store(Path(data_dir), database_url)
     cache = nominal_cache(Path(nominal_cache_dir) if nominal_cache_dir else store.root / "cache" / "nominal")
-    warm_up()
+    warm_up(lambda stage: conn.send(("preparing", None, stage)))
     engine = None
     if dask_scheduler:  # connected at the first check (a scheduler down now is that check's failure)
         from service.check.engines import DaskTiles
@@ -158,6 +159,8 @@ class _Worker:
         self.proc.start()
         child.close()
         self.ready = False
+        self.stage = "starting its process"  # what it prepares until ready
+        self.stage_since = self.born = time.time()
         self.task: Task | None = None
         self.started = 0.0  # when the task (a batch: its current check) started
         self.item: str | None = None  # a batch's check in progress
@@ -231,6 +234,15 @@ class WorkerPool:
     @property
     def ready(self) -> bool:
         return any(w.ready for w in self.workers)
+
+    def preparing(self) -> list[dict[str, Any]]:
+        """What each worker not yet ready is doing, and for how long (s)."""
+        now = time.time()
+        return [
+            {"worker": i, "stage": w.stage, "for_s": round(now - w.stage_since, 1), "since_start_s": round(now - w.born, 1)}
+            for i, w in enumerate(self.workers)
+            if not w.ready
+        ]
 
     def busy(self) -> int:
         with self.lock:
@@ -338,7 +350,12 @@ class WorkerPool:
         while w.conn.poll():
             kind, task_id, error = w.conn.recv()
             if kind == "ready":
+                first = not self.ready
                 w.ready = True
+                log.info("worker %d ready (%.1f s)%s", w.proc.pid, time.time() - w.born, ": checks run" * first)
+            elif kind == "preparing":
+                w.stage, w.stage_since = error, time.time()
+                log.info("worker %d: %s", w.proc.pid, error)
             elif kind == "item" and w.task is not None and w.task.id == task_id:
                 w.item, w.started = error, time.time()  # a batch's next check: its own time limit
             elif kind == "finished" and w.task is not None and w.task.id == task_id:

@@ -339,10 +339,14 @@ def compile_kernels(say: Callable[[str], None] | None = None) -> None:
     part.nominal_reference(np.linspace(20.0, 30.0, 3), np.linspace(60.0, 70.0, 3))
 
 
-def warm_up() -> None:
+def warm_up(say: Callable[[str], None] | None = None) -> None:
     """Build the default part and run a tiny check, so that numba's kernels are compiled (or
-    loaded from their cache) before the first job: the first job is then as fast as the rest."""
+    loaded from their cache) before the first job: the first job is then as fast as the rest.
+    `say` hears each stage as it starts (what /readyz and the index page show meanwhile)."""
+    tell = say or (lambda _: None)
+    tell("building the test part's B-rep and its exact faces")
     part = nominal_part()
+    tell("loading the numeric kernels (compiled once by `millcert prepare`; minutes if they are not)")
     pts = np.array([[1.0, 1.0, 0.0], [4.0, 1.0, 0.0], [4.0, 2.0, 0.0]])
     path = Toolpath(pts, np.zeros(3, bool), np.full(3, np.nan), np.arange(1, 4), np.zeros(3, bool), reference="tip")
     summarize(run_check(path, CheckParams(5.0, grid_step=1.0, window=(0, 0, 6, 4)), part))  # the tally's kernel too

@@ -15,7 +15,7 @@ from tests.helpers.cli import make_token, millcert
 from tests.helpers.faults import long_job, status_of, wait_for
 from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
 from tests.helpers.processes import end_with_parent, run
-from tests.helpers.server import csrf_of, free_port
+from tests.helpers.server import WAIT, csrf_of, free_port
 
 # its module-scoped fixtures are built once: every test of the module on one xdist worker
 pytestmark = pytest.mark.xdist_group("secured")
@@ -23,7 +23,7 @@ pytestmark = pytest.mark.xdist_group("secured")
 
 def client(s, token: str | None = None) -> httpx.Client:
     headers = {"Authorization": f"Bearer {token}"} if token else {}
-    return httpx.Client(base_url=s.url, timeout=120, headers=headers)
+    return httpx.Client(base_url=s.url, timeout=120, headers={**WAIT, **headers})
 
 
 def test_every_v1_call_needs_a_valid_token(secured):

@@ -3,9 +3,12 @@ G-code file, follow the progress, see the verdict and the map."""
 
 import os
 import shutil
+import signal
 
+import httpx
 import pytest
 
+from tests.helpers.faults import wait_for
 from tests.helpers.http import flat_zigzag_gcode
 
 # its module-scoped fixtures are built once: every test of the module on one xdist worker
@@ -235,3 +238,35 @@ def test_add_a_part_from_the_page_and_check_against_it(server, browser, tmp_path
     assert "your part block.step" in page.inner_text("#against")  # the part it was against
     assert "dome" in page.content()  # its features
     page.screenshot(path=str(tmp_path / "part-report.png"), full_page=True)
+
+
+def test_a_cold_start_answers_at_once_and_says_what_it_prepares(servers, browser, tmp_path):
+    """The workers of a new server held (SIGSTOP) while they prepare: the page answers anyway,
+    says what they are doing as /readyz does, and once they run on, it reloads itself with the
+    test part's feature map."""
+    s = servers.new(tmp_path / "cold", workers=1).start(until="/healthz")
+    try:
+        workers = wait_for(s.children, timeout=60, every=0.02)
+        for pid in workers:
+            os.kill(pid, signal.SIGSTOP)
+        try:
+            r = httpx.get(s.url + "/readyz", timeout=10)
+            assert r.status_code == 503, "the worker was ready before it was held: nothing to see"
+            preparing = r.json()["preparing"]
+            assert preparing and r.json()["detail"].startswith("preparing: "), r.text
+            blocked = []
+            page = browser.new_page(viewport={"width": 1300, "height": 900})
+            page.on("console", lambda m: blocked.append(m.text) if "Content Security Policy" in m.text else None)
+            page.goto(s.url + "/", timeout=30_000)  # not waiting for a worker
+            banner = page.inner_text("#preparing")
+            assert "Starting up" in banner and preparing[0]["stage"] in banner, banner
+            assert "appears once the part is built" in page.inner_text("body")
+            page.screenshot(path=str(tmp_path / "cold.png"), full_page=True)
+        finally:
+            for pid in workers:
+                os.kill(pid, signal.SIGCONT)
+        page.wait_for_selector("text=normal.butterfly", timeout=180_000)  # reloaded by itself
+        assert page.locator("#preparing").count() == 0
+        assert not blocked, blocked
+    finally:
+        s.stop()

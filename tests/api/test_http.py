@@ -71,6 +71,27 @@ def test_bad_parameters_are_422_problems(client, path, params):
     assert body["detail"]
 
 
+def test_a_post_answers_at_once_unless_the_client_prefers_to_wait(client):
+    """RFC 7240: without Prefer (or with respond-async) the answer is 202 and the job to follow,
+    whatever its size; with wait=N a small job is answered 201 with its report, and the
+    preference applied is named."""
+    post = dict(params={"tool_radius": 5, "grid_step": 1}, content=flat_zigzag_gcode())
+    for prefer in (None, "respond-async", "wait=0", "handling=lenient", "wait=soon"):
+        r = client.post("/v1/reports", **post, headers={"Prefer": prefer} if prefer else {"Prefer": ""})
+        assert r.status_code == 202, (prefer, r.text)
+        job = JobOut.model_validate(r.json())
+        assert r.headers["location"] == job.links.self and job.links.events.endswith("/events")
+        assert "Prefer" in r.headers["vary"]
+        applied = r.headers.get("preference-applied")
+        assert applied == ("respond-async" if prefer in ("respond-async", "wait=0") else None), (prefer, applied)
+        assert wait_done(client, r.headers["location"])["status"] == "done"
+    r = client.post("/v1/reports", **post, headers={"Prefer": "respond-async, wait=30"})
+    assert r.status_code == 201 and r.json()["status"] == "done", r.text
+    assert r.headers["preference-applied"] == "wait=30"
+    r = client.post("/v1/reports", **post, headers={"Prefer": "wait=100000"})  # capped by the sync timeout
+    assert r.status_code == 201 and r.headers["preference-applied"] == "wait=120", r.headers
+
+
 def test_small_job_answers_201_with_the_report(client):
     r = client.post(
         "/v1/reports",

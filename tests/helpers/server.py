@@ -20,6 +20,8 @@ import httpx
 
 from tests.helpers.processes import end_with_parent, log_tail
 
+# what a client says to have a small job's report in the POST's answer (201) instead of a job (202)
+WAIT = {"Prefer": "wait=120"}
 READY_S = 240.0  # a cold start compiles numba's kernels once per machine: minutes, then seconds
 
 
@@ -43,9 +45,10 @@ class Server:
         self.url = f"http://127.0.0.1:{self.port}"
         self.log_path = self.data_dir.parent / f"server-{self.port}.log"
 
-    def start(self, timeout: float = READY_S) -> Server:
-        """Started and ready (/readyz 200), or stopped and RuntimeError saying why, with the end
-        of its log."""
+    def start(self, timeout: float = READY_S, until: str = "/readyz") -> Server:
+        """Started and ready (`until` answers 200: /readyz, or /healthz for a server whose
+        workers may still be preparing), or stopped and RuntimeError saying why, with the end of
+        its log."""
         self.data_dir.mkdir(parents=True, exist_ok=True)
         self.log = open(self.log_path, "ab")
         self.proc = subprocess.Popen(
@@ -63,7 +66,7 @@ class Server:
                     f"server exited with {self.proc.returncode} before it was ready:\n{log_tail(self.log_path)}"
                 )
             try:
-                r = httpx.get(self.url + "/readyz", timeout=2)
+                r = httpx.get(self.url + until, timeout=2)
                 if r.status_code == 200:
                     return self
                 why = r.text[:300]
@@ -72,7 +75,7 @@ class Server:
             time.sleep(wait)
             wait = min(wait * 1.5, 0.5)
         self.stop()
-        raise RuntimeError(f"server not ready within {timeout:.0f} s (/readyz: {why}):\n{log_tail(self.log_path)}")
+        raise RuntimeError(f"server not ready within {timeout:.0f} s ({until}: {why}):\n{log_tail(self.log_path)}")
 
     def alive(self) -> bool:
         return self.proc is not None and self.proc.poll() is None
@@ -115,7 +118,9 @@ class Server:
         return out
 
     def client(self, **kwargs) -> httpx.Client:
-        return httpx.Client(base_url=self.url, timeout=120, **kwargs)
+        """A client that waits for small jobs (Prefer: wait), as a pipeline that wants the report
+        in the answer does; headers= replaces that."""
+        return httpx.Client(base_url=self.url, timeout=120, **{"headers": WAIT, **kwargs})
 
 
 def _signal_group(pgid: int, sig: int) -> None:
