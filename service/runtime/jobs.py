@@ -239,10 +239,11 @@ class WorkerPool:
         """What each worker not yet ready is doing, and for how long (s)."""
         now = time.time()
         return [
-            {"worker": i, "stage": w.stage, "for_s": round(now - w.stage_since, 1), "since_start_s": round(now - w.born, 1)}
+            {"worker": i, "stage": w.stage, "for_s": round(now - w.stage_since, 1),
+             "since_start_s": round(now - w.born, 1)}
             for i, w in enumerate(self.workers)
             if not w.ready
-        ]
+        ]  # fmt: skip
 
     def busy(self) -> int:
         with self.lock:
