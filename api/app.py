@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api import problems
 from api.auth import OpenModeGuard
 from api.middleware import BodyLimit, SecurityHeaders
-from api.routes import batches, ops, pages, parts, plans, reports, testpart, toolpaths
+from api.routes import batches, docs, ops, pages, parts, plans, reports, testpart, toolpaths
 from api.schemas import COMPONENTS, PROBLEM
 from api.settings import get_settings
 from api.tasks import TaskFailed
@@ -80,14 +80,15 @@ def create_app() -> FastAPI:
     app = FastAPI(
         title="millcert",
         version=__version__,
-        summary="Certify free-form milling toolpaths against the exact test part of Thiebaut, Lartigue & Duc (1999).",
+        summary="Certify free-form milling toolpaths against the exact test part of Thiebaut, Lartigue & Duc (1999), "
+        "or against your own STEP model.",
         description="Deviations are signed distances to the exact B-rep faces: e > 0 is excess (material left), "
         "e < 0 a gouge. Errors are RFC 9457 problem+json; toolpath parse errors list line and column. "
         "With API tokens (`millcert token create`), every /v1 call needs `Authorization: Bearer <token>`, "
         "and a token reaches its tenant's reports only.",
         lifespan=lifespan,
-        docs_url="/docs" if settings.docs else None,
-        redoc_url="/redoc" if settings.docs else None,
+        docs_url=None,  # served offline by api/routes/docs.py
+        redoc_url=None,
         openapi_url="/openapi.json" if settings.docs else None,
     )
     app.add_exception_handler(MillcertError, problems.millcert_handler)
@@ -98,6 +99,9 @@ def create_app() -> FastAPI:
     app.add_exception_handler(Exception, problems.unhandled_handler)
     for module in (ops, testpart, parts, toolpaths, reports, batches, plans, pages):
         app.include_router(module.router)
+    if settings.docs:
+        app.include_router(docs.router)
+        app.mount(docs.ASSETS, docs.assets(), name="docs-assets")
     app.mount("/static", StaticFiles(directory=Path(__file__).parent / "static"), name="static")
     app.add_middleware(
         BodyLimit,

@@ -270,3 +270,32 @@ def test_a_cold_start_answers_at_once_and_says_what_it_prepares(servers, browser
         assert not blocked, blocked
     finally:
         s.stop()
+
+
+@pytest.mark.parametrize(
+    "path, shows",
+    [("/docs", ".opblock-summary-path"), ("/redoc", "h2:has-text('Check a toolpath against the test part')")],
+)
+def test_the_api_docs_render_offline_under_the_pages_policy(server, browser, tmp_path, path, shows):
+    """Swagger UI and ReDoc from the app itself: nothing the page loads comes from elsewhere,
+    no script fails, and the operations are listed. (ReDoc's footer asks for its logo from its
+    CDN, hard-coded: the policy refuses it, and ReDoc then shows no logo.)"""
+    page = browser.new_page(viewport={"width": 1300, "height": 900})
+    elsewhere, complaints = [], []
+    page.on("requestfinished", lambda r: None if r.url.startswith((server.url, "blob:")) else elsewhere.append(r.url))
+    page.on("pageerror", lambda e: complaints.append(str(e)))
+    page.on(
+        "console",
+        lambda m: (
+            None
+            if m.type != "error" or "cdn.redoc.ly/redoc/logo-mini.svg' violates" in m.text
+            else complaints.append(m.text)
+        ),
+    )
+    page.goto(server.url + path)
+    page.wait_for_selector(shows, timeout=60_000)
+    text = page.inner_text("body")
+    assert "Check a toolpath against the test part" in text and "/v1/testpart" in text
+    page.screenshot(path=str(tmp_path / "docs.png"))
+    assert not elsewhere, elsewhere
+    assert not complaints, complaints
