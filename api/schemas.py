@@ -76,6 +76,7 @@ class JobLinks(Strict):
     render: str | None = None
     render_features: str | None = None
     html: str | None = None
+    junit: str | None = Field(None, description="JUnit XML of the report (or of the problem it ended with)")
 
 
 class JobOut(Strict):

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import shutil
 from collections.abc import AsyncGenerator, Callable
+from email.message import Message
 from pathlib import Path
 from typing import Any
 from urllib.parse import parse_qsl
@@ -17,6 +18,20 @@ from starlette.formparsers import MultiPartException, MultiPartParser
 
 from api.middleware import FORM_OVERHEAD
 from service.errors import LimitError, ParameterError
+
+
+def body_filename(request: Request) -> str:
+    """The file's name a raw upload gives in its `Content-Disposition` header (RFC 6266:
+    `attachment; filename="post.nc"`, or `filename*=UTF-8''…`), as a label: its last path
+    segment, at most 200 characters; "" without one."""
+    value = request.headers.get("content-disposition")
+    if not value:
+        return ""
+    header = Message()
+    header["content-disposition"] = value
+    name = header.get_filename() or ""
+    name = "".join(ch for ch in name if ch.isprintable())
+    return Path(name.replace("\\", "/")).name[:200]  # a label only: never used as a path
 
 
 async def read_body(request: Request, limit: int, what: str = "max_upload_bytes") -> bytes:

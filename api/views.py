@@ -30,6 +30,8 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
     }
     if rec.status in ("queued", "running"):
         out["links"]["cancel"] = f"/v1/reports/{rec.id}/cancel"
+    else:
+        out["links"]["junit"] = f"/v1/reports/{rec.id}/junit.xml"
     if rec.status == "done":
         out["links"].update(
             {

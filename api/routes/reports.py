@@ -1,5 +1,6 @@
-"""Reports: check a toolpath (201 with the report for a small job, 202 and a job to follow for
-a large one), list them, read one, its files, and its progress as server-sent events."""
+"""Reports: check a toolpath (202 and a job to follow; 201 with the report for a small job whose
+client sends `Prefer: wait=N`), list them, read one, its files (JUnit XML among them), and its
+progress as server-sent events."""
 
 from __future__ import annotations
 
@@ -28,14 +29,16 @@ from api.rendering import report_page
 from api.routes.parts import model_of
 from api.schemas import PROBLEM, CheckQuery, JobOut, ReportList, ReportOut
 from api.settings import Settings
-from api.uploads import body_to_file, form_to_file
+from api.uploads import body_filename, body_to_file, form_to_file
 from api.views import full_report, job_json, record
 from service.check.cost import files_estimate
+from service.check.junit import Entry, junit_xml
 from service.check.params import CheckRequest
 from service.errors import BusyError, StorageError
 from service.runtime.database import fault
 from service.runtime.jobs import Task, WorkerPool
 from service.runtime.readers import ReaderPool, ReadTask
+from service.runtime.schema import ACTIVE
 from service.runtime.storage import Admission, JobRecord, Store
 
 FILE_WAIT_S = 120.0  # a derived file is waited for this long, then 503 Retry-After
@@ -101,7 +104,7 @@ async def staged_upload(
             filename, fields, _ = await form_to_file(request, folder / "upload.bin", settings.max_upload_bytes)
             return folder, filename, fields
         await body_to_file(request, folder / "upload.bin", settings.max_upload_bytes)
-        return folder, "", {}
+        return folder, body_filename(request), {}
     except BaseException as exc:
         await run_in_threadpool(shutil.rmtree, folder, True)
         if isinstance(exc, OSError):
@@ -353,6 +356,29 @@ for _name, (_media, _summary) in DERIVED.items():
         response_class=FileResponse,
         responses={200: {"content": {_media: {}}}, 404: PROBLEM, 410: PROBLEM},
     )
+
+
+@router.get(
+    "/{report_id}/junit.xml",
+    summary="The report as JUnit XML, for a CI gate",
+    description="One test suite: a test case per feature of the part (certified passes, not certified "
+    "fails with its worst point and toolpath line, not checked is skipped), one for the tool assembly's "
+    "collisions and one for the rapids through material. A check that failed or was cancelled is one "
+    "test case in error. 404 while the check runs.",
+    response_class=Response,
+    responses={200: {"content": {"application/xml": {}}}, 404: PROBLEM, 410: PROBLEM},
+)
+def report_junit_xml(store: StoreDep, caller: Reader, report_id: ReportId) -> Response:
+    rec = record(store, report_id, caller.sees)
+    if rec.status in ACTIVE:
+        raise StarletteHTTPException(404, f"report {report_id} is {rec.status}: it has no junit.xml yet")
+    report = full_report(store, rec) if rec.status == "done" else None
+    problem = None if report else rec.error or {"title": rec.status, "detail": f"the check ended {rec.status}"}
+    seconds = float(sum(report.get("timings", {}).values())) if report else 0.0
+    name = rec.filename or report_id
+    entry = Entry(name, report, problem, seconds, report_id)
+    headers = {"Content-Disposition": f'inline; filename="millcert-{report_id}-junit.xml"'}
+    return Response(junit_xml(f"millcert {name}", [entry]), media_type="application/xml", headers=headers)
 
 
 @router.get(

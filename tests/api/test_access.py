@@ -7,6 +7,7 @@ import os
 import subprocess
 import sys
 import time
+import xml.etree.ElementTree as ET
 
 import httpx
 import pytest
@@ -93,8 +94,12 @@ def test_delete_and_cancel(secured):
         # a running job cancelled: it ends cancelled, and its worker is free for the next job
         running = long_job(a)
         wait_for(lambda: status_of(a, running) == "running")
+        assert "running" in assert_problem(a.get(f"/v1/reports/{running}/junit.xml"), 404)["detail"]
         r = a.post(f"/v1/reports/{running}/cancel")
         assert r.status_code == 200 and r.json()["status"] == "cancelled"
+        # a CI gate reading the JUnit of a cancelled check fails: one test case in error
+        junit = ET.fromstring(a.get(r.json()["links"]["junit"]).text)
+        assert (junit.get("tests"), junit.get("errors")) == ("1", "1")
         assert_problem(a.post(f"/v1/reports/{running}/cancel"), 409)  # once ended, ended
         time.sleep(1)
         assert status_of(a, running) == "cancelled"

@@ -107,6 +107,31 @@ def test_a_zip_batch_gives_a_report_each_a_summary_and_junit(client, server):
     assert client.get(items["good.nc"]["report"]).status_code == 404
 
 
+def test_one_report_is_a_junit_suite_of_its_own(client):
+    """The JUnit of one report: a suite named for the file, a case per feature, the gouge a
+    failure with its toolpath line, a feature outside the region skipped, the report linked."""
+    named = {"content-disposition": 'attachment; filename="posts/post-v2.nc"'}  # RFC 6266: a label, its last segment
+    r = client.post("/v1/reports", params=PARAMS, content=flat_zigzag_gcode(z=-0.3), headers=named)
+    assert r.status_code == 201, r.text
+    rep = r.json()
+    assert rep["filename"] == "post-v2.nc"
+    junit = client.get(rep["links"]["junit"])
+    assert junit.status_code == 200 and junit.headers["content-type"].startswith("application/xml")
+    assert rep["id"] in junit.headers["content-disposition"]
+    root = ET.fromstring(junit.text)
+    (suite,) = root.findall("testsuite")
+    assert suite.get("name") == rep["filename"]
+    cases = {c.get("name"): c for c in suite.findall("testcase")}
+    assert set(cases) == {f["feature"] for f in rep["features"]} | {"tool assembly", "rapid moves"}
+    failure = cases["block"].find("failure")
+    assert failure is not None and failure.get("type") == "gouge" and "toolpath line" in failure.text
+    assert cases["groove.small"].find("skipped") is not None
+    props = {p.get("name"): p.get("value") for p in suite.iter("property")}
+    assert props["report"] == f"/v1/reports/{rep['id']}" and props["verdict"] == "not_certified"
+    assert root.get("failures") == "1" and root.get("errors") == "0"
+    assert_problem(client.get("/v1/reports/" + "0" * 32 + "/junit.xml"), 404)
+
+
 def test_a_multipart_batch_takes_its_parameters_from_fields(client):
     r = client.post(
         "/v1/batches",
