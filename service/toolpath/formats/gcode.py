@@ -6,7 +6,7 @@ repeated words, modal-group conflicts, malformed numbers, long lines, unclosed c
 never skipped, never guessed. A refused block still carries the modal state on (its valid
 words apply), so that the list of problems is the list of real problems, not their echoes.
 
-What it takes a program to mean (README, "G-code as posted"):
+What it takes a program to mean (docs/formats.md):
 - arcs (G2/G3, I J K or R, planes G17/G18/G19, helical) cut into chords within
   `chord_tolerance`; canned cycles (service.toolpath.formats.cycles) expanded into moves;
 - G43 H: the programmed point is the tool tip (G49 cancels); a program that uses G43 and
