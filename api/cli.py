@@ -10,7 +10,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from api import cmm_cli
-from api.params import add_options, from_options
+from api.params import add_options, flag_of, from_options
 from service.check.params import CheckRequest
 from service.cmm.params import PlanParams
 from service.toolpath.generate.params import ToolpathRequest
@@ -42,7 +42,7 @@ def _check(args: argparse.Namespace) -> int:
     from api.progress import Progress
     from service.check.certify import certify, write_report_folder
     from service.check.junit import Entry, junit_xml
-    from service.errors import MillcertError
+    from service.errors import MillcertError, ParameterError
 
     try:
         req = from_options(args, CheckRequest)
@@ -53,7 +53,8 @@ def _check(args: argparse.Namespace) -> int:
         print(f"millcert check: --part {req.part}: {exc.strerror}", file=sys.stderr)
         return 2
     except MillcertError as exc:
-        print(f"millcert check: {exc}", file=sys.stderr)
+        said = f"{flag_of(CheckRequest, exc.param)}: {exc.message}" if isinstance(exc, ParameterError) else exc
+        print(f"millcert check: {said}", file=sys.stderr)
         return 2
     many = len(args.toolpath) > 1
     entries, code, used = [], 0, set()
@@ -134,16 +135,20 @@ def _model_of(part: str | None) -> CustomerModel | None:
 def _told(name: str, exc: Exception) -> dict:
     """A file that could not be checked, told on stderr (its lines, for a bad file); its problem
     for the JUnit file."""
-    from service.errors import LimitError, ParseError
+    from api.problems import issue_json
+    from service.errors import LimitError, ParameterError, ParseError
+    from service.toolpath.formats.registry import FIXED_BY
 
     if isinstance(exc, ParseError):
         print(f"millcert check: {name}: {exc.format} is not valid:", file=sys.stderr)
         for issue in exc.issues:
-            print(f"  {name}:{issue.line}:{issue.column}: {issue.message} [{issue.code}]", file=sys.stderr)
+            fixed_by = FIXED_BY.get(issue.code)
+            fix = f" (fixed by {flag_of(CheckRequest, fixed_by)})" if fixed_by else ""
+            print(f"  {name}:{issue.line}:{issue.column}: {issue.message} [{issue.code}]{fix}", file=sys.stderr)
         return {
             "title": "The toolpath file is not valid",
             "detail": str(exc),
-            "errors": [i.as_dict() for i in exc.issues],
+            "errors": [issue_json(i) for i in exc.issues],
         }
     if isinstance(exc, OSError):
         print(f"millcert check: {exc}", file=sys.stderr)
@@ -151,6 +156,9 @@ def _told(name: str, exc: Exception) -> dict:
     if isinstance(exc, LimitError) and exc.line is not None:
         print(f"millcert check: {name}:{exc.line}:{exc.column or 1}: {exc} [{exc.limit}]", file=sys.stderr)
         return {"title": "Over a limit", "detail": str(exc), "limit": exc.limit, "line": exc.line}
+    if isinstance(exc, ParameterError):
+        print(f"millcert check: {name}: {flag_of(CheckRequest, exc.param)}: {exc.message}", file=sys.stderr)
+        return {"title": "Invalid parameter", "detail": str(exc), "parameter": exc.param}
     print(f"millcert check: {name}: {exc}", file=sys.stderr)
     return {"title": "Check failed", "detail": str(exc)}
 

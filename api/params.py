@@ -51,6 +51,12 @@ def _base(tp: Any) -> tuple[Any, bool]:
     return tp, False
 
 
+def flag_of(cls: type, name: str) -> str:
+    """The command-line option of the dataclass's field `name` (`--tool-radius`)."""
+    f = next((f for f in dataclasses.fields(cls) if f.name == name), None)
+    return (f.metadata.get("cli") if f is not None else None) or "--" + name.replace("_", "-")
+
+
 def add_options(
     parser: argparse.ArgumentParser, cls: type, skip: tuple[str, ...] = (), defaults: dict[str, Any] | None = None
 ) -> None:
@@ -61,7 +67,7 @@ def add_options(
         if f.name in skip:
             continue
         tp, _ = _base(hints[f.name])
-        flag = f.metadata.get("cli") or "--" + f.name.replace("_", "-")
+        flag = flag_of(cls, f.name)
         default = (defaults or {}).get(f.name, f.default)
         helptext = f.metadata.get("help", "")
         if default is not None and not isinstance(default, bool):

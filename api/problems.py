@@ -20,9 +20,11 @@ from service.errors import (
     MillcertError,
     ParameterError,
     ParseError,
+    ParseIssue,
     StorageError,
     new_error_id,
 )
+from service.toolpath.formats.registry import FIXED_BY
 
 log = logging.getLogger("millcert.api")
 
@@ -43,6 +45,13 @@ def problem(
     return JSONResponse(body, status_code=status, media_type=MEDIA, headers=headers)
 
 
+def issue_json(issue: ParseIssue) -> dict[str, Any]:
+    """A file's problem as the API tells it: line, column, code, message, and the request's
+    parameter that fixes it where one does (`units` for a program without G20/G21)."""
+    fixed_by = FIXED_BY.get(issue.code)
+    return issue.as_dict() | ({"parameter": fixed_by} if fixed_by else {})
+
+
 def from_error(exc: MillcertError) -> JSONResponse:
     if isinstance(exc, ParseError):
         return problem(
@@ -51,7 +60,7 @@ def from_error(exc: MillcertError) -> JSONResponse:
             str(exc),
             "parse-error",
             format=exc.format,
-            errors=[i.as_dict() for i in exc.issues],
+            errors=[issue_json(i) for i in exc.issues],
         )
     if isinstance(exc, LimitError):
         status = 413 if exc.limit in ("max_bytes", "max_upload_bytes") else 422

@@ -52,6 +52,7 @@ class ParseIssueOut(BaseModel):
     column: int = Field(description="1-based")
     code: str
     message: str
+    parameter: str | None = Field(None, description="the request's parameter that fixes it, where one does")
 
 
 # ---------------------------------------------------------------------------- jobs and reports

@@ -7,12 +7,12 @@ from __future__ import annotations
 import json
 import shutil
 import time
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Request
 from fastapi import Path as PathParam
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.responses import HTMLResponse, JSONResponse, RedirectResponse, Response
 from pydantic import ValidationError
 from starlette.concurrency import run_in_threadpool
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -54,15 +54,36 @@ async def index(request: Request, store: StoreDep) -> HTMLResponse:
     caller = await _page_caller(request, store)
     if caller is None:
         return render(request, "signin.html", {"failed": bool(request.cookies.get(SESSION_COOKIE))})
+    return await _index(request, store, caller, request.query_params.get("part", ""))
+
+
+async def _index(
+    request: Request, store: Store, caller: Caller, chosen: str, again: dict[str, Any] | None = None, status: int = 200
+) -> HTMLResponse:
+    """The index page; `again`: a form sent back with its problem (form_again)."""
     recs, total = await run_in_threadpool(store.list, 20, 0, caller.sees)
     fm = await part_file_if_ready(request, "feature_map", 5.0)
     parts = await run_in_threadpool(_part_rows, Parts(store), caller.sees)
-    chosen = request.query_params.get("part", "")
     pool = request.app.state.pool
     preparing = None if pool.ready else preparing_text(pool.preparing())
-    return render(request, "index.html", {"reports": recs, "total": total, "parts": parts, "chosen": chosen,
-                                          "features": json.loads(fm)["features"] if fm else None,
-                                          "preparing": preparing, "version": __version__})  # fmt: skip
+    context: dict[str, Any] = {"reports": recs, "total": total, "parts": parts, "chosen": chosen,
+               "features": json.loads(fm)["features"] if fm else None, "preparing": preparing,
+               "version": __version__, "again": None, "values": {}, "invalid": {}}  # fmt: skip
+    return render(request, "index.html", context | (again or {}), status)
+
+
+async def _form_again(
+    request: Request, store: Store, caller: Caller, form: str, fields: dict[str, str], filename: str, exc: Exception
+) -> HTMLResponse:
+    """The index page with the form that failed as it was sent: every field as typed, the
+    problem above it (a file's problems with their lines), and each field that fixes it marked
+    with what to fix. The status is the problem's."""
+    resp = await _problem_of(request, exc)
+    problem = json.loads(bytes(resp.body))
+    ids = {name: (name if form == "check" else f"tp-{name}") for name in fields} | FIELD_IDS[form]
+    again = {"again": form, "values": fields, "invalid": invalid_fields(problem, set(ids)), "problem": problem,
+             "filename": filename, "field_ids": ids}  # fmt: skip
+    return await _index(request, store, caller, fields.get("part", ""), again, resp.status_code)
 
 
 def _part_rows(parts: Parts, sees: str | None) -> list[dict]:
@@ -100,6 +121,12 @@ async def part_form(request: Request, settings: SettingsDep, store: StoreDep, po
 
 
 async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
+    resp = await _problem_of(request, exc)
+    return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
+
+
+async def _problem_of(request: Request, exc: Exception) -> JSONResponse:
+    """The problem+json answer the API would give for `exc`."""
     if isinstance(exc, ValidationError):
         exc = RequestValidationError(exc.errors())
     if isinstance(exc, StarletteHTTPException):
@@ -110,7 +137,40 @@ async def _error_page(request: Request, exc: Exception) -> HTMLResponse:
         resp = problems.task_failed(exc.problem)
     else:
         resp = await problems.validation_handler(request, exc)
-    return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
+    return resp
+
+
+# the forms' field ids besides their names (the check form's ids are its names, the toolpath
+# form's `tp-` and its name)
+FIELD_IDS = {
+    "check": {n: n for n in ("file", "units", "format", "reference", "tools", "tool", "tool_radius", "skip_tools",
+                             "work_offsets", "ijk")},
+    "toolpath": {"curvature_aware": "tp-curv"},
+}  # fmt: skip
+
+
+def invalid_fields(problem: dict[str, Any], fields: set[str]) -> dict[str, str]:
+    """Each form field that fixes the problem, with what to fix: the parameter it names, the
+    parameter each of a file's problems names (else the file), the fields a validation error
+    locates; the file for a limit of the upload."""
+    out: dict[str, str] = {}
+
+    def mark(name: str | None, message: str) -> None:
+        if name in fields and name not in out:
+            out[name] = message
+
+    if problem.get("parameter"):
+        mark(problem["parameter"], problem["detail"])
+    for e in problem.get("errors") or []:
+        if "line" in e:
+            mark(e.get("parameter") or "file", f"line {e['line']}: {e['message']}")
+        elif e.get("location"):
+            mark(str(e["location"][-1]), e.get("message", "invalid"))
+    if problem.get("limit") in ("max_upload_bytes", "max_bytes", "max_toolpath_points", "max_segments"):
+        mark("file", problem["detail"])
+    if not out:
+        mark("file", problem["detail"])
+    return out
 
 
 @router.post("/signin")
@@ -152,6 +212,9 @@ async def signout(request: Request, settings: SettingsDep, store: StoreDep) -> R
 async def form_submit(
     request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep, readers: ReadersDep
 ) -> Response:
+    caller: Caller | None = None
+    fields: dict[str, str] | None = None
+    filename = ""
     try:
         # the CSRF token (in the form's address) and the caller, before a byte of the body is read
         await check_csrf(request, store, dict(request.query_params))
@@ -165,7 +228,9 @@ async def form_submit(
             raise
         rec = await submit(store, pool, readers, (folder, filename), req, settings, limits, caller)
     except (MillcertError, RequestValidationError, StarletteHTTPException, TaskFailed) as exc:
-        return await _error_page(request, exc)
+        if caller is None or fields is None:  # refused before the form was read: nothing typed to keep
+            return await _error_page(request, exc)
+        return await _form_again(request, store, caller, "check", fields, filename, exc)
     return RedirectResponse(f"/reports/{rec.id}", status_code=303)
 
 
@@ -180,6 +245,8 @@ async def _needs_submit(request: Request, store: Store) -> Caller:
 async def toolpath_form(
     request: Request, settings: SettingsDep, limits: LimitsDep, store: StoreDep, pool: PoolDep
 ) -> Response:
+    caller: Caller | None = None
+    form: dict[str, str] | None = None
     try:
         form = await read_fields(request, settings.max_body_bytes)
         await check_csrf(request, store, form)
@@ -189,7 +256,10 @@ async def toolpath_form(
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
         data, n = await generate_file(req, settings, limits, pool, caller, store)
     except (ValidationError, MillcertError, StarletteHTTPException, TaskFailed) as exc:
-        return await _error_page(request, exc)
+        if caller is None or form is None:
+            return await _error_page(request, exc)
+        typed = {k: v for k, v in form.items() if k != "csrf"}
+        return await _form_again(request, store, caller, "toolpath", typed, "", exc)
     return toolpath_response(req, data, n)
 
 

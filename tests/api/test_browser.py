@@ -71,17 +71,47 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     assert (tmp_path / "report.png").stat().st_size > 10_000
 
 
-def test_a_bad_file_shows_its_line_and_column(server, browser, tmp_path):
-    bad = tmp_path / "bad.nc"
-    bad.write_bytes(b"G21 G90\nG0 X0 Y0 Z5\nG1 X1 A10\n")
-    page = browser.new_page()
+def test_a_bad_file_comes_back_with_its_lines_what_was_typed_and_the_field_that_fixes_it(server, browser, tmp_path):
+    """A refused file: the form again, every field as typed, the file's problems with their
+    line and column above it, and the field that fixes each marked (the file itself when no
+    parameter does); fixed, the same form checks it."""
+    rotary, unitless = tmp_path / "rotary.nc", tmp_path / "unitless.nc"
+    rotary.write_bytes(b"G21 G90\nG0 X0 Y0 Z5\nG1 X1 A10\n")
+    unitless.write_bytes(b"G90\nG0 X2 Y2 Z5\nG1 Z-0.5 F300\nG1 X12\nG0 Z5\n")
+    page = browser.new_page(viewport={"width": 1200, "height": 1000})
     page.goto(server.url + "/")
-    page.set_input_files("#file", str(bad))
+    page.set_input_files("#file", str(rotary))
     page.fill("#tool_radius", "5")
     page.click("#check-form button[type=submit]")
-    page.wait_for_selector("table")
-    text = page.inner_text("body")
-    assert "rotary" in text and "3" in text
+    page.wait_for_selector("#form-problem")
+    problem = page.inner_text("#form-problem")
+    assert "rotary" in problem and "3" in problem and "the file" in problem
+    assert page.get_attribute("#file", "class") is None and "invalid" in page.eval_on_selector(
+        "#file", "e => e.parentElement.className"
+    )
+
+    page.set_input_files("#file", str(unitless))
+    page.fill("#grid_step", "0.25")
+    page.fill("#region", "0,0,14,4")
+    page.select_option("#dialect", "haas")
+    with page.expect_response(lambda r: r.url.endswith("/form") or "/form?" in r.url) as sent:
+        page.click("#check-form button[type=submit]")
+    assert sent.value.status == 422
+    page.wait_for_selector("#form-problem")
+    assert "G20/G21" in page.inner_text("#form-problem")
+    assert page.get_attribute("#form-problem a[href='#units']", "href") == "#units"  # the table's "fixed by"
+    assert "invalid" in page.eval_on_selector("#units", "e => e.parentElement.className")
+    assert "G20/G21" in page.eval_on_selector("#units", "e => e.parentElement.innerText")
+    assert page.input_value("#tool_radius") == "5" and page.input_value("#grid_step") == "0.25"
+    assert page.input_value("#region") == "0,0,14,4" and page.input_value("#dialect") == "haas"
+    assert "unitless.nc" in page.inner_text("#form-problem")  # to choose again: a browser never refills it
+    page.screenshot(path=str(tmp_path / "form-again.png"), full_page=False)
+
+    page.select_option("#units", "mm")
+    page.set_input_files("#file", str(unitless))
+    page.click("#check-form button[type=submit]")
+    page.wait_for_selector("#verdict", timeout=120_000)
+    assert "unitless.nc" in page.inner_text("h1")
 
 
 def test_download_a_reference_toolpath_from_the_page(server, browser, tmp_path):

@@ -214,6 +214,7 @@ GOOD = "G21 G90\nG0 X1 Y1 Z5\nG1 Z0 F100\nX10\n"
     [
         (b"G21\nG0 X0 Y0 Z5\nG41 X1\n", {"tool_radius": 5}, "compensation-entry"),  # 1 mm, not > R 5
         (b"G0 X0 Y0 Z5\nG1 X1\n", {"tool_radius": 5}, "units-missing"),
+        (b"G21\nG0 X0 Y0 Z5\nG55 G1 X1 F100\n", {"tool_radius": 5}, "work-offset"),
         (b"G21\nG0 X0 Y0 Z5\nG87 X1 Y1 Z-1 R2\n", {"tool_radius": 5}, "canned-cycle"),
         (b"G21\nG0 X0 Y0 Z5 A1\n", {"tool_radius": 5}, "rotary-axis"),
         (b"G21\nG0 X0 Y0 Z5\nG1 X#1 F100\n", {"tool_radius": 5}, "variable-undefined"),
@@ -233,6 +234,10 @@ def test_bad_toolpaths_are_422_with_line_and_column(client, body, params, code):
     problem = assert_problem(r, 422)
     assert problem["errors"][0]["code"] == code
     assert problem["errors"][0]["line"] >= 1 and problem["errors"][0]["column"] >= 1
+    # the parameter that fixes it, where one does (the page marks its field, the CLI names its flag)
+    fixed_by = {"units-missing": "units", "work-offset": "work_offsets", "apt-tool-missing": "tool_radius",
+                "reference-missing": "reference", "format-unknown": "format"}  # fmt: skip
+    assert problem["errors"][0].get("parameter") == fixed_by.get(code)
 
 
 @pytest.mark.parametrize(

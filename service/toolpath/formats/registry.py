@@ -21,6 +21,26 @@ from service.toolpath.model import DEFAULT_LIMITS, Limits, Toolpath
 FormatName = Literal["gcode", "heidenhain", "apt", "json", "csv"]
 Units = Literal["mm", "inch"]
 
+# the request's parameter that fixes a file's problem, by the problem's code: told with the
+# problem (the API's `parameter`, the page's field, the command line's flag)
+FIXED_BY = {
+    "units-missing": "units",
+    "apt-units-missing": "units",
+    "units-conflict": "units",
+    "format-unknown": "format",
+    "format-ambiguous": "format",
+    "not-a-toolpath": "format",
+    "reference-missing": "reference",
+    "tool-undefined": "tools",
+    "tool-unsupported": "skip_tools",
+    "compensation-radius": "tools",
+    "apt-tool-missing": "tool_radius",
+    "json-tool-radius": "tool_radius",
+    "tool-radius-conflict": "tool_radius",
+    "work-offset": "work_offsets",
+    "arc-radius-mismatch": "ijk",
+}
+
 
 @dataclass(frozen=True)
 class ReadOptions:
