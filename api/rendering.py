@@ -12,6 +12,7 @@ from fastapi.templating import Jinja2Templates
 
 from api.auth import CSRF_COOKIE, cookie_options, page_csrf
 from api.views import full_report, job_json, record
+from service.check.statuses import MEANINGS, STATUSES
 from service.runtime.plans import Plans
 from service.runtime.storage import Store
 
@@ -32,7 +33,8 @@ def report_page(request: Request, store: Store, report_id: str, tenant: str | No
     rec = record(store, report_id, tenant)
     rep = full_report(store, rec) if rec.status == "done" else None
     plans = Plans(store).listing(report_id, tenant) if rep else []
-    context = {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans, "viewer": VIEWER.exists()}
+    context = {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans, "viewer": VIEWER.exists(),
+               "statuses": STATUSES, "meanings": MEANINGS}  # fmt: skip
     return render(request, "report.html", context)
 
 

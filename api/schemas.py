@@ -161,6 +161,11 @@ class ToolOut(BaseModel):
     shape: Literal["ball", "flat", "bull", "tapered", "drill"]
     diameter: float
     description: str
+    source: str | None = Field(
+        None,
+        description="where the check took it from: the file's CUTTER/TLDATA, the post's tool comment, the "
+        "request's tools table, tool= or tool_radius (with the T number and the line of its first call)",
+    )
     reachability: bool = Field(
         description="whether excess under it can be judged unreachable: true where the part has a drop-cutter "
         "for the tool (every shape, unless a face is one the tool's cone cannot be solved on)"

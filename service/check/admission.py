@@ -133,9 +133,11 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
     A T number nothing defines is a 422 with its line."""
     tool = parse_tool(req.tool) if req.tool else None
     table = parse_tool_table(req.tools) if req.tools else None
+    given = "the request's tool (tool=)" if tool is not None else "the request's tool_radius (a ball)"
     if path.tools:
         if tool is not None or table is not None:
             raise ParameterError("tool" if tool else "tools", "the file defines its cutters (CUTTER/TLDATA): give none")
+        path.tool_sources = ["the file's CUTTER/TLDATA record"] * len(path.tools)
         return
     calls = path.tool_calls or []
     if not calls:
@@ -143,6 +145,7 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             raise ParameterError("tools", "the program changes no tool (no T… M6): give one tool with tool=")
         if tool is not None:
             path.tools, path.tool = [tool], np.zeros(len(path), np.int64)
+        path.tool_sources = [given if tool is not None or req.tool_radius is not None else "the file"]
         return
     scale = 25.4 if path.source_units == "inch" else 1.0
     comments = tools_from_comments(data.decode("utf-8", "replace"), scale) if table is None else {}
@@ -154,6 +157,7 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             "skip_tools", f"{', '.join(f'T{n}' for n in sorted(skip - numbers))}: not in the program ({listed})"
         )
     tools: list = []
+    sources: list[list[str]] = []
     changes: list[tuple[int, int]] = []
     issues = []
     for first, number, line in calls:
@@ -161,11 +165,13 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             changes.append((first, SKIPPED))
             continue
         found = table.get(number) if table is not None else comments.get(number)
+        source = "the request's tools table" if table is not None else "the post's tool comment"
         if isinstance(found, str) and len(numbers) == 1 and tool is not None:
             found = None  # a comment that cannot define the only tool: the request's tool is it
         if found is None and len(numbers) == 1 and (tool is not None or req.tool_radius is not None):
             # one tool in the program: the request's tool is that tool (or its ball of tool_radius)
             found = tool if tool is not None else ball(float(req.tool_radius))  # type: ignore[arg-type]
+            source = given
         if found is None and len(numbers) == 1 and table is None:
             # the program's only tool, undescribed: as for a file without any tool
             raise ParameterError(
@@ -183,6 +189,10 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
             continue
         if found not in tools:
             tools.append(found)
+            sources.append([])
+        said = f"T{number}: {source}"
+        if not any(s.startswith(f"T{number}: ") for s in sources[tools.index(found)]):
+            sources[tools.index(found)].append(f"{said} (first called on line {line})")
         changes.append((first, tools.index(found)))
     if issues:
         raise ParseError(issues, path.source_format or "gcode")
@@ -203,8 +213,10 @@ def resolve_tools(path: Toolpath, req: CheckRequest, data: bytes) -> None:
                     path.source_format or "gcode",
                 )
             tools.insert(0, tool)
+            sources.insert(0, [f"the request's tool (tool=), in the spindle before the first T… M6 (line {line})"])
             changes = [(0, 0)] + [(f, i + 1 if i != SKIPPED else i) for f, i in changes]
     path.tools, path.tool = tools, tool_indices(changes, len(path))
+    path.tool_sources = ["; ".join(s) for s in sources]
     if skip:
         _leave_out(path, skip, calls)
 
@@ -285,5 +297,15 @@ def parameters_of(req: CheckRequest, path: Toolpath, params: CheckParams) -> dic
         "reference": path.reference,
         "dialect": path.dialect,
         "program": path.program,
+        "tool_sources": path.tool_sources,
+        # where the reading's assumptions came from: the request, or the file (its format by
+        # detection, its units as it says them, the format's own CL reference, the dialect its
+        # words tell, Fanuc when none does)
+        "assumed": {
+            "format": "request" if req.format else "detected",
+            "units": "request" if req.units else "file",
+            "reference": "request" if req.reference else "format",
+            "dialect": None if path.dialect is None else "request" if req.dialect else "detected",
+        },
         **{k: v for k, v in params.as_json().items() if k not in ("window", "features")},  # coverage has those
     }

@@ -7,17 +7,8 @@ import os
 
 import numpy as np
 
-from service.check.statuses import STATUSES
+from service.check.statuses import STATUS_COLOURS, STATUSES
 from service.check.stored import Result
-
-STATUS_COLOURS = {
-    "in_band": "#3a9d5d",
-    "excess": "#2b6cb0",
-    "gouge": "#d62728",
-    "unreachable": "#9e9e9e",
-    "uncut": "#f2c744",
-    "not_checkable": "#8e44ad",
-}
 
 
 def _grids(res: Result):

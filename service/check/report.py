@@ -67,10 +67,12 @@ def summarize(res, report_id: str | None = None, parameters: dict | None = None)
         }
         for k in range(len(w.get("over", ())))
     ]
+    sources = (parameters or {}).get("tool_sources") or []
     tools = [
-        {"index": i, **t.as_json(), "reachability": part.reach_known(t)}
+        {"index": i, **t.as_json(), "source": sources[i] if i < len(sources) else None,
+         "reachability": part.reach_known(t)}
         for i, t in enumerate(getattr(res, "tools", []))
-    ]
+    ]  # fmt: skip
     return {
         "id": report_id,
         "status": "done",

@@ -66,6 +66,9 @@ class Toolpath:
     # move ending at point i
     tools: list[Any] | None = None
     tool: np.ndarray | None = None
+    # where each of `tools` (or the one ball) came from, as the report says it: "T3, line 12:
+    # the post's tool comment"; set by service.check.admission.resolve_tools
+    tool_sources: list[str] | None = None
     # a G-code program's tool changes as the file gives them, before their tools are known:
     # (first point, T number, line); service.check.certify resolves them into tools and tool
     tool_calls: list[tuple[int, int, int]] | None = None

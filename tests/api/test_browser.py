@@ -67,6 +67,22 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     assert header and header["height"] > 20  # the stylesheet applied
     assert not blocked, blocked
     assert "Per feature" in page.content() and "block" in page.content()
+    # every assumption the check made, and where it came from
+    assumed = page.inner_text("#assumed")
+    assert "finishing.nc: gcode (detected), fanuc G-code" in assumed
+    assert "mm (as the file says)" in assumed and "the tool tip (the format's)" in assumed
+    assert "ball D10 — the request's tool_radius (a ball)" in assumed
+    assert "Mt = 0.01 (the default) mm" in assumed and "step 0.2 mm" in assumed
+    assert page.inner_text("#warnings") == "line 4: the path starts here; the moves before it reach no known position"
+    # the path covers the block's corner only: the other features were never machined, said so
+    # (not listed among the failing ones)
+    never = page.inner_text("#never")
+    assert "groove.small" in never and "normal.blend" in never
+    failing = page.inner_text("p:has-text('Failing features')")
+    assert "block" in failing and "groove.small" not in failing  # the block: machined in part, uncut elsewhere
+    legend = page.inner_text("#legend")
+    assert "gouge: cut below the band" in legend and "uncut: the tool never came there" in legend
+    assert page.eval_on_selector("#legend .s-gouge", "e => getComputedStyle(e).backgroundColor") == "rgb(214, 39, 40)"
     page.screenshot(path=str(tmp_path / "report.png"), full_page=True)
     assert (tmp_path / "report.png").stat().st_size > 10_000
 

@@ -338,6 +338,23 @@ def test_gcode_tool_changes_resolve_through_the_posts_comments_or_a_table(part):
     table = '{"1": "flat,10", "2": {"shape": "bull", "diameter": 10, "corner_radius": 2}, "3": "ball,10"}'
     path2, _ = prepare(three_tool_gcode(comments=False), CheckRequest(grid_step=0.1, tools=table))
     assert [t.describe() for t in path2.tools] == [t.describe() for t in path.tools]
+
+    # where each came from, as the report tells it: the T number and the line of its first call
+    def calls(program: bytes) -> list[int]:
+        return [
+            k + 1 for k, ln in enumerate(program.decode().splitlines()) if ln.startswith(("T1 M6", "T2 M6", "T3 M6"))
+        ]
+
+    said = "T{}: the post's tool comment (first called on line {})"
+    assert path.tool_sources == [said.format(n, ln) for n, ln in zip((1, 2, 3), calls(three_tool_gcode()), strict=True)]
+    said = "T{}: the request's tools table (first called on line {})"
+    assert path2.tool_sources == [
+        said.format(n, ln) for n, ln in zip((1, 2, 3), calls(three_tool_gcode(comments=False)), strict=True)
+    ]
+    assert (
+        apt.tool_sources is None
+        and prepare(three_tool_apt(), req)[0].tool_sources == ["the file's CUTTER/TLDATA record"] * 3
+    )
     with pytest.raises(ParseError) as exc:
         prepare(three_tool_gcode(comments=False), CheckRequest(grid_step=0.1, tools='{"1": "flat,10", "2": "ball,10"}'))
     issue = exc.value.issues[0]
