@@ -13,6 +13,7 @@ import numpy as np
 from cad.layout import FEATURES, TestPartParams
 from service.check.cost import check_cost
 from service.check.params import TESTPART, CheckLimits, CheckParams, CheckRequest, PartModel, skip_numbers
+from service.check.sanity import sanity_warnings
 from service.errors import ParameterError, ParseError, ParseIssue
 from service.toolpath.cutters import ball, parse_tool, parse_tool_table, tools_from_comments
 from service.toolpath.formats import read_toolpath
@@ -78,6 +79,7 @@ def prepare(
         window=region_of(req.region),
         features=features_of(req.features, part.features if isinstance(part, PartModel) else None),
     )
+    path.warnings[:0] = sanity_warnings(path, params, req.units is not None)  # first: the report keeps 50
     return path, params
 
 
