@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import hashlib
 import logging
 import sys
 from pathlib import Path
@@ -75,7 +76,8 @@ def _check(args: argparse.Namespace) -> int:
             if bar.tty:  # in a log the first line is the first stage (a refused file's lines come first)
                 bar(0.0, "reading the toolpath, building the part")
             out.mkdir(parents=True, exist_ok=True)  # the points are written there as the check goes
-            result, report = certify(Path(name).read_bytes(), req, out, progress=bar, model=model)
+            data = Path(name).read_bytes()
+            result, report = certify(data, req, out, progress=bar, model=model)
         except (OSError, MillcertError) as exc:
             bar.close()  # the bar's line ends before the problem is told
             problem = _told(name, exc)
@@ -86,7 +88,8 @@ def _check(args: argparse.Namespace) -> int:
             entries.append(Entry(Path(name).name, problem=problem, seconds=time.perf_counter() - t0))
             code = 2
             continue
-        files = write_report_folder(result, report, out)
+        about = {"filename": Path(name).name, "upload_sha256": hashlib.sha256(data).hexdigest()}
+        files = write_report_folder(result, report, out, about)
         s = report["summary"]
         print(
             f"{name if many else 'verdict'}: {report['verdict']}  (band [{report['band']['lower']:g}, "

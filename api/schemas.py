@@ -78,6 +78,7 @@ class JobLinks(Strict):
     render_features: str | None = None
     html: str | None = None
     junit: str | None = Field(None, description="JUnit XML of the report (or of the problem it ended with)")
+    certificate: str | None = Field(None, description="the printable certificate (PDF)")
 
 
 class JobOut(Strict):
@@ -224,6 +225,9 @@ class ReportOut(JobOut):
 
     verdict: Verdict
     band: Band
+    part_faces: str | None = Field(
+        None, description="SHA-256 of the part's exact faces as the check saw them: the same part, the same hash"
+    )
     sign_convention: str
     parameters: dict = Field(description="the check's parameters as given and as used")
     software: dict[str, str]

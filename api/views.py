@@ -41,6 +41,7 @@ def job_json(rec: JobRecord) -> dict[str, Any]:
                 "render": f"/v1/reports/{rec.id}/render.png",
                 "render_features": f"/v1/reports/{rec.id}/render-features.png",
                 "html": f"/v1/reports/{rec.id}/report.html",
+                "certificate": f"/v1/reports/{rec.id}/certificate.pdf",
             }
         )
     return out

@@ -334,13 +334,18 @@ DERIVED = {
         "application/json",
         "What the 3D viewer draws: the part's top as a lattice of grid points with e, status, face, line",
     ),
+    "certificate.pdf": (
+        "application/pdf",
+        "A printable certificate: verdict, file and part with their SHA-256, tools, band, coverage, per-feature "
+        "table, maps, worst points, warnings, report id, date and version",
+    ),
 }
 
 
 def _derived_route(name: str, media: str):  # type: ignore[no-untyped-def]
     async def derived(store: StoreDep, pool: PoolDep, caller: Reader, report_id: ReportId) -> FileResponse:
         path = await _result_file(store, pool, caller, report_id, name)
-        download = f"millcert-{report_id}-{name}" if name.startswith("points.") else None
+        download = f"millcert-{report_id}-{name}" if name.startswith(("points.", "certificate.")) else None
         return FileResponse(path, media_type=media, filename=download)
 
     derived.__name__ = name.replace(".", "_").replace("-", "_")  # the operation's id, as before

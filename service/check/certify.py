@@ -67,15 +67,16 @@ def report_bytes(result: StreamedCheck, report: dict) -> dict[str, bytes]:
     return out
 
 
-def write_report_folder(result: StreamedCheck, report: dict, out: Path) -> list[Path]:
+def write_report_folder(result: StreamedCheck, report: dict, out: Path, about: dict | None = None) -> list[Path]:
     """report.json and result.npz beside the check's points.parquet in `out`, and the files
-    drawn from them (points.csv, the maps, the renders, the 3D view)."""
+    drawn from them (points.csv, the maps, the renders, the 3D view, the certificate: `about`
+    names the file and its SHA-256)."""
     out.mkdir(parents=True, exist_ok=True)
     for name, data in report_bytes(result, report).items():
         (out / name).write_bytes(data)
     if result.raster_file is not None:
         os.replace(result.raster_file, out / "result.npz")
-    return [out / "report.json", out / "result.npz"] + [ensure_file(out, name) for name in DERIVED_FILES]
+    return [out / "report.json", out / "result.npz"] + [ensure_file(out, name, about) for name in DERIVED_FILES]
 
 
 def _json_default(o):

@@ -80,6 +80,7 @@ def summarize(res, report_id: str | None = None, parameters: dict | None = None)
         "error": None,
         "verdict": verdict,
         "band": {"lower": band.lower, "upper": band.upper, "source": band.source},
+        "part_faces": part.fingerprint(),
         "sign_convention": "deviation e = (M - P) . n with n the outward normal at the nearest nominal point P: "
         "e > 0 is excess (material left), e < 0 is a gouge",
         "parameters": parameters

@@ -96,6 +96,12 @@ class NominalPart:
         service.dropcutter)."""
         return self.dropper(tool_radius).drop(xs, ys).z
 
+    def fingerprint(self) -> str:
+        """The SHA-256 of the exact faces the kernels see (the same part, the same hash)."""
+        if self._key is None:
+            self._key = part_fingerprint(self.projector)
+        return self._key
+
     def nominal(self, xs: np.ndarray, ys: np.ndarray, cache: NominalCache | None = None):
         """Nominal points of a grid (ny, nx): the height of the highest point of the solid on
         each vertical line (NaN where it misses the part), the face there (-1) and its outward

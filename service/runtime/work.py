@@ -280,13 +280,15 @@ def make_files(store: Store, report_id: str, eager: bool = False) -> None:
     store.verified(rec, "report.json")
     if "points.parquet" in (rec.files or {}):
         store.verified(rec, "points.parquet")  # points.csv's rows, and the raster's points
+    about = {"report_id": rec.id, "filename": rec.filename, "created": rec.created,
+             "upload_sha256": (rec.files or {}).get("upload.bin")}  # fmt: skip
     made = {}
     for name in DERIVED_FILES:
         if name in (rec.files or {}) or (eager and name in ON_REQUEST):
             continue
         tmp = folder / f".{name}.{os.getpid()}.make.tmp"
         try:
-            make_file(folder, name, tmp)
+            make_file(folder, name, tmp, about)
             made[name] = store.keep_file(report_id, name, tmp)
         finally:
             tmp.unlink(missing_ok=True)
