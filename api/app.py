@@ -18,7 +18,7 @@ from starlette.exceptions import HTTPException as StarletteHTTPException
 from api import problems
 from api.auth import OpenModeGuard
 from api.middleware import BodyLimit, SecurityHeaders
-from api.routes import batches, docs, ops, pages, parts, plans, reports, testpart, toolpaths
+from api.routes import batches, compare, docs, ops, pages, parts, plans, reports, testpart, toolpaths
 from api.schemas import COMPONENTS, PROBLEM
 from api.settings import get_settings
 from api.tasks import TaskFailed
@@ -97,7 +97,7 @@ def create_app() -> FastAPI:
     app.add_exception_handler(TaskFailed, problems.task_failed_handler)
     app.add_exception_handler(ReadFailed, problems.read_failed_handler)
     app.add_exception_handler(Exception, problems.unhandled_handler)
-    for module in (ops, testpart, parts, toolpaths, reports, batches, plans, pages):
+    for module in (ops, testpart, parts, toolpaths, reports, compare, batches, plans, pages):
         app.include_router(module.router)
     if settings.docs:
         app.include_router(docs.router)

@@ -390,6 +390,46 @@ def _part(args: argparse.Namespace) -> int:
     return 0
 
 
+def _compare(args: argparse.Namespace) -> int:
+    """Report folder b against report folder a (millcert check's): the counts, the features that
+    changed, the largest changes with their lines; compare.json and compare.png in --out. 0: no
+    point changed, 1: some did, 2: the folders cannot be compared."""
+    import json
+
+    from service.check.compare import compare
+    from service.errors import MillcertError
+
+    a, b = Path(args.a), Path(args.b)
+    for folder in (a, b):
+        if not (folder / "report.json").is_file() or not (folder / "points.parquet").is_file():
+            print(f"millcert compare: {folder}: not a report folder (millcert check --out)", file=sys.stderr)
+            return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        doc = compare(a, b, {"folder": str(a)}, {"folder": str(b)}, args.threshold, out / "compare.png")
+    except MillcertError as exc:
+        print(f"millcert compare: {exc}", file=sys.stderr)
+        return 2
+    (out / "compare.json").write_text(json.dumps(doc, indent=1))
+    n = doc["points"]
+    print(f"a {a}: {doc['a']['verdict']}; b {b}: {doc['b']['verdict']}")
+    print(f"{n['changed']:,} of {n['compared']:,} points changed (status, or |Δe| > {args.threshold:g} mm): "
+          f"{n['worse']:,} worse, {n['better']:,} better; largest |Δe| {n['largest_delta']:.4f} mm")  # fmt: skip
+    for f in doc["features"]:
+        if f["changed_points"] or f["a"] != f["b"]:
+            print(
+                f"  {f['feature']}: {f['a']} -> {f['b']}, {f['changed_points']:,} changed, {f['worse_points']:,} worse"
+            )
+    for p in doc["largest_changes"][:5]:
+        e = ["—" if s["e"] is None else f"{s['e']:.4f}" for s in (p["a"], p["b"])]
+        print(f"  ({p['x']:g}, {p['y']:g}) {p['face']}: e {e[0]} -> {e[1]} mm "
+              f"(line {p['a']['toolpath_line']} -> {p['b']['toolpath_line']})")  # fmt: skip
+    print(out / "compare.json")
+    print(out / "compare.png")
+    return 1 if n["changed"] else 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="millcert", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -423,6 +463,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     t.add_argument("--quiet", action="store_true", help="no progress on stderr")
     t.set_defaults(func=_toolpath)
+    cm = sub.add_parser("compare", help="compare two report folders (post v1 against v2), point by point")
+    cm.add_argument("a", help="the report folder compared against (millcert check --out)")
+    cm.add_argument("b", help="the report folder compared")
+    cm.add_argument("--threshold", type=float, default=0.001, help="|Δe| (mm) over which a point has changed")
+    cm.add_argument("--out", default="compare", help="output folder (default ./compare)")
+    cm.set_defaults(func=_compare)
     s = sub.add_parser("serve", help="run the web service (settings from MILLCERT_* variables)")
     s.add_argument("--host", help="default 127.0.0.1 (MILLCERT_HOST)")
     s.add_argument("--port", type=int, help="default 8000 (MILLCERT_PORT)")

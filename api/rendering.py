@@ -33,8 +33,10 @@ def report_page(request: Request, store: Store, report_id: str, tenant: str | No
     rec = record(store, report_id, tenant)
     rep = full_report(store, rec) if rec.status == "done" else None
     plans = Plans(store).listing(report_id, tenant) if rep else []
+    # the earlier reports it can be compared with (the page's "compare with" choice)
+    others = [r for r in store.list(30, 0, tenant)[0] if r.id != rec.id and r.status == "done"] if rep else []
     context = {"rec": rec, "rep": rep, "job": job_json(rec), "plans": plans, "viewer": VIEWER.exists(),
-               "statuses": STATUSES, "meanings": MEANINGS}  # fmt: skip
+               "statuses": STATUSES, "meanings": MEANINGS, "others": others}  # fmt: skip
     return render(request, "report.html", context)
 
 

@@ -4,7 +4,7 @@ validates real reports against them)."""
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -292,3 +292,36 @@ class BatchList(Strict):
 
 COMPONENTS: dict[str, type[BaseModel]] = {"Problem": Problem, "ParseIssue": ParseIssueOut}
 PROBLEM = {"content": {"application/problem+json": {"schema": {"$ref": "#/components/schemas/Problem"}}}}
+
+
+# ---------------------------------------------------------------------------- comparisons
+
+
+class ComparedPoint(BaseModel):
+    model_config = ConfigDict(extra="allow")
+    x: float
+    y: float
+    feature: str
+    face: str
+    a: dict[str, Any] = Field(description="e (null: not evaluated), status, toolpath_line in report a")
+    b: dict[str, Any] = Field(description="the same in report b")
+    delta: float | None = Field(description="e_b − e_a, mm (null where either is not evaluated)")
+
+
+class CompareOut(BaseModel):
+    """Report b against report a, point by point on the grid they share."""
+
+    model_config = ConfigDict(extra="allow")
+    a: dict[str, Any] = Field(description="id, filename, created, verdict")
+    b: dict[str, Any]
+    verdict_changed: bool
+    threshold: float = Field(description="|Δe| (mm) over which a point counts as changed")
+    points: dict[str, float] = Field(
+        description="compared, only_a, only_b, changed, status_changed, worse, better, moved, largest_delta (mm)"
+    )
+    transitions: dict[str, int] = Field(description="points per status change, 'in_band->gouge': 12")
+    features: list[dict[str, Any]] = Field(description="per feature: a's and b's verdicts, changed and worse points")
+    faces: list[dict[str, Any]] = Field(description="the faces with a change of points or of verdict")
+    largest_changes: list[ComparedPoint] = Field(description="the points whose deviation moved most, largest first")
+    status_changes: list[ComparedPoint] = Field(description="points whose status changed, the worse changes first")
+    links: dict[str, str]

@@ -5,9 +5,11 @@ the page's CSRF token, and answer with pages, not problem+json."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import time
 from typing import Annotated, Any
+from urllib.parse import quote
 
 from fastapi import APIRouter, Request
 from fastapi import Path as PathParam
@@ -22,6 +24,7 @@ from api.auth import CSRF_COOKIE, SESSION_COOKIE, Caller, caller_of, check_csrf,
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
 from api.routes.ops import preparing_text
+from api.routes.compare import compared
 from api.routes.parts import described
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import staged_upload, submit, validated_query
@@ -276,6 +279,38 @@ async def report(request: Request, store: StoreDep, report_id: ReportPath) -> Re
     except MillcertError as exc:
         resp = problems.from_error(exc)
         return problem_page(request, json.loads(bytes(resp.body)), resp.status_code)
+
+
+@router.get("/reports/{report_id}/compare", response_class=HTMLResponse)
+async def compare_choice(request: Request, store: StoreDep, report_id: ReportPath) -> Response:
+    """The report page's "compare with" form (GET, ?with=<id>&threshold=): to the comparison."""
+    other = request.query_params.get("with", "")
+    threshold = request.query_params.get("threshold", "") or "0.001"
+    if not re.fullmatch("[0-9a-f]{32}", other):
+        return await _error_page(request, ParameterError("with", "choose a report to compare this one with"))
+    return RedirectResponse(f"/reports/{report_id}/compare/{other}?threshold={quote(threshold)}", status_code=303)
+
+
+@router.get("/reports/{report_id}/compare/{other_id}", response_class=HTMLResponse)
+async def compare_page(
+    request: Request, store: StoreDep, pool: PoolDep, settings: SettingsDep, report_id: ReportPath, other_id: ReportPath
+) -> Response:
+    """Report b against report a: both verdicts, the counts of changes, the features and faces
+    that changed, the difference map, the largest changes with their lines."""
+    caller = await _page_caller(request, store)
+    if caller is None:
+        return RedirectResponse("/", status_code=303)
+    try:
+        threshold = float(request.query_params.get("threshold", "0.001"))
+        if not 0 < threshold <= 10:
+            raise ValueError
+    except ValueError:
+        return await _error_page(request, ParameterError("threshold", "a number of mm, over 0 and at most 10"))
+    try:
+        doc = await compared(store, pool, settings, caller, report_id, other_id, threshold)
+    except (MillcertError, StarletteHTTPException, TaskFailed) as exc:
+        return await _error_page(request, exc)
+    return render(request, "compare.html", {"c": doc})
 
 
 @router.post("/reports/{report_id}/probe-plan")

@@ -10,6 +10,7 @@ import dataclasses
 import json
 import logging
 import os
+import shutil
 import sqlite3
 from collections.abc import Callable
 from pathlib import Path
@@ -21,6 +22,7 @@ from cad import catalog
 from cad.errors import CadError
 from cad.limits import PartLimits
 from service.check.certify import report_bytes
+from service.check.compare import compare
 from service.check.derived import DERIVED_FILES, ON_REQUEST, make_file
 from service.check.junit import row_fields
 from service.check.params import CheckParams, PartModel
@@ -80,6 +82,12 @@ def run_task(
         except MillcertError as exc:
             return {"title": "Invalid request", "status": 422, "detail": str(exc), "error": exc}
         return None
+    if task.kind == "compare":
+        try:
+            run_compare(store, task.id, **task.payload)
+        except MillcertError as exc:
+            return {"title": "Not comparable", "status": 422, "detail": str(exc), "error": exc}
+        return None
     if task.kind == "plan":
         return run_plan(store, task.id)
     if task.kind == "measure":
@@ -110,6 +118,33 @@ def run_task(
         write_atomic(folder / "part.json", json.dumps(record).encode(), fsync_dir=False)
         return None
     raise ValueError(f"unknown task kind {task.kind!r}")
+
+
+def run_compare(store: Store, key: str, a: str, b: str, threshold: float) -> None:
+    """Report b against report a (service.check.compare), kept in comparisons/<key>/:
+    compare.json and map.png, written whole (a folder renamed into place) from files checked
+    against their checksums."""
+    recs = [store.get(a), store.get(b)]
+    for rec in recs:
+        if rec is None or rec.status != "done":
+            raise ParameterError("b", "a report compared is no longer done")
+        store.verified(rec, "report.json")
+        store.verified(rec, "points.parquet")
+    about = [{"id": r.id, "filename": r.filename, "created": r.created} for r in recs if r is not None]
+    root = store.root / "comparisons"
+    tmp = root / f".{key}.{os.getpid()}.tmp"
+    tmp.mkdir(parents=True, exist_ok=True)
+    try:
+        doc = compare(store.folder(a), store.folder(b), about[0], about[1], threshold, tmp / "map.png")
+        write_atomic(tmp / "compare.json", json.dumps(doc).encode(), fsync_dir=False)
+        os.replace(tmp, root / key)
+    except OSError:
+        if (root / key).is_dir():  # made meanwhile by another worker: the same comparison
+            return
+        raise
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
 
 
 def nominal_for(store: Store, params: CheckParams) -> NominalPart:

@@ -9,7 +9,7 @@ import httpx
 import pytest
 
 from tests.helpers.faults import wait_for
-from tests.helpers.http import flat_zigzag_gcode
+from tests.helpers.http import assert_problem, flat_zigzag_gcode
 
 # its module-scoped fixtures are built once: every test of the module on one xdist worker
 pytestmark = pytest.mark.xdist_group("secured")
@@ -345,3 +345,43 @@ def test_the_api_docs_render_offline_under_the_pages_policy(server, browser, tmp
     page.screenshot(path=str(tmp_path / "docs.png"))
     assert not elsewhere, elsewhere
     assert not complaints, complaints
+
+
+def test_compare_two_runs_over_http_and_on_the_page(server, client, browser, tmp_path):
+    """Post v1 and a v2 that goes 0.3 mm too deep: the comparison over HTTP (JSON, the map),
+    then from b's report page ("compare with") to the comparison's page; another grid step is
+    refused with what differs."""
+    params = {"tool_radius": 5, "grid_step": 0.5, "region": "4,3,10,5"}
+
+    def post(name: str, program: bytes, **extra) -> dict:
+        named = {"content-disposition": f'attachment; filename="{name}"'}
+        r = client.post("/v1/reports", params={**params, **extra}, content=program, headers=named)
+        assert r.status_code == 201, r.text
+        return r.json()
+
+    v1, v2 = post("post-v1.nc", flat_zigzag_gcode()), post("post-v2.nc", flat_zigzag_gcode(z=-0.3))
+    r = client.get(f"/v1/reports/{v1['id']}/compare/{v2['id']}", params={"threshold": 0.01})
+    assert r.status_code == 200, r.text
+    doc = r.json()
+    assert (doc["a"]["verdict"], doc["b"]["verdict"]) == ("certified", "not_certified") and doc["verdict_changed"]
+    assert doc["a"]["filename"] == "post-v1.nc" and doc["points"]["worse"] > 0 and doc["threshold"] == 0.01
+    assert doc["status_changes"][0]["b"]["status"] == "gouge"
+    png = client.get(doc["links"]["map"])
+    assert png.status_code == 200 and png.content[:8] == b"\x89PNG\r\n\x1a\n"
+    coarse = post("coarse.nc", flat_zigzag_gcode(), grid_step=1)
+    problem = assert_problem(client.get(f"/v1/reports/{v1['id']}/compare/{coarse['id']}"), 422)
+    assert "the grids differ" in problem["detail"] and problem["parameter"] == "b"
+    assert_problem(client.get(f"/v1/reports/{v1['id']}/compare/{'0' * 32}"), 404)
+
+    page = browser.new_page(viewport={"width": 1300, "height": 900})
+    page.goto(server.url + f"/reports/{v2['id']}")
+    page.select_option("#with", v1["id"])
+    page.click("#compare-form button[type=submit]")
+    page.wait_for_selector("#changes", timeout=120_000)
+    text = page.inner_text("body")
+    assert "post-v2.nc" in text and "post-v1.nc" in text and "The verdict changed" in text
+    # from v2's page, v1 is b: what v2 gouged is in band in it, better
+    assert "gouge → in_band" in page.inner_text("#transitions") and "0 better" not in page.inner_text("#changes")
+    page.wait_for_load_state("load")
+    assert page.locator("#compare-map").bounding_box()["width"] > 500
+    page.screenshot(path=str(tmp_path / "compare.png"), full_page=True)
