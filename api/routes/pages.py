@@ -23,8 +23,8 @@ from api import problems
 from api.auth import CSRF_COOKIE, SESSION_COOKIE, Caller, caller_of, check_csrf, cookie_options, rate_limited
 from api.deps import LimitsDep, PoolDep, ReadersDep, SettingsDep, StoreDep
 from api.rendering import VIEWER, problem_page, render, report_page
-from api.routes.ops import preparing_text
 from api.routes.compare import compared
+from api.routes.ops import preparing_text
 from api.routes.parts import described
 from api.routes.plans import MeasureQuery, list_measurements, measurement_json, new_measurement, new_plan, plan_item
 from api.routes.reports import staged_upload, submit, validated_query
