@@ -181,7 +181,8 @@ def test_the_web_page_signs_in_with_a_cookie_and_its_forms_need_the_csrf_token(s
         )
         assert r.status_code == 303
         rid = r.headers["location"].rsplit("/", 1)[1]
-        assert web.get(f"/reports/{rid}").status_code == 200
+        assert web.get(f"/reports/{rid}").status_code == 200  # at once: the page follows the job
+        wait_for(lambda: web.get(f"/v1/reports/{rid}").json()["status"] == "done")
         assert web.get(f"/v1/reports/{rid}/map.png").status_code == 200  # the page's images, by cookie
         # the cookie does not authorise writes to /v1: a cross-site script cannot use it
         assert_problem(web.post("/v1/reports", params=SMALL, content=flat_zigzag_gcode()), 401)

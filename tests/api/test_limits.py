@@ -11,6 +11,7 @@ import time
 import httpx
 import pytest
 
+from tests.helpers.faults import wait_for
 from tests.helpers.http import SMALL, assert_problem, flat_zigzag_gcode
 from tests.helpers.server import csrf_of
 
@@ -196,7 +197,11 @@ def test_the_web_form_takes_a_region(client):
         data={**{k: str(v) for k, v in SMALL.items()}, "region": "2,2,6,6", "csrf": csrf},
         follow_redirects=True,
     )
-    assert r.status_code == 200 and 'class="certified">certified<' in r.text
+    assert r.status_code == 200  # the report's page at once, refreshing itself while the job runs
+    rid = str(r.url).rsplit("/", 1)[1]
+    wait_for(lambda: client.get(f"/v1/reports/{rid}").json()["status"] == "done")
+    r = client.get(f"/reports/{rid}")
+    assert 'class="certified">certified<' in r.text
     assert "the region x 2" in r.text and "0 left uncut" not in r.text
 
 

@@ -9,6 +9,7 @@ import numpy as np
 from service.cmm.dmis import read_program
 from service.cmm.measure import write_results
 from tests.helpers.cmm import BULL_DOME, measured_dome, report_of_the_dome
+from tests.helpers.faults import wait_for
 from tests.helpers.http import assert_problem
 
 
@@ -74,8 +75,9 @@ def test_the_pages_make_a_plan_and_take_measured_results(client, part):
     r = client.post(
         f"/reports/{rid}/probe-plan", data={"spacing": "8", "tip_diameter": "2", "csrf": csrf}, follow_redirects=True
     )
-    assert r.status_code == 200 and "Probe plan" in r.text and "DMIS program" in r.text
+    assert r.status_code == 200 and "Probe plan" in r.text  # at once: the page follows the plan's job
     pid = str(r.url).rsplit("/", 1)[1]
+    wait_for(lambda: "DMIS program" in client.get(f"/probe-plans/{pid}").text, timeout=120)
     body = client.get(f"/v1/probe-plans/{pid}/plan.json").json()
     P = np.array([q["P"] for q in body["points"]])
     n = np.array([q["n"] for q in body["points"]])
@@ -87,8 +89,10 @@ def test_the_pages_make_a_plan_and_take_measured_results(client, part):
         data={"machine_tolerance": "0.05", "csrf": csrf},
         follow_redirects=True,
     )
-    assert r.status_code == 200 and 'id="verdict-part"' in r.text, r.text[:500]
-    assert 'id="verdict-part" class="certified"' in r.text  # nominal points: e_m = 0, in the band
+    assert r.status_code == 200, r.text[:500]  # the measurement's page at once, refreshing itself
+    page_url = str(r.url)
+    text = wait_for(lambda: next((t for t in [client.get(page_url).text] if 'id="verdict-part"' in t), None), 120)
+    assert 'id="verdict-part" class="certified"' in text  # nominal points: e_m = 0, in the band
     assert f"/probe-plans/{pid}" in client.get(f"/reports/{rid}").text  # the report lists its plan
     r = client.post(f"/reports/{rid}/probe-plan", data={"spacing": "8"})  # no CSRF token
     assert r.status_code == 403
