@@ -388,6 +388,11 @@ _FUSION = re.compile(
     r"\(\s*T(\d+)\s+D=([0-9.]+)\s+CR=([0-9.]+)(?:\s+TAPER=([0-9.]+)DEG)?[^)]*?-\s*([A-Z][A-Z0-9 ]*?)\s*\)", re.I
 )
 _MASTERCAM = re.compile(r"\(\s*T(\d+)\s*\|\s*([^|)]*?)\s*\|[^)]*?TOOL DIA\.\s*-\s*([0-9.]+)\s*\)", re.I)
+# hyperMILL's tool list (`; T626960718 | JJ-T4R0.5-N-ES_H63ZM6L120X / DM=4.01 CR=0.5 TL=145`, and
+# the same after `* - ` before each call), in a comment of either format's
+_HYPERMILL = re.compile(
+    r"^[^\n]*?[;*(]\s*-?\s*T(\d+)\s*\|\s*([^/|\n]*?)\s*/\s*DM=([0-9.]+)\s+CR=([0-9.]+)", re.I | re.M
+)
 
 
 def _shape_of(name: str, d: float, cr: float) -> str | None:
@@ -407,8 +412,8 @@ def _shape_of(name: str, d: float, cr: float) -> str | None:
 
 def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
     """The tools a program's comments describe, by T number — Fusion/HSM's (T1 D=10. CR=2. -
-    ZMIN=-5. - BULL NOSE END MILL) and Mastercam's ( T1 | FLAT END MILL - 6 | ... | TOOL DIA. -
-    6. ); sizes in the file's units (`scale` to mm). A tool that is no milling cutter (a drill,
+    ZMIN=-5. - BULL NOSE END MILL), hyperMILL's (; T626960718 | NAME / DM=4.01 CR=0.5 TL=145) and
+    Mastercam's ( T1 | FLAT END MILL - 6 | ... | TOOL DIA. - 6. ); sizes in the file's units (`scale` to mm). A tool that is no milling cutter (a drill,
     a tap) or whose shape the comment does not tell is kept as the reason it cannot be used."""
     out: dict[int, Tool | str] = {}
     for m in _FUSION.finditer(text):
@@ -426,6 +431,20 @@ def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
                 f"T{t} ({name.strip()}{f', taper {taper}°' if taper else ''}): a tapered tool needs its flute length, "
                 "which no post's comment gives: give a tool table (or tool= for a program's only tool)",
             )
+            continue
+        try:
+            tool = Tool(
+                shape, d * scale, corner_radius=cr * scale if shape != "flat" else 0.0, number=t, name=name.strip()
+            )
+        except ParameterError as exc:
+            out.setdefault(t, f"T{t}: {exc.message}")
+            continue
+        out.setdefault(t, tool)
+    for m in _HYPERMILL.finditer(text):
+        t, name, d, cr = int(m.group(1)), m.group(2), float(m.group(3)), float(m.group(4))
+        shape = _shape_of(name, d, cr)
+        if shape is None or shape == "tapered":
+            out.setdefault(t, f"T{t} ({name.strip()}): not a milling cutter the check simulates from its list")
             continue
         try:
             tool = Tool(
@@ -454,6 +473,8 @@ def diameters_from_comments(text: str, scale: float) -> dict[int, float]:
     out: dict[int, float] = {}
     for m in _FUSION.finditer(text):
         out.setdefault(int(m.group(1)), float(m.group(2)) * scale)
+    for m in _HYPERMILL.finditer(text):
+        out.setdefault(int(m.group(1)), float(m.group(3)) * scale)
     for m in _MASTERCAM.finditer(text):
         out.setdefault(int(m.group(1)), float(m.group(3)) * scale)
     return out

@@ -21,8 +21,11 @@ and column. What a program is taken to mean:
   `PLANE RESET` (no tilt), `CYCL DEF 9` (dwell) and `32` (tolerance): no geometry beyond that;
 - `LBL n … LBL 0`, `CALL LBL n [REP m]`: local subprograms, expanded (their definition after
   the program's end is not run but where called);
-- `TOOL CALL n`: a tool change to T number n (its tool from the request's table); `TOOL DEF`,
-  `BLK FORM`, spindle, coolant and other M codes: no geometry.
+- `TOOL CALL n`: a tool change to T number n (its tool from the request's table or the post's
+  tool list); `TOOL CALL "name"` (hyperMILL's, by the tool's name): the T number of hyperMILL's
+  `* - T… | … / DM= CR=` comment just before it, else a number of its own (T1, T2… by first
+  call, said in a warning); `TOOL DEF`, `BLK FORM`, spindle, coolant and other M codes: no
+  geometry.
 Refused with their reason: RL/RR, a rotary axis that moves, a tilt other than 0, M128/TCPM, Q
 arithmetic (FN 1 and up), other cycles, RND/CHF next to an arc and FK free contours (not read
 yet).
@@ -44,6 +47,7 @@ from service.toolpath.model import DEFAULT_LIMITS, INCH, Limits, PathBuilder, To
 
 POLAR_WORD = re.compile(r"(?<![A-Z])(IPA|PA|IPR|PR|IZ|Z)\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)  # LP, CP
 COORD = re.compile(r"(?<![A-Z])(I?)([XYZABC])\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)
+HYPERMILL_TOOL = re.compile(r"\s*(?:\d+\s+)?\*\s*-\s*T(\d+)\s*\|")  # `26 * - T626960718 | …`, before its call
 FEED = re.compile(r"\bF\s*(MAX\b|AUTO\b|Q(\d+)|([+-]?(?:\d+\.?\d*|\.\d+)))", re.I)
 MWORDS = re.compile(r"\bM\s*(\d+)\b", re.I)
 QSET = re.compile(r"^FN\s*0\s*:\s*Q(\d+)\s*=\s*([+-]?(?:\d+\.?\d*|\.\d+))", re.I)
@@ -80,11 +84,33 @@ class _Reader:
         self.lost_at: int | None = None
         self.warnings: list[str] = []
         self.tool_calls: list[tuple[int, int, int]] = []  # TOOL CALL n: (first point, n, line)
+        # hyperMILL's tool comment lines (`* - T626960718 | NAME / DM=4.01 CR=0.5`): line, T number
+        self.listed: list[tuple[int, int]] = []
+        self.named: dict[str, int] = {}  # TOOL CALL "name" without such a comment: its number
         self.labels: dict[int, list[tuple[int, str, int]]] = {}
         self.prev: list[float] | None = None  # where the last contour element began
         self.last_arc: tuple[tuple[float, float], bool] | None = None  # its centre and turn, when an arc
         self.corner: tuple[str, float, int, int] | None = None  # a pending RND/CHF: kind, size, line, column
         self.depth = 0
+
+    def _named_call(self, ln: int, text: str) -> int | None:
+        """The T number of `TOOL CALL "name"`: hyperMILL's tool comment since the last call, else
+        a number of the name's own (1, 2… by first call), told in a warning; None: no name."""
+        m = re.match(r'TOOL\s+CALL\s+"([^"]*)"', text, re.I)
+        if m is None:
+            return None
+        since = self.tool_calls[-1][2] if self.tool_calls else 0
+        listed = [t for line, t in self.listed if since < line < ln]
+        if listed:
+            return listed[-1]
+        name = m.group(1)
+        if name not in self.named:
+            self.named[name] = len(self.named) + 1
+            self.warnings.append(
+                f'line {ln}: TOOL CALL "{name}" names no T number (no hyperMILL * - T… comment before it): taken '
+                f'as T{self.named[name]} (give tools={{"{self.named[name]}": …}}, or tool= for the program\'s only tool)'
+            )
+        return self.named[name]
 
     def add_issue(self, ln: int, col: int, code: str, msg: str) -> None:
         self.issues.append(ParseIssue(ln, col, code, msg))
@@ -287,8 +313,9 @@ class _Reader:
             if re.search(r"\bD[LR]\s*[+-]?0*[1-9]", up):
                 self.warnings.append(f"line {ln}: TOOL CALL with DL/DR offsets: the programmed point is still the tip")
             called = re.match(r"TOOL\s+CALL\s+(\d+)\b", up)
-            if called and (not self.tool_calls or self.tool_calls[-1][1] != int(called.group(1))):
-                self.tool_calls.append((len(self.path), int(called.group(1)), ln))
+            number = int(called.group(1)) if called else self._named_call(ln, text)
+            if number is not None and (not self.tool_calls or self.tool_calls[-1][1] != number):
+                self.tool_calls.append((len(self.path), number, ln))
             return
         if head == "FN":
             m = QSET.match(text)
@@ -565,7 +592,13 @@ def read_heidenhain(
 ) -> Toolpath:
     """Read a Heidenhain conversational program into a Toolpath (mm)."""
     r = _Reader(units, chord_tolerance, limits, len(text))
-    blocks = klartext_blocks(split_lines(text, limits, "heidenhain"))
+    lines = split_lines(text, limits, "heidenhain")
+    blocks = klartext_blocks(lines)
+    if 'TOOL CALL "' in text.upper():  # hyperMILL's tool comments, for its calls by name
+        for k, line in enumerate(lines):
+            m = HYPERMILL_TOOL.match(line)
+            if m:
+                r.listed.append((k + 1, int(m.group(1))))
     # local subprograms: LBL n … LBL 0 (a label body is run where it stands too, unless after the end)
     has_labels = any(t[:3].upper() == "LBL" for _, t, _ in blocks)
     if has_labels:
@@ -608,5 +641,5 @@ def read_heidenhain(
         source_units=r.file_units or "mm",
         warnings=r.warnings,
         program=r.program,
-        tool_calls=r.tool_calls or None,  # resolved by a tool table (TOOL CALL "name": not yet)
+        tool_calls=r.tool_calls or None,  # resolved by a tool table or the post's tool list
     )

@@ -399,6 +399,51 @@ def test_tool_specs():
     assert mc[1].shape == "flat" and mc[1].diameter == 6.0
 
 
+HYPERMILL = (
+    "0 BEGIN PGM FINISH MM\n"
+    "1 ; --- TOOLLIST BEGIN ---\n"
+    "2 ; T4711 | BALL-D10 / DM=10 CR=5 TL=90\n"
+    "3 ; T815 | TORUS-D10-R2 / DM=10 CR=2 TL=80\n"
+    "4 ; --- TOOLLIST END ---\n"
+    "5 * - T4711 | BALL-D10 / DM=10 CR=5 TL=90\n"
+    '6 TOOL CALL "HM-0010" Z S9000\n'
+    "7 L X+5 Y+40 Z+10 R0 FMAX\n8 L Z+0 F1000\n9 L X+15\n"
+    "10 * - T815 | TORUS-D10-R2 / DM=10 CR=2 TL=80\n"
+    '11 TOOL CALL "HM-0022" Z S8000\n'
+    "12 L X+20 Y+40 Z+10 FMAX\n13 L Z+0 F1000\n14 L X+30\n"
+    "15 END PGM FINISH MM\n"
+)
+
+
+def test_hypermills_calls_by_name_take_its_tool_list():
+    """hyperMILL calls its tools by name (TOOL CALL "…") after a `* - T… | … / DM= CR=` comment,
+    and lists them all at the top: each call is its comment's T number, each tool the list's
+    cutter, and the report says so; a named call without a comment gets a number of its own,
+    told, which a tools table or tool= then describes."""
+    from service.check.admission import prepare
+    from service.check.params import CheckRequest
+    from service.toolpath.cutters import tools_from_comments
+
+    listed = tools_from_comments(HYPERMILL, 1.0)
+    assert listed[4711] == Tool("ball", 10.0, corner_radius=5.0, number=4711, name="BALL-D10")
+    assert (listed[815].shape, listed[815].corner_radius) == ("bull", 2.0)
+    path, params = prepare(HYPERMILL.encode(), CheckRequest(grid_step=1))
+    assert [t.describe() for t in path.tools] == ["ball D10", "bull-nose D10 r2"] and params.tool_radius == 5.0
+    assert path.tool_sources == [
+        "T4711: the post's tool comment (first called on line 7)",
+        "T815: the post's tool comment (first called on line 12)",
+    ]
+    # the tool of each move: the ball's until the second call's line
+    first_bull = int(np.nonzero(path.tool == 1)[0][0])
+    assert path.line[first_bull] >= 12 and (path.tool[:first_bull] == 0).all()
+    bare = "\n".join(ln for ln in HYPERMILL.splitlines() if " T4711 " not in ln and " T815 " not in ln) + "\n"
+    path, _ = prepare(bare.encode(), CheckRequest(grid_step=1, tools='{"1": "ball,10", "2": "bull,10,2"}'))
+    assert [t.describe() for t in path.tools] == ["ball D10", "bull-nose D10 r2"]
+    assert any('TOOL CALL "HM-0010" names no T number' in w and "taken as T1" in w for w in path.warnings)
+    path, _ = prepare(bare.replace('"HM-0022"', '"HM-0010"').encode(), CheckRequest(grid_step=1, tool="ball,10"))
+    assert [t.describe() for t in path.tools] == ["ball D10"]  # one name, one tool: the request's
+
+
 def test_heidenhain_tool_calls_take_the_table():
     """TOOL CALL n changes to T number n: a table gives each its cutter; one TOOL CALL and a
     tool_radius stand for the program's only ball, as before."""
