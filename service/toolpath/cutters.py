@@ -413,8 +413,9 @@ def _shape_of(name: str, d: float, cr: float) -> str | None:
 def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
     """The tools a program's comments describe, by T number — Fusion/HSM's (T1 D=10. CR=2. -
     ZMIN=-5. - BULL NOSE END MILL), hyperMILL's (; T626960718 | NAME / DM=4.01 CR=0.5 TL=145) and
-    Mastercam's ( T1 | FLAT END MILL - 6 | ... | TOOL DIA. - 6. ); sizes in the file's units (`scale` to mm). A tool that is no milling cutter (a drill,
-    a tap) or whose shape the comment does not tell is kept as the reason it cannot be used."""
+    Mastercam's ( T1 | FLAT END MILL - 6 | ... | TOOL DIA. - 6. ); sizes in the file's units
+    (`scale` to mm). A tool that is no milling cutter (a drill, a tap) or whose shape the comment
+    does not tell is kept as the reason it cannot be used."""
     out: dict[int, Tool | str] = {}
     for m in _FUSION.finditer(text):
         t, d, cr, taper, name = int(m.group(1)), float(m.group(2)), float(m.group(3)), m.group(4), m.group(5)
