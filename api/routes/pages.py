@@ -148,7 +148,7 @@ async def _problem_of(request: Request, exc: Exception) -> JSONResponse:
 FIELD_IDS = {
     "check": {n: n for n in ("file", "units", "format", "reference", "tools", "tool", "tool_radius", "skip_tools",
                              "work_offsets", "ijk")},
-    "toolpath": {"curvature_aware": "tp-curv"},
+    "toolpath": {"curvature_aware": "tp-curv", "coolant": "tp-coolant", "spindle": "tp-spindle"},
 }  # fmt: skip
 
 
@@ -255,7 +255,8 @@ async def toolpath_form(
         await check_csrf(request, store, form)
         caller = await rate_limited(request, await _needs_submit(request, store), settings)
         fields: dict[str, str | bool] = {k: v for k, v in form.items() if k != "csrf" and v.strip() != ""}
-        fields["curvature_aware"] = fields.get("curvature_aware", "off") == "on"
+        for box in ("curvature_aware", "coolant"):  # a checkbox is sent when checked only
+            fields[box] = fields.get(box, "off") == "on"
         req = ToolpathRequest(**ToolpathBody.model_validate(fields).model_dump())
         data, n = await generate_file(req, settings, limits, pool, caller, store)
     except (ValidationError, MillcertError, StarletteHTTPException, TaskFailed) as exc:

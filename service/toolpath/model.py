@@ -61,6 +61,10 @@ class Toolpath:
     warnings: list[str] = field(default_factory=list)
     program: str | None = None  # the program number or name the file gives (O1001, :1234)
     dialect: str | None = None  # the G-code dialect the file was read as
+    # how a program written from it starts the machine (a reference toolpath's): the spindle's
+    # speed (rpm; None: a path written as bare moves, no machine code) and the coolant
+    spindle: float | None = None
+    coolant: bool = False
     # the cutters, where the file names them (APT CUTTER, a G-code program's tool changes) and
     # they are not one ball: service.toolpath.cutters.Tool each; tool[i] the one that makes the
     # move ending at point i

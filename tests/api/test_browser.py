@@ -73,7 +73,7 @@ def test_upload_follow_progress_and_see_the_report(server, browser, tmp_path):
     assert "mm (as the file says)" in assumed and "the tool tip (the format's)" in assumed
     assert "ball D10 — the request's tool_radius (a ball)" in assumed
     assert "Mt = 0.01 (the default) mm" in assumed and "step 0.2 mm" in assumed
-    assert page.inner_text("#warnings") == "line 4: the path starts here; the moves before it reach no known position"
+    assert page.inner_text("#warnings") == "No warnings."  # its first move gives every axis
     # the path covers the block's corner only: the other features were never machined, said so
     # (not listed among the failing ones)
     never = page.inner_text("#never")

@@ -299,7 +299,9 @@ def test_reference_toolpaths_download_and_read_back(client, server):
     )
     assert r.status_code == 200 and r.headers["content-type"].startswith("text/x-gcode")
     g = read_gcode(r.text, units="mm", reference="center")
-    assert len(g) == int(r.headers["x-millcert-cl-points"]) and g.points[:, 2].min() > 0
+    # the CL points, and the machine-ready program's approach (3 moves) and retract (1)
+    assert len(g) == int(r.headers["x-millcert-cl-points"]) + 4 and g.points[:, 2].min() > 0
+    assert "T1 M6" in r.text and "S10000 M3" in r.text and r.text.rstrip().endswith("M30\n%")
 
 
 @pytest.mark.parametrize(

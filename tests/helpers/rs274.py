@@ -56,8 +56,8 @@ def canonical(program: str, tmp_path, tool_table: str | None = None) -> tuple[li
     return moves, stopped
 
 
-def canonical_ends(program: str, tmp_path) -> np.ndarray:
+def canonical_ends(program: str, tmp_path, tool_table: str | None = None) -> np.ndarray:
     """The ends of rs274's moves (part frame, mm) of a program it runs to its end."""
-    moves, stopped = canonical(program, tmp_path)
+    moves, stopped = canonical(program, tmp_path, tool_table)
     assert not stopped, stopped
     return np.array([m.end for m in moves])

@@ -28,6 +28,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 
 from service.errors import ParseError
+from service.toolpath.cutters import ball
 from service.toolpath.formats.compensation import CompRadii
 from service.toolpath.formats.dialects import DIALECTS, detect_dialect
 from service.toolpath.formats.gcode_words import FAST, MAX_NUMBER, PROGRAM_NUMBER, strip_comments
@@ -193,13 +194,25 @@ def _read(r: Reader, source: Iterable[tuple[int, str]], n_lines: int, reference:
 # ---------------------------------------------------------------------------- writer
 
 
+SAFE_ABOVE = 5.0  # mm: a machine-ready program's clearance above its highest CL point
+APPROACH = 2.0  # mm: it is rapid down to this above its first point, then fed
+
+
 def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, feed: float | None = None) -> str:
     """G-code (G21, G90, G17) of a toolpath: G0 for rapids, G1 for feed moves; a pass break
-    is a rapid to the new pass start (so it reads back as a rapid move)."""
+    is a rapid to the new pass start (so it reads back as a rapid move). Its one tool (or its
+    ball of tool_radius) is named in a comment as Fusion/HSM's posts write it, read back. A path
+    that says how to start the machine (`spindle`: a reference toolpath) is machine-ready: the
+    tool change with its length offset, the spindle and the coolant on, a rapid to the
+    clearance height over the first point, down to the approach height and fed to it; at the
+    end back to the clearance height, coolant and spindle off, M30."""
     fmt = f"{{:.{digits}f}}"
     out = ["%", "(millcert toolpath, reference " + path.reference + ")"]
-    if path.tools and len(path.tools) == 1:  # the tool as Fusion/HSM's posts name it, read back
-        t = path.tools[0]
+    tool = path.tools[0] if path.tools and len(path.tools) == 1 else None
+    if tool is None and not path.tools and path.tool_radius:
+        tool = ball(path.tool_radius)
+    if tool is not None:  # the tool as Fusion/HSM's posts name it, read back
+        t = tool
         # (a tapered mill's flute length is in no post's comment: its check needs the tool given)
         kind = {"flat": "FLAT END MILL", "bull": "BULL NOSE END MILL", "ball": "BALL END MILL",
                 "tapered": "TAPERED MILL", "drill": "DRILL"}[t.shape]  # fmt: skip
@@ -207,10 +220,22 @@ def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, fee
         taper = {"tapered": t.taper_angle, "drill": t.point_angle}.get(t.shape)
         out.append(f"(T1 D={t.diameter:g} CR={cr:g}{f' TAPER={taper:g}DEG' if taper else ''} - {kind})")
     out.append("G21 G90 G17 G40 G49 G54")
-    if path.tools and len(path.tools) == 1:
+    machine = path.spindle is not None and len(path) > 0
+    if tool is not None:
         out.append("T1 M6")
     last_mode = None
     last_feed = None
+    if machine:
+        safe = float(path.points[:, 2].max()) + SAFE_ABOVE
+        x0, y0, z0 = path.points[0]
+        out.append(f"S{path.spindle:g} M3")
+        out.append(f"G0 G43 H1 X{fmt.format(x0)} Y{fmt.format(y0)} Z{fmt.format(safe)}")
+        if path.coolant:
+            out.append("M8")
+        out.append(f"Z{fmt.format(z0 + APPROACH)}")
+        f0 = feed if feed is not None else next((f for f in path.feed if f == f), 1000.0)
+        out.append(f"G1 Z{fmt.format(z0)} F{f0:g}")
+        last_mode, last_feed = "G1", f0
     for i, (p, rapid, brk) in enumerate(zip(path.points, path.rapid, path.breaks, strict=True)):
         mode = "G0" if (rapid or brk) else "G1"
         words = []
@@ -225,5 +250,8 @@ def write_gcode(path: Toolpath, digits: int = 4, line_numbers: bool = False, fee
         if line_numbers:
             words.insert(0, f"N{10 * (i + 1)}")
         out.append(" ".join(words))
+    if machine:
+        out.append(f"G0 Z{fmt.format(safe)}")
+        out += ["M9", "M5"] if path.coolant else ["M5"]
     out += ["M30", "%"]
     return "\n".join(out) + "\n"

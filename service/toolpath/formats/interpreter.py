@@ -670,6 +670,7 @@ class Reader:
         move was taken care of here."""
         if self.all_known:
             return False
+        before = self.known  # the axes moves before this one made known (none: it is the first)
         self.pos, self.known = target, tknown
         if all(tknown):
             self.all_known = True
@@ -679,7 +680,7 @@ class Reader:
                     "through machine positions the file does not give (G28, G30, G53)"
                 )
                 self.lost_at = None
-            elif not len(self.path) and any(self.known):
+            elif not len(self.path) and any(before):
                 self.warnings.append(f"line {ln}: the path starts here; the moves before it reach no known position")
             self.path.add(target[0], target[1], target[2], rapid, self.feed * (self.scale or 1.0), ln, True)
         return True

@@ -84,6 +84,8 @@ class GenerateParams:
         None, "a fixed step-over, mm, instead of one from hc", ge=0.001, le=2 * MAX_TOOL_RADIUS
     )
     feed: float = param(1000.0, "feed rate, mm/min", gt=0, le=100_000)
+    spindle: float = param(10000.0, "spindle speed, rpm (G-code: S… M3 after the tool change)", gt=0, le=100_000)
+    coolant: bool = param(True, "coolant on while cutting (G-code: M8 … M9)")
     window: tuple[float, float, float, float] | None = param(None, "x0, y0, x1, y1: only this XY window, mm")
 
     def __post_init__(self) -> None:
@@ -191,4 +193,6 @@ def to_toolpath(pts, rapid, p: GenerateParams, fmt: str) -> Toolpath:
         source_format=fmt,
         tools=None if tool.shape == "ball" else [tool],
         tool=None if tool.shape == "ball" else np.zeros(n, np.int64),
+        spindle=p.spindle,
+        coolant=p.coolant,
     )

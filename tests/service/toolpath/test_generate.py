@@ -18,6 +18,7 @@ from service.toolpath.formats.apt import read_apt, write_apt
 from service.toolpath.formats.gcode import read_gcode, write_gcode
 from service.toolpath.generate.files import generate
 from service.toolpath.generate.params import GenerateParams, flat_step_over
+from tests.helpers.rs274 import canonical_ends, needs_rs274
 
 # its module-scoped fixtures are built once: every test of the module on one xdist worker
 pytestmark = pytest.mark.xdist_group("generate")
@@ -122,10 +123,37 @@ def test_paths_go_through_the_writers_and_back(part, technique):
     path = generate(part, p)
     assert len(path) > 50 and path.reference == "tip"
     g = read_gcode(write_gcode(path, digits=5), units="mm", reference="tip")
-    assert np.allclose(g.points, path.points, atol=1e-5) and np.array_equal(g.rapid[1:], path.rapid[1:])
+    # a machine-ready program: down to the first point from the clearance height, the path, up
+    assert len(g) == len(path) + 4 and np.allclose(g.points[3:-1], path.points, atol=1e-5)
+    assert np.array_equal(g.rapid[4:-1], path.rapid[1:])
     a = read_apt(write_apt(path, digits=5), units="mm", reference="tip")
     assert np.allclose(a.points, path.points, atol=1e-5)
     assert a.tool_radius == pytest.approx(R)
+
+
+@needs_rs274
+def test_a_reference_program_is_machine_ready_and_runs_on_linuxcncs_interpreter(part, tmp_path):
+    """The tool named in a comment the reader reads back (it checks without a radius), T1 M6
+    with its length offset, the spindle and the coolant, a safe approach from the clearance
+    height and a retract to it, the end codes; LinuxCNC's interpreter runs it to its end
+    through the same moves as our reader."""
+    from service.check.admission import prepare
+    from service.check.params import CheckRequest
+
+    x0, y0, _, _ = layout(R)["normal.blend"]
+    p = GenerateParams(technique="a", window=(x0, y0, x0 + 20, y0 + 10), spindle=12000, coolant=True)
+    path = generate(part, p)
+    text = write_gcode(path)
+    lines = text.splitlines()
+    assert lines[2] == "(T1 D=10 CR=5 - BALL END MILL)" and lines[4:6] == ["T1 M6", "S12000 M3"]
+    safe = path.points[:, 2].max() + 5.0
+    assert lines[6].startswith("G0 G43 H1 X") and lines[6].endswith(f"Z{safe:.4f}") and lines[7] == "M8"
+    assert lines[-6:] == [lines[-6], f"G0 Z{safe:.4f}", "M9", "M5", "M30", "%"]
+    checked, params = prepare(text.encode(), CheckRequest(grid_step=1))  # no radius given: the comment's
+    assert [t.describe() for t in checked.tools] == ["ball D10"] and params.tool_radius == R
+    assert not [w for w in checked.warnings if "starts here" in w]  # its first move gives every axis
+    ends = canonical_ends(text, tmp_path, tool_table="T1 P1 Z0 D10 ;\n")
+    assert np.allclose(ends[-len(checked) :], checked.points, atol=2e-4)  # rs274 prints 4 decimals
 
 
 def test_technique_a_in_a_window_checks_in_band(part):
