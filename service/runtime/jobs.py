@@ -186,6 +186,7 @@ class WorkerPool:
         self.reserved: dict[int, str] = {}  # slot → tenant, between reserve() and submit()
         self._slots = 0
         self.pending_failures: dict[str, dict] = {}  # job ends not yet written (store faults)
+        self.stop_requests: set[str] = set()  # jobs cancelled whose workers the dispatcher stops
         self.storage_error: StorageError | None = None
         self.instance = uuid.uuid4().hex  # this dispatcher, the owner of the jobs it queues
         self.workers = [_Worker(self.ctx, config) for _ in range(config.workers)]
@@ -305,10 +306,20 @@ class WorkerPool:
                 self.queue.remove(t)
         if queued:
             self._resolve(report_id, {"title": "Cancelled", "status": 409, "detail": "cancelled on request"})
-        for w in list(self.workers):
-            if w.task is not None and report_id in (w.task.id, w.item):  # alone, or a batch's check
-                self._replace(w, "cancelled on request")
+        # a running one's worker is stopped by the dispatcher, which alone hands workers their
+        # tasks (stopped from this thread, a worker could be given the next task as it goes)
+        with self.lock:
+            self.stop_requests.add(report_id)
         return True
+
+    def _stop_cancelled(self) -> None:
+        """The workers of the jobs cancelled since the last round stopped (alone, or a batch's
+        check): the dispatcher's part of `cancel`."""
+        with self.lock:
+            wanted, self.stop_requests = self.stop_requests, set()
+        for w in list(self.workers):
+            if w.task is not None and ({w.task.id, w.item} & wanted):
+                self._replace(w, "cancelled on request")
 
     # --- the dispatcher ----------------------------------------------------------------------
 
@@ -415,6 +426,7 @@ class WorkerPool:
         while not self._stop.is_set():
             now = time.time()
             try:
+                self._stop_cancelled()
                 for w in list(self.workers):
                     self._watch(w, now)
                 if now - last_notify >= self.config.notify_interval_s:
