@@ -410,6 +410,14 @@ def _shape_of(name: str, d: float, cr: float) -> str | None:
     return None
 
 
+def _listed(number: int, name: str, shape: str, d: float, cr: float) -> Tool | str:
+    """A post's listed tool (mm) of a known shape, or the reason its sizes make no cutter."""
+    try:
+        return Tool(shape, d, corner_radius=cr if shape != "flat" else 0.0, number=number, name=name.strip())
+    except ParameterError as exc:
+        return f"T{number}: {exc.message}"
+
+
 def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
     """The tools a program's comments describe, by T number — Fusion/HSM's (T1 D=10. CR=2. -
     ZMIN=-5. - BULL NOSE END MILL), hyperMILL's (; T626960718 | NAME / DM=4.01 CR=0.5 TL=145) and
@@ -433,28 +441,14 @@ def tools_from_comments(text: str, scale: float) -> dict[int, Tool | str]:
                 "which no post's comment gives: give a tool table (or tool= for a program's only tool)",
             )
             continue
-        try:
-            tool = Tool(
-                shape, d * scale, corner_radius=cr * scale if shape != "flat" else 0.0, number=t, name=name.strip()
-            )
-        except ParameterError as exc:
-            out.setdefault(t, f"T{t}: {exc.message}")
-            continue
-        out.setdefault(t, tool)
+        out.setdefault(t, _listed(t, name, shape, d * scale, cr * scale))
     for m in _HYPERMILL.finditer(text):
         t, name, d, cr = int(m.group(1)), m.group(2), float(m.group(3)), float(m.group(4))
         shape = _shape_of(name, d, cr)
         if shape is None or shape == "tapered":
             out.setdefault(t, f"T{t} ({name.strip()}): not a milling cutter the check simulates from its list")
             continue
-        try:
-            tool = Tool(
-                shape, d * scale, corner_radius=cr * scale if shape != "flat" else 0.0, number=t, name=name.strip()
-            )
-        except ParameterError as exc:
-            out.setdefault(t, f"T{t}: {exc.message}")
-            continue
-        out.setdefault(t, tool)
+        out.setdefault(t, _listed(t, name, shape, d * scale, cr * scale))
     for m in _MASTERCAM.finditer(text):
         t, name, d = int(m.group(1)), m.group(2), float(m.group(3))
         shape = _shape_of(name, d, -1.0)
