@@ -41,6 +41,7 @@ def _check(args: argparse.Namespace) -> int:
     import time
 
     from api.progress import Progress
+    from api.rendering import folder_report
     from service.check.certify import certify, write_report_folder
     from service.check.junit import Entry, junit_xml
     from service.errors import MillcertError, ParameterError
@@ -90,6 +91,8 @@ def _check(args: argparse.Namespace) -> int:
             continue
         about = {"filename": Path(name).name, "upload_sha256": hashlib.sha256(data).hexdigest()}
         files = write_report_folder(result, report, out, about)
+        (out / "report.html").write_text(folder_report(report, Path(name).name))
+        files.append(out / "report.html")
         s = report["summary"]
         print(
             f"{name if many else 'verdict'}: {report['verdict']}  (band [{report['band']['lower']:g}, "

@@ -40,5 +40,13 @@ def report_page(request: Request, store: Store, report_id: str, tenant: str | No
     return render(request, "report.html", context)
 
 
+def folder_report(rep: dict[str, Any], filename: str) -> str:
+    """report.html of a command line's report folder: the report page without a server — its
+    files beside it by their names, the stylesheet inside."""
+    css = (Path(__file__).parent / "static" / "millcert.css").read_text()
+    page = TEMPLATES.env.get_template("report_folder.html")
+    return page.render(rep=rep, filename=filename, css=css, statuses=STATUSES, meanings=MEANINGS)
+
+
 def problem_page(request: Request, body: dict, status: int) -> HTMLResponse:
     return render(request, "error.html", {"problem": body}, status)

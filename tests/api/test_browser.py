@@ -385,3 +385,26 @@ def test_compare_two_runs_over_http_and_on_the_page(server, client, browser, tmp
     page.wait_for_load_state("load")
     assert page.locator("#compare-map").bounding_box()["width"] > 500
     page.screenshot(path=str(tmp_path / "compare.png"), full_page=True)
+
+
+def test_the_command_lines_report_html_opens_from_its_folder(browser, tmp_path):
+    """report.html of `millcert check --out`, opened as a file: its pictures load from the
+    folder beside it, its stylesheet is inside, no script is needed."""
+    from tests.helpers.cli import millcert
+
+    nc = tmp_path / "finish.nc"
+    nc.write_bytes(flat_zigzag_gcode(z=-0.3))
+    out = tmp_path / "report"
+    r = millcert("check", nc, "--tool-radius", "5", "--grid-step", "1", "--region", "2,2,12,6", "--out", out)
+    assert r.returncode == 1, r.stderr
+    page = browser.new_page(viewport={"width": 1200, "height": 1000})
+    errors = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto((out / "report.html").as_uri())
+    page.wait_for_load_state("load")
+    assert page.inner_text("#verdict") == "not certified"
+    for img in ("#map", "#render", "#render-features"):
+        assert page.eval_on_selector(img, "e => e.naturalWidth") > 100, img
+    assert page.eval_on_selector("#legend .s-gouge", "e => getComputedStyle(e).backgroundColor") == "rgb(214, 39, 40)"
+    assert not errors, errors
+    page.screenshot(path=str(tmp_path / "folder.png"), full_page=True)

@@ -1,8 +1,10 @@
 """What QA files: a report's certificate (PDF) over HTTP and from the command line, read back
 by a PDF reader (pypdf): the verdict, the file's name and SHA-256, the part's exact faces'
-hash, the band, the per-feature table, the maps page, the report's id."""
+hash, the band, the per-feature table, the maps page, the report's id; and the command line's
+report.html beside its files."""
 
 import hashlib
+import re
 import sys
 from pathlib import Path
 
@@ -57,3 +59,10 @@ def test_the_command_line_writes_the_certificate_in_the_report_folder(tmp_path):
     one, _, _ = read_pdf(out / "certificate.pdf")
     assert "CERTIFIED" in one and "NOT CERTIFIED" not in one
     assert "finish.nc" in one and hashlib.sha256(nc.read_bytes()).hexdigest() in one
+    # and report.html, the report page without a server: every file it names is beside it
+    html = (out / "report.html").read_text()
+    assert str(out / "report.html") in r.stdout and 'class="certified">certified<' in html
+    assert "What the check assumed" in html and "finish.nc: gcode (detected)" in html
+    named = set(re.findall(r'(?:src|href)="([^"#:]+)"', html))
+    assert {"map.png", "render.png", "certificate.pdf", "report.json", "points.csv"} <= named
+    assert all((out / name).is_file() for name in named), sorted(n for n in named if not (out / n).is_file())
